@@ -1,0 +1,50 @@
+"""The FastAPI app factory: ``create_app(settings, registry, start_worker)``."""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
+
+from db import Database
+
+from .registry import Registry
+from .settings import Settings
+
+log = logging.getLogger("gelsweep.api")
+
+
+def create_app(settings: Settings | None = None, registry: Registry | None = None,
+               start_worker: bool | None = None) -> FastAPI:
+    """The API and pages; with ``start_worker`` (default: settings.worker) an in-process worker runs too."""
+    from .routes import cases, health, pages, scenarios, studies
+
+    settings = settings or Settings()
+    registry = registry or Registry()
+    run_worker = settings.worker if start_worker is None else start_worker
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        app.state.db = Database(settings.database_url)  # migrations applied here
+        app.state.worker = None
+        if run_worker:
+            from .worker import Worker
+
+            app.state.worker = Worker(app.state.db, settings, registry)
+            app.state.worker.start()
+            log.info("in-process worker %s started (device %s)", settings.worker_id, settings.device)
+        yield
+        if app.state.worker is not None:
+            app.state.worker.stop()
+        app.state.db.dispose()
+
+    app = FastAPI(title="gelsweep", summary="Parametric DEM sweeps of hydrogel bioinks", lifespan=lifespan)
+    app.state.settings = settings
+    app.state.registry = registry
+    for module in (studies, cases, scenarios, health, pages):
+        app.include_router(module.router)
+    app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")
+    return app

@@ -1,0 +1,73 @@
+"""Server-side plots (matplotlib, Agg) as SVG: overlaid curves and metrics against a swept parameter."""
+
+from __future__ import annotations
+
+import io
+import threading
+
+import matplotlib
+
+matplotlib.use("Agg")
+from matplotlib.figure import Figure  # noqa: E402
+
+# metrics shown against the swept parameter, per scenario (others: the first numeric ones)
+PREFERRED_METRICS = {
+    "compression": ["modulus_Pa", "peak_stress_Pa"],
+    "collision": ["measured_cor"],
+}
+SKIP_METRICS = {"wall_time_s", "batch_wall_time_s", "batch_size", "particle_steps", "steps"}
+_lock = threading.Lock()  # matplotlib's font and text caches are not thread-safe
+
+
+def _svg(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="svg", bbox_inches="tight")
+    return buf.getvalue()
+
+
+def label(name: str, unit: str) -> str:
+    return name if unit in ("", "-") else f"{name} [{unit}]"
+
+
+def curves_svg(curves: list[tuple[str, dict[str, list]]], x: str, y: str, x_unit: str, y_unit: str, title: str) -> bytes:
+    """One line per (legend label, series) pair, y against x."""
+    with _lock:
+        fig = Figure(figsize=(6.4, 4.0))
+        ax = fig.add_subplot()
+        for legend, s in curves:
+            if x in s and y in s:
+                ax.plot(s[x], s[y], label=legend, lw=1.4)
+        ax.set_xlabel(label(x, x_unit))
+        ax.set_ylabel(label(y, y_unit))
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        if curves and len(curves) <= 12:
+            ax.legend(fontsize=8, frameon=False)
+        if not curves:
+            ax.text(0.5, 0.5, "no curves yet", ha="center", va="center", transform=ax.transAxes)
+        return _svg(fig)
+
+
+def metrics_svg(points: dict[str, list[tuple[float, float]]], x: str, x_unit: str, units: dict[str, str]) -> bytes:
+    """One panel per metric: metric against the swept parameter (mean and spread over seeds)."""
+    names = list(points) or ["(no results yet)"]
+    with _lock:
+        fig = Figure(figsize=(3.4 * len(names), 3.2))
+        for k, name in enumerate(names):
+            ax = fig.add_subplot(1, len(names), k + 1)
+            pts = sorted(points.get(name, []))
+            if pts:
+                xs = sorted({p[0] for p in pts})
+                means = [sum(v for u, v in pts if u == xv) / sum(1 for u, _ in pts if u == xv) for xv in xs]
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], "o", ms=4, alpha=0.5, color="C0")
+                ax.plot(xs, means, "-", color="C0")
+            ax.set_xlabel(label(x, x_unit))
+            ax.set_ylabel(label(name, units.get(name, "-")))
+            ax.grid(alpha=0.3)
+        fig.tight_layout()
+        return _svg(fig)
+
+
+def plot_metrics(scenario: str, available: list[str]) -> list[str]:
+    pref = [m for m in PREFERRED_METRICS.get(scenario, []) if m in available]
+    return pref or [m for m in available if m not in SKIP_METRICS][:3]

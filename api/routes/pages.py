@@ -1,0 +1,191 @@
+"""Server-rendered pages (Jinja2) and their SVG plots; no JavaScript build step."""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.templating import Jinja2Templates
+from sqlalchemy import select
+
+from db.models import Case, Study
+
+from .. import plots
+from ..demo import DEMO_SPEC
+from ..deps import RegistryDep, SessionDep, SettingsDep
+from ..registry import UnknownScenario, engine_version
+from ..spec import SpecError, StudySpec
+from ..store import create_study
+from ..tables import case_table, unit_of
+from .studies import get_study_or_404, study_public, summary, validated_cases
+
+router = APIRouter(tags=["pages"], include_in_schema=False)
+templates = Jinja2Templates(directory=Path(__file__).parent.parent / "templates")
+SVG = "image/svg+xml"
+
+
+class _PlotCache:
+    """Rendered plots by (study, what, finished-case count): a finished study renders once."""
+
+    def __init__(self, size: int = 256):
+        self.size, self.items, self.lock = size, OrderedDict(), threading.Lock()
+
+    def get(self, key, render):
+        with self.lock:
+            if key in self.items:
+                self.items.move_to_end(key)
+                return self.items[key]
+        value = render()
+        with self.lock:
+            self.items[key] = value
+            while len(self.items) > self.size:
+                self.items.popitem(last=False)
+        return value
+
+
+_cache = _PlotCache()
+
+
+def _scenario(registry, name):
+    try:
+        return registry.get(name)
+    except UnknownScenario:
+        return None
+
+
+@router.get("/", response_class=HTMLResponse)
+def index(request: Request, session: SessionDep, error: str | None = None):
+    studies = session.scalars(select(Study).order_by(Study.created_at.desc()).limit(50))
+    return templates.TemplateResponse(request, "index.html", {
+        "studies": [summary(s) for s in studies], "demo": DEMO_SPEC, "error": error})
+
+
+@router.post("/ui/demo", response_class=RedirectResponse, status_code=303)
+def start_demo(session: SessionDep, registry: RegistryDep, settings: SettingsDep):
+    spec = StudySpec.model_validate(DEMO_SPEC)
+    try:
+        scenario, cases = validated_cases(spec, registry, settings)
+    except SpecError as exc:
+        return RedirectResponse(f"/?error={exc}", status_code=303)
+    study = create_study(session, spec, scenario, cases, engine_version())
+    return RedirectResponse(f"/ui/studies/{study.id}", status_code=303)
+
+
+def _view(session, registry, study: Study):
+    scenario = _scenario(registry, study.scenario)
+    table = case_table(session, study, scenario)
+    swept = set(study.swept)
+    fixed = {"case_id", "status", "cached", "seed"}
+    params = {p.name for p in scenario.params} if scenario else set(table.rows[0]) if table.rows else set()
+    shown = [c for c in table.columns if c.name in fixed or c.name in swept or c.name not in params]
+    shown = [c for c in shown if c.name not in plots.SKIP_METRICS]
+    return scenario, table, shown
+
+
+@router.get("/ui/studies/{study_id}", response_class=HTMLResponse)
+def study_page(study_id: str, request: Request, session: SessionDep, registry: RegistryDep):
+    study = get_study_or_404(session, study_id)
+    info = study_public(session, study)
+    _, table, shown = _view(session, registry, study)
+    finished = sum(info.counts[s] for s in ("done", "failed", "cancelled"))
+    return templates.TemplateResponse(request, "study.html", {
+        "s": info, "table": table, "columns": shown, "version": finished,
+        "running": info.status in ("queued", "running")})
+
+
+def _curve_axes(scenario, study: Study, session):
+    cols = dict(getattr(scenario, "series_columns", {}) or {})
+    for name, c in cols.items():
+        if len(c) >= 2:
+            return name, c[0], c[1]
+    first = session.scalars(select(Case).where(Case.study_id == study.id, Case.status == "done").limit(1)).first()
+    for name, s in ((first.result.series if first and first.result else {}) or {}).items():
+        if len(s) >= 2:
+            a, b = list(s)[:2]
+            return name, a, b
+    return None, None, None
+
+
+def _legend(case: Case, swept: list[str], many_seeds: bool) -> str:
+    parts = [f"{p}={case.params.get(p):g}" if isinstance(case.params.get(p), float) else f"{p}={case.params.get(p)}" for p in swept]
+    if many_seeds:
+        parts.append(f"seed {case.seed}")
+    return ", ".join(parts) or case.id
+
+
+@router.get("/ui/studies/{study_id}/curves.svg", response_class=Response)
+def study_curves(study_id: str, session: SessionDep, registry: RegistryDep, v: int = 0):
+    study = get_study_or_404(session, study_id)
+    scenario = _scenario(registry, study.scenario)
+
+    def render():
+        series, x, y = _curve_axes(scenario, study, session)
+        cases = session.scalars(select(Case).where(Case.study_id == study.id, Case.status == "done").order_by(Case.index)).all()
+        many = study.spec.get("seeds", 1) > 1
+        curves = [(_legend(c, study.swept, many), c.result.series.get(series, {})) for c in cases if c.result and series]
+        return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series")
+
+    return Response(_cache.get((study.id, "curves", _done(session, study)), render), media_type=SVG)
+
+
+@router.get("/ui/studies/{study_id}/metrics.svg", response_class=Response)
+def study_metrics(study_id: str, session: SessionDep, registry: RegistryDep, v: int = 0):
+    study = get_study_or_404(session, study_id)
+
+    def render():
+        cases = session.scalars(select(Case).where(Case.study_id == study.id, Case.status == "done").order_by(Case.index)).all()
+        x = study.swept[0] if study.swept else None
+        scenario = _scenario(registry, study.scenario)
+        x_unit = next((p.unit for p in scenario.params if p.name == x), "-") if scenario and x else "-"
+        numeric = []
+        for c in cases:
+            for m, val in (c.result.metrics if c.result else {}).items():
+                if isinstance(val, (int, float)) and not isinstance(val, bool) and m not in numeric:
+                    numeric.append(m)
+        names = plots.plot_metrics(study.scenario, numeric)
+        points = {m: [] for m in names}
+        for c in cases:
+            xv = c.params.get(x) if x else c.index
+            if not isinstance(xv, (int, float)):
+                continue
+            for m in names:
+                val = (c.result.metrics if c.result else {}).get(m)
+                if isinstance(val, (int, float)):
+                    points[m].append((float(xv), float(val)))
+        return plots.metrics_svg(points, x or "case index", x_unit, {m: unit_of(m) for m in names})
+
+    return Response(_cache.get((study.id, "metrics", _done(session, study)), render), media_type=SVG)
+
+
+def _done(session, study) -> int:
+    from sqlalchemy import func
+
+    return session.scalar(select(func.count()).where(Case.study_id == study.id, Case.status == "done"))
+
+
+@router.get("/ui/cases/{case_id}", response_class=HTMLResponse)
+def case_page(case_id: str, request: Request, session: SessionDep, registry: RegistryDep):
+    c = session.get(Case, case_id)
+    if c is None:
+        raise HTTPException(404, f"no case {case_id!r}")
+    scenario = _scenario(registry, c.scenario)
+    units = {p.name: p.unit for p in scenario.params} if scenario else {}
+    params = [(k, v, units.get(k, "")) for k, v in c.params.items()]
+    metrics = [(k, v, unit_of(k)) for k, v in (c.result.metrics if c.result else {}).items()]
+    series = list((c.result.series if c.result else {}) or {})
+    return templates.TemplateResponse(request, "case.html", {
+        "c": c, "params": params, "metrics": metrics, "series": series,
+        "running": c.status in ("queued", "running")})
+
+
+@router.get("/ui/cases/{case_id}/{series}.svg", response_class=Response)
+def case_plot(case_id: str, series: str, session: SessionDep):
+    c = session.get(Case, case_id)
+    s = (c.result.series or {}).get(series) if c is not None and c.result else None
+    if not s or len(s) < 2:
+        raise HTTPException(404, f"no series {series!r} for case {case_id!r}")
+    x, y = list(s)[:2]
+    return Response(plots.curves_svg([(c.id, s)], x, y, unit_of(x), unit_of(y), series), media_type=SVG)

@@ -1,0 +1,131 @@
+"""Response models (inputs live in spec.py)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict
+
+
+class StudyCreated(BaseModel):
+    id: str
+    status: str
+    case_count: int
+    url: str
+
+
+class StudySummary(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: str
+    name: str
+    scenario: str
+    status: str
+    case_count: int
+    tags: list[str]
+    created_at: datetime
+    finished_at: datetime | None
+
+
+class StudiesPublic(BaseModel):
+    data: list[StudySummary]
+    count: int
+
+
+class StudyPublic(StudySummary):
+    swept: list[str]
+    engine_version: str
+    counts: dict[str, int]
+    """Cases per status."""
+    progress: float
+    """Fraction finished [-]."""
+    eta_s: float | None
+    """Estimated time to finish [s] (None until a case has started)."""
+    spec: dict[str, Any]
+
+
+class CaseSummary(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: str
+    study_id: str
+    index: int
+    status: str
+    seed: int
+    params: dict[str, Any]
+    error: str | None
+    attempts: int
+    cached: bool
+    wall_time_s: float | None
+    """Engine wall time [s]."""
+    particle_steps: float | None
+    """Particles × time steps [-]."""
+
+
+class CasesPublic(BaseModel):
+    data: list[CaseSummary]
+    count: int
+
+
+class CasePublic(CaseSummary):
+    scenario: str
+    batch_key: str
+    params_hash: str
+    engine_version: str
+    cached_from: str | None
+    lease_owner: str | None
+    heartbeat_at: datetime | None
+    progress: float
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    metrics: dict[str, Any]
+    series: dict[str, dict[str, list]]
+
+
+class Column(BaseModel):
+    name: str
+    unit: str
+    header: str
+    """CSV header: the name with its unit."""
+
+
+class Table(BaseModel):
+    study_id: str
+    table: str
+    """``cases`` (one row per case) or a series name such as ``stress_strain``."""
+    columns: list[Column]
+    rows: list[dict[str, Any]]
+
+
+class CancelResult(BaseModel):
+    id: str
+    status: str
+    cancelled: int
+
+
+class ParamPublic(BaseModel):
+    name: str
+    default: Any
+    unit: str
+    doc: str
+    type: str
+    bounds: str
+    choices: list | None
+    low: float | None
+    high: float | None
+
+
+class ScenarioPublic(BaseModel):
+    name: str
+    description: str
+    params: list[ParamPublic]
+    series_columns: dict[str, list[str]]
+
+
+class Health(BaseModel):
+    status: str
+    engine_version: str
+    database: str
+    worker: dict[str, Any] | None

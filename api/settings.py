@@ -1,0 +1,33 @@
+"""One Settings object, read from the environment (``GELSWEEP_*``, and ``DATABASE_URL``)."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+from pydantic import AliasChoices, Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def _default_worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="GELSWEEP_", extra="ignore")
+
+    database_url: str = Field(
+        "sqlite:///gelsweep.db",
+        validation_alias=AliasChoices("DATABASE_URL", "GELSWEEP_DATABASE_URL"),
+        description="SQLAlchemy URL of the store",
+    )
+    max_cases: int = Field(2000, ge=1, description="largest study accepted (cases, seeds included)")
+    batch_size: int = Field(64, ge=1, description="most cases one worker runs as one engine batch")
+    device: str = Field("cpu", pattern="^(cpu|cuda(:[0-9]+)?)$", description="Warp device of the worker")
+    lease_s: float = Field(60.0, gt=0, description="a running case whose heartbeat is older than this [s] is re-queued")
+    heartbeat_s: float = Field(2.0, gt=0, description="heartbeat period of a running batch [s]")
+    poll_s: float = Field(0.5, gt=0, description="idle worker's polling period [s]")
+    max_attempts: int = Field(3, ge=1, description="a case whose lease expired this many times fails")
+    worker: bool = Field(True, description="whether `serve` starts an in-process worker")
+    worker_id: str = Field(default_factory=_default_worker_id)
+    page_size: int = Field(50, ge=1, le=1000, description="default page size of list routes")

@@ -1,0 +1,92 @@
+"""Tidy tables of a study's results: one row per case, or one row per point of a series."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from db.models import Case, Study
+
+from .schemas import Column, Table
+
+# a trailing unit in a name such as modulus_Pa, wall_time_s, force_N, flow_m3_s
+_UNIT_SUFFIX = re.compile(r"_(Pa|kPa|MPa|N|N_m|m|mm|um|s|ms|kg|kg_s|J|W|m_s|m2|m3|m3_s|rad|rad_s|deg|Hz|K)$")
+
+
+def unit_of(name: str) -> str:
+    """Unit carried by a metric or column name (engine convention); names without a suffix are dimensionless."""
+    m = _UNIT_SUFFIX.search(name)
+    return m.group(1).replace("_", "/", 1) if m else "-"
+
+
+def header(name: str, unit: str, named: bool) -> str:
+    """CSV header: ``cor [-]``; names that already end in their unit (``stress_Pa``) stay as they are."""
+    return name if named else f"{name} [{unit}]"
+
+
+def _cases(session: Session, study: Study) -> list[Case]:
+    return list(session.scalars(select(Case).where(Case.study_id == study.id).order_by(Case.index)))
+
+
+def case_table(session: Session, study: Study, scenario) -> Table:
+    """One row per case: id, status, seed, every parameter, every metric."""
+    cases = _cases(session, study)
+    units = {p.name: p.unit for p in scenario.params} if scenario is not None else {}
+    columns = [Column(name="case_id", unit="-", header="case_id"), Column(name="status", unit="-", header="status"),
+               Column(name="cached", unit="-", header="cached"), Column(name="seed", unit="-", header="seed")]
+    param_names = list(cases[0].params) if cases else []
+    columns += [Column(name=p, unit=units.get(p, "-"), header=header(p, units.get(p, "-"), False)) for p in param_names]
+    metric_names: list[str] = []
+    for c in cases:
+        for m in (c.result.metrics if c.result else {}):
+            if m not in metric_names:
+                metric_names.append(m)
+    for m in metric_names:
+        u = unit_of(m)
+        columns.append(Column(name=m, unit=u, header=header(m, u, u != "-")))
+    rows = []
+    for c in cases:
+        row = {"case_id": c.id, "status": c.status, "cached": c.cached, "seed": c.seed}
+        row.update({p: c.params.get(p) for p in param_names})
+        metrics = c.result.metrics if c.result else {}
+        row.update({m: metrics.get(m) for m in metric_names})
+        rows.append(row)
+    return Table(study_id=study.id, table="cases", columns=columns, rows=rows)
+
+
+def series_table(session: Session, study: Study, name: str, columns_hint: list[str] | None = None) -> Table:
+    """One row per point of series ``name`` of every done case: case_id, then the series' columns."""
+    cases = _cases(session, study)
+    names: list[str] = list(columns_hint or [])
+    for c in cases:
+        for col in ((c.result.series or {}).get(name, {}) if c.result else {}):
+            if col not in names:
+                names.append(col)
+    rows = []
+    for c in cases:
+        s = (c.result.series or {}).get(name) if c.result else None
+        if not s:
+            continue
+        n = max((len(v) for v in s.values()), default=0)
+        for i in range(n):
+            row = {"case_id": c.id}
+            row.update({col: (s[col][i] if col in s and i < len(s[col]) else None) for col in names})
+            rows.append(row)
+    cols = [Column(name="case_id", unit="-", header="case_id")]
+    for col in names:
+        u = unit_of(col)
+        cols.append(Column(name=col, unit=u, header=header(col, u, u != "-")))
+    return Table(study_id=study.id, table=name, columns=cols, rows=rows)
+
+
+def to_csv(table: Table) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([c.header for c in table.columns])
+    for row in table.rows:
+        w.writerow(["" if row.get(c.name) is None else row.get(c.name) for c in table.columns])
+    return buf.getvalue()

@@ -1,0 +1,256 @@
+"""The worker: claim a batch of compatible queued cases, run it as one engine batch, store results.
+
+Each step is a small function taking a Session, so the claim can grow a PostgreSQL
+``FOR UPDATE SKIP LOCKED`` path without touching the rest. On SQLite there is one writer;
+the claim's conditional UPDATE (``WHERE status = 'queued'``) makes a double claim impossible.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import traceback
+import uuid
+from dataclasses import dataclass, field
+from datetime import timedelta
+
+from sqlalchemy import and_, or_, select, update
+from sqlalchemy.orm import Session
+
+from db import Database
+from db.models import Case, CaseStatus, Result, utcnow
+
+from .registry import Registry
+from .settings import Settings
+from .store import refresh_study_status
+
+log = logging.getLogger("gelsweep.worker")
+
+
+@dataclass
+class WorkerStats:
+    """Counters since start: engine batches run, cases simulated and cases served from the store."""
+
+    engine_runs: int = 0
+    cases_simulated: int = 0
+    cases_cached: int = 0
+    cases_failed: int = 0
+    requeued: int = 0
+    last_error: str | None = None
+    busy: bool = False
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
+    """Return running cases whose heartbeat is older than ``lease_s`` to the queue (or fail them)."""
+    cutoff = utcnow() - timedelta(seconds=lease_s)
+    stale = or_(Case.heartbeat_at.is_(None), Case.heartbeat_at < cutoff)
+    running = and_(Case.status == CaseStatus.running.value, stale)
+    study_ids = session.scalars(select(Case.study_id).where(running).distinct()).all()
+    if not study_ids:
+        return 0
+    failed = session.execute(
+        update(Case).where(running, Case.attempts >= max_attempts).values(
+            status=CaseStatus.failed.value, error=f"lease expired {max_attempts} times (worker lost)",
+            lease_owner=None, claim_token=None, finished_at=utcnow())
+    ).rowcount
+    n = session.execute(
+        update(Case).where(running).values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
+    ).rowcount
+    refresh_study_status(session, study_ids)
+    session.commit()
+    if n or failed:
+        log.warning("re-queued %d cases with expired leases, failed %d", n, failed)
+    return n
+
+
+def claim_batch(session: Session, owner: str, limit: int) -> list[Case]:
+    """Claim up to ``limit`` queued cases sharing the oldest case's scenario and batch key."""
+    first = session.execute(
+        select(Case.scenario, Case.batch_key).where(Case.status == CaseStatus.queued.value)
+        .order_by(Case.created_at, Case.id).limit(1)
+    ).first()
+    if first is None:
+        session.rollback()
+        return []
+    candidates = select(Case.id).where(
+        Case.status == CaseStatus.queued.value, Case.scenario == first.scenario, Case.batch_key == first.batch_key
+    ).order_by(Case.created_at, Case.id).limit(limit)
+    if session.get_bind().dialect.name == "postgresql":
+        candidates = candidates.with_for_update(skip_locked=True)
+    ids = session.scalars(candidates).all()
+    token = uuid.uuid4().hex
+    now = utcnow()
+    session.execute(
+        update(Case).where(Case.id.in_(ids), Case.status == CaseStatus.queued.value).values(
+            status=CaseStatus.running.value, lease_owner=owner, claim_token=token, heartbeat_at=now,
+            started_at=now, attempts=Case.attempts + 1, progress=0.0),
+        execution_options={"synchronize_session": False},
+    )
+    cases = session.scalars(select(Case).where(Case.claim_token == token).order_by(Case.index)).all()
+    refresh_study_status(session, {c.study_id for c in cases})
+    session.commit()
+    return list(cases)
+
+
+def serve_from_cache(session: Session, cases: list[Case], token: str) -> list[Case]:
+    """Finish the cases whose params hash + engine version match a stored done result; return the rest."""
+    hashes = {c.params_hash for c in cases}
+    donors = {}
+    rows = session.execute(
+        select(Case, Result).join(Result, Result.case_id == Case.id).where(
+            Case.params_hash.in_(hashes), Case.status == CaseStatus.done.value)
+    ).all()
+    for donor, result in rows:
+        donors.setdefault((donor.params_hash, donor.engine_version), (donor, result))
+    rest = []
+    for c in cases:
+        hit = donors.get((c.params_hash, c.engine_version))
+        if hit is None:
+            rest.append(c)
+            continue
+        donor, result = hit
+        session.add(Result(case_id=c.id, metrics=dict(result.metrics), series=dict(result.series)))
+        session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
+            status=CaseStatus.done.value, cached=True, cached_from=donor.cached_from or donor.id,
+            wall_time_s=0.0, particle_steps=0.0, progress=1.0, finished_at=utcnow(), lease_owner=None))
+    if len(rest) < len(cases):
+        refresh_study_status(session, {c.study_id for c in cases})
+    session.commit()
+    return rest
+
+
+def heartbeat(session: Session, token: str, progress: float) -> int:
+    n = session.execute(update(Case).where(Case.claim_token == token, Case.status == CaseStatus.running.value)
+                        .values(heartbeat_at=utcnow(), progress=progress)).rowcount
+    session.commit()
+    return n
+
+
+def write_results(session: Session, cases: list[Case], results, token: str, batch_wall_s: float) -> None:
+    """Store a batch's results in one transaction; cases whose lease was lost are left alone."""
+    by_id = {r.id: r for r in results}
+    now = utcnow()
+    for c in cases:
+        r = by_id.get(c.id)
+        if r is None:
+            values = dict(status=CaseStatus.failed.value, error="engine returned no result for this case")
+        else:
+            metrics = dict(r.metrics or {})
+            values = dict(
+                status=CaseStatus.done.value if r.status == "done" else CaseStatus.failed.value,
+                error=r.error,
+                wall_time_s=_num(metrics.get("wall_time_s"), batch_wall_s),
+                particle_steps=_num(metrics.get("particle_steps"), None),
+            )
+        owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
+            progress=1.0, finished_at=now, lease_owner=None, **values)).rowcount
+        if owned and r is not None:
+            session.add(Result(case_id=c.id, metrics=dict(r.metrics or {}), series=dict(r.series or {})))
+    refresh_study_status(session, {c.study_id for c in cases})
+    session.commit()
+
+
+def fail_batch(session: Session, cases: list[Case], token: str, error: str) -> None:
+    session.execute(update(Case).where(Case.id.in_([c.id for c in cases]), Case.claim_token == token).values(
+        status=CaseStatus.failed.value, error=error, finished_at=utcnow(), lease_owner=None))
+    refresh_study_status(session, {c.study_id for c in cases})
+    session.commit()
+
+
+def _num(v, default):
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else default
+
+
+@dataclass
+class Worker:
+    """Polls the store and runs batches until :meth:`stop`; ``run_once`` does one claim-run-store cycle."""
+
+    db: Database
+    settings: Settings
+    registry: Registry = field(default_factory=Registry)
+    stats: WorkerStats = field(default_factory=WorkerStats)
+
+    def __post_init__(self):
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def run_once(self) -> bool:
+        """One cycle; True if a batch was claimed."""
+        s = self.settings
+        with self.db.session() as session:
+            self.stats.requeued += requeue_expired(session, s.lease_s, s.max_attempts)
+            cases = claim_batch(session, s.worker_id, s.batch_size)
+            if not cases:
+                return False
+            token = cases[0].claim_token
+            todo = serve_from_cache(session, cases, token)
+            self.stats.cases_cached += len(cases) - len(todo)
+        if todo:
+            self._run(todo, token)
+        return True
+
+    def _run(self, cases: list[Case], token: str) -> None:
+        from engine.scenarios import Case as EngineCase
+
+        progress = {"f": 0.0}
+        done = threading.Event()
+        beat = threading.Thread(target=self._beat, args=(token, progress, done), daemon=True, name="gelsweep-heartbeat")
+        beat.start()
+        t0 = time.perf_counter()
+        self.stats.busy = True
+        try:
+            scenario = self.registry.get(cases[0].scenario)
+            batch = [EngineCase(id=c.id, params=dict(c.params), seed=c.seed) for c in cases]
+            log.info("running %d %s cases on %s", len(batch), cases[0].scenario, self.settings.device)
+            results = scenario.run(batch, device=self.settings.device,
+                                   progress=lambda f, msg="": progress.__setitem__("f", float(f)))
+            error = None
+        except Exception as exc:
+            results, error = None, f"{type(exc).__name__}: {exc}"
+            log.error("batch failed: %s\n%s", error, traceback.format_exc())
+        finally:
+            done.set()
+            beat.join()
+            self.stats.busy = False
+        wall = time.perf_counter() - t0
+        self.stats.engine_runs += 1
+        with self.db.session() as session:
+            if results is None:
+                fail_batch(session, cases, token, error)
+                self.stats.cases_failed += len(cases)
+                self.stats.last_error = error
+            else:
+                write_results(session, cases, results, token, wall)
+                self.stats.cases_simulated += len(cases)
+                self.stats.cases_failed += sum(r.status != "done" for r in results)
+
+    def _beat(self, token: str, progress: dict, done: threading.Event) -> None:
+        while not done.wait(self.settings.heartbeat_s):
+            try:
+                with self.db.session() as session:
+                    heartbeat(session, token, progress["f"])
+            except Exception:  # a busy store must not kill the batch; the next beat retries
+                log.exception("heartbeat failed")
+
+    def loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                if not self.run_once():
+                    self._stop.wait(self.settings.poll_s)
+            except Exception as exc:
+                self.stats.last_error = f"{type(exc).__name__}: {exc}"
+                log.exception("worker cycle failed")
+                self._stop.wait(self.settings.poll_s)
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self.loop, daemon=True, name="gelsweep-worker")
+        self._thread.start()
+
+    def stop(self, timeout: float | None = 10.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)

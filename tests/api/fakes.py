@@ -1,0 +1,46 @@
+"""A tiny stand-in scenario for unit tests: the engine's real material parameter table, a trivial runner.
+
+Its metrics are closed-form in the parameters (so tests can check them), and it counts its runs.
+"""
+
+from __future__ import annotations
+
+from engine.params import Param, material_params
+from engine.scenarios.base import CaseResult, Scenario, require
+
+
+class FakeScenario(Scenario):
+    name = "fake"
+    description = "closed-form stand-in: modulus_Pa = 1000·cor·(1 + seed)"
+    params = material_params() + (
+        Param("particles", 50, "-", "number of particles", int, low=2, high=10_000),
+        Param("radius", 5e-4, "m", "particle radius", float, low=0.0, low_open=True),
+        Param("container", 1e-2, "m", "container width", float, low=0.0, low_open=True),
+    )
+    series_columns = {"stress_strain": ("strain", "stress_Pa")}
+
+    def __init__(self, fail_cor: float | None = None):
+        self.runs: list[list[str]] = []
+        self.fail_cor = fail_cor
+
+    def check(self, p):
+        require(2 * p["radius"] < p["container"], "radius", f"a particle of radius {p['radius']:g} m cannot fit the container")
+
+    def batch_key(self, p):
+        return f"fake:{p['particles']}"
+
+    def run(self, cases, device="cpu", progress=None):
+        self.runs.append([c.id for c in cases])
+        out = []
+        for k, c in enumerate(cases):
+            if progress:
+                progress((k + 1) / len(cases), "fake")
+            if self.fail_cor is not None and c.params["cor"] == self.fail_cor:
+                out.append(CaseResult(c.id, c.params, c.seed, "failed", "blew up (fake)"))
+                continue
+            e = 1000.0 * c.params["cor"] * (1 + c.seed)
+            strain = [0.0, 0.01, 0.02]
+            out.append(CaseResult(c.id, c.params, c.seed, "done", None,
+                                  {"modulus_Pa": e, "peak_stress_Pa": 0.02 * e, "porosity": 0.2, "wall_time_s": 0.001},
+                                  {"stress_strain": {"strain": strain, "stress_Pa": [e * s for s in strain]}}))
+        return out
