@@ -14,7 +14,7 @@ def _default_worker_id() -> str:
 
 
 class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="GELSWEEP_", extra="ignore")
+    model_config = SettingsConfigDict(env_prefix="GELSWEEP_", extra="ignore", populate_by_name=True)
 
     database_url: str = Field(
         "sqlite:///gelsweep.db",

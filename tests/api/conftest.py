@@ -6,7 +6,7 @@ from api.registry import Registry
 from api.settings import Settings
 from api.worker import Worker
 
-from .fakes import FakeScenario
+from fake_scenario import FakeScenario
 
 
 @pytest.fixture

@@ -1,0 +1,5 @@
+"""``python -m api serve|worker|submit|status|results`` (the same commands as ``gelsweep``)."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,129 @@
+"""CLI commands added to the engine's ``gelsweep`` group: serve, worker, submit, status, results."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+
+import click
+
+from .client import DEFAULT_URL, Client, ServiceError, dump_json
+
+url_option = click.option("--url", envvar="GELSWEEP_URL", default=DEFAULT_URL, show_default=True,
+                          help="service URL (env GELSWEEP_URL)")
+device_option = click.option("--device", default=None, help="Warp device of the worker: cpu or cuda[:N] (env GELSWEEP_DEVICE)")
+db_option = click.option("--database-url", default=None, help="SQLAlchemy URL (env DATABASE_URL; default sqlite:///gelsweep.db)")
+
+
+def _settings(device, database_url, **more):
+    from .settings import Settings
+
+    over = {k: v for k, v in dict(device=device, database_url=database_url, **more).items() if v is not None}
+    return Settings(**over)
+
+
+@click.command()
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", default=8000, show_default=True, type=int)
+@device_option
+@db_option
+@click.option("--worker/--no-worker", default=None, help="run the in-process worker (default on; env GELSWEEP_WORKER)")
+def serve(host, port, device, database_url, worker):
+    """Run the API, the pages and an in-process worker (SQLite file by default)."""
+    import uvicorn
+
+    from .main import create_app
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    settings = _settings(device, database_url, worker=worker)
+    click.echo(f"gelsweep: http://{host}:{port}/  store {settings.database_url}  worker {'on' if settings.worker else 'off'} ({settings.device})", err=True)
+    uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")
+
+
+@click.command()
+@device_option
+@db_option
+def worker(device, database_url):
+    """Run a worker alone against the store (scale-out: one per GPU machine)."""
+    from db import Database
+
+    from .worker import Worker
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    settings = _settings(device, database_url)
+    w = Worker(Database(settings.database_url), settings)
+    click.echo(f"gelsweep worker {settings.worker_id} on {settings.device}, store {settings.database_url}", err=True)
+    try:
+        w.loop()
+    except KeyboardInterrupt:
+        pass
+
+
+@click.command()
+@click.argument("spec", type=click.Path(exists=True, dir_okay=False))
+@click.option("--wait", is_flag=True, help="wait for the study to finish, with a progress bar")
+@url_option
+def submit(spec, wait, url):
+    """Submit SPEC.yaml or SPEC.json; prints the study id."""
+    with Client(url) as c:
+        try:
+            sid = c.submit(spec)
+        except ServiceError as e:
+            raise click.ClickException(str(e)) from None
+        click.echo(sid)
+        if wait:
+            s = c.wait(sid, progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS")))
+            click.echo(f"{sid}: {s['status']} ({', '.join(f'{n} {k}' for k, n in s['counts'].items() if n)})", err=True)
+            if s["status"] != "done":
+                sys.exit(1)
+
+
+@click.command()
+@click.argument("study_id")
+@url_option
+def status(study_id, url):
+    """Print a study's status, case counts, progress and ETA as JSON."""
+    with Client(url) as c:
+        try:
+            s = c.study(study_id)
+        except ServiceError as e:
+            raise click.ClickException(str(e)) from None
+    keep = ("id", "name", "scenario", "status", "case_count", "counts", "progress", "eta_s", "created_at", "finished_at")
+    click.echo(json.dumps({k: s[k] for k in keep}, indent=1))
+
+
+@click.command()
+@click.argument("study_id")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, writable=True), help="write the per-case table as CSV")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, writable=True), help="write the per-case table as JSON")
+@click.option("--table", default=None, help="a series instead of the per-case table (e.g. stress_strain)")
+@url_option
+def results(study_id, csv_path, json_path, table, url):
+    """Fetch a study's results (one row per case, units in the headers); CSV on stdout by default."""
+    with Client(url) as c:
+        try:
+            if csv_path:
+                with open(csv_path, "w") as f:
+                    f.write(c.csv(study_id, table))
+            if json_path:
+                dump_json(c.table(study_id, table), json_path)
+            if not csv_path and not json_path:
+                click.echo(c.csv(study_id, table), nl=False)
+        except ServiceError as e:
+            raise click.ClickException(str(e)) from None
+
+
+def register(group: click.Group) -> None:
+    """Add the service commands to the ``gelsweep`` group."""
+    for cmd in (serve, worker, submit, status, results):
+        group.add_command(cmd)
+
+
+@click.group()
+def main() -> None:
+    """gelsweep service commands (also available as `gelsweep ...`)."""
+
+
+register(main)

@@ -1,0 +1,149 @@
+"""Python client of the gelsweep service.
+
+>>> from api.client import Client
+>>> c = Client("http://127.0.0.1:8000")
+>>> sid = c.submit("examples/cor_sweep.yaml")       # a path, a YAML/JSON string or a dict
+>>> c.wait(sid)                                     # progress bar on stderr
+>>> rows = c.results(sid)                           # one dict per case: params and metrics
+>>> curves = c.curves(sid)                          # case id -> {"strain": [...], "stress_Pa": [...]}
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import yaml
+
+DEFAULT_URL = "http://127.0.0.1:8000"
+FINISHED = ("done", "failed", "cancelled")
+
+
+class ServiceError(RuntimeError):
+    """The service refused a request; ``detail`` is its answer (for 422: a list of {loc, msg})."""
+
+    def __init__(self, status: int, detail: Any):
+        self.status, self.detail = status, detail
+        if isinstance(detail, list):
+            text = "; ".join(f"{'.'.join(str(p) for p in d.get('loc', [])[1:]) or 'body'}: {d.get('msg')}" for d in detail)
+        else:
+            text = str(detail)
+        super().__init__(f"HTTP {status}: {text}")
+
+
+def load_spec(spec: str | Path | dict) -> dict:
+    """A spec from a dict, a .yaml/.yml/.json file, or YAML/JSON text."""
+    if isinstance(spec, dict):
+        return spec
+    text = str(spec)
+    if isinstance(spec, Path) or (len(text) < 4096 and "\n" not in text and Path(text).is_file()):
+        text = Path(spec).read_text()
+    data = yaml.safe_load(text)  # JSON is YAML
+    if not isinstance(data, dict):
+        raise ValueError("a study spec is a mapping (scenario, base, sweep, ...)")
+    return data
+
+
+class Client:
+    def __init__(self, url: str | None = None, timeout: float = 30.0):
+        self.url = (url or os.environ.get("GELSWEEP_URL") or DEFAULT_URL).rstrip("/")
+        self.http = httpx.Client(base_url=self.url, timeout=timeout)
+
+    def close(self) -> None:
+        self.http.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _get(self, path: str, **params) -> httpx.Response:
+        return self._check(self.http.get(path, params={k: v for k, v in params.items() if v is not None}))
+
+    @staticmethod
+    def _check(r: httpx.Response) -> httpx.Response:
+        if r.status_code >= 400:
+            try:
+                detail = r.json().get("detail", r.text)
+            except ValueError:
+                detail = r.text
+            raise ServiceError(r.status_code, detail)
+        return r
+
+    def submit(self, spec: str | Path | dict) -> str:
+        """Submit a study; returns its id. Raises ServiceError naming the bad field on 422."""
+        return self._check(self.http.post("/studies", json=load_spec(spec))).json()["id"]
+
+    def study(self, study_id: str) -> dict:
+        return self._get(f"/studies/{study_id}").json()
+
+    def studies(self, **filters) -> list[dict]:
+        return self._get("/studies", **filters).json()["data"]
+
+    def case(self, case_id: str) -> dict:
+        return self._get(f"/cases/{case_id}").json()
+
+    def cancel(self, study_id: str) -> dict:
+        return self._check(self.http.post(f"/studies/{study_id}/cancel")).json()
+
+    def scenarios(self) -> list[dict]:
+        return self._get("/scenarios").json()
+
+    def wait(self, study_id: str, progress: bool = True, poll_s: float = 1.0, timeout_s: float | None = None) -> dict:
+        """Poll until the study is done, failed or cancelled; returns the final study record."""
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=100, unit="%", desc=study_id, bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
+        t0 = time.monotonic()
+        try:
+            while True:
+                s = self.study(study_id)
+                if bar is not None:
+                    bar.n = round(100 * s["progress"], 1)
+                    bar.set_postfix_str(", ".join(f"{n} {k}" for k, n in s["counts"].items() if n), refresh=True)
+                if s["status"] in FINISHED:
+                    return s
+                if timeout_s is not None and time.monotonic() - t0 > timeout_s:
+                    raise TimeoutError(f"study {study_id} not finished after {timeout_s} s (status {s['status']})")
+                time.sleep(poll_s)
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def table(self, study_id: str, table: str | None = None) -> dict:
+        """The JSON table (``columns`` with units, ``rows``): per case, or a series such as stress_strain."""
+        return self._get(f"/studies/{study_id}/results", format="json", table=table).json()
+
+    def csv(self, study_id: str, table: str | None = None) -> str:
+        return self._get(f"/studies/{study_id}/results", format="csv", table=table).text
+
+    def results(self, study_id: str, as_frame: bool = False):
+        """One row per case (params and metrics); a pandas DataFrame with ``as_frame=True``."""
+        rows = self.table(study_id)["rows"]
+        if as_frame:
+            import pandas as pd  # optional dependency
+
+            return pd.DataFrame(rows)
+        return rows
+
+    def curves(self, study_id: str, table: str = "stress_strain") -> dict[str, dict[str, list]]:
+        """Case id → {column: [values]} for one series of every done case."""
+        out: dict[str, dict[str, list]] = {}
+        t = self.table(study_id, table)
+        cols = [c["name"] for c in t["columns"] if c["name"] != "case_id"]
+        for row in t["rows"]:
+            d = out.setdefault(row["case_id"], {c: [] for c in cols})
+            for c in cols:
+                d[c].append(row[c])
+        return out
+
+
+def dump_json(obj, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(obj, indent=1))

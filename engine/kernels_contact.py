@@ -1,0 +1,228 @@
+"""Contact force evaluation, gathered per particle (no float atomics in the dynamics).
+
+Each particle walks its own neighbour row and its world's walls. A pair is always
+computed in canonical order (lower index first) and the result mirrored, so both
+particles see bit-identical forces and keep identical copies of the shear history.
+Wall reactions are summed with atomics: they are outputs, not dynamics.
+"""
+
+import warp as wp
+
+from .contact import (
+    dashpot_coefficient,
+    linear_contact,
+    normal_stiffness,
+    particle_mass,
+    perp,
+)
+
+RUNNING = wp.constant(0)
+FAIL_OVERLAP = wp.constant(2)
+WALL_SLOTS = wp.constant(4)
+
+
+@wp.func
+def closest_on_segment(p: wp.vec2, a: wp.vec2, b: wp.vec2):
+    ab = b - a
+    L2 = wp.dot(ab, ab)
+    s = float(0.0)
+    if L2 > 0.0:
+        s = wp.clamp(wp.dot(p - a, ab) / L2, 0.0, 1.0)
+    return a + s * ab
+
+
+@wp.kernel
+def eval_contacts(
+    particle_world: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_v: wp.array(dtype=wp.vec2),
+    particle_w: wp.array(dtype=float),
+    particle_radius: wp.array(dtype=float),
+    particle_radius0: wp.array(dtype=float),
+    particle_growth: wp.array(dtype=float),
+    world_status: wp.array(dtype=int),
+    world_law: wp.array(dtype=int),
+    world_modulus: wp.array(dtype=float),
+    world_kn_ks: wp.array(dtype=float),
+    world_beta_n: wp.array(dtype=float),
+    world_beta_s: wp.array(dtype=float),
+    world_mu_now: wp.array(dtype=float),
+    world_mu_wall_now: wp.array(dtype=float),
+    world_density: wp.array(dtype=float),
+    world_thickness: wp.array(dtype=float),
+    world_mass_model: wp.array(dtype=int),
+    world_dashpot: wp.array(dtype=int),
+    world_dt: wp.array(dtype=float),
+    world_overlap_limit: wp.array(dtype=float),
+    world_wall_start: wp.array(dtype=int),
+    world_wall_count: wp.array(dtype=int),
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
+    wall_v: wp.array(dtype=wp.vec2),
+    wall_active: wp.array(dtype=int),
+    row_capacity: int,
+    nbr_count: wp.array(dtype=int),
+    nbr_index: wp.array(dtype=int),
+    # outputs
+    nbr_shear: wp.array(dtype=float),
+    pw_id: wp.array(dtype=int),
+    pw_shear: wp.array(dtype=float),
+    particle_f: wp.array(dtype=wp.vec2),
+    particle_t: wp.array(dtype=float),
+    particle_ncontact: wp.array(dtype=int),
+    particle_fsum: wp.array(dtype=float),
+    wall_f: wp.array(dtype=wp.vec2),
+    world_fail: wp.array(dtype=int),
+):
+    i = wp.tid()
+    w = particle_world[i]
+    if world_status[w] != RUNNING or particle_active[i] == 0:
+        return
+    law = world_law[w]
+    E = world_modulus[w]
+    th = world_thickness[w]
+    rho = world_density[w]
+    mm = world_mass_model[w]
+    dt = world_dt[w]
+    bn = world_beta_n[w]
+    bs = world_beta_s[w]
+    kn_ks = world_kn_ks[w]
+    dashpot = world_dashpot[w]
+    olim = world_overlap_limit[w]
+
+    xi = particle_x[i]
+    ri = particle_radius[i]
+    mi = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
+    f = wp.vec2(0.0, 0.0)
+    tq = float(0.0)
+    fsum = float(0.0)
+    nc = int(0)
+
+    base = i * row_capacity
+    mu = world_mu_now[w]
+    for s in range(nbr_count[i]):
+        j = nbr_index[base + s]
+        if particle_active[j] == 0:
+            continue
+        # canonical order: a < b
+        a = wp.min(i, j)
+        b = wp.max(i, j)
+        xa = particle_x[a]
+        xb = particle_x[b]
+        ra = particle_radius[a]
+        rb = particle_radius[b]
+        d = xb - xa
+        dist = wp.length(d)
+        delta = ra + rb - dist
+        if delta <= 0.0 or dist <= 0.0:
+            nbr_shear[base + s] = 0.0
+            continue
+        n = d / dist
+        t = perp(n)
+        vrel = particle_v[b] - particle_v[a] - (particle_w[a] * ra + particle_w[b] * rb) * t
+        ma = particle_mass(particle_radius0[a] * particle_growth[a], rho, th, mm)
+        mb = particle_mass(particle_radius0[b] * particle_growth[b], rho, th, mm)
+        mc = ma * mb / (ma + mb)
+        kn = normal_stiffness(law, E, ra, rb, th)
+        ks = kn / kn_ks
+        r = linear_contact(
+            delta,
+            -wp.dot(vrel, n),
+            wp.dot(vrel, t),
+            nbr_shear[base + s],
+            kn,
+            ks,
+            dashpot_coefficient(bn, mc, kn),
+            dashpot_coefficient(bs, mc, ks),
+            mu,
+            dt,
+            dashpot,
+        )
+        nbr_shear[base + s] = r[2]
+        fa = -r[0] * n + r[1] * t
+        if i == a:
+            f += fa
+        else:
+            f -= fa
+        tq += ri * r[1]
+        fsum += wp.length(fa)
+        nc += 1
+        if delta > olim * wp.min(ra, rb):
+            wp.atomic_max(world_fail, w, FAIL_OVERLAP)
+
+    # walls: a wall contact is a pair with a mirror particle of the same radius
+    mu_w = world_mu_wall_now[w]
+    pbase = i * WALL_SLOTS
+    touched = int(0)
+    ws = world_wall_start[w]
+    for k in range(world_wall_count[w]):
+        wid = ws + k
+        if wall_active[wid] == 0:
+            continue
+        c = closest_on_segment(xi, wall_p0[wid], wall_p1[wid])
+        d = c - xi
+        dist = wp.length(d)
+        delta = ri - dist
+        if delta <= 0.0 or dist <= 0.0:
+            continue
+        n = d / dist
+        t = perp(n)
+        vrel = wall_v[wid] - particle_v[i] - (particle_w[i] * ri) * t
+        slot = int(-1)
+        free = int(-1)
+        for q in range(WALL_SLOTS):
+            if pw_id[pbase + q] == wid:
+                slot = q
+            if pw_id[pbase + q] < 0 and free < 0:
+                free = q
+        old = float(0.0)
+        if slot >= 0:
+            old = pw_shear[pbase + slot]
+        else:
+            slot = free
+        kn = normal_stiffness(law, E, ri, ri, th)
+        ks = kn / kn_ks
+        r = linear_contact(
+            delta,
+            -wp.dot(vrel, n),
+            wp.dot(vrel, t),
+            old,
+            kn,
+            ks,
+            dashpot_coefficient(bn, mi, kn),
+            dashpot_coefficient(bs, mi, ks),
+            mu_w,
+            dt,
+            dashpot,
+        )
+        if slot >= 0:
+            pw_id[pbase + slot] = wid
+            pw_shear[pbase + slot] = r[2]
+            touched = touched | (1 << slot)
+        fw = -r[0] * n + r[1] * t
+        f += fw
+        tq += ri * r[1]
+        fsum += wp.length(fw)
+        nc += 1
+        wp.atomic_add(wall_f, wid, -fw)
+        if delta > olim * ri:
+            wp.atomic_max(world_fail, w, FAIL_OVERLAP)
+    for q in range(WALL_SLOTS):
+        if (touched & (1 << q)) == 0:
+            pw_id[pbase + q] = -1
+            pw_shear[pbase + q] = 0.0
+
+    particle_f[i] = f
+    particle_t[i] = tq
+    particle_ncontact[i] = nc
+    particle_fsum[i] = fsum
+
+
+@wp.kernel
+def clear_wall_forces(
+    # outputs
+    wall_f: wp.array(dtype=wp.vec2),
+):
+    k = wp.tid()
+    wall_f[k] = wp.vec2(0.0, 0.0)

@@ -1,0 +1,85 @@
+"""Time integration (leapfrog, as PFC's central differences) with Cundall local damping."""
+
+import warp as wp
+
+from .contact import particle_inertia, particle_mass
+
+RUNNING = wp.constant(0)
+FAIL_NAN = wp.constant(1)
+FAIL_ESCAPED = wp.constant(3)
+
+
+@wp.func
+def local_damping(f: float, v: float, alpha: float):
+    """F - α|F| sign(v): Cundall's non-viscous damping, per component."""
+    s = float(0.0)
+    if v > 0.0:
+        s = 1.0
+    elif v < 0.0:
+        s = -1.0
+    return f - alpha * wp.abs(f) * s
+
+
+@wp.kernel
+def integrate_particles(
+    particle_world: wp.array(dtype=int),
+    particle_radius0: wp.array(dtype=float),
+    particle_growth: wp.array(dtype=float),
+    particle_f: wp.array(dtype=wp.vec2),
+    particle_t: wp.array(dtype=float),
+    world_status: wp.array(dtype=int),
+    world_dt: wp.array(dtype=float),
+    world_gravity_now: wp.array(dtype=float),
+    world_alpha_now: wp.array(dtype=float),
+    world_density: wp.array(dtype=float),
+    world_thickness: wp.array(dtype=float),
+    world_mass_model: wp.array(dtype=int),
+    world_rotation: wp.array(dtype=int),
+    world_radius_scale: wp.array(dtype=float),
+    world_lo: wp.array(dtype=wp.vec2),
+    world_hi: wp.array(dtype=wp.vec2),
+    world_escape_remove: wp.array(dtype=int),
+    # outputs
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_v: wp.array(dtype=wp.vec2),
+    particle_w: wp.array(dtype=float),
+    particle_radius: wp.array(dtype=float),
+    world_fail: wp.array(dtype=int),
+):
+    i = wp.tid()
+    w = particle_world[i]
+    if world_status[w] != RUNNING or particle_active[i] == 0:
+        return
+    dt = world_dt[w]
+    mm = world_mass_model[w]
+    r_mass = particle_radius0[i] * particle_growth[i]
+    m = particle_mass(r_mass, world_density[w], world_thickness[w], mm)
+    inertia = particle_inertia(m, r_mass, mm)
+    alpha = world_alpha_now[w]
+    f = particle_f[i] + wp.vec2(0.0, -m * world_gravity_now[w])
+    v = particle_v[i]
+    fx = local_damping(f[0], v[0], alpha)
+    fy = local_damping(f[1], v[1], alpha)
+    v = v + wp.vec2(fx, fy) * (dt / m)
+    x = particle_x[i] + v * dt
+    om = particle_w[i]
+    if world_rotation[w] != 0:
+        tq = local_damping(particle_t[i], om, alpha)
+        om = om + tq * (dt / inertia)
+    else:
+        om = 0.0
+    if not (wp.isfinite(x[0]) and wp.isfinite(x[1]) and wp.isfinite(v[0]) and wp.isfinite(v[1]) and wp.isfinite(om)):
+        wp.atomic_max(world_fail, w, FAIL_NAN)
+        return
+    lo = world_lo[w]
+    hi = world_hi[w]
+    if x[0] < lo[0] or x[1] < lo[1] or x[0] > hi[0] or x[1] > hi[1]:
+        if world_escape_remove[w] != 0:
+            particle_active[i] = 0
+        else:
+            wp.atomic_max(world_fail, w, FAIL_ESCAPED)
+    particle_x[i] = x
+    particle_v[i] = v
+    particle_w[i] = om
+    particle_radius[i] = particle_radius0[i] * particle_growth[i] * world_radius_scale[w]

@@ -1,0 +1,215 @@
+"""Per-world cell lists and Verlet neighbour rows.
+
+Each world has its own cell grid (no cell is shared between worlds, so no contact can
+cross worlds, and no world is placed beside another in space). A world rebuilds its
+rows only when one of its particles has moved, or grown, by more than half the skin.
+Rows are sorted by partner index, so the force sum runs in an order that depends only
+on the world's own particles: results are identical whatever else shares the batch,
+and whenever the rebuild happens (partners out of contact add exact zeros).
+"""
+
+import warp as wp
+
+RUNNING = wp.constant(0)
+FAIL_CELL_OVERFLOW = wp.constant(5)
+FAIL_ROW_OVERFLOW = wp.constant(4)
+
+
+@wp.kernel
+def reset_rebuild_flags(
+    world_force_rebuild: wp.array(dtype=int),
+    # outputs
+    world_rebuild: wp.array(dtype=int),
+):
+    w = wp.tid()
+    world_rebuild[w] = world_force_rebuild[w]
+    world_force_rebuild[w] = 0
+
+
+@wp.kernel
+def eval_rebuild_need(
+    particle_world: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    particle_x_ref: wp.array(dtype=wp.vec2),
+    particle_r_ref: wp.array(dtype=float),
+    world_status: wp.array(dtype=int),
+    world_skin: wp.array(dtype=float),
+    # outputs
+    world_rebuild: wp.array(dtype=int),
+):
+    i = wp.tid()
+    w = particle_world[i]
+    if world_status[w] != RUNNING or particle_active[i] == 0:
+        return
+    moved = wp.length(particle_x[i] - particle_x_ref[i]) + (particle_radius[i] - particle_r_ref[i])
+    if moved > 0.5 * world_skin[w]:
+        world_rebuild[w] = 1
+
+
+@wp.kernel
+def clear_cells(
+    cell_world: wp.array(dtype=int),
+    world_rebuild: wp.array(dtype=int),
+    # outputs
+    cell_count: wp.array(dtype=int),
+):
+    c = wp.tid()
+    if world_rebuild[cell_world[c]] != 0:
+        cell_count[c] = 0
+
+
+@wp.func
+def cell_coord(x: wp.vec2, lo: wp.vec2, size: float, nx: int, ny: int):
+    cx = wp.clamp(int(wp.floor((x[0] - lo[0]) / size)), 0, nx - 1)
+    cy = wp.clamp(int(wp.floor((x[1] - lo[1]) / size)), 0, ny - 1)
+    return wp.vec2i(cx, cy)
+
+
+@wp.kernel
+def bin_particles(
+    particle_world: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    world_status: wp.array(dtype=int),
+    world_rebuild: wp.array(dtype=int),
+    world_grid_lo: wp.array(dtype=wp.vec2),
+    world_grid_n: wp.array(dtype=wp.vec2i),
+    world_cell_size: wp.array(dtype=float),
+    world_cell_start: wp.array(dtype=int),
+    cell_capacity: int,
+    # outputs
+    cell_count: wp.array(dtype=int),
+    cell_items: wp.array(dtype=int),
+    world_fail: wp.array(dtype=int),
+):
+    i = wp.tid()
+    w = particle_world[i]
+    if world_rebuild[w] == 0 or world_status[w] != RUNNING or particle_active[i] == 0:
+        return
+    gn = world_grid_n[w]
+    cc = cell_coord(particle_x[i], world_grid_lo[w], world_cell_size[w], gn[0], gn[1])
+    c = world_cell_start[w] + cc[1] * gn[0] + cc[0]
+    slot = wp.atomic_add(cell_count, c, 1)
+    if slot < cell_capacity:
+        cell_items[c * cell_capacity + slot] = i
+    else:
+        wp.atomic_max(world_fail, w, FAIL_CELL_OVERFLOW)
+
+
+@wp.kernel
+def build_neighbor_rows(
+    particle_world: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    world_status: wp.array(dtype=int),
+    world_rebuild: wp.array(dtype=int),
+    world_grid_lo: wp.array(dtype=wp.vec2),
+    world_grid_n: wp.array(dtype=wp.vec2i),
+    world_cell_size: wp.array(dtype=float),
+    world_cell_start: wp.array(dtype=int),
+    world_skin: wp.array(dtype=float),
+    world_range: wp.array(dtype=float),
+    cell_capacity: int,
+    cell_count: wp.array(dtype=int),
+    cell_items: wp.array(dtype=int),
+    row_capacity: int,
+    nbr_count: wp.array(dtype=int),
+    nbr_index: wp.array(dtype=int),
+    nbr_shear: wp.array(dtype=float),
+    nbr_state: wp.array(dtype=int),
+    # outputs
+    tmp_count: wp.array(dtype=int),
+    tmp_index: wp.array(dtype=int),
+    tmp_shear: wp.array(dtype=float),
+    tmp_state: wp.array(dtype=int),
+    world_fail: wp.array(dtype=int),
+):
+    i = wp.tid()
+    w = particle_world[i]
+    if world_rebuild[w] == 0 or world_status[w] != RUNNING:
+        return
+    base = i * row_capacity
+    if particle_active[i] == 0:
+        tmp_count[i] = 0
+        return
+    xi = particle_x[i]
+    ri = particle_radius[i]
+    gn = world_grid_n[w]
+    cc = cell_coord(xi, world_grid_lo[w], world_cell_size[w], gn[0], gn[1])
+    reach = world_skin[w] + world_range[w]
+    cnt = int(0)
+    for dy in range(-1, 2):
+        for dx in range(-1, 2):
+            cx = cc[0] + dx
+            cy = cc[1] + dy
+            if cx >= 0 and cx < gn[0] and cy >= 0 and cy < gn[1]:
+                c = world_cell_start[w] + cy * gn[0] + cx
+                m = wp.min(cell_count[c], cell_capacity)
+                for k in range(m):
+                    j = cell_items[c * cell_capacity + k]
+                    if j != i:
+                        if wp.length(particle_x[j] - xi) < ri + particle_radius[j] + reach:
+                            if cnt < row_capacity:
+                                tmp_index[base + cnt] = j
+                                cnt += 1
+                            else:
+                                wp.atomic_max(world_fail, w, FAIL_ROW_OVERFLOW)
+    # insertion sort by partner index: the summation order then depends on this world only
+    for s in range(1, cnt):
+        key = tmp_index[base + s]
+        p = s - 1
+        while p >= 0 and tmp_index[base + p] > key:
+            tmp_index[base + p + 1] = tmp_index[base + p]
+            p -= 1
+        tmp_index[base + p + 1] = key
+    # carry contact history over from the old row, matched by partner id
+    old_n = nbr_count[i]
+    for s in range(cnt):
+        j = tmp_index[base + s]
+        sh = float(0.0)
+        st = int(0)
+        for q in range(old_n):
+            if nbr_index[base + q] == j:
+                sh = nbr_shear[base + q]
+                st = nbr_state[base + q]
+        tmp_shear[base + s] = sh
+        tmp_state[base + s] = st
+    tmp_count[i] = cnt
+
+
+@wp.kernel
+def commit_neighbor_rows(
+    particle_world: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    world_status: wp.array(dtype=int),
+    world_rebuild: wp.array(dtype=int),
+    row_capacity: int,
+    tmp_count: wp.array(dtype=int),
+    tmp_index: wp.array(dtype=int),
+    tmp_shear: wp.array(dtype=float),
+    tmp_state: wp.array(dtype=int),
+    # outputs
+    nbr_count: wp.array(dtype=int),
+    nbr_index: wp.array(dtype=int),
+    nbr_shear: wp.array(dtype=float),
+    nbr_state: wp.array(dtype=int),
+    particle_x_ref: wp.array(dtype=wp.vec2),
+    particle_r_ref: wp.array(dtype=float),
+):
+    i = wp.tid()
+    w = particle_world[i]
+    if world_rebuild[w] == 0 or world_status[w] != RUNNING:
+        return
+    n = tmp_count[i]
+    base = i * row_capacity
+    for s in range(n):
+        nbr_index[base + s] = tmp_index[base + s]
+        nbr_shear[base + s] = tmp_shear[base + s]
+        nbr_state[base + s] = tmp_state[base + s]
+    nbr_count[i] = n
+    particle_x_ref[i] = particle_x[i]
+    particle_r_ref[i] = particle_radius[i]

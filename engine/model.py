@@ -1,0 +1,235 @@
+"""Batched worlds: host-side description (:class:`WorldSpec`) and device arrays (:class:`Batch`).
+
+Flat particle arrays carry a ``particle_world`` index; per-world arrays of shape
+``[world_count]`` hold every swept parameter. Each world keeps its own time step,
+cell grid and walls. Nothing here depends on which worlds share the batch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import Material
+
+__all__ = ["WorldSpec", "Batch", "critical_timestep", "FAIL_REASONS"]
+
+FAIL_REASONS = {
+    1: "non-finite position or velocity (numerical blow-up; lower timestep_factor)",
+    2: "runaway overlap (overlap above the limit: contacts too soft for the load, or time step unstable)",
+    3: "particle escaped the domain",
+    4: "neighbour row overflow (too many neighbours within the interaction range)",
+    5: "cell overflow (particles far too densely packed)",
+    6: "step limit reached before the scenario finished",
+}
+
+
+def critical_timestep(mat: Material, r_min: float, r_max: float) -> float:
+    """dt_crit = 2·sqrt(m_min/k_max) [s], with k_max the stiffest contact a particle can have.
+
+    Rotation adds an effective stiffness k_s·m·R²/I (2 k_s for a disc), so a soft
+    shear spring cannot hide a stiff rotational mode.
+    """
+    from .contact import LAW_CODES
+
+    if LAW_CODES[mat.stiffness_law] == 1:
+        kn = 2.0 * mat.modulus * 2.0 * r_max
+    else:
+        kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
+    ks = kn / mat.stiffness_ratio
+    rot = 2.0 if mat.mass_model == "disc" else 2.5
+    k_max = max(kn, ks * rot if mat.rotation else ks)
+    if mat.mass_model == "sphere":
+        m_min = mat.density * 4.0 / 3.0 * math.pi * r_min**3
+    else:
+        m_min = mat.density * math.pi * r_min**2 * mat.thickness
+    return 2.0 * math.sqrt(m_min / k_max)
+
+
+@dataclass
+class WorldSpec:
+    """One world: particles, walls, material and numerical settings (SI units)."""
+
+    material: Material
+    x: np.ndarray
+    """Particle centres [m], shape (n, 2)."""
+    radius: np.ndarray
+    """Particle radii [m], shape (n,)."""
+    lo: tuple[float, float]
+    """Lower corner of the domain [m]; a particle leaving it has escaped."""
+    hi: tuple[float, float]
+    """Upper corner of the domain [m]."""
+    dt: float
+    """Time step [s]."""
+    walls: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    """Wall segments (x0, y0, x1, y1) [m], shape (m, 4)."""
+    wall_v: np.ndarray | None = None
+    """Wall velocities [m/s], shape (m, 2)."""
+    v: np.ndarray | None = None
+    """Initial particle velocities [m/s], shape (n, 2)."""
+    w: np.ndarray | None = None
+    """Initial spins [rad/s], shape (n,)."""
+    skin: float | None = None
+    """Verlet skin [m]; default 0.2·min radius."""
+    interaction_range: float = 0.0
+    """Extra gap [m] within which non-contact forces act (cohesion)."""
+    overlap_limit: float = 0.5
+    """Overlap, as a fraction of the smaller radius, above which the world fails [-]."""
+    escape_remove: bool = False
+    """Remove particles that leave the domain instead of failing the world."""
+    radius_scale: float = 1.0
+    """Initial radius scale (genesis grows radii from this to 1) [-]."""
+    max_growth: float = 1.0
+    """Largest floater growth factor the scenario may apply [-]."""
+
+    @property
+    def n(self) -> int:
+        return len(self.radius)
+
+
+def _cat(parts, dtype, shape_tail=()):
+    if not parts:
+        return np.zeros((0,) + shape_tail, dtype=dtype)
+    return np.concatenate([np.asarray(p, dtype=dtype).reshape((-1,) + shape_tail) for p in parts])
+
+
+class Batch:
+    """Device arrays for a list of worlds."""
+
+    def __init__(self, worlds: list[WorldSpec], device: str = "cpu", row_capacity: int = 16):
+        import warp as wp
+
+        from .contact import DASHPOT_CODES, LAW_CODES, MASS_CODES
+
+        self.device = device
+        self.worlds = worlds
+        self.world_count = W = len(worlds)
+        self.row_capacity = row_capacity
+        counts = np.array([s.n for s in worlds], dtype=np.int32)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
+        self.particle_count = N = int(counts.sum())
+        wcounts = np.array([len(s.walls) for s in worlds], dtype=np.int32)
+        wstarts = np.concatenate([[0], np.cumsum(wcounts)[:-1]]).astype(np.int32)
+        self.np_world_particle_start = starts
+        self.np_world_particle_count = counts
+        self.np_world_wall_start = wstarts
+        self.np_world_wall_count = wcounts
+
+        # cell grids, one per world
+        lo, gn, csize, cstart, skins, cells_world = [], [], [], [], [], []
+        total_cells = 0
+        cap = 8
+        for k, s in enumerate(worlds):
+            rmin, rmax = float(s.radius.min()), float(s.radius.max())
+            skin = s.skin if s.skin is not None else 0.2 * rmin
+            skins.append(skin)
+            size = 2.0 * rmax * s.max_growth + skin + s.interaction_range
+            nx = max(1, int(math.ceil((s.hi[0] - s.lo[0]) / size)))
+            ny = max(1, int(math.ceil((s.hi[1] - s.lo[1]) / size)))
+            lo.append(s.lo)
+            gn.append((nx, ny))
+            csize.append(size)
+            cstart.append(total_cells)
+            cells_world.append(np.full(nx * ny, k, dtype=np.int32))
+            total_cells += nx * ny
+            rsmall = rmin * min(1.0, s.radius_scale)
+            cap = max(cap, int(math.ceil(1.2 * size * size / (math.pi * rsmall * rsmall))) + 2)
+        self.cell_capacity = cap
+        self.cell_count_total = total_cells
+
+        def arr(a, dtype):
+            return wp.array(a, dtype=dtype, device=device)
+
+        f32, i32 = np.float32, np.int32
+        mats = [s.material for s in worlds]
+        self.particle_world = arr(np.repeat(np.arange(W, dtype=i32), counts), int)
+        self.particle_radius0 = arr(_cat([s.radius for s in worlds], f32), float)
+        self.particle_radius = arr(_cat([s.radius * s.radius_scale for s in worlds], f32), float)
+        self.particle_growth = arr(np.ones(N, f32), float)
+        self.particle_active = arr(np.ones(N, i32), int)
+        self.particle_x = arr(_cat([s.x for s in worlds], f32, (2,)), wp.vec2)
+        self.particle_v = arr(_cat([s.v if s.v is not None else np.zeros((s.n, 2)) for s in worlds], f32, (2,)), wp.vec2)
+        self.particle_w = arr(_cat([s.w if s.w is not None else np.zeros(s.n) for s in worlds], f32), float)
+        self.particle_f = wp.zeros(N, dtype=wp.vec2, device=device)
+        self.particle_t = wp.zeros(N, dtype=float, device=device)
+        self.particle_fsum = wp.zeros(N, dtype=float, device=device)
+        self.particle_ncontact = wp.zeros(N, dtype=int, device=device)
+        self.particle_x_ref = wp.zeros(N, dtype=wp.vec2, device=device)
+        self.particle_r_ref = wp.zeros(N, dtype=float, device=device)
+
+        K = row_capacity
+        self.nbr_count = wp.zeros(N, dtype=int, device=device)
+        self.nbr_index = wp.zeros(N * K, dtype=int, device=device)
+        self.nbr_shear = wp.zeros(N * K, dtype=float, device=device)
+        self.nbr_state = wp.zeros(N * K, dtype=int, device=device)
+        self.tmp_count = wp.zeros(N, dtype=int, device=device)
+        self.tmp_index = wp.zeros(N * K, dtype=int, device=device)
+        self.tmp_shear = wp.zeros(N * K, dtype=float, device=device)
+        self.tmp_state = wp.zeros(N * K, dtype=int, device=device)
+        self.pw_id = arr(np.full(N * 4, -1, i32), int)
+        self.pw_shear = wp.zeros(N * 4, dtype=float, device=device)
+
+        self.cell_world = arr(np.concatenate(cells_world), int)
+        self.cell_count = wp.zeros(total_cells, dtype=int, device=device)
+        self.cell_items = wp.zeros(total_cells * cap, dtype=int, device=device)
+
+        walls = _cat([s.walls for s in worlds], f32, (4,))
+        self.wall_count = len(walls)
+        wv = _cat([s.wall_v if s.wall_v is not None else np.zeros((len(s.walls), 2)) for s in worlds], f32, (2,))
+        self.np_walls = walls
+        self.wall_world = arr(np.repeat(np.arange(W, dtype=i32), wcounts), int)
+        self.wall_p0 = arr(walls[:, 0:2], wp.vec2)
+        self.wall_p1 = arr(walls[:, 2:4], wp.vec2)
+        self.wall_anchor0 = arr(walls[:, 0:2], wp.vec2)
+        self.wall_anchor1 = arr(walls[:, 2:4], wp.vec2)
+        self.wall_t0 = wp.zeros(len(walls), dtype=wp.float64, device=device)
+        self.wall_v = arr(wv, wp.vec2)
+        self.wall_active = arr(np.ones(len(walls), i32), int)
+        self.wall_f = wp.zeros(len(walls), dtype=wp.vec2, device=device)
+
+        def per_world(values, dtype):
+            return arr(np.asarray(values, dtype=f32 if dtype is float else i32), dtype)
+
+        self.world_particle_start = per_world(starts, int)
+        self.world_particle_count = per_world(counts, int)
+        self.world_wall_start = per_world(wstarts, int)
+        self.world_wall_count = per_world(wcounts, int)
+        self.world_law = per_world([LAW_CODES[m.stiffness_law] for m in mats], int)
+        self.world_modulus = per_world([m.modulus for m in mats], float)
+        self.world_kn_ks = per_world([m.stiffness_ratio for m in mats], float)
+        self.world_beta_n = per_world([m.beta_n for m in mats], float)
+        self.world_beta_s = per_world([m.beta_s for m in mats], float)
+        self.world_mu = per_world([m.friction for m in mats], float)
+        self.world_mu_wall = per_world([m.wall_friction for m in mats], float)
+        self.world_alpha = per_world([m.local_damping for m in mats], float)
+        self.world_gravity = per_world([m.gravity for m in mats], float)
+        self.world_mu_now = per_world([m.friction for m in mats], float)
+        self.world_mu_wall_now = per_world([m.wall_friction for m in mats], float)
+        self.world_alpha_now = per_world([m.local_damping for m in mats], float)
+        self.world_gravity_now = per_world([m.gravity for m in mats], float)
+        self.world_density = per_world([m.density for m in mats], float)
+        self.world_thickness = per_world([m.thickness for m in mats], float)
+        self.world_mass_model = per_world([MASS_CODES[m.mass_model] for m in mats], int)
+        self.world_dashpot = per_world([DASHPOT_CODES[m.dashpot] for m in mats], int)
+        self.world_rotation = per_world([1 if m.rotation else 0 for m in mats], int)
+        self.world_dt = per_world([s.dt for s in worlds], float)
+        self.world_overlap_limit = per_world([s.overlap_limit for s in worlds], float)
+        self.world_skin = per_world(skins, float)
+        self.world_range = per_world([s.interaction_range for s in worlds], float)
+        self.world_radius_scale = per_world([s.radius_scale for s in worlds], float)
+        self.world_escape_remove = per_world([1 if s.escape_remove else 0 for s in worlds], int)
+        self.world_lo = arr(np.array([s.lo for s in worlds], f32), wp.vec2)
+        self.world_hi = arr(np.array([s.hi for s in worlds], f32), wp.vec2)
+        self.world_grid_lo = arr(np.array(lo, f32), wp.vec2)
+        self.world_grid_n = arr(np.array(gn, i32), wp.vec2i)
+        self.world_cell_size = per_world(csize, float)
+        self.world_cell_start = per_world(cstart, int)
+
+        self.world_status = wp.zeros(W, dtype=int, device=device)
+        self.world_fail = wp.zeros(W, dtype=int, device=device)
+        self.world_rebuild = wp.zeros(W, dtype=int, device=device)
+        self.world_force_rebuild = arr(np.ones(W, i32), int)
+        self.world_time = wp.zeros(W, dtype=wp.float64, device=device)
+        self.world_step = wp.zeros(W, dtype=int, device=device)

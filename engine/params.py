@@ -1,0 +1,240 @@
+"""Parameters: typed, unit-carrying, validated.
+
+A scenario declares its parameters as a tuple of :class:`Param`. The same table drives
+the CLI (``gelsweep params``), the API's validation and the engine's world builders, so
+a bound or a unit lives in exactly one place. All values are SI.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["Param", "ParamError", "Material", "cor_to_damping_ratio", "validate_params"]
+
+
+class ParamError(ValueError):
+    """A parameter value was rejected; ``field`` names it, ``reason`` says why."""
+
+    def __init__(self, field: str, reason: str):
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One scenario parameter: name, default, unit, meaning and admissible values."""
+
+    name: str
+    default: Any
+    unit: str
+    doc: str
+    kind: type = float
+    choices: tuple | None = None
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+
+    def bounds_text(self) -> str:
+        if self.choices:
+            return "|".join(str(c) for c in self.choices)
+        if self.low is None and self.high is None:
+            return ""
+        lo = "" if self.low is None else ("(" if self.low_open else "[") + f"{self.low:g}"
+        hi = "" if self.high is None else f"{self.high:g}" + (")" if self.high_open else "]")
+        if self.low is None:
+            return f"<{'' if self.high_open else '='} {self.high:g}"
+        if self.high is None:
+            return f">{'' if self.low_open else '='} {self.low:g}"
+        return f"{lo}, {hi}"
+
+    def coerce(self, value: Any) -> Any:
+        """Convert ``value`` (possibly a CLI string) to this parameter's type and check it."""
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise ParamError(self.name, f"expected text, got {type(value).__name__}")
+            v = value
+        elif self.kind is bool:
+            v = _to_bool(self.name, value)
+        else:
+            if isinstance(value, bool):
+                raise ParamError(self.name, "expected a number, got a boolean")
+            try:
+                v = self.kind(value) if not isinstance(value, str) else self.kind(float(value))
+            except (TypeError, ValueError):
+                raise ParamError(self.name, f"expected a number, got {value!r}") from None
+            if self.kind is int and isinstance(value, float) and value != int(value):
+                raise ParamError(self.name, f"expected a whole number, got {value!r}")
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ParamError(self.name, f"must be finite, got {value!r}")
+        if self.choices is not None and v not in self.choices:
+            raise ParamError(self.name, f"must be one of {', '.join(map(str, self.choices))}; got {v!r}")
+        if self.low is not None:
+            if v < self.low or (self.low_open and v == self.low):
+                raise ParamError(self.name, f"must be {'>' if self.low_open else '>='} {self.low:g} {self.unit}".rstrip() + f"; got {v!r}")
+        if self.high is not None:
+            if v > self.high or (self.high_open and v == self.high):
+                raise ParamError(self.name, f"must be {'<' if self.high_open else '<='} {self.high:g} {self.unit}".rstrip() + f"; got {v!r}")
+        return v
+
+    def describe(self) -> dict:
+        return {
+            "name": self.name,
+            "default": self.default,
+            "unit": self.unit,
+            "doc": self.doc,
+            "type": self.kind.__name__,
+            "bounds": self.bounds_text(),
+            "choices": list(self.choices) if self.choices else None,
+            "low": self.low,
+            "high": self.high,
+        }
+
+
+def _to_bool(name: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, (int, float)) and value in (0, 1):
+        return bool(value)
+    if isinstance(value, str) and value.lower() in ("on", "true", "yes", "1", "off", "false", "no", "0"):
+        return value.lower() in ("on", "true", "yes", "1")
+    raise ParamError(name, f"expected on/off, got {value!r}")
+
+
+def validate_params(specs: tuple[Param, ...], values: dict[str, Any]) -> dict[str, Any]:
+    """Fill defaults, coerce and bound-check every value; unknown names are errors."""
+    by_name = {p.name: p for p in specs}
+    unknown = sorted(set(values) - set(by_name))
+    if unknown:
+        raise ParamError(unknown[0], f"unknown parameter; valid names: {', '.join(sorted(by_name))}")
+    out = {}
+    for p in specs:
+        out[p.name] = p.coerce(values[p.name]) if p.name in values else p.default
+    return out
+
+
+def cor_to_damping_ratio(cor: float) -> float:
+    """Damping ratio β (dimensionless) for a coefficient of restitution, seed eq 2.12 corrected.
+
+    β = -ln e / sqrt(ln² e + π²); e = 1 gives 0 (elastic), e = 0.1 gives 0.591.
+    """
+    if not (0.0 < cor <= 1.0):
+        raise ParamError("cor", f"must be in (0, 1]; got {cor!r}")
+    le = math.log(cor)
+    return -le / math.sqrt(le * le + math.pi * math.pi)
+
+
+STIFFNESS_LAWS = ("deformability", "seed")
+DASHPOTS = ("full", "no_tension")
+MASS_MODELS = ("disc", "sphere")
+
+
+@dataclass
+class Material:
+    """Contact and particle properties of one world (SPEC §1-2)."""
+
+    modulus: float = 3.9e3
+    """Contact modulus E_c [Pa]."""
+    stiffness_law: str = "deformability"
+    """`deformability`: k_n = E_c·2·min(R_a,R_b)·t/(R_a+R_b); `seed`: k_n = 2·E_c·(R_a+R_b) [-]."""
+    stiffness_ratio: float = 0.5
+    """k_n/k_s [-], > 0."""
+    cor: float = 0.1
+    """Normal coefficient of restitution e [-], in (0, 1]."""
+    damping_ratio_shear_over_normal: float = 1.0
+    """β_s/β_n [-]."""
+    friction: float = 0.001
+    """Particle-particle Coulomb friction μ [-]."""
+    wall_friction: float = 0.001
+    """Particle-wall Coulomb friction μ_w [-]."""
+    local_damping: float = 0.5
+    """Cundall local damping α [-], in [0, 1)."""
+    density: float = 1140.0
+    """Particle density ρ [kg/m³]."""
+    thickness: float = 1.0
+    """Disc thickness t [m] (PFC2D's unit thickness by default)."""
+    dashpot: str = "full"
+    """`full`: dashpot on the whole overlap; `no_tension`: F_n = max(0, ·) [-]."""
+    mass_model: str = "disc"
+    """`disc`: m = ρπr²t, I = mr²/2; `sphere`: m = 4/3ρπr³, I = 2/5 mr² [-]."""
+    gravity: float = 9.81
+    """Gravitational acceleration, acting along -y [m/s²]."""
+    rotation: bool = True
+    """Whether particles may rotate [-] (off only for verification tests)."""
+    extra: dict = field(default_factory=dict)
+    """Cohesion and model extensions, by name (see their own parameter tables)."""
+
+    @property
+    def beta_n(self) -> float:
+        """Normal damping ratio β_n [-]."""
+        return cor_to_damping_ratio(self.cor)
+
+    @property
+    def beta_s(self) -> float:
+        """Shear damping ratio β_s [-]."""
+        return self.beta_n * self.damping_ratio_shear_over_normal
+
+    def check(self) -> None:
+        """Raise :class:`ParamError` naming the first inadmissible field."""
+        cor_to_damping_ratio(self.cor)
+        if not self.stiffness_ratio > 0:
+            raise ParamError("stiffness_ratio", f"k_n/k_s must be > 0; got {self.stiffness_ratio!r}")
+        if not self.modulus > 0:
+            raise ParamError("modulus", f"must be > 0 Pa; got {self.modulus!r}")
+        for name in ("friction", "wall_friction"):
+            if getattr(self, name) < 0:
+                raise ParamError(name, f"must be >= 0; got {getattr(self, name)!r}")
+        if not 0 <= self.local_damping < 1:
+            raise ParamError("local_damping", f"must be in [0, 1); got {self.local_damping!r}")
+        if not self.density > 0:
+            raise ParamError("density", f"must be > 0 kg/m³; got {self.density!r}")
+        if not self.thickness > 0:
+            raise ParamError("thickness", f"must be > 0 m; got {self.thickness!r}")
+        if self.stiffness_law not in STIFFNESS_LAWS:
+            raise ParamError("stiffness_law", f"must be one of {', '.join(STIFFNESS_LAWS)}")
+        if self.dashpot not in DASHPOTS:
+            raise ParamError("dashpot", f"must be one of {', '.join(DASHPOTS)}")
+        if self.mass_model not in MASS_MODELS:
+            raise ParamError("mass_model", f"must be one of {', '.join(MASS_MODELS)}")
+
+
+def material_params() -> tuple[Param, ...]:
+    """The contact-law parameters shared by every scenario (Table 1 defaults)."""
+    return (
+        Param("cor", 0.1, "-", "normal coefficient of restitution e (0 = fully damped, 1 = elastic)", float, low=0.0, high=1.0, low_open=True),
+        Param("friction", 0.001, "-", "particle-particle Coulomb friction coefficient μ", float, low=0.0),
+        Param("wall_friction", 0.001, "-", "particle-wall Coulomb friction coefficient", float, low=0.0),
+        Param("stiffness_ratio", 0.5, "-", "normal-to-shear stiffness ratio k_n/k_s", float, low=0.0, low_open=True),
+        Param("modulus", 3.9e3, "Pa", "contact modulus E_c", float, low=0.0, low_open=True),
+        Param("stiffness_law", "deformability", "-", "k_n law: deformability (size-free in 2D, default) or seed (eq 2.8, k_n = 2E_c(R_a+R_b))", str, choices=STIFFNESS_LAWS),
+        Param("density", 1140.0, "kg/m^3", "particle density ρ", float, low=0.0, low_open=True),
+        Param("local_damping", 0.5, "-", "Cundall local damping ratio α", float, low=0.0, high=1.0, high_open=True),
+        Param("thickness", 1.0, "m", "disc thickness t (PFC2D unit thickness)", float, low=0.0, low_open=True),
+        Param("dashpot", "full", "-", "normal dashpot mode: full (PFC) or no_tension (F_n >= 0)", str, choices=DASHPOTS),
+        Param("mass_model", "disc", "-", "disc (m = ρπr²t) or sphere (m = 4/3 ρπr³, monolayer comparison)", str, choices=MASS_MODELS),
+        Param("gravity", 9.81, "m/s^2", "gravitational acceleration (along -y)", float, low=0.0),
+        Param("timestep_factor", 0.2, "-", "time step as a fraction of the critical step 2·sqrt(m_min/k_max)", float, low=0.0, high=10.0, low_open=True),
+    )
+
+
+def material_from(values: dict[str, Any]) -> Material:
+    """Build a :class:`Material` from a validated parameter dict."""
+    m = Material(
+        modulus=values["modulus"],
+        stiffness_law=values["stiffness_law"],
+        stiffness_ratio=values["stiffness_ratio"],
+        cor=values["cor"],
+        friction=values["friction"],
+        wall_friction=values["wall_friction"],
+        local_damping=values["local_damping"],
+        density=values["density"],
+        thickness=values["thickness"],
+        dashpot=values["dashpot"],
+        mass_model=values["mass_model"],
+        gravity=values["gravity"],
+    )
+    m.check()
+    return m

@@ -1,0 +1,85 @@
+"""What every scenario provides, and the case/result records the service stores."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable
+
+from ..params import Param, ParamError, validate_params
+
+__all__ = ["Case", "CaseResult", "Scenario", "params_hash"]
+
+
+@dataclass
+class Case:
+    """One simulation to run: validated parameters and a packing seed."""
+
+    id: str
+    params: dict[str, Any]
+    seed: int = 0
+
+
+@dataclass
+class CaseResult:
+    """What a finished case returns.
+
+    ``metrics``: scalar results, names carry units (``modulus_Pa``).
+    ``series``: named tables, each ``{column: [values]}`` with units in the column
+    names (``{"stress_strain": {"strain": [...], "stress_Pa": [...]}}``).
+    """
+
+    id: str
+    params: dict[str, Any]
+    seed: int
+    status: str  # "done" | "failed"
+    error: str | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    series: dict[str, dict[str, list]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def params_hash(scenario: str, params: dict[str, Any], seed: int, engine_version: str) -> str:
+    """Stable hash of what determines a result (for the result cache)."""
+    blob = json.dumps({"s": scenario, "p": params, "seed": seed, "v": engine_version}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+ProgressFn = Callable[[float, str], None]
+
+
+class Scenario:
+    """A named experiment: parameter table, validation, and a batched runner."""
+
+    name: str = ""
+    description: str = ""
+    params: tuple[Param, ...] = ()
+    #: series that ``run`` fills, with their columns (for CSV export and plots)
+    series_columns: dict[str, tuple[str, ...]] = {}
+
+    def validate(self, values: dict[str, Any]) -> dict[str, Any]:
+        """Full, typed parameter dict (defaults filled); raises ParamError naming the field."""
+        out = validate_params(self.params, values)
+        self.check(out)
+        return out
+
+    def check(self, p: dict[str, Any]) -> None:
+        """Cross-field checks (override); raise ParamError(field, reason)."""
+
+    def batch_key(self, p: dict[str, Any]) -> str:
+        """Cases with equal keys may share one engine batch."""
+        return self.name
+
+    def run(self, cases: list[Case], device: str = "cpu", progress: ProgressFn | None = None) -> list[CaseResult]:
+        raise NotImplementedError  # each scenario implements its batched run
+
+    def describe(self) -> dict:
+        return {"name": self.name, "description": self.description, "params": [p.describe() for p in self.params]}
+
+
+def require(cond: bool, field: str, reason: str) -> None:
+    if not cond:
+        raise ParamError(field, reason)

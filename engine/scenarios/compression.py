@@ -1,0 +1,384 @@
+"""Scenario ``compression``: uniaxial compression of a 2D hydrogel specimen (SPEC §5-6).
+
+Genesis (grow radii without friction or gravity, relax, settle under gravity, treat
+floaters), then the top platen moves down at ``platen_speed``; the stress
+σ = F_top/(L t) is sampled at fixed strain increments ε = Δh/H0. Every phase runs on
+the device, per world, so worlds of one batch may be in different phases.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..contact import particle_mass
+from ..genesis import jittered_positions, particle_count, random_radii, read_packing
+from ..model import WorldSpec, critical_timestep
+from ..params import Param, material_from, material_params
+from .base import Case, Scenario, require
+from .common import run_batch
+
+GROW, SETTLE, FLOAT, LOAD = 0, 1, 2, 3
+GENESIS_DAMPING = 0.7  # strong local damping while the specimen is made: only its end state matters
+FLOATER_GROWTH_STEP = 1.01  # radius factor per floater round (PFC-style radius expansion)
+MAX_GROWTH = 1.05  # a floater grows at most 5 %, so the size distribution stays as asked
+
+PARAMS = material_params() + (
+    Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
+    Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
+    Param("porosity", 0.35, "-", "target porosity for the particle count N = 4A(1-n)/(π<d²>) (seed §3.2)", float, low=0.05, high=0.9),
+    Param("particles", 0, "-", "number of particles; 0 = from the target porosity", int, low=0, high=200000),
+    Param("width", 20e-3, "m", "specimen width L (box)", float, low=0.0, low_open=True),
+    Param("height", 10e-3, "m", "box height H for genesis", float, low=0.0, low_open=True),
+    Param("platen_speed", 1e-4, "m/s", "top platen speed (seed: 0.1 mm/s)", float, low=0.0, low_open=True),
+    Param("mode", "confined", "-", "confined (side walls stay) or unconfined (side walls removed after genesis)", str, choices=("confined", "unconfined")),
+    Param("max_strain", 0.2, "-", "strain at which the test stops", float, low=0.0, high=0.9, low_open=True),
+    Param("strain_increment", 1e-3, "-", "strain between curve samples", float, low=1e-5, high=0.1),
+    Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
+    Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
+    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate)", str),
+)
+
+
+@wp.kernel
+def update_compression_worlds(
+    world_particle_start: wp.array(dtype=int),
+    world_particle_count: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    particle_radius0: wp.array(dtype=float),
+    particle_f: wp.array(dtype=wp.vec2),
+    particle_ncontact: wp.array(dtype=int),
+    world_density: wp.array(dtype=float),
+    world_thickness: wp.array(dtype=float),
+    world_mass_model: wp.array(dtype=int),
+    world_gravity: wp.array(dtype=float),
+    world_mu: wp.array(dtype=float),
+    world_mu_wall: wp.array(dtype=float),
+    world_alpha: wp.array(dtype=float),
+    world_time: wp.array(dtype=wp.float64),
+    wall_f: wp.array(dtype=wp.vec2),
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples
+    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress
+    # outputs
+    world_status: wp.array(dtype=int),
+    world_gravity_now: wp.array(dtype=float),
+    world_mu_now: wp.array(dtype=float),
+    world_mu_wall_now: wp.array(dtype=float),
+    world_alpha_now: wp.array(dtype=float),
+    world_radius_scale: wp.array(dtype=float),
+    particle_growth: wp.array(dtype=float),
+    wall_anchor0: wp.array(dtype=wp.vec2),
+    wall_anchor1: wp.array(dtype=wp.vec2),
+    wall_t0: wp.array(dtype=wp.float64),
+    wall_v: wp.array(dtype=wp.vec2),
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_active: wp.array(dtype=int),
+    state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated
+    state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain
+    curve: wp.array2d(dtype=wp.vec2),
+):
+    w = wp.tid()
+    if world_status[w] != 0:
+        return
+    phase = state_i[w, 0]
+    ps = state_i[w, 1] + 1
+    state_i[w, 1] = ps
+    start = world_particle_start[w]
+    count = world_particle_count[w]
+    rho = world_density[w]
+    th = world_thickness[w]
+    mm = world_mass_model[w]
+    g = world_gravity[w]
+
+    if phase == 0:
+        grow = cfg_i[w, 0]
+        s0 = cfg_f[w, 0]
+        frac = wp.min(1.0, float(ps) / float(wp.max(grow, 1)))
+        world_radius_scale[w] = s0 + (1.0 - s0) * frac
+        world_gravity_now[w] = 0.0
+        world_mu_now[w] = 0.0
+        world_mu_wall_now[w] = 0.0
+        world_alpha_now[w] = cfg_f[w, 8]
+        if ps >= grow + cfg_i[w, 1]:
+            state_i[w, 0] = 1
+            state_i[w, 1] = 0
+            world_radius_scale[w] = 1.0
+    elif phase == 1:
+        world_gravity_now[w] = g
+        if ps % cfg_i[w, 2] == 0:
+            unbal = float(0.0)
+            weight = float(0.0)
+            for k in range(count):
+                i = start + k
+                if particle_active[i] != 0:
+                    m = particle_mass(particle_radius0[i], rho, th, mm)
+                    unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * g))
+                    weight += m * g
+            ratio = unbal / wp.max(weight, 1e-30)
+            state_f[w, 4] = ratio
+            if (ps >= cfg_i[w, 3] and ratio < cfg_f[w, 1]) or ps >= cfg_i[w, 4]:
+                state_i[w, 0] = 2
+                state_i[w, 1] = 0
+    elif phase == 2:
+        if ps % cfg_i[w, 6] == 0:
+            floaters = int(0)
+            for k in range(count):
+                i = start + k
+                if particle_active[i] != 0 and particle_ncontact[i] < 3:
+                    floaters += 1
+                    if state_i[w, 3] < cfg_i[w, 5]:
+                        particle_growth[i] = wp.min(particle_growth[i] * cfg_f[w, 9], cfg_f[w, 7])
+            state_f[w, 3] = float(floaters) / float(wp.max(count, 1))
+            state_i[w, 3] = state_i[w, 3] + 1
+            if floaters == 0 or state_i[w, 3] > cfg_i[w, 5]:
+                # specimen made: place the platen on it, switch to the test's contact law
+                top = float(-1e30)
+                area = float(0.0)
+                nc = int(0)
+                na = int(0)
+                for k in range(count):
+                    i = start + k
+                    if particle_active[i] != 0:
+                        r = particle_radius[i]
+                        top = wp.max(top, particle_x[i][1] + r)
+                        area += wp.pi * r * r
+                        nc += particle_ncontact[i]
+                        na += 1
+                yb = cfg_f[w, 3]
+                h0 = top - yb
+                tw = cfg_i[w, 7]
+                a0 = wall_anchor0[tw]
+                a1 = wall_anchor1[tw]
+                wall_anchor0[tw] = wp.vec2(a0[0], top)
+                wall_anchor1[tw] = wp.vec2(a1[0], top)
+                wall_p0[tw] = wp.vec2(a0[0], top)
+                wall_t0[tw] = world_time[w]
+                wall_v[tw] = wp.vec2(0.0, -cfg_f[w, 4])
+                if cfg_i[w, 10] != 0:
+                    wall_active[cfg_i[w, 8]] = 0
+                    wall_active[cfg_i[w, 9]] = 0
+                state_f[w, 0] = h0
+                state_f[w, 1] = 1.0 - area / (cfg_f[w, 2] * h0)
+                state_f[w, 2] = float(nc) / float(wp.max(na, 1))
+                seat = cfg_f[w, 10]
+                if seat <= 0.0:
+                    seat = 0.5 * rho * g * (1.0 - state_f[w, 1]) * h0
+                state_f[w, 5] = seat
+                world_mu_now[w] = world_mu[w]
+                world_mu_wall_now[w] = world_mu_wall[w]
+                world_alpha_now[w] = world_alpha[w]
+                state_i[w, 0] = 3
+                state_i[w, 1] = 0
+    else:
+        tw = cfg_i[w, 7]
+        h = wall_p0[tw][1] - cfg_f[w, 3]
+        stress = wall_f[tw][1] / (cfg_f[w, 2] * th)
+        if state_i[w, 4] == 0:
+            # seating: strain counts from the moment the platen carries the seating
+            # stress, so the rough free surface does not pass for a soft material
+            if stress < state_f[w, 5]:
+                return
+            state_i[w, 4] = 1
+            state_f[w, 6] = (state_f[w, 0] - h) / state_f[w, 0]
+            state_f[w, 0] = h
+        h0 = state_f[w, 0]
+        strain = (h0 - h) / h0
+        k = state_i[w, 2]
+        if k < cfg_i[w, 11] and strain >= float(k) * cfg_f[w, 6]:
+            curve[w, k] = wp.vec2(strain, stress)
+            state_i[w, 2] = k + 1
+        if strain >= cfg_f[w, 5] or state_i[w, 2] >= cfg_i[w, 11]:
+            world_status[w] = 1
+
+
+class _World:
+    """Host-side description of one compression world."""
+
+    def __init__(self, spec: WorldSpec, cfg_i: list[int], cfg_f: list[float], params: dict, case: Case):
+        self.spec, self.cfg_i, self.cfg_f, self.params, self.case = spec, cfg_i, cfg_f, params, case
+
+
+def _build(case: Case) -> _World:
+    p = case.params
+    mat = material_from(p)
+    L, H = p["width"], p["height"]
+    rng = np.random.default_rng(case.seed)
+    if p["packing"]:
+        x, radii = read_packing(p["packing"])
+        s0, grow, relax = 1.0, 0, 1
+        if x[:, 0].min() - radii.min() < -1e-12 or x[:, 0].max() > L or x[:, 1].min() < 0 or x[:, 1].max() > H:
+            raise ValueError(f"packing: particles must lie inside the box 0 <= x <= width ({L} m), 0 <= y <= height ({H} m)")
+    else:
+        r, s = p["radius"], p["radius_spread"]
+        n = p["particles"] or particle_count(L * H, p["porosity"], r, s)
+        radii = random_radii(rng, n, r, s)
+        x, s0 = jittered_positions(rng, radii, (0.0, 0.0), (L, H))
+        grow, relax = 2000, 1000
+    rmin, rmax = float(radii.min()), float(radii.max())
+    dt = p["timestep_factor"] * critical_timestep(mat, rmin, rmax)
+    ext = 0.5 * L
+    walls = np.array(
+        [
+            [-ext, 0.0, L + ext, 0.0],  # bottom platen (fixed)
+            [0.0, 0.0, 0.0, 1.5 * H],  # left
+            [L, 0.0, L, 1.5 * H],  # right
+            [-ext, H, L + ext, H],  # top platen
+        ]
+    )
+    unconfined = p["mode"] == "unconfined"
+    lo = (-ext - 4 * rmax, -0.25 * H)
+    hi = (L + ext + 4 * rmax, 1.6 * H)
+    g = max(mat.gravity, 1e-12)
+    fall = math.sqrt(2.0 * H / g)
+    check = 100
+    min_settle = int(fall / dt) if mat.gravity > 0 else check
+    max_settle = max(20 * min_settle, 20000)
+    load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
+    samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
+    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples]
+    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"]]
+    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined)
+    wd = _World(spec, cfg_i, cfg_f, p, case)
+    wd.max_steps = grow + relax + max_settle + 12 * 200 + int(1.6 * load_steps) + 1000
+    return wd
+
+
+def _simulate(worlds: list[_World], device: str, progress):
+    from ..model import Batch
+    from ..solver import Simulator
+
+    specs = [w.spec for w in worlds]
+    batch = Batch(specs, device=device)
+    W = len(worlds)
+    S = max(w.cfg_i[11] for w in worlds)
+    wall_base = batch.np_world_wall_start
+    cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
+    cfg_i[:, 7:10] += wall_base[:, None]  # wall indices are global in the batch
+    cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
+    cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
+    init_i = np.zeros((W, 5), np.int32)
+    for k, w in enumerate(worlds):
+        if w.params["packing"]:
+            init_i[k, 0] = SETTLE
+    state_i = wp.array(init_i, dtype=int, device=device)
+    state_f = wp.zeros((W, 7), dtype=float, device=device)
+    curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
+
+    def update(sim):
+        b = sim.b
+        wp.launch(
+            update_compression_worlds,
+            W,
+            inputs=[
+                b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_x, b.particle_radius,
+                b.particle_radius0, b.particle_f, b.particle_ncontact, b.world_density, b.world_thickness,
+                b.world_mass_model, b.world_gravity, b.world_mu, b.world_mu_wall, b.world_alpha, b.world_time,
+                b.wall_f, cfg_i_d, cfg_f_d,
+            ],
+            outputs=[
+                b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
+                b.world_radius_scale, b.particle_growth, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v,
+                b.wall_p0, b.wall_active, state_i, state_f, curve,
+            ],
+            device=device,
+        )
+
+    sim = Simulator(batch, update)
+    max_steps = max(w.max_steps for w in worlds)
+    chunk = 200 if device == "cpu" else 1000
+
+    def report(status):
+        if progress is None:
+            return
+        st = state_i.numpy()
+        frac = np.where(status != 0, 1.0, np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD))
+        progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
+
+    wall = sim.run(max_steps, chunk=chunk, progress=report)
+    status = batch.world_status.numpy()
+    reasons = sim.failure_reasons()
+    steps = batch.world_step.numpy()
+    sf = state_f.numpy()
+    si = state_i.numpy()
+    cv = curve.numpy()
+    outs = []
+    for k, w in enumerate(worlds):
+        if status[k] != 1:
+            outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
+            continue
+        n_s = int(si[k, 2])
+        strain = cv[k, :n_s, 0].astype(float)
+        stress = cv[k, :n_s, 1].astype(float)
+        m = curve_metrics(strain, stress)
+        p = w.params
+        h0 = float(sf[k, 0])
+        # inertial number I = ε̇ d sqrt(ρ/p), p at least the mean gravity stress of the column
+        p_grav = 0.5 * p["density"] * p["gravity"] * h0 * (1.0 - float(sf[k, 1]))
+        pressure = np.maximum(np.abs(stress), max(p_grav, 1e-12))
+        rate = p["platen_speed"] / h0
+        inertial = rate * 2 * p["radius"] * np.sqrt(p["density"] / pressure)
+        m.update(
+            {
+                "porosity": float(sf[k, 1]),
+                "coordination": float(sf[k, 2]),
+                "floater_fraction": float(sf[k, 3]),
+                "settle_unbalanced_ratio": float(sf[k, 4]),
+                "seating_stress_Pa": float(sf[k, 5]),
+                "seating_strain": float(sf[k, 6]),
+                "height_m": h0,
+                "particles": int(w.spec.n),
+                "dt_s": float(w.spec.dt),
+                "steps": int(steps[k]),
+                "particle_steps": int(steps[k]) * int(w.spec.n),
+                "wall_time_s": wall,
+                "strain_rate_per_s": rate,
+                "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
+                "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
+            }
+        )
+        outs.append({"status": "done", "metrics": m, "series": {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}})
+    return outs
+
+
+def fit_slope(strain: np.ndarray, stress: np.ndarray, upper: float) -> float:
+    """Least-squares slope of σ(ε) over 0 <= ε <= upper [Pa] (seed's modulus method)."""
+    sel = (strain >= 0) & (strain <= upper + 1e-12)
+    if np.count_nonzero(sel) < 3:
+        return float("nan")
+    A = np.vstack([strain[sel], np.ones(np.count_nonzero(sel))]).T
+    slope, _ = np.linalg.lstsq(A, stress[sel], rcond=None)[0]
+    return float(slope)
+
+
+def curve_metrics(strain: np.ndarray, stress: np.ndarray) -> dict:
+    """Modulus (0-0.1 and 0-0.01), peak and residual strength from a stress-strain curve."""
+    if len(strain) == 0:
+        return {"modulus_Pa": float("nan"), "modulus_1pct_Pa": float("nan"), "peak_stress_Pa": float("nan"), "residual_stress_Pa": float("nan")}
+    peak = int(np.argmax(stress))
+    tail = strain >= strain[-1] - 0.05 * max(strain[-1], 1e-12)
+    return {
+        "modulus_Pa": fit_slope(strain, stress, 0.1),
+        "modulus_1pct_Pa": fit_slope(strain, stress, 0.01),
+        "peak_stress_Pa": float(stress[peak]),
+        "peak_strain": float(strain[peak]),
+        "residual_stress_Pa": float(stress[tail].mean()),
+        "final_strain": float(strain[-1]),
+    }
+
+
+class CompressionScenario(Scenario):
+    name = "compression"
+    description = "Uniaxial compression of a 2D hydrogel specimen (seed §3.3-3.6): stress-strain curve, modulus, strength."
+    params = PARAMS
+    series_columns = {"stress_strain": ("strain", "stress_Pa")}
+
+    def check(self, p):
+        require(p["radius"] * (1 + p["radius_spread"]) * 4 < min(p["width"], p["height"]), "radius", f"particles of radius {p['radius']:g} m do not fit a box of {p['width']:g} m × {p['height']:g} m (need at least 4 diameters)")
+        require(p["strain_increment"] < p["max_strain"], "strain_increment", "must be smaller than max_strain")
+
+    def run(self, cases, device="cpu", progress=None):
+        return run_batch(cases, _build, _simulate, device, progress)

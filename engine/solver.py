@@ -1,0 +1,211 @@
+"""One step = neighbours → contact forces (particles and walls) → integrate → scenario
+update → time and walls. The host drives chunks of steps (a CUDA graph on GPU) and
+looks at the per-world status between chunks only."""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+import warp as wp
+
+from . import kernels_contact as kc
+from . import kernels_integrate as ki
+from . import kernels_neighbors as kn
+from .model import FAIL_REASONS, Batch
+
+__all__ = ["Simulator", "RUNNING", "DONE", "FAILED"]
+
+RUNNING, DONE, FAILED = 0, 1, 2
+
+
+@wp.kernel
+def advance_world_time(
+    world_status: wp.array(dtype=int),
+    world_dt: wp.array(dtype=float),
+    # outputs
+    world_time: wp.array(dtype=wp.float64),
+    world_step: wp.array(dtype=int),
+):
+    w = wp.tid()
+    if world_status[w] != 0:
+        return
+    world_time[w] = world_time[w] + wp.float64(world_dt[w])
+    world_step[w] = world_step[w] + 1
+
+
+@wp.kernel
+def freeze_failed_worlds(
+    world_fail: wp.array(dtype=int),
+    # outputs
+    world_status: wp.array(dtype=int),
+):
+    w = wp.tid()
+    if world_fail[w] != 0 and world_status[w] == 0:
+        world_status[w] = 2
+
+
+@wp.kernel
+def integrate_walls(
+    wall_world: wp.array(dtype=int),
+    world_status: wp.array(dtype=int),
+    world_time: wp.array(dtype=wp.float64),
+    wall_anchor0: wp.array(dtype=wp.vec2),
+    wall_anchor1: wp.array(dtype=wp.vec2),
+    wall_t0: wp.array(dtype=wp.float64),
+    wall_v: wp.array(dtype=wp.vec2),
+    # outputs
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
+):
+    # positions from the anchor and elapsed time (float64), not by summing tiny
+    # per-step increments in float32
+    k = wp.tid()
+    w = wall_world[k]
+    if world_status[w] != 0:
+        return
+    el = world_time[w] - wall_t0[k]
+    v = wall_v[k]
+    d = wp.vec2(float(wp.float64(v[0]) * el), float(wp.float64(v[1]) * el))
+    wall_p0[k] = wall_anchor0[k] + d
+    wall_p1[k] = wall_anchor1[k] + d
+
+
+class Simulator:
+    """Advances a :class:`Batch`; ``world_update(sim)`` launches the scenario's per-world kernel."""
+
+    def __init__(self, batch: Batch, world_update: Callable[["Simulator"], None] | None = None):
+        self.b = batch
+        self.device = batch.device
+        self.world_update = world_update
+        self._graph = None
+        self._graph_steps = 0
+        self.steps_taken = 0
+
+    # -- one step -----------------------------------------------------------------
+    def step(self) -> None:
+        b = self.b
+        d = self.device
+        N, W = b.particle_count, b.world_count
+        K = b.row_capacity
+        wp.launch(kn.reset_rebuild_flags, W, inputs=[b.world_force_rebuild], outputs=[b.world_rebuild], device=d)
+        if N:
+            wp.launch(
+                kn.eval_rebuild_need,
+                N,
+                inputs=[b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.particle_x_ref, b.particle_r_ref, b.world_status, b.world_skin],
+                outputs=[b.world_rebuild],
+                device=d,
+            )
+            wp.launch(kn.clear_cells, b.cell_count_total, inputs=[b.cell_world, b.world_rebuild], outputs=[b.cell_count], device=d)
+            grid = [b.world_grid_lo, b.world_grid_n, b.world_cell_size, b.world_cell_start]
+            wp.launch(
+                kn.bin_particles,
+                N,
+                inputs=[b.particle_world, b.particle_active, b.particle_x, b.world_status, b.world_rebuild, *grid, b.cell_capacity],
+                outputs=[b.cell_count, b.cell_items, b.world_fail],
+                device=d,
+            )
+            wp.launch(
+                kn.build_neighbor_rows,
+                N,
+                inputs=[
+                    b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.world_status, b.world_rebuild,
+                    *grid, b.world_skin, b.world_range, b.cell_capacity, b.cell_count, b.cell_items, K,
+                    b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state,
+                ],
+                outputs=[b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state, b.world_fail],
+                device=d,
+            )
+            wp.launch(
+                kn.commit_neighbor_rows,
+                N,
+                inputs=[b.particle_world, b.particle_x, b.particle_radius, b.world_status, b.world_rebuild, K, b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state],
+                outputs=[b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state, b.particle_x_ref, b.particle_r_ref],
+                device=d,
+            )
+        if b.wall_count:
+            wp.launch(kc.clear_wall_forces, b.wall_count, inputs=[], outputs=[b.wall_f], device=d)
+        if N:
+            wp.launch(
+                kc.eval_contacts,
+                N,
+                inputs=[
+                    b.particle_world, b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius,
+                    b.particle_radius0, b.particle_growth, b.world_status, b.world_law, b.world_modulus, b.world_kn_ks,
+                    b.world_beta_n, b.world_beta_s, b.world_mu_now, b.world_mu_wall_now, b.world_density,
+                    b.world_thickness, b.world_mass_model, b.world_dashpot, b.world_dt, b.world_overlap_limit,
+                    b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_v, b.wall_active, K,
+                    b.nbr_count, b.nbr_index,
+                ],
+                outputs=[b.nbr_shear, b.pw_id, b.pw_shear, b.particle_f, b.particle_t, b.particle_ncontact, b.particle_fsum, b.wall_f, b.world_fail],
+                device=d,
+            )
+            wp.launch(
+                ki.integrate_particles,
+                N,
+                inputs=[
+                    b.particle_world, b.particle_radius0, b.particle_growth, b.particle_f, b.particle_t, b.world_status,
+                    b.world_dt, b.world_gravity_now, b.world_alpha_now, b.world_density, b.world_thickness,
+                    b.world_mass_model, b.world_rotation, b.world_radius_scale, b.world_lo, b.world_hi, b.world_escape_remove,
+                ],
+                outputs=[b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius, b.world_fail],
+                device=d,
+            )
+        wp.launch(freeze_failed_worlds, W, inputs=[b.world_fail], outputs=[b.world_status], device=d)
+        if self.world_update is not None:
+            self.world_update(self)
+        wp.launch(advance_world_time, W, inputs=[b.world_status, b.world_dt], outputs=[b.world_time, b.world_step], device=d)
+        if b.wall_count:
+            wp.launch(
+                integrate_walls,
+                b.wall_count,
+                inputs=[b.wall_world, b.world_status, b.world_time, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v],
+                outputs=[b.wall_p0, b.wall_p1],
+                device=d,
+            )
+
+    def steps(self, n: int) -> None:
+        """Advance ``n`` steps; on CUDA the chunk is captured once as a graph and replayed."""
+        if wp.get_device(self.device).is_cuda:
+            if self._graph is None or self._graph_steps != n:
+                # one eager step loads every module before capture
+                self.step()
+                with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
+                    for _ in range(n):
+                        self.step()
+                self._graph = cap.graph
+                self._graph_steps = n
+                self.steps_taken += 1
+            wp.capture_launch(self._graph)
+        else:
+            for _ in range(n):
+                self.step()
+        self.steps_taken += n
+
+    def run(self, max_steps: int, chunk: int = 200, progress: Callable[[np.ndarray], None] | None = None) -> float:
+        """Run until every world is done or failed, or ``max_steps``; returns wall time [s]."""
+        t0 = time.perf_counter()
+        while self.steps_taken < max_steps:
+            self.steps(min(chunk, max_steps - self.steps_taken))
+            status = self.b.world_status.numpy()
+            if progress is not None:
+                progress(status)
+            if np.all(status != RUNNING):
+                break
+        wp.synchronize_device(self.device)
+        return time.perf_counter() - t0
+
+    def failure_reasons(self) -> list[str | None]:
+        status = self.b.world_status.numpy()
+        fail = self.b.world_fail.numpy()
+        out = []
+        for s, f in zip(status, fail):
+            if s == FAILED or f:
+                out.append(FAIL_REASONS.get(int(f), f"failure code {int(f)}"))
+            elif s == RUNNING:
+                out.append(FAIL_REASONS[6])
+            else:
+                out.append(None)
+        return out
