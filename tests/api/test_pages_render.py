@@ -1,0 +1,60 @@
+"""Pages and plots render (HTML structure, SVG content) and the demo button creates the COR sweep."""
+
+import re
+
+from api.demo import DEMO_SPEC
+from api.registry import Registry
+from api.main import create_app
+from fastapi.testclient import TestClient
+
+
+def test_front_page_lists_studies_and_offers_the_demo(client):
+    sid = client.post("/studies", json={"scenario": "fake", "name": "my sweep", "sweep": {"cor": [0.2]}}).json()["id"]
+    html = client.get("/").text
+    assert 'action="/ui/demo"' in html and "Run COR sweep" in html
+    assert f'href="/ui/studies/{sid}"' in html and "my sweep" in html
+
+
+def test_study_page_has_plots_table_and_downloads(client, worker):
+    sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0]}}).json()["id"]
+    running = client.get(f"/ui/studies/{sid}").text
+    assert 'http-equiv="refresh"' in running  # refreshes itself until finished
+    worker.run_once()
+    html = client.get(f"/ui/studies/{sid}").text
+    assert 'http-equiv="refresh"' not in html
+    assert f'src="/ui/studies/{sid}/curves.svg' in html and f'src="/ui/studies/{sid}/metrics.svg' in html
+    assert f"/studies/{sid}/results?format=csv" in html and f"/studies/{sid}/results?format=json" in html
+    rows = re.findall(r"<tr>.*?</tr>", html.split('id="results"')[1], re.S)
+    assert len(rows) == 1 + 3 and "cor [-]" in rows[0] and "modulus_Pa" in rows[0]
+    assert "600" in rows[2]  # modulus of the cor = 0.6 case
+    for plot in ("curves", "metrics"):
+        r = client.get(f"/ui/studies/{sid}/{plot}.svg")
+        assert r.status_code == 200 and r.headers["content-type"].startswith("image/svg+xml")
+        assert r.text.lstrip().startswith("<?xml") and "<svg" in r.text
+    metrics_svg = client.get(f"/ui/studies/{sid}/metrics.svg").text
+    assert "modulus_Pa" in metrics_svg and "peak_stress_Pa" in metrics_svg
+
+
+def test_case_page_shows_params_metrics_and_its_curve(client, worker):
+    sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2]}}).json()["id"]
+    worker.run_once()
+    html = client.get(f"/ui/cases/{sid}-0000").text
+    assert "modulus_Pa" in html and "kg/m^3" in html and f"/ui/cases/{sid}-0000/stress_strain.svg" in html
+    assert client.get(f"/ui/cases/{sid}-0000/stress_strain.svg").status_code == 200
+    assert client.get(f"/ui/cases/{sid}-0000/nope.svg").status_code == 404
+    assert client.get("/ui/cases/nope").status_code == 404
+
+
+def test_demo_button_submits_the_cor_sweep(settings, tmp_path):
+    from fake_scenario import FakeScenario
+
+    fake = FakeScenario()
+    fake.name = "compression"
+    app = create_app(settings, Registry({"compression": fake}))
+    with TestClient(app) as c:
+        r = c.post("/ui/demo", follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"].startswith("/ui/studies/s")
+        sid = r.headers["location"].rsplit("/", 1)[1]
+        s = c.get(f"/studies/{sid}").json()
+        assert s["case_count"] == len(DEMO_SPEC["sweep"]["cor"]) == 5 and s["swept"] == ["cor"]
+        assert [x["params"]["cor"] for x in c.get(f"/studies/{sid}/cases").json()["data"]] == [0.2, 0.4, 0.6, 0.8, 1.0]
