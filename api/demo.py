@@ -3,8 +3,9 @@
 DEMO_SPEC = {
     "name": "COR sweep (seed study, CPU-sized)",
     "scenario": "compression",
-    # few particles and a fast platen so five cases finish in about a minute on two cores
-    "base": {"particles": 150},
+    # 150 particles and a 10 mm/s platen (the seed's is 0.1 mm/s): the five cases run as one
+    # batch in about 20 s on two CPU cores once Warp's kernels are compiled
+    "base": {"particles": 150, "platen_speed": 1e-2, "strain_increment": 5e-3},
     "sweep": {"cor": [0.2, 0.4, 0.6, 0.8, 1.0]},
     "combine": "grid",
     "seeds": 1,

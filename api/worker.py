@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session
 from db import Database
 from db.models import Case, CaseStatus, Result, utcnow
 
+from .jsonsafe import plain
 from .registry import Registry
 from .settings import Settings
 from .store import refresh_study_status
@@ -139,7 +140,7 @@ def write_results(session: Session, cases: list[Case], results, token: str, batc
         if r is None:
             values = dict(status=CaseStatus.failed.value, error="engine returned no result for this case")
         else:
-            metrics = dict(r.metrics or {})
+            metrics = plain(dict(r.metrics or {}))
             values = dict(
                 status=CaseStatus.done.value if r.status == "done" else CaseStatus.failed.value,
                 error=r.error,
@@ -149,7 +150,7 @@ def write_results(session: Session, cases: list[Case], results, token: str, batc
         owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
             progress=1.0, finished_at=now, lease_owner=None, **values)).rowcount
         if owned and r is not None:
-            session.add(Result(case_id=c.id, metrics=dict(r.metrics or {}), series=dict(r.series or {})))
+            session.add(Result(case_id=c.id, metrics=metrics, series=plain(dict(r.series or {}))))
     refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
 

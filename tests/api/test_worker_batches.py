@@ -156,3 +156,24 @@ def test_settings_read_database_url_from_the_environment(monkeypatch, tmp_path):
     s = Settings()
     assert s.database_url == "sqlite:///from-env.db" and s.max_cases == 7
     assert Settings(database_url="sqlite:///kw.db").database_url == "sqlite:///kw.db"
+
+
+def test_numpy_and_nan_metrics_are_stored_as_plain_json(client, app, settings, fake):
+    import numpy as np
+
+    original = fake.run
+
+    def numpy_run(cases, device="cpu", progress=None):
+        out = original(cases)
+        for r in out:
+            r.metrics.update(f32=np.float32(1.5), bad=float("nan"), n=np.int64(3))
+            r.series["stress_strain"]["strain"] = np.array(r.series["stress_strain"]["strain"])
+        return out
+
+    fake.run = numpy_run
+    w = Worker(app.state.db, settings, Registry({"fake": fake}))
+    sid = submit(client, sweep={"cor": [0.2]})
+    w.run_once()
+    m = client.get(f"/cases/{sid}-0000").json()
+    assert (m["metrics"]["f32"], m["metrics"]["bad"], m["metrics"]["n"]) == (1.5, None, 3)
+    assert m["series"]["stress_strain"]["strain"] == [0.0, 0.01, 0.02]
