@@ -72,12 +72,13 @@ class Param:
                 raise ParamError(self.name, f"must be finite, got {value!r}")
         if self.choices is not None and v not in self.choices:
             raise ParamError(self.name, f"must be one of {', '.join(map(str, self.choices))}; got {v!r}")
+        unit = "" if self.unit in ("-", "") else f" {self.unit}"
         if self.low is not None:
             if v < self.low or (self.low_open and v == self.low):
-                raise ParamError(self.name, f"must be {'>' if self.low_open else '>='} {self.low:g} {self.unit}".rstrip() + f"; got {v!r}")
+                raise ParamError(self.name, f"must be {'>' if self.low_open else '>='} {self.low:g}{unit}; got {v!r}")
         if self.high is not None:
             if v > self.high or (self.high_open and v == self.high):
-                raise ParamError(self.name, f"must be {'<' if self.high_open else '<='} {self.high:g} {self.unit}".rstrip() + f"; got {v!r}")
+                raise ParamError(self.name, f"must be {'<' if self.high_open else '<='} {self.high:g}{unit}; got {v!r}")
         return v
 
     def describe(self) -> dict:

@@ -4,6 +4,7 @@ looks at the per-world status between chunks only."""
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Callable
 
@@ -18,6 +19,10 @@ from .model import FAIL_REASONS, Batch
 __all__ = ["Simulator", "RUNNING", "DONE", "FAILED"]
 
 RUNNING, DONE, FAILED = 0, 1, 2
+
+if not os.environ.get("GELSWEEP_WARP_VERBOSE"):
+    wp.config.quiet = True  # module-load chatter would drown the progress bar
+    wp.config.log_level = wp.LOG_WARNING
 
 
 @wp.kernel

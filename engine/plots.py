@@ -1,0 +1,61 @@
+"""Plots of a run's results (matplotlib, Agg: no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["plot_results"]
+
+
+def _label(r, swept):
+    if not swept:
+        return f"case {r.id} (seed {r.seed})"
+    return ", ".join(f"{n}={r.params[n]:g}" if isinstance(r.params[n], float) else f"{n}={r.params[n]}" for n in swept) + f" (seed {r.seed})"
+
+
+def plot_results(scenario, results, out: Path, swept: list[str]) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = [r for r in results if r.status == "done"]
+    written = []
+    if "stress_strain" in scenario.series_columns and done:
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        cmap = plt.get_cmap("viridis")
+        for k, r in enumerate(done):
+            s = r.series.get("stress_strain")
+            if s:
+                ax.plot(s["strain"], [v / 1e3 for v in s["stress_Pa"]], color=cmap(k / max(1, len(done) - 1)), lw=1.2, label=_label(r, swept))
+        ax.set_xlabel("strain ε = Δh/H0 [-]")
+        ax.set_ylabel("nominal stress σ = F/(L t) [kPa]")
+        ax.set_title(f"{scenario.name}: stress-strain")
+        ax.grid(alpha=0.3)
+        if len(done) <= 16:
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        p = out / "curves.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        written.append(p)
+    metric = {"compression": "modulus_Pa", "collision": "measured_cor"}.get(scenario.name)
+    if metric and swept and done:
+        x_name = swept[0]
+        xs = [r.params[x_name] for r in done]
+        if all(isinstance(x, (int, float)) for x in xs):
+            fig, ax = plt.subplots(figsize=(6, 4))
+            ax.plot(xs, [r.metrics.get(metric) for r in done], "o")
+            if scenario.name == "compression":
+                ax2 = ax.twinx()
+                ax2.plot(xs, [r.metrics.get("peak_stress_Pa") for r in done], "s", color="C1")
+                ax2.set_ylabel("peak stress [Pa]", color="C1")
+            ax.set_xlabel(x_name)
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+            fig.tight_layout()
+            p = out / f"{metric}_vs_{x_name}.png"
+            fig.savefig(p, dpi=120)
+            plt.close(fig)
+            written.append(p)
+    return written

@@ -1,0 +1,25 @@
+"""Scenario-free runner for small verification worlds."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def run_free(specs, n_steps: int, every: int, device: str = "cpu"):
+    """Advance worlds with no scenario logic; sample positions, velocities and spins.
+
+    Returns (t [s] per world, x, v, w) with x/v shaped (samples, particles, 2).
+    """
+    from engine.model import Batch
+    from engine.solver import Simulator
+
+    b = Batch(specs, device=device)
+    sim = Simulator(b)
+    xs, vs, ws, ts = [], [], [], []
+    for _ in range(n_steps // every):
+        sim.steps(every)
+        xs.append(b.particle_x.numpy().copy())
+        vs.append(b.particle_v.numpy().copy())
+        ws.append(b.particle_w.numpy().copy())
+        ts.append(b.world_time.numpy().copy())
+    return np.array(ts), np.array(xs), np.array(vs), np.array(ws), b, sim

@@ -1,0 +1,134 @@
+"""Compression scenario: batch invariance, failure isolation, validation, the seed's errata."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine import scenarios
+from engine.params import ParamError
+from engine.scenarios import Case
+
+SC = scenarios.get("compression")
+# a CPU-sized specimen: ~60 discs, a short test
+TINY = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.03, strain_increment=2e-3)
+
+
+def case(cid, seed=1, **over):
+    return Case(cid, SC.validate({**TINY, **over}), seed)
+
+
+def curve(r):
+    s = r.series["stress_strain"]
+    return np.array(s["strain"]), np.array(s["stress_Pa"])
+
+
+def test_case_alone_equals_case_in_mixed_batch(device):
+    # batch invariance: forces are gathered per particle in an order fixed by the
+    # world's own particles, each world has its own dt, grid and phases, so the
+    # result must be bit-identical on CPU (and on GPU: no float atomics in dynamics).
+    target = case("target", cor=0.3, friction=0.2)
+    rng = np.random.default_rng(0)
+    mates = [
+        case(
+            f"m{k}",
+            seed=k + 5,
+            cor=float(rng.uniform(0.1, 1.0)),
+            friction=float(rng.uniform(0.0, 0.5)),
+            modulus=float(rng.uniform(2e3, 8e3)),
+            radius=float(rng.choice([0.18e-3, 0.2e-3, 0.25e-3])),
+        )
+        for k in range(15)
+    ]
+    alone = SC.run([target], device=device)[0]
+    batch = SC.run(mates[:7] + [target] + mates[7:], device=device)
+    inside = next(r for r in batch if r.id == "target")
+    assert alone.status == inside.status == "done", (alone.error, inside.error)
+    assert len(batch) == 16 and all(r.status == "done" for r in batch), [r.error for r in batch]
+    e0, s0 = curve(alone)
+    e1, s1 = curve(inside)
+    assert len(e0) > 5
+    np.testing.assert_array_equal(e0, e1)
+    np.testing.assert_array_equal(s0, s1)
+    assert alone.metrics["steps"] == inside.metrics["steps"]
+
+
+def test_unstable_world_fails_and_leaves_batch_mates_intact(device):
+    good = case("good", cor=0.5)
+    bad = case("bad", cor=0.5, timestep_factor=4.0)  # 4× the critical step: explodes
+    solo = SC.run([good], device=device)[0]
+    both = SC.run([bad, good], device=device)
+    assert both[0].status == "failed"
+    assert both[0].error and ("blow-up" in both[0].error or "overlap" in both[0].error or "escaped" in both[0].error)
+    assert both[1].status == "done"
+    np.testing.assert_array_equal(curve(both[1])[1], curve(solo)[1])
+
+
+def test_seed_parameter_set_cannot_carry_its_weight(device):
+    # SPEC erratum 11: with eq 2.8, t = 1 m and E_c = 3.9 kPa, k_n ≈ 3.1 N/m while a
+    # disc weighs 1.4e-3 N; a column of ~8 discs needs overlaps > radius: flagged.
+    r = SC.run([case("seed", stiffness_law="seed")], device=device)[0]
+    assert r.status == "failed"
+    assert "overlap" in r.error
+
+
+def test_metrics_and_curve_shape(device):
+    r = SC.run([case("one", cor=0.5)], device=device)[0]
+    assert r.status == "done", r.error
+    m = r.metrics
+    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "residual_stress_Pa", "porosity", "coordination"):
+        assert key in m and np.isfinite(m[key]), key
+    e, s = curve(r)
+    assert e[0] == pytest.approx(0.0, abs=1e-3) and e[-1] >= TINY["max_strain"] - 1e-6
+    # strain samples at the fixed increments, each at or just past its target
+    assert np.all(np.diff(e) > 0)
+    assert np.all(e >= np.arange(len(e)) * TINY["strain_increment"] - 1e-6)
+    assert 0.05 < m["porosity"] < 0.5
+    assert 3.0 < m["coordination"] < 6.5
+    assert m["modulus_Pa"] > 0 and m["peak_stress_Pa"] >= m["residual_stress_Pa"]
+    assert m["particles"] == pytest.approx(61, abs=10)
+
+
+@pytest.mark.parametrize(
+    "over,field",
+    [
+        ({"cor": 0.0}, "cor"),
+        ({"cor": 1.5}, "cor"),
+        ({"stiffness_ratio": 0.0}, "stiffness_ratio"),
+        ({"stiffness_ratio": -1.0}, "stiffness_ratio"),
+        ({"friction": -0.1}, "friction"),
+        ({"wall_friction": -0.1}, "wall_friction"),
+        ({"radius": 0.0}, "radius"),
+        ({"radius": -1e-4}, "radius"),
+        ({"radius": 2e-3, "width": 4e-3}, "radius"),  # a box smaller than a few particles
+        ({"mode": "sideways"}, "mode"),
+        ({"stiffness_law": "hertz"}, "stiffness_law"),
+        ({"nonsense": 1}, "nonsense"),
+        ({"cor": "abc"}, "cor"),
+    ],
+)
+def test_invalid_parameters_name_the_field(over, field):
+    with pytest.raises(ParamError) as e:
+        SC.validate({**TINY, **over})
+    assert e.value.field == field
+    assert field in str(e.value)
+
+
+def test_packing_from_csv_is_used_exactly(tmp_path, device):
+    from engine.genesis import jittered_positions
+
+    rng = np.random.default_rng(3)
+    radii = rng.uniform(0.18e-3, 0.22e-3, 40)
+    x, _ = jittered_positions(rng, radii / 0.45, (0.0, 0.0), (4e-3, 2.5e-3))
+    f = tmp_path / "pack.csv"
+    f.write_text("x,y,r\n" + "\n".join(f"{a},{b},{c}" for (a, b), c in zip(x, radii)))
+    r = SC.run([case("csv", packing=str(f))], device=device)[0]
+    assert r.status == "done", r.error
+    assert r.metrics["particles"] == 40
+    with pytest.raises(ParamError) as e:
+        from engine.genesis import read_packing
+
+        bad = tmp_path / "bad.csv"
+        bad.write_text("x,y\n1,2\n")
+        read_packing(str(bad))
+    assert "r" in e.value.reason
