@@ -45,12 +45,10 @@ def test_case_page_shows_params_metrics_and_its_curve(client, worker):
     assert client.get("/ui/cases/nope").status_code == 404
 
 
-def test_demo_button_submits_the_cor_sweep(settings, tmp_path):
-    from fake_scenario import FakeScenario
+def test_demo_button_submits_the_cor_sweep(settings):
+    from engine import scenarios  # the real parameter table (validation needs no Warp kernels)
 
-    fake = FakeScenario()
-    fake.name = "compression"
-    app = create_app(settings, Registry({"compression": fake}))
+    app = create_app(settings, Registry({"compression": scenarios.get("compression")}))
     with TestClient(app) as c:
         r = c.post("/ui/demo", follow_redirects=False)
         assert r.status_code == 303 and r.headers["location"].startswith("/ui/studies/s")
