@@ -247,101 +247,117 @@ def _build(case: Case) -> _World:
     return wd
 
 
-def _simulate(worlds: list[_World], device: str, progress):
-    from ..model import Batch
-    from ..solver import Simulator
+class CompressionBatch:
+    """The device side of a compression batch: arrays, the per-world kernel, collection."""
 
-    specs = [w.spec for w in worlds]
-    batch = Batch(specs, device=device)
-    W = len(worlds)
-    S = max(w.cfg_i[11] for w in worlds)
-    wall_base = batch.np_world_wall_start
-    cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
-    cfg_i[:, 7:10] += wall_base[:, None]  # wall indices are global in the batch
-    cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
-    cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
-    init_i = np.zeros((W, 5), np.int32)
-    for k, w in enumerate(worlds):
-        if w.params["packing"]:
-            init_i[k, 0] = SETTLE
-    state_i = wp.array(init_i, dtype=int, device=device)
-    state_f = wp.zeros((W, 7), dtype=float, device=device)
-    curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
+    def __init__(self, worlds: list[_World], device: str):
+        from ..model import Batch
+        from ..solver import Simulator
 
-    def update(sim):
+        self.worlds = worlds
+        self.device = device
+        self.batch = batch = Batch([w.spec for w in worlds], device=device)
+        W = len(worlds)
+        S = max(w.cfg_i[11] for w in worlds)
+        cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
+        cfg_i[:, 7:10] += batch.np_world_wall_start[:, None]  # wall indices are global in the batch
+        self.cfg_i = cfg_i
+        self.cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
+        self.cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
+        init_i = np.zeros((W, 5), np.int32)
+        for k, w in enumerate(worlds):
+            if w.params["packing"]:
+                init_i[k, 0] = SETTLE
+        self.state_i = wp.array(init_i, dtype=int, device=device)
+        self.state_f = wp.zeros((W, 7), dtype=float, device=device)
+        self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
+        self.sim = Simulator(batch, self.update)
+        self.max_steps = max(w.max_steps for w in worlds)
+
+    def update(self, sim) -> None:
         b = sim.b
         wp.launch(
             update_compression_worlds,
-            W,
+            b.world_count,
             inputs=[
                 b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_x, b.particle_radius,
                 b.particle_radius0, b.particle_f, b.particle_ncontact, b.world_density, b.world_thickness,
                 b.world_mass_model, b.world_gravity, b.world_mu, b.world_mu_wall, b.world_alpha, b.world_time,
-                b.wall_f, cfg_i_d, cfg_f_d,
+                b.wall_f, self.cfg_i_d, self.cfg_f_d,
             ],
             outputs=[
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
                 b.world_radius_scale, b.particle_growth, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v,
-                b.wall_p0, b.wall_active, state_i, state_f, curve,
+                b.wall_p0, b.wall_active, self.state_i, self.state_f, self.curve,
             ],
-            device=device,
+            device=self.device,
         )
 
-    sim = Simulator(batch, update)
-    max_steps = max(w.max_steps for w in worlds)
-    chunk = 200 if device == "cpu" else 1000
+    def run(self, progress=None) -> float:
+        W = len(self.worlds)
+        cfg_i = self.cfg_i
 
-    def report(status):
-        if progress is None:
-            return
-        st = state_i.numpy()
-        frac = np.where(status != 0, 1.0, np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD))
-        progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
+        def report(status):
+            if progress is None:
+                return
+            st = self.state_i.numpy()
+            frac = np.where(status != 0, 1.0, np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD))
+            progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
 
-    wall = sim.run(max_steps, chunk=chunk, progress=report)
-    status = batch.world_status.numpy()
-    reasons = sim.failure_reasons()
-    steps = batch.world_step.numpy()
-    sf = state_f.numpy()
-    si = state_i.numpy()
-    cv = curve.numpy()
-    outs = []
-    for k, w in enumerate(worlds):
-        if status[k] != 1:
-            outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
-            continue
-        n_s = int(si[k, 2])
-        strain = cv[k, :n_s, 0].astype(float)
-        stress = cv[k, :n_s, 1].astype(float)
-        m = curve_metrics(strain, stress)
-        p = w.params
-        h0 = float(sf[k, 0])
-        # inertial number I = ε̇ d sqrt(ρ/p), p at least the mean gravity stress of the column
-        p_grav = 0.5 * p["density"] * p["gravity"] * h0 * (1.0 - float(sf[k, 1]))
-        pressure = np.maximum(np.abs(stress), max(p_grav, 1e-12))
-        rate = p["platen_speed"] / h0
-        inertial = rate * 2 * p["radius"] * np.sqrt(p["density"] / pressure)
-        m.update(
-            {
-                "porosity": float(sf[k, 1]),
-                "coordination": float(sf[k, 2]),
-                "floater_fraction": float(sf[k, 3]),
-                "settle_unbalanced_ratio": float(sf[k, 4]),
-                "seating_stress_Pa": float(sf[k, 5]),
-                "seating_strain": float(sf[k, 6]),
-                "height_m": h0,
-                "particles": int(w.spec.n),
-                "dt_s": float(w.spec.dt),
-                "steps": int(steps[k]),
-                "particle_steps": int(steps[k]) * int(w.spec.n),
-                "wall_time_s": wall,
-                "strain_rate_per_s": rate,
-                "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
-                "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
-            }
-        )
-        outs.append({"status": "done", "metrics": m, "series": {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}})
-    return outs
+        chunk = 200 if self.device == "cpu" else 1000
+        return self.sim.run(self.max_steps, chunk=chunk, progress=report)
+
+    def collect(self, wall: float) -> list[dict]:
+        batch, sim, worlds = self.batch, self.sim, self.worlds
+        status = batch.world_status.numpy()
+        reasons = sim.failure_reasons()
+        steps = batch.world_step.numpy()
+        sf = self.state_f.numpy()
+        si = self.state_i.numpy()
+        cv = self.curve.numpy()
+        outs = []
+        for k, w in enumerate(worlds):
+            if status[k] != 1:
+                outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
+                continue
+            n_s = int(si[k, 2])
+            strain = cv[k, :n_s, 0].astype(float)
+            stress = cv[k, :n_s, 1].astype(float)
+            m = curve_metrics(strain, stress)
+            p = w.params
+            h0 = float(sf[k, 0])
+            # inertial number I = ε̇ d sqrt(ρ/p), p at least the mean gravity stress of the column
+            p_grav = 0.5 * p["density"] * p["gravity"] * h0 * (1.0 - float(sf[k, 1]))
+            pressure = np.maximum(np.abs(stress), max(p_grav, 1e-12))
+            rate = p["platen_speed"] / h0
+            inertial = rate * 2 * p["radius"] * np.sqrt(p["density"] / pressure)
+            m.update(
+                {
+                    "porosity": float(sf[k, 1]),
+                    "coordination": float(sf[k, 2]),
+                    "floater_fraction": float(sf[k, 3]),
+                    "settle_unbalanced_ratio": float(sf[k, 4]),
+                    "seating_stress_Pa": float(sf[k, 5]),
+                    "seating_strain": float(sf[k, 6]),
+                    "height_m": h0,
+                    "particles": int(w.spec.n),
+                    "dt_s": float(w.spec.dt),
+                    "steps": int(steps[k]),
+                    "particle_steps": int(steps[k]) * int(w.spec.n),
+                    "wall_time_s": wall,
+                    "strain_rate_per_s": rate,
+                    "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
+                    "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
+                }
+            )
+            outs.append({"status": "done", "metrics": m, "series": {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}})
+        return outs
+
+
+def _simulate(worlds: list[_World], device: str, progress):
+    cb = CompressionBatch(worlds, device)
+    wall = cb.run(progress)
+    return cb.collect(wall)
 
 
 def fit_slope(strain: np.ndarray, stress: np.ndarray, upper: float) -> float:

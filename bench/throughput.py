@@ -1,0 +1,137 @@
+"""Throughput of the batched DEM: particle-steps per second against batch size.
+
+Builds W compression worlds (Table 1 parameters, one packing seed each, shear
+history on), runs them through genesis until every world is loading (the phase that
+holds ~95 % of a real test's steps), then times a fixed number of steps. One world
+alone is the one-case-at-a-time baseline: running W cases one by one costs W times
+its step time, so the batched speed-up is pss(W) / pss(1).
+
+    python bench/throughput.py --device cuda --worlds 1,16,256,1024
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def gpu_name(device: str) -> str:
+    import warp as wp
+
+    if device == "cpu":
+        return platform.processor() or platform.machine()
+    return wp.get_device(device).name
+
+
+def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict) -> dict:
+    import warp as wp
+
+    from engine import scenarios
+    from engine.scenarios import Case
+    from engine.scenarios.compression import LOAD, CompressionBatch, _build
+
+    sc = scenarios.get("compression")
+    params = sc.validate(overrides)
+    t0 = time.perf_counter()
+    worlds = [_build(Case(str(k), params, k)) for k in range(n_worlds)]
+    cb = CompressionBatch(worlds, device)
+    build_s = time.perf_counter() - t0
+    sim = cb.sim
+    chunk = 500 if device != "cpu" else 100
+    t0 = time.perf_counter()
+    warm = 0
+    if phase == "load":
+        while warm < 200000:
+            sim.steps(chunk)
+            warm += chunk
+            ph = cb.state_i.numpy()[:, 0]
+            st = cb.batch.world_status.numpy()
+            if np.all((ph == LOAD) | (st != 0)):
+                break
+    else:
+        sim.steps(chunk)
+        warm = chunk
+    wp.synchronize_device(device)
+    warm_s = time.perf_counter() - t0
+    running = int(np.count_nonzero(cb.batch.world_status.numpy() == 0))
+    n_particles = cb.batch.particle_count
+    sim.steps(chunk)  # graph capture (CUDA) happens outside the timed window
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    done = 0
+    while done < steps:
+        sim.steps(chunk)
+        done += chunk
+    wp.synchronize_device(device)
+    dt = time.perf_counter() - t0
+    running_after = int(np.count_nonzero(cb.batch.world_status.numpy() == 0))
+    return {
+        "worlds": n_worlds,
+        "particles_per_world": n_particles / n_worlds,
+        "particles": n_particles,
+        "steps": done,
+        "seconds": dt,
+        "steps_per_second": done / dt,
+        "particle_steps_per_second": n_particles * done / dt,
+        "worlds_running_before": running,
+        "worlds_running_after": running_after,
+        "warmup_steps": warm,
+        "warmup_seconds": warm_s,
+        "build_seconds": build_s,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    ap.add_argument("--worlds", default="1,16,256,1024", help="comma-separated batch sizes")
+    ap.add_argument("--steps", type=int, default=2000, help="timed steps per batch size")
+    ap.add_argument("--phase", default="load", choices=["load", "genesis"], help="time the loading phase (default) or the start of genesis")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="compression parameter override")
+    ap.add_argument("--json", default=None, help="output file (default bench/results/throughput_<device>.json)")
+    args = ap.parse_args(argv)
+    import warp as wp
+
+    wp.config.quiet = True
+    overrides = dict(s.split("=", 1) for s in args.set)
+    sizes = [int(x) for x in args.worlds.split(",")]
+    rows = []
+    for w in sizes:
+        r = measure(w, args.device, args.steps, args.phase, overrides)
+        rows.append(r)
+        print(
+            f"{w:5d} worlds × {r['particles_per_world']:.0f} particles: {r['particle_steps_per_second']:.3e} particle-steps/s"
+            f"  ({r['steps_per_second']:.0f} steps/s, {r['seconds']:.2f} s timed, warm-up {r['warmup_steps']} steps in {r['warmup_seconds']:.1f} s)",
+            flush=True,
+        )
+    base = next((r for r in rows if r["worlds"] == 1), None)
+    if base:
+        for r in rows:
+            r["speedup_vs_one_at_a_time"] = r["particle_steps_per_second"] / base["particle_steps_per_second"]
+        print("batched vs one-case-at-a-time: " + ", ".join(f"{r['worlds']}: {r['speedup_vs_one_at_a_time']:.1f}×" for r in rows))
+    out = {
+        "benchmark": "throughput",
+        "device": args.device,
+        "device_name": gpu_name(args.device),
+        "warp": wp.__version__,
+        "phase": args.phase,
+        "overrides": overrides,
+        "results": rows,
+    }
+    path = Path(args.json) if args.json else Path(__file__).parent / "results" / f"throughput_{args.device}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""SPEC erratum 10: the seed's eq 2.8 makes the 2D modulus grow with grain size; the
+`deformability` law does not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine import scenarios
+from engine.scenarios import Case
+
+SC = scenarios.get("compression")
+RADII = (0.1e-3, 0.2e-3, 0.4e-3)  # powers of two apart: scaling by them is exact in floating point
+
+
+def similar_specimen(law: str, r: float, seed: int = 1) -> Case:
+    """A specimen scaled with λ = r / 0.2 mm (box 40r × 25r) by the similarity
+    transformation under which its contact law leaves the test unchanged.
+
+    deformability (k_n independent of R): lengths ×λ, times ×λ, masses ×λ², forces ×λ,
+    so gravity ×1/λ, platen speed ×1; stresses and strains are unchanged → the
+    modulus must not depend on r at all.
+    seed, eq 2.8 (k_n ∝ R): lengths ×λ, times ×λ^½, masses ×λ², forces ×λ², so
+    gravity ×1, platen speed ×λ^½; strains unchanged, stresses ×λ → modulus ∝ R.
+    With λ a power of two (and λ^½ too, for the seed law) the scaling is exact in
+    floating point, so packing noise cancels and the law alone is tested.
+    """
+    lam = r / 0.2e-3
+    if law == "deformability":
+        modulus, gravity, speed = 3.9e3, 9.81 / lam, 1e-3
+    else:
+        modulus, gravity, speed = 3.9e3 / (4 * 0.2e-3), 9.81, 1e-3 * lam**0.5  # same k_n at r = 0.2 mm
+    p = SC.validate(
+        dict(
+            stiffness_law=law,
+            modulus=modulus,
+            radius=r,
+            width=40 * r,
+            height=25 * r,
+            gravity=gravity,
+            platen_speed=speed,
+            max_strain=0.1,
+            strain_increment=2.5e-3,
+            friction=0.3,
+        )
+    )
+    return Case(f"{law}-{r:g}-{seed}", p, seed)
+
+
+def test_deformability_modulus_is_size_free_and_seed_law_modulus_grows_with_r():
+    cases = [similar_specimen("deformability", r) for r in RADII] + [similar_specimen("seed", r) for r in (0.1e-3, 0.4e-3)]
+    res = SC.run(cases)
+    assert all(v.status == "done" for v in res), [v.error for v in res]
+    assert all(v.metrics["inertial_number_max"] < 1e-3 for v in res)
+    E = [v.metrics["modulus_Pa"] for v in res]
+    # deformability: identical to the round-off of the least-squares fit (≪ ±15 %)
+    assert E[1] == pytest.approx(E[0], rel=1e-5)
+    assert E[2] == pytest.approx(E[0], rel=1e-5)
+    # seed law: a 4× larger grain gives a 4× stiffer specimen
+    assert E[4] / E[3] == pytest.approx(4.0, rel=1e-4)
+
+
+def fixed_box_specimen(law: str, r: float, seed: int) -> Case:
+    modulus = 3.9e3 if law == "deformability" else 3.9e3 / (4 * 0.2e-3)
+    p = SC.validate(dict(stiffness_law=law, modulus=modulus, radius=r, width=10e-3, height=6e-3, platen_speed=1e-3, max_strain=0.1, strain_increment=2.5e-3, friction=0.3))
+    return Case(f"{law}-{r:g}-{seed}", p, seed)
+
+
+@pytest.mark.slow
+def test_fixed_box_modulus_against_radius():
+    # The seed's own study: one 10 mm × 6 mm specimen, radii 0.1-0.4 mm. Packings per
+    # radius ∝ r² so every radius averages over ~1200 discs (packing noise ~±7 %).
+    seeds = {0.1e-3: (1,), 0.2e-3: (1, 2, 3, 4), 0.4e-3: tuple(range(1, 17))}
+    cases = [fixed_box_specimen(law, r, s) for law in ("deformability", "seed") for r in RADII for s in seeds[r]]
+    out = SC.run(cases)
+    E = {}
+    for c, v in zip(cases, out):
+        assert v.status == "done", v.error
+        law, r = c.id.split("-")[0], c.params["radius"]
+        E.setdefault((law, r), []).append(v.metrics["modulus_Pa"])
+    d = np.array([np.mean(E["deformability", r]) for r in RADII])
+    assert np.all(np.abs(d / d.mean() - 1) <= 0.15), d
+    s = np.array([np.mean(E["seed", r]) for r in RADII])
+    assert np.polyfit(np.log(RADII), np.log(s), 1)[0] == pytest.approx(1.0, abs=0.25), s
