@@ -1,8 +1,12 @@
-"""FastAPI dependencies: settings, one session per request, the scenario registry, the worker."""
+"""FastAPI dependencies: settings, one session per request, the scenario registry.
+
+They are ``async`` on purpose: they do no I/O (a Session connects lazily, in the route's
+thread), and an async dependency runs on the event loop instead of taking a threadpool hop.
+"""
 
 from __future__ import annotations
 
-from typing import Annotated, Iterator
+from typing import Annotated, AsyncIterator
 
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session
@@ -11,16 +15,19 @@ from .registry import Registry
 from .settings import Settings
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_session(request: Request) -> Iterator[Session]:
-    with request.app.state.db.session() as session:
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    session = request.app.state.db.sessions()
+    try:
         yield session
+    finally:
+        session.close()  # the route's thread is done with it; returns the connection to the pool
 
 
-def get_registry(request: Request) -> Registry:
+async def get_registry(request: Request) -> Registry:
     return request.app.state.registry
 
 

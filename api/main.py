@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import time
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -15,6 +16,26 @@ from .registry import Registry
 from .settings import Settings
 
 log = logging.getLogger("gelsweep.api")
+
+
+class ServerTiming:
+    """Adds ``Server-Timing: app;dur=<ms>`` (time inside the app, queueing excluded) to every response."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        t0 = time.perf_counter()
+
+        async def timed_send(message):
+            if message["type"] == "http.response.start":
+                ms = 1000 * (time.perf_counter() - t0)
+                message = {**message, "headers": [*message.get("headers", []), (b"server-timing", f"app;dur={ms:.2f}".encode())]}
+            await send(message)
+
+        await self.app(scope, receive, timed_send)
 
 
 def create_app(settings: Settings | None = None, registry: Registry | None = None,
@@ -44,6 +65,7 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app = FastAPI(title="gelsweep", summary="Parametric DEM sweeps of hydrogel bioinks", lifespan=lifespan)
     app.state.settings = settings
     app.state.registry = registry
+    app.add_middleware(ServerTiming)
     for module in (studies, cases, scenarios, health, pages):
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")

@@ -26,7 +26,10 @@ def _svg(fig: Figure) -> bytes:
 
 
 def label(name: str, unit: str) -> str:
-    return name if unit in ("", "-") else f"{name} [{unit}]"
+    """Axis label with its unit, unless the name already ends in it (``stress_Pa``)."""
+    if unit in ("", "-") or name.endswith("_" + unit.replace("/", "_")):
+        return name
+    return f"{name} [{unit}]"
 
 
 def curves_svg(curves: list[tuple[str, dict[str, list]]], x: str, y: str, x_unit: str, y_unit: str, title: str) -> bytes:

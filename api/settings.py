@@ -28,6 +28,7 @@ class Settings(BaseSettings):
     heartbeat_s: float = Field(2.0, gt=0, description="heartbeat period of a running batch [s]")
     poll_s: float = Field(0.5, gt=0, description="idle worker's polling period [s]")
     max_attempts: int = Field(3, ge=1, description="a case whose lease expired this many times fails")
+    engine_process: bool = Field(True, description="run engine batches in a child process (off: in the worker thread)")
     worker: bool = Field(True, description="whether `serve` starts an in-process worker")
     worker_id: str = Field(default_factory=_default_worker_id)
     page_size: int = Field(50, ge=1, le=1000, description="default page size of list routes")

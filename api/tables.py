@@ -7,9 +7,9 @@ import io
 import re
 
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, joinedload
 
-from db.models import Case, Study
+from db.models import Case, Result, Study
 
 from .schemas import Column, Table
 
@@ -28,13 +28,19 @@ def header(name: str, unit: str, named: bool) -> str:
     return name if named else f"{name} [{unit}]"
 
 
-def _cases(session: Session, study: Study) -> list[Case]:
-    return list(session.scalars(select(Case).where(Case.study_id == study.id).order_by(Case.index)))
+def study_cases(session: Session, study: Study, with_series: bool = False, status: str | None = None) -> list[Case]:
+    """The study's cases in order, with their results (series only when asked for)."""
+    q = select(Case).where(Case.study_id == study.id).order_by(Case.index)
+    if status:
+        q = q.where(Case.status == status)
+    if with_series:
+        q = q.options(joinedload(Case.result).undefer(Result.series))
+    return list(session.scalars(q).unique())
 
 
 def case_table(session: Session, study: Study, scenario) -> Table:
     """One row per case: id, status, seed, every parameter, every metric."""
-    cases = _cases(session, study)
+    cases = study_cases(session, study)
     units = {p.name: p.unit for p in scenario.params} if scenario is not None else {}
     columns = [Column(name="case_id", unit="-", header="case_id"), Column(name="status", unit="-", header="status"),
                Column(name="cached", unit="-", header="cached"), Column(name="seed", unit="-", header="seed")]
@@ -60,7 +66,7 @@ def case_table(session: Session, study: Study, scenario) -> Table:
 
 def series_table(session: Session, study: Study, name: str, columns_hint: list[str] | None = None) -> Table:
     """One row per point of series ``name`` of every done case: case_id, then the series' columns."""
-    cases = _cases(session, study)
+    cases = study_cases(session, study, with_series=True)
     names: list[str] = list(columns_hint or [])
     for c in cases:
         for col in ((c.result.series or {}).get(name, {}) if c.result else {}):

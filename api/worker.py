@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from datetime import timedelta
 
 from sqlalchemy import and_, or_, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, undefer
 
 from db import Database
 from db.models import Case, CaseStatus, Result, utcnow
@@ -102,7 +102,7 @@ def serve_from_cache(session: Session, cases: list[Case], token: str) -> list[Ca
     hashes = {c.params_hash for c in cases}
     donors = {}
     rows = session.execute(
-        select(Case, Result).join(Result, Result.case_id == Case.id).where(
+        select(Case, Result).join(Result, Result.case_id == Case.id).options(undefer(Result.series)).where(
             Case.params_hash.in_(hashes), Case.status == CaseStatus.done.value)
     ).all()
     for donor, result in rows:
@@ -178,6 +178,11 @@ class Worker:
     def __post_init__(self):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._engine = None
+        if self.settings.engine_process:
+            from .engine_process import EngineProcess
+
+            self._engine = EngineProcess()
 
     def run_once(self) -> bool:
         """One cycle; True if a batch was claimed."""
@@ -204,11 +209,14 @@ class Worker:
         t0 = time.perf_counter()
         self.stats.busy = True
         try:
-            scenario = self.registry.get(cases[0].scenario)
+            name = cases[0].scenario
             batch = [EngineCase(id=c.id, params=dict(c.params), seed=c.seed) for c in cases]
-            log.info("running %d %s cases on %s", len(batch), cases[0].scenario, self.settings.device)
-            results = scenario.run(batch, device=self.settings.device,
-                                   progress=lambda f, msg="": progress.__setitem__("f", float(f)))
+            log.info("running %d %s cases on %s", len(batch), name, self.settings.device)
+            report = lambda f, msg="": progress.__setitem__("f", float(f))  # noqa: E731
+            if self._engine is not None:
+                results = self._engine.run(name, batch, self.settings.device, report)
+            else:
+                results = self.registry.get(name).run(batch, device=self.settings.device, progress=report)
             error = None
         except Exception as exc:
             results, error = None, f"{type(exc).__name__}: {exc}"
@@ -253,5 +261,7 @@ class Worker:
 
     def stop(self, timeout: float | None = 10.0) -> None:
         self._stop.set()
+        if self._engine is not None:
+            self._engine.close()  # a batch in flight is abandoned; its lease expires and it runs again
         if self._thread is not None:
             self._thread.join(timeout)

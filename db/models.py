@@ -118,6 +118,6 @@ class Result(Base):
     case_id: Mapped[str] = mapped_column(ForeignKey("cases.id", ondelete="CASCADE"), primary_key=True)
     metrics: Mapped[dict] = mapped_column(JSON, default=dict)
     """Scalars; names carry units (``modulus_Pa``)."""
-    series: Mapped[dict] = mapped_column(JSON, default=dict)
-    """Named tables ``{name: {column: [values]}}``."""
+    series: Mapped[dict] = mapped_column(JSON, default=dict, deferred=True)
+    """Named tables ``{name: {column: [values]}}`` (deferred: loaded only when asked for)."""
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)

@@ -18,7 +18,7 @@ def case_public(c: Case) -> CasePublic:
 
 
 @router.get("/{case_id}", response_model=CasePublic)
-def read_case(case_id: str, session: SessionDep):
+async def read_case(case_id: str, session: SessionDep):
     c = session.get(Case, case_id)
     if c is None:
         raise HTTPException(404, f"no case {case_id!r}")

@@ -11,7 +11,7 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/health", response_model=Health)
-def health(request: Request, session: SessionDep):
+async def health(request: Request, session: SessionDep):
     session.execute(text("select 1"))
     worker = getattr(request.app.state, "worker", None)
     url = request.app.state.db.engine.url

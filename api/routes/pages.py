@@ -1,4 +1,8 @@
-"""Server-rendered pages (Jinja2) and their SVG plots; no JavaScript build step."""
+"""Server-rendered pages (Jinja2) and their SVG plots; no JavaScript build step.
+
+Pages are ``async def`` (fast reads, see routes/studies.py); plots render with matplotlib
+for tens of milliseconds, so they stay ``def`` and run in the threadpool.
+"""
 
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ from ..deps import RegistryDep, SessionDep, SettingsDep
 from ..registry import UnknownScenario, engine_version
 from ..spec import SpecError, StudySpec
 from ..store import create_study
-from ..tables import case_table, unit_of
+from ..tables import case_table, study_cases, unit_of
 from .studies import get_study_or_404, study_public, summary, validated_cases
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
@@ -57,7 +61,7 @@ def _scenario(registry, name):
 
 
 @router.get("/", response_class=HTMLResponse)
-def index(request: Request, session: SessionDep, error: str | None = None):
+async def index(request: Request, session: SessionDep, error: str | None = None):
     studies = session.scalars(select(Study).order_by(Study.created_at.desc()).limit(50))
     return templates.TemplateResponse(request, "index.html", {
         "studies": [summary(s) for s in studies], "demo": DEMO_SPEC, "error": error})
@@ -86,13 +90,14 @@ def _view(session, registry, study: Study):
 
 
 @router.get("/ui/studies/{study_id}", response_class=HTMLResponse)
-def study_page(study_id: str, request: Request, session: SessionDep, registry: RegistryDep):
+async def study_page(study_id: str, request: Request, session: SessionDep, registry: RegistryDep):
     study = get_study_or_404(session, study_id)
     info = study_public(session, study)
-    _, table, shown = _view(session, registry, study)
+    scenario, table, shown = _view(session, registry, study)
+    series = list(getattr(scenario, "series_columns", {}) or {})
     finished = sum(info.counts[s] for s in ("done", "failed", "cancelled"))
     return templates.TemplateResponse(request, "study.html", {
-        "s": info, "table": table, "columns": shown, "version": finished,
+        "s": info, "table": table, "columns": shown, "version": finished, "series": series,
         "running": info.status in ("queued", "running")})
 
 
@@ -123,7 +128,7 @@ def study_curves(study_id: str, session: SessionDep, registry: RegistryDep, v: i
 
     def render():
         series, x, y = _curve_axes(scenario, study, session)
-        cases = session.scalars(select(Case).where(Case.study_id == study.id, Case.status == "done").order_by(Case.index)).all()
+        cases = study_cases(session, study, with_series=True, status="done")
         many = study.spec.get("seeds", 1) > 1
         curves = [(_legend(c, study.swept, many), c.result.series.get(series, {})) for c in cases if c.result and series]
         return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series")
@@ -136,7 +141,7 @@ def study_metrics(study_id: str, session: SessionDep, registry: RegistryDep, v: 
     study = get_study_or_404(session, study_id)
 
     def render():
-        cases = session.scalars(select(Case).where(Case.study_id == study.id, Case.status == "done").order_by(Case.index)).all()
+        cases = study_cases(session, study, status="done")
         x = study.swept[0] if study.swept else None
         scenario = _scenario(registry, study.scenario)
         x_unit = next((p.unit for p in scenario.params if p.name == x), "-") if scenario and x else "-"
@@ -167,7 +172,7 @@ def _done(session, study) -> int:
 
 
 @router.get("/ui/cases/{case_id}", response_class=HTMLResponse)
-def case_page(case_id: str, request: Request, session: SessionDep, registry: RegistryDep):
+async def case_page(case_id: str, request: Request, session: SessionDep, registry: RegistryDep):
     c = session.get(Case, case_id)
     if c is None:
         raise HTTPException(404, f"no case {case_id!r}")

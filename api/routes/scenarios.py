@@ -15,12 +15,12 @@ def scenario_public(s) -> ScenarioPublic:
 
 
 @router.get("", response_model=list[ScenarioPublic])
-def list_scenarios(registry: RegistryDep):
+async def list_scenarios(registry: RegistryDep):
     return [scenario_public(registry.get(n)) for n in registry.names()]
 
 
 @router.get("/{name}", response_model=ScenarioPublic)
-def read_scenario(name: str, registry: RegistryDep):
+async def read_scenario(name: str, registry: RegistryDep):
     try:
         return scenario_public(registry.get(name))
     except UnknownScenario as exc:

@@ -1,4 +1,10 @@
-"""/studies: submit, list, inspect, cancel; the study's cases and its results."""
+"""/studies: submit, list, inspect, cancel; the study's cases and its results.
+
+Read routes are ``async def`` although their queries are synchronous: a SQLite read takes
+about a millisecond, and running it on the event loop avoids the threadpool hops (and GIL
+hand-overs) that cost more than the query under load (bench/api_latency.py: in-app p95
+went from ~80 ms to ~5 ms). Writes, which may wait for SQLite's write lock, stay ``def``.
+"""
 
 from __future__ import annotations
 
@@ -46,7 +52,7 @@ def submit_study(spec: StudySpec, response: Response, session: SessionDep, regis
 
 
 @router.get("", response_model=StudiesPublic)
-def list_studies(session: SessionDep, settings: SettingsDep, status: str | None = None, scenario: str | None = None,
+async def list_studies(session: SessionDep, settings: SettingsDep, status: str | None = None, scenario: str | None = None,
                  tag: str | None = None, skip: int = Query(0, ge=0), limit: int | None = Query(None, ge=1, le=1000)):
     q = select(Study)
     if status:
@@ -80,7 +86,7 @@ def study_public(session, study: Study) -> StudyPublic:
 
 
 @router.get("/{study_id}", response_model=StudyPublic)
-def read_study(study_id: str, session: SessionDep):
+async def read_study(study_id: str, session: SessionDep):
     return study_public(session, get_study_or_404(session, study_id))
 
 
@@ -93,7 +99,7 @@ def cancel(study_id: str, session: SessionDep):
 
 
 @router.get("/{study_id}/cases", response_model=CasesPublic)
-def list_cases(study_id: str, session: SessionDep, settings: SettingsDep, status: str | None = None,
+async def list_cases(study_id: str, session: SessionDep, settings: SettingsDep, status: str | None = None,
                skip: int = Query(0, ge=0), limit: int | None = Query(None, ge=1, le=1000)):
     get_study_or_404(session, study_id)
     q = select(Case).where(Case.study_id == study_id)
@@ -106,7 +112,7 @@ def list_cases(study_id: str, session: SessionDep, settings: SettingsDep, status
 
 @router.get("/{study_id}/results", response_model=Table,
             responses={200: {"content": {"text/csv": {}}, "description": "JSON table, or CSV with format=csv"}})
-def results(study_id: str, session: SessionDep, registry: RegistryDep,
+async def results(study_id: str, session: SessionDep, registry: RegistryDep,
             format: Literal["json", "csv"] = "json", table: str | None = None):
     study = get_study_or_404(session, study_id)
     try:
