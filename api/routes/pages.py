@@ -22,7 +22,7 @@ from ..demo import DEMO_SPEC
 from ..deps import RegistryDep, SessionDep, SettingsDep
 from ..registry import UnknownScenario, engine_version
 from ..spec import SpecError, StudySpec
-from ..store import create_study
+from ..store import cancel_study, create_study
 from ..tables import case_table, study_cases, unit_of
 from .studies import get_study_or_404, study_public, summary, validated_cases
 
@@ -76,6 +76,12 @@ def start_demo(session: SessionDep, registry: RegistryDep, settings: SettingsDep
         return RedirectResponse(f"/?error={exc}", status_code=303)
     study = create_study(session, spec, scenario, cases, engine_version())
     return RedirectResponse(f"/ui/studies/{study.id}", status_code=303)
+
+
+@router.post("/ui/studies/{study_id}/cancel", response_class=RedirectResponse, status_code=303)
+def cancel_from_page(study_id: str, session: SessionDep):
+    cancel_study(session, get_study_or_404(session, study_id))
+    return RedirectResponse(f"/ui/studies/{study_id}", status_code=303)
 
 
 def _view(session, registry, study: Study):

@@ -19,6 +19,7 @@ def test_study_page_has_plots_table_and_downloads(client, worker):
     sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0]}}).json()["id"]
     running = client.get(f"/ui/studies/{sid}").text
     assert 'http-equiv="refresh"' in running  # refreshes itself until finished
+    assert f'action="/ui/studies/{sid}/cancel"' in running
     worker.run_once()
     html = client.get(f"/ui/studies/{sid}").text
     assert 'http-equiv="refresh"' not in html
@@ -56,3 +57,11 @@ def test_demo_button_submits_the_cor_sweep(settings):
         s = c.get(f"/studies/{sid}").json()
         assert s["case_count"] == len(DEMO_SPEC["sweep"]["cor"]) == 5 and s["swept"] == ["cor"]
         assert [x["params"]["cor"] for x in c.get(f"/studies/{sid}/cases").json()["data"]] == [0.2, 0.4, 0.6, 0.8, 1.0]
+
+
+def test_cancel_button_cancels_and_returns_to_the_page(client):
+    sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}}).json()["id"]
+    r = client.post(f"/ui/studies/{sid}/cancel", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == f"/ui/studies/{sid}"
+    assert client.get(f"/studies/{sid}").json()["counts"]["cancelled"] == 2
+    assert "cancel queued cases" not in client.get(f"/ui/studies/{sid}").text
