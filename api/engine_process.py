@@ -56,13 +56,16 @@ class EngineProcess:
             self._start()
         self.progress.value = 0.0
         self.conn.send((scenario, cases, device))
-        while not self.conn.poll(self.poll_s):
-            if not self.proc.is_alive():
-                code = self.proc.exitcode
-                self.proc = None
-                raise RuntimeError(f"engine process died (exit code {code})")
-            progress(self.progress.value, "")
-        ok, payload = self.conn.recv()
+        try:
+            while not self.conn.poll(self.poll_s):
+                if not self.proc.is_alive():
+                    raise EOFError
+                progress(self.progress.value, "")
+            ok, payload = self.conn.recv()
+        except (EOFError, OSError):
+            self.proc.join(5)
+            code, self.proc = self.proc.exitcode, None
+            raise RuntimeError(f"engine process died (exit code {code})") from None
         if not ok:
             raise RuntimeError(payload)
         return payload

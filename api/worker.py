@@ -8,6 +8,7 @@ the claim's conditional UPDATE (``WHERE status = 'queued'``) makes a double clai
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 import traceback
@@ -66,6 +67,39 @@ def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
     if n or failed:
         log.warning("re-queued %d cases with expired leases, failed %d", n, failed)
     return n
+
+
+def requeue_orphans(session: Session, worker_id: str) -> int:
+    """At start-up: re-queue running cases whose owner is this worker id (a previous life of this
+    process) or a dead process on this host (``host:pid`` ids), without waiting for their lease."""
+    host = worker_id.rsplit(":", 1)[0]
+    owners = session.scalars(select(Case.lease_owner).where(Case.status == CaseStatus.running.value).distinct()).all()
+    orphans = [o for o in owners if o and (o == worker_id or (o.rsplit(":", 1)[0] == host and not _pid_alive(o)))]
+    if not orphans:
+        return 0
+    study_ids = session.scalars(select(Case.study_id).where(Case.lease_owner.in_(orphans)).distinct()).all()
+    n = session.execute(update(Case).where(Case.status == CaseStatus.running.value, Case.lease_owner.in_(orphans))
+                        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)).rowcount
+    refresh_study_status(session, study_ids)
+    session.commit()
+    log.warning("re-queued %d cases left running by %s", n, ", ".join(orphans))
+    return n
+
+
+def _pid_alive(owner: str) -> bool:
+    try:
+        pid = int(owner.rsplit(":", 1)[1])
+    except (IndexError, ValueError):
+        return True  # not a host:pid id: leave it to the lease
+    if pid == os.getpid():
+        return False  # our own pid, but not our batch: a previous process that had it
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def claim_batch(session: Session, owner: str, limit: int) -> list[Case]:
@@ -155,6 +189,15 @@ def write_results(session: Session, cases: list[Case], results, token: str, batc
     session.commit()
 
 
+def release(session: Session, cases: list[Case], token: str) -> None:
+    """Give claimed cases back to the queue (a worker shutting down mid-batch)."""
+    session.execute(update(Case).where(Case.id.in_([c.id for c in cases]), Case.claim_token == token).values(
+        status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
+        attempts=Case.attempts - 1))
+    refresh_study_status(session, {c.study_id for c in cases})
+    session.commit()
+
+
 def fail_batch(session: Session, cases: list[Case], token: str, error: str) -> None:
     session.execute(update(Case).where(Case.id.in_([c.id for c in cases]), Case.claim_token == token).values(
         status=CaseStatus.failed.value, error=error, finished_at=utcnow(), lease_owner=None))
@@ -228,7 +271,10 @@ class Worker:
         wall = time.perf_counter() - t0
         self.stats.engine_runs += 1
         with self.db.session() as session:
-            if results is None:
+            if results is None and self._stop.is_set():  # shut down mid-batch: not the cases' fault
+                release(session, cases, token)
+                log.info("released %d cases back to the queue on shutdown", len(cases))
+            elif results is None:
                 fail_batch(session, cases, token, error)
                 self.stats.cases_failed += len(cases)
                 self.stats.last_error = error
@@ -246,6 +292,9 @@ class Worker:
                 log.exception("heartbeat failed")
 
     def loop(self) -> None:
+        if self._thread is None:  # run in the foreground (`gelsweep worker`)
+            with self.db.session() as session:
+                self.stats.requeued += requeue_orphans(session, self.settings.worker_id)
         while not self._stop.is_set():
             try:
                 if not self.run_once():
@@ -256,6 +305,8 @@ class Worker:
                 self._stop.wait(self.settings.poll_s)
 
     def start(self) -> None:
+        with self.db.session() as session:
+            self.stats.requeued += requeue_orphans(session, self.settings.worker_id)
         self._thread = threading.Thread(target=self.loop, daemon=True, name="gelsweep-worker")
         self._thread.start()
 

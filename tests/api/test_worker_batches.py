@@ -177,3 +177,33 @@ def test_numpy_and_nan_metrics_are_stored_as_plain_json(client, app, settings, f
     m = client.get(f"/cases/{sid}-0000").json()
     assert (m["metrics"]["f32"], m["metrics"]["bad"], m["metrics"]["n"]) == (1.5, None, 3)
     assert m["series"]["stress_strain"]["strain"] == [0.0, 0.01, 0.02]
+
+
+def test_start_requeues_cases_of_dead_local_processes_at_once(client, app, settings, fake):
+    import socket
+
+    from api.worker import requeue_orphans
+
+    sid = submit(client, sweep={"cor": [0.2, 0.4, 0.6]})
+    host = socket.gethostname()
+    with app.state.db.session() as s:  # three owners: a dead local pid, a live local pid, another host
+        for owner, limit in ((f"{host}:999999999", 1), (f"{host}:1", 1), ("elsewhere:5", 1)):
+            claim_batch(s, owner, limit)
+        assert requeue_orphans(s, f"{host}:12345") == 1
+    assert [(c.status, c.lease_owner) for c in cases(app, sid)] == [
+        ("queued", None), ("running", f"{host}:1"), ("running", "elsewhere:5")]
+    with app.state.db.session() as s:  # our own id found running at start-up is a previous life's
+        assert requeue_orphans(s, "elsewhere:5") == 1
+
+
+def test_shutdown_mid_batch_gives_the_cases_back(client, app, settings, fake):
+    w = Worker(app.state.db, settings, Registry({"fake": fake}))
+
+    def interrupted(cases, device="cpu", progress=None):
+        w._stop.set()  # what stop() does while the engine runs
+        raise RuntimeError("engine process died (exit code -15)")
+
+    fake.run = interrupted
+    sid = submit(client, sweep={"cor": [0.2, 0.4]})
+    w.run_once()
+    assert [(c.status, c.attempts, c.lease_owner) for c in cases(app, sid)] == [("queued", 0, None)] * 2
