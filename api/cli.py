@@ -18,10 +18,16 @@ db_option = click.option("--database-url", default=None, help="SQLAlchemy URL (e
 
 
 def _settings(device, database_url, **more):
+    from pydantic import ValidationError
+
     from .settings import Settings
 
     over = {k: v for k, v in dict(device=device, database_url=database_url, **more).items() if v is not None}
-    return Settings(**over)
+    try:
+        return Settings(**over)
+    except ValidationError as e:
+        bad = "; ".join(f"{'.'.join(map(str, x['loc']))}: {x['msg']}" for x in e.errors())
+        raise click.UsageError(f"bad setting ({bad}); --device takes cpu or cuda[:N]") from None
 
 
 @click.command()
