@@ -89,3 +89,55 @@ def linear_contact(
             fs = -cap
         spring = fs
     return wp.vec3(fn, fs, spring)
+
+
+@wp.func
+def capillary_force(gap: float, ra: float, rb: float, v_bridge: float, gamma: float, theta: float):
+    """Soulié et al. (2006) capillary bridge force [N], attractive magnitude.
+
+    F = π γ sqrt(R_a R_b) [c + exp(a D/R_a + b)] with R_a the larger radius, V* = V_b/R_a³:
+    a = -1.1 V*^-0.53, b = (-0.148 ln V* - 0.96) θ² - 0.0082 ln V* + 0.48,
+    c = 0.0018 ln V* + 0.078. In overlap (gap < 0) the force keeps its D = 0 value.
+    """
+    r1 = wp.max(ra, rb)
+    r2 = wp.min(ra, rb)
+    vs = v_bridge / (r1 * r1 * r1)
+    lv = wp.log(vs)
+    a = -1.1 * wp.pow(vs, -0.53)
+    b = (-0.148 * lv - 0.96) * theta * theta - 0.0082 * lv + 0.48
+    c = 0.0018 * lv + 0.078
+    d = wp.max(gap, 0.0)
+    return wp.pi * gamma * wp.sqrt(r1 * r2) * (c + wp.exp(a * d / r1 + b))
+
+
+@wp.func
+def rupture_distance(v_bridge: float, theta: float):
+    """Lian et al. (1993): D_rupture = (1 + θ/2) V_b^(1/3) [m]."""
+    return (1.0 + 0.5 * theta) * wp.pow(v_bridge, 1.0 / 3.0)
+
+
+@wp.func
+def particle_liquid(r: float, water_content: float):
+    """V_L = ω_c (4/3) π R³ [m³]: the seed uses the sphere volume even in 2D."""
+    return water_content * 4.0 / 3.0 * wp.pi * r * r * r
+
+
+@wp.func
+def bridge_volume(ra: float, rb: float, na: int, nb: int, water_content: float):
+    """V_b = V_L,a/n_a + V_L,b/n_b (seed eq 2.20) [m³]; a particle's liquid is shared among its bridges."""
+    return particle_liquid(ra, water_content) / float(wp.max(na, 1)) + particle_liquid(rb, water_content) / float(wp.max(nb, 1))
+
+
+@wp.func
+def vdw_force(gap: float, ra: float, rb: float, hamaker: float, z0: float):
+    """Van der Waals attraction [N] (seed eq 2.28, SPEC §4).
+
+    z0 <= z <= R_eq/4: A R_eq/(6 z²); 0 < z < z0: linear from 0 to A R_eq/(6 z0²);
+    zero in overlap (the spring takes over) and beyond R_eq/4.
+    """
+    req = ra * rb / (ra + rb)
+    if gap <= 0.0 or gap > 0.25 * req:
+        return 0.0
+    if gap < z0:
+        return hamaker * req * gap / (6.0 * z0 * z0 * z0)
+    return hamaker * req / (6.0 * gap * gap)

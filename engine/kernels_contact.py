@@ -9,11 +9,16 @@ Wall reactions are summed with atomics: they are outputs, not dynamics.
 import warp as wp
 
 from .contact import (
+    bridge_volume,
+    capillary_force,
     dashpot_coefficient,
     linear_contact,
     normal_stiffness,
+    particle_liquid,
     particle_mass,
     perp,
+    rupture_distance,
+    vdw_force,
 )
 
 RUNNING = wp.constant(0)
@@ -29,6 +34,57 @@ def closest_on_segment(p: wp.vec2, a: wp.vec2, b: wp.vec2):
     if L2 > 0.0:
         s = wp.clamp(wp.dot(p - a, ab) / L2, 0.0, 1.0)
     return a + s * ab
+
+
+@wp.kernel
+def eval_bridges(
+    particle_world: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    particle_nbridge: wp.array(dtype=int),
+    world_status: wp.array(dtype=int),
+    world_capillary: wp.array(dtype=int),
+    world_water_content: wp.array(dtype=float),
+    world_theta: wp.array(dtype=float),
+    row_capacity: int,
+    nbr_count: wp.array(dtype=int),
+    nbr_index: wp.array(dtype=int),
+    # outputs
+    nbr_state: wp.array(dtype=int),
+    particle_nbridge_next: wp.array(dtype=int),
+):
+    # first pass of the capillary law: which bridges live, and how many each particle
+    # has (its liquid is shared among them). A bridge forms on contact and lives until
+    # the gap exceeds the rupture distance, judged with the previous step's counts so
+    # that both particles of a pair decide alike.
+    i = wp.tid()
+    w = particle_world[i]
+    if world_status[w] != RUNNING or particle_active[i] == 0:
+        return
+    base = i * row_capacity
+    cnt = int(0)
+    if world_capillary[w] != 0:
+        wc = world_water_content[w]
+        theta = world_theta[w]
+        for s in range(nbr_count[i]):
+            j = nbr_index[base + s]
+            on = int(0)
+            if particle_active[j] != 0:
+                a = wp.min(i, j)
+                b = wp.max(i, j)
+                ra = particle_radius[a]
+                rb = particle_radius[b]
+                gap = wp.length(particle_x[b] - particle_x[a]) - ra - rb
+                if gap < 0.0:
+                    on = 1
+                elif nbr_state[base + s] != 0:
+                    vb = bridge_volume(ra, rb, particle_nbridge[a], particle_nbridge[b], wc)
+                    if gap <= rupture_distance(vb, theta):
+                        on = 1
+            nbr_state[base + s] = on
+            cnt += on
+    particle_nbridge_next[i] = cnt
 
 
 @wp.kernel
@@ -55,6 +111,14 @@ def eval_contacts(
     world_dashpot: wp.array(dtype=int),
     world_dt: wp.array(dtype=float),
     world_overlap_limit: wp.array(dtype=float),
+    world_capillary: wp.array(dtype=int),
+    world_water_content: wp.array(dtype=float),
+    world_gamma: wp.array(dtype=float),
+    world_theta: wp.array(dtype=float),
+    world_vdw: wp.array(dtype=int),
+    world_hamaker: wp.array(dtype=float),
+    world_z0: wp.array(dtype=float),
+    world_wall_cohesion: wp.array(dtype=int),
     world_wall_start: wp.array(dtype=int),
     world_wall_count: wp.array(dtype=int),
     wall_p0: wp.array(dtype=wp.vec2),
@@ -64,10 +128,14 @@ def eval_contacts(
     row_capacity: int,
     nbr_count: wp.array(dtype=int),
     nbr_index: wp.array(dtype=int),
+    nbr_state: wp.array(dtype=int),
+    particle_nbridge_next: wp.array(dtype=int),
     # outputs
     nbr_shear: wp.array(dtype=float),
     pw_id: wp.array(dtype=int),
     pw_shear: wp.array(dtype=float),
+    pw_state: wp.array(dtype=int),
+    particle_nbridge: wp.array(dtype=int),
     particle_f: wp.array(dtype=wp.vec2),
     particle_t: wp.array(dtype=float),
     particle_ncontact: wp.array(dtype=int),
@@ -90,6 +158,13 @@ def eval_contacts(
     kn_ks = world_kn_ks[w]
     dashpot = world_dashpot[w]
     olim = world_overlap_limit[w]
+    cap = world_capillary[w]
+    wc = world_water_content[w]
+    gamma = world_gamma[w]
+    theta = world_theta[w]
+    vdw = world_vdw[w]
+    hamaker = world_hamaker[w]
+    z0 = world_z0[w]
 
     xi = particle_x[i]
     ri = particle_radius[i]
@@ -114,45 +189,55 @@ def eval_contacts(
         rb = particle_radius[b]
         d = xb - xa
         dist = wp.length(d)
-        delta = ra + rb - dist
-        if delta <= 0.0 or dist <= 0.0:
-            nbr_shear[base + s] = 0.0
+        if dist <= 0.0:
             continue
+        delta = ra + rb - dist
         n = d / dist
-        t = perp(n)
-        vrel = particle_v[b] - particle_v[a] - (particle_w[a] * ra + particle_w[b] * rb) * t
-        ma = particle_mass(particle_radius0[a] * particle_growth[a], rho, th, mm)
-        mb = particle_mass(particle_radius0[b] * particle_growth[b], rho, th, mm)
-        mc = ma * mb / (ma + mb)
-        kn = normal_stiffness(law, E, ra, rb, th)
-        ks = kn / kn_ks
-        r = linear_contact(
-            delta,
-            -wp.dot(vrel, n),
-            wp.dot(vrel, t),
-            nbr_shear[base + s],
-            kn,
-            ks,
-            dashpot_coefficient(bn, mc, kn),
-            dashpot_coefficient(bs, mc, ks),
-            mu,
-            dt,
-            dashpot,
-        )
-        nbr_shear[base + s] = r[2]
-        fa = -r[0] * n + r[1] * t
+        fa = wp.vec2(0.0, 0.0)
+        if delta > 0.0:
+            t = perp(n)
+            vrel = particle_v[b] - particle_v[a] - (particle_w[a] * ra + particle_w[b] * rb) * t
+            ma = particle_mass(particle_radius0[a] * particle_growth[a], rho, th, mm)
+            mb = particle_mass(particle_radius0[b] * particle_growth[b], rho, th, mm)
+            mc = ma * mb / (ma + mb)
+            kn = normal_stiffness(law, E, ra, rb, th)
+            ks = kn / kn_ks
+            r = linear_contact(
+                delta,
+                -wp.dot(vrel, n),
+                wp.dot(vrel, t),
+                nbr_shear[base + s],
+                kn,
+                ks,
+                dashpot_coefficient(bn, mc, kn),
+                dashpot_coefficient(bs, mc, ks),
+                mu,
+                dt,
+                dashpot,
+            )
+            nbr_shear[base + s] = r[2]
+            fa = -r[0] * n + r[1] * t
+            tq += ri * r[1]
+            nc += 1
+            if delta > olim * wp.min(ra, rb):
+                wp.atomic_max(world_fail, w, FAIL_OVERLAP)
+        else:
+            nbr_shear[base + s] = 0.0
+        # cohesion pulls a towards b (+n); zero unless switched on for this world
+        if cap != 0 and nbr_state[base + s] != 0:
+            vb = bridge_volume(ra, rb, particle_nbridge_next[a], particle_nbridge_next[b], wc)
+            fa += capillary_force(-delta, ra, rb, vb, gamma, theta) * n
+        if vdw != 0:
+            fa += vdw_force(-delta, ra, rb, hamaker, z0) * n
         if i == a:
             f += fa
         else:
             f -= fa
-        tq += ri * r[1]
         fsum += wp.length(fa)
-        nc += 1
-        if delta > olim * wp.min(ra, rb):
-            wp.atomic_max(world_fail, w, FAIL_OVERLAP)
 
     # walls: a wall contact is a pair with a mirror particle of the same radius
     mu_w = world_mu_wall_now[w]
+    coh_walls = world_wall_cohesion[w]
     pbase = i * WALL_SLOTS
     touched = int(0)
     ws = world_wall_start[w]
@@ -163,12 +248,10 @@ def eval_contacts(
         c = closest_on_segment(xi, wall_p0[wid], wall_p1[wid])
         d = c - xi
         dist = wp.length(d)
-        delta = ri - dist
-        if delta <= 0.0 or dist <= 0.0:
+        if dist <= 0.0:
             continue
+        delta = ri - dist
         n = d / dist
-        t = perp(n)
-        vrel = wall_v[wid] - particle_v[i] - (particle_w[i] * ri) * t
         slot = int(-1)
         free = int(-1)
         for q in range(WALL_SLOTS):
@@ -176,42 +259,69 @@ def eval_contacts(
                 slot = q
             if pw_id[pbase + q] < 0 and free < 0:
                 free = q
+        # wall bridges hold the particle's share of liquid; the wall brings none
+        bridge = int(0)
+        vbw = float(0.0)
+        if cap != 0 and coh_walls != 0:
+            vbw = particle_liquid(ri, wc) / float(wp.max(particle_nbridge_next[i], 1))
+            if delta > 0.0:
+                bridge = 1
+            elif slot >= 0:
+                if pw_state[pbase + slot] != 0 and -delta <= rupture_distance(vbw, theta):
+                    bridge = 1
+        fv = float(0.0)
+        if vdw != 0 and coh_walls != 0:
+            fv = vdw_force(-delta, ri, ri, hamaker, z0)
+        if delta <= 0.0 and bridge == 0 and fv == 0.0:
+            continue
         old = float(0.0)
         if slot >= 0:
             old = pw_shear[pbase + slot]
         else:
             slot = free
-        kn = normal_stiffness(law, E, ri, ri, th)
-        ks = kn / kn_ks
-        r = linear_contact(
-            delta,
-            -wp.dot(vrel, n),
-            wp.dot(vrel, t),
-            old,
-            kn,
-            ks,
-            dashpot_coefficient(bn, mi, kn),
-            dashpot_coefficient(bs, mi, ks),
-            mu_w,
-            dt,
-            dashpot,
-        )
+        fw = fv * n
+        spring = float(0.0)
+        if delta > 0.0:
+            t = perp(n)
+            vrel = wall_v[wid] - particle_v[i] - (particle_w[i] * ri) * t
+            kn = normal_stiffness(law, E, ri, ri, th)
+            ks = kn / kn_ks
+            r = linear_contact(
+                delta,
+                -wp.dot(vrel, n),
+                wp.dot(vrel, t),
+                old,
+                kn,
+                ks,
+                dashpot_coefficient(bn, mi, kn),
+                dashpot_coefficient(bs, mi, ks),
+                mu_w,
+                dt,
+                dashpot,
+            )
+            spring = r[2]
+            fw += -r[0] * n + r[1] * t
+            tq += ri * r[1]
+            nc += 1
+            if delta > olim * ri:
+                wp.atomic_max(world_fail, w, FAIL_OVERLAP)
+        if bridge != 0:
+            fw += capillary_force(-delta, ri, ri, vbw, gamma, theta) * n
         if slot >= 0:
             pw_id[pbase + slot] = wid
-            pw_shear[pbase + slot] = r[2]
+            pw_shear[pbase + slot] = spring
+            pw_state[pbase + slot] = bridge
             touched = touched | (1 << slot)
-        fw = -r[0] * n + r[1] * t
         f += fw
-        tq += ri * r[1]
         fsum += wp.length(fw)
-        nc += 1
         wp.atomic_add(wall_f, wid, -fw)
-        if delta > olim * ri:
-            wp.atomic_max(world_fail, w, FAIL_OVERLAP)
     for q in range(WALL_SLOTS):
         if (touched & (1 << q)) == 0:
             pw_id[pbase + q] = -1
             pw_shear[pbase + q] = 0.0
+            pw_state[pbase + q] = 0
+    # the bridge counts of this step become the next step's "previous" counts
+    particle_nbridge[i] = particle_nbridge_next[i]
 
     particle_f[i] = f
     particle_t[i] = tq

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import Material
+from .params import Cohesion, Material
 
 __all__ = ["WorldSpec", "Batch", "critical_timestep", "FAIL_REASONS"]
 
@@ -83,6 +83,13 @@ class WorldSpec:
     """Initial radius scale (genesis grows radii from this to 1) [-]."""
     max_growth: float = 1.0
     """Largest floater growth factor the scenario may apply [-]."""
+    cohesion: Cohesion | None = None
+    """Capillary bridges and van der Waals attraction (None: dry, cohesionless)."""
+
+    def reach(self) -> float:
+        """Gap [m] within which forces act: the larger of ``interaction_range`` and cohesion's."""
+        coh = self.cohesion.interaction_range(float(self.radius.max()) * self.max_growth) if self.cohesion else 0.0
+        return max(self.interaction_range, coh)
 
     @property
     def n(self) -> int:
@@ -125,7 +132,7 @@ class Batch:
             rmin, rmax = float(s.radius.min()), float(s.radius.max())
             skin = s.skin if s.skin is not None else 0.2 * rmin
             skins.append(skin)
-            size = 2.0 * rmax * s.max_growth + skin + s.interaction_range
+            size = 2.0 * rmax * s.max_growth + skin + s.reach()
             nx = max(1, int(math.ceil((s.hi[0] - s.lo[0]) / size)))
             ny = max(1, int(math.ceil((s.hi[1] - s.lo[1]) / size)))
             lo.append(s.lo)
@@ -170,6 +177,9 @@ class Batch:
         self.tmp_state = wp.zeros(N * K, dtype=int, device=device)
         self.pw_id = arr(np.full(N * 4, -1, i32), int)
         self.pw_shear = wp.zeros(N * 4, dtype=float, device=device)
+        self.pw_state = wp.zeros(N * 4, dtype=int, device=device)
+        self.particle_nbridge = wp.zeros(N, dtype=int, device=device)
+        self.particle_nbridge_next = wp.zeros(N, dtype=int, device=device)
 
         self.cell_world = arr(np.concatenate(cells_world), int)
         self.cell_count = wp.zeros(total_cells, dtype=int, device=device)
@@ -217,7 +227,17 @@ class Batch:
         self.world_dt = per_world([s.dt for s in worlds], float)
         self.world_overlap_limit = per_world([s.overlap_limit for s in worlds], float)
         self.world_skin = per_world(skins, float)
-        self.world_range = per_world([s.interaction_range for s in worlds], float)
+        self.world_range = per_world([s.reach() for s in worlds], float)
+        coh = [s.cohesion or Cohesion() for s in worlds]
+        self.any_capillary = any(c.capillary for c in coh)
+        self.world_capillary = per_world([int(c.capillary) for c in coh], int)
+        self.world_water_content = per_world([c.water_content for c in coh], float)
+        self.world_gamma = per_world([c.surface_tension for c in coh], float)
+        self.world_theta = per_world([c.contact_angle for c in coh], float)
+        self.world_vdw = per_world([int(c.vdw) for c in coh], int)
+        self.world_hamaker = per_world([c.hamaker for c in coh], float)
+        self.world_z0 = per_world([c.z0 for c in coh], float)
+        self.world_wall_cohesion = per_world([int(c.walls) for c in coh], int)
         self.world_radius_scale = per_world([s.radius_scale for s in worlds], float)
         self.world_escape_remove = per_world([1 if s.escape_remove else 0 for s in worlds], int)
         self.world_lo = arr(np.array([s.lo for s in worlds], f32), wp.vec2)

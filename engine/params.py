@@ -11,7 +11,16 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Param", "ParamError", "Material", "cor_to_damping_ratio", "validate_params"]
+__all__ = [
+    "Param",
+    "ParamError",
+    "Material",
+    "Cohesion",
+    "cor_to_damping_ratio",
+    "validate_params",
+    "saturation_vapour_pressure",
+    "water_content_from_humidity",
+]
 
 
 class ParamError(ValueError):
@@ -239,3 +248,91 @@ def material_from(values: dict[str, Any]) -> Material:
     )
     m.check()
     return m
+
+
+R_VAPOUR = 461.5  # specific gas constant of water vapour [J/(kg K)]
+
+
+def saturation_vapour_pressure(temperature_C: float) -> float:
+    """Magnus formula (seed eq 2.23, constant corrected to 17.625) [Pa]."""
+    return 1000.0 * 0.61094 * math.exp(17.625 * temperature_C / (temperature_C + 243.04))
+
+
+def water_content_from_humidity(relative_humidity: float, temperature_C: float, porosity: float, water_density: float = 1000.0) -> float:
+    """ω_c = ν/(1-ν) · AH/ρ_w with AH = RH e_w/(R_v T) (seed eqs 2.21-2.27) [-].
+
+    ``relative_humidity`` is a fraction (0.5 for 50 %), ``porosity`` ν the pore fraction.
+    """
+    T = temperature_C + 273.15
+    ah = relative_humidity * saturation_vapour_pressure(temperature_C) / (R_VAPOUR * T)
+    return porosity / (1.0 - porosity) * ah / water_density
+
+
+@dataclass
+class Cohesion:
+    """Capillary bridges and van der Waals attraction of one world (SPEC §3-4)."""
+
+    capillary: bool = False
+    """Capillary bridges on [-]."""
+    water_content: float = 0.0
+    """Liquid volume per solid volume ω_c [-]."""
+    surface_tension: float = 0.072
+    """Liquid surface tension γ [N/m]."""
+    contact_angle: float = 0.0
+    """Liquid-solid contact angle θ [rad]."""
+    vdw: bool = False
+    """Van der Waals attraction on [-]."""
+    hamaker: float = 1e-19
+    """Hamaker constant A [J]."""
+    z0: float = 0.5e-9
+    """Van der Waals cut-off distance z0 [m]."""
+    walls: bool = True
+    """Whether wall contacts get the same cohesion [-]."""
+
+    def interaction_range(self, r_max: float) -> float:
+        """Largest gap [m] at which a force can still act (neighbour rows must reach it)."""
+        reach = 0.0
+        if self.capillary and self.water_content > 0:
+            vb = 2.0 * self.water_content * 4.0 / 3.0 * math.pi * r_max**3
+            reach = max(reach, (1.0 + 0.5 * self.contact_angle) * vb ** (1.0 / 3.0))
+        if self.vdw:
+            reach = max(reach, 0.25 * 0.5 * r_max)  # z_max = R_eq/4, R_eq ≤ r_max/2
+        return reach
+
+
+def cohesion_params() -> tuple[Param, ...]:
+    """Cohesion parameters (Table 2 defaults)."""
+    return (
+        Param("capillary", False, "-", "capillary bridges (Soulié force, Lian rupture) on|off", bool),
+        Param("water_content", 0.0, "-", "liquid volume per solid volume ω_c (0 with relative_humidity > 0: from humidity)", float, low=0.0, high=0.5),
+        Param("relative_humidity", 0.0, "-", "relative humidity RH as a fraction (0.5 = 50 %); gives ω_c via seed eqs 2.21-2.27", float, low=0.0, high=1.0),
+        Param("temperature_C", 25.0, "degC", "temperature for the humidity → water content conversion", float, low=-40.0, high=100.0),
+        Param("surface_tension", 0.072, "N/m", "liquid surface tension γ", float, low=0.0, low_open=True),
+        Param("contact_angle", 0.0, "deg", "liquid-solid contact angle θ", float, low=0.0, high=90.0),
+        Param("vdw", False, "-", "van der Waals attraction on|off", bool),
+        Param("hamaker", 1e-19, "J", "Hamaker constant A (1e-20..1e-19 J)", float, low=0.0, low_open=True),
+        Param("z0", 0.5e-9, "m", "van der Waals cut-off distance z0", float, low=0.0, low_open=True),
+        Param("wall_cohesion", True, "-", "walls get the same cohesion on|off", bool),
+    )
+
+
+def cohesion_from(values: dict[str, Any], porosity: float) -> Cohesion:
+    """Build a :class:`Cohesion` from validated parameters; ``porosity`` for the RH conversion."""
+    wc = values["water_content"]
+    rh = values["relative_humidity"]
+    if wc > 0 and rh > 0:
+        raise ParamError("relative_humidity", "give water_content or relative_humidity, not both")
+    if rh > 0:
+        wc = water_content_from_humidity(rh, values["temperature_C"], porosity)
+    if values["capillary"] and wc <= 0:
+        raise ParamError("water_content", "capillary bridges need water_content > 0 or relative_humidity > 0")
+    return Cohesion(
+        capillary=values["capillary"],
+        water_content=wc,
+        surface_tension=values["surface_tension"],
+        contact_angle=math.radians(values["contact_angle"]),
+        vdw=values["vdw"],
+        hamaker=values["hamaker"],
+        z0=values["z0"],
+        walls=values["wall_cohesion"],
+    )

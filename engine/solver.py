@@ -132,6 +132,17 @@ class Simulator:
             )
         if b.wall_count:
             wp.launch(kc.clear_wall_forces, b.wall_count, inputs=[], outputs=[b.wall_f], device=d)
+        if N and b.any_capillary:
+            wp.launch(
+                kc.eval_bridges,
+                N,
+                inputs=[
+                    b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.particle_nbridge, b.world_status,
+                    b.world_capillary, b.world_water_content, b.world_theta, K, b.nbr_count, b.nbr_index,
+                ],
+                outputs=[b.nbr_state, b.particle_nbridge_next],
+                device=d,
+            )
         if N:
             wp.launch(
                 kc.eval_contacts,
@@ -141,10 +152,15 @@ class Simulator:
                     b.particle_radius0, b.particle_growth, b.world_status, b.world_law, b.world_modulus, b.world_kn_ks,
                     b.world_beta_n, b.world_beta_s, b.world_mu_now, b.world_mu_wall_now, b.world_density,
                     b.world_thickness, b.world_mass_model, b.world_dashpot, b.world_dt, b.world_overlap_limit,
+                    b.world_capillary, b.world_water_content, b.world_gamma, b.world_theta, b.world_vdw, b.world_hamaker,
+                    b.world_z0, b.world_wall_cohesion,
                     b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_v, b.wall_active, K,
-                    b.nbr_count, b.nbr_index,
+                    b.nbr_count, b.nbr_index, b.nbr_state, b.particle_nbridge_next,
                 ],
-                outputs=[b.nbr_shear, b.pw_id, b.pw_shear, b.particle_f, b.particle_t, b.particle_ncontact, b.particle_fsum, b.wall_f, b.world_fail],
+                outputs=[
+                    b.nbr_shear, b.pw_id, b.pw_shear, b.pw_state, b.particle_nbridge, b.particle_f, b.particle_t,
+                    b.particle_ncontact, b.particle_fsum, b.wall_f, b.world_fail,
+                ],
                 device=d,
             )
             wp.launch(
