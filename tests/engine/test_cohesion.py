@@ -1,0 +1,137 @@
+"""Cohesion laws (SPEC §3-4): Soulié capillary force, rupture, van der Waals, RH → ω_c,
+bridge hysteresis and liquid conservation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+from engine.contact import capillary_force, rupture_distance, vdw_force
+from engine.genesis import jittered_positions
+from engine.model import Batch, WorldSpec, critical_timestep
+from engine.params import Cohesion, Material, water_content_from_humidity
+from engine.solver import Simulator
+
+R = 0.2e-3
+GAMMA = 0.072
+VB = 0.01 * R**3  # V* = V_b/R_a³ = 0.01
+
+
+def test_soulie_force_hand_values():
+    # R_a = R_b = 0.2 mm, V* = 0.01, θ = 0, γ = 0.072 N/m; ln V* = -4.60517
+    # a = -1.1·0.01^-0.53 = -12.6297, b = -0.0082 ln V* + 0.48 = 0.517762,
+    # c = 0.0018 ln V* + 0.078 = 0.0697107, π γ sqrt(R_a R_b) = 4.52389e-5 N
+    # D = 0:      F = 4.52389e-5 (c + e^b)                    = 7.9075e-5 N
+    # D = R/100:  F = 4.52389e-5 (c + e^(a·0.01 + b))         = 7.0068e-5 N
+    # D = 0.999 D_rupture, D_rupture = V_b^(1/3) = 4.3089e-5 m: a D/R = -2.7183 → 8.1637e-6 N
+    # float32 evaluation: 1e-5 relative
+    assert capillary_force(0.0, R, R, VB, GAMMA, 0.0) == pytest.approx(7.9075e-5, rel=1e-4)
+    assert capillary_force(R / 100, R, R, VB, GAMMA, 0.0) == pytest.approx(7.0068e-5, rel=1e-4)
+    d_rup = rupture_distance(VB, 0.0)
+    assert d_rup == pytest.approx(4.3089e-5, rel=1e-4)
+    assert capillary_force(0.999 * d_rup, R, R, VB, GAMMA, 0.0) == pytest.approx(8.1637e-6, rel=2e-4)
+    # in overlap the force keeps its D = 0 value
+    assert capillary_force(-1e-6, R, R, VB, GAMMA, 0.0) == pytest.approx(7.9075e-5, rel=1e-4)
+    # R_a is the larger radius whatever the argument order
+    assert capillary_force(1e-6, R, 0.5 * R, VB, GAMMA, 0.3) == capillary_force(1e-6, 0.5 * R, R, VB, GAMMA, 0.3)
+    # contact angle: D_rupture = (1 + θ/2) V_b^(1/3)
+    assert rupture_distance(VB, 0.5) == pytest.approx(1.25 * 4.3089e-5, rel=1e-4)
+
+
+def test_vdw_hand_values():
+    # A = 1e-19 J, z0 = 0.5 nm, R_a = R_b = 0.2 mm → R_eq = 0.1 mm, z_max = R_eq/4 = 25 µm
+    A, z0, req = 1e-19, 0.5e-9, 1e-4
+    assert vdw_force(0.5 * z0, R, R, A, z0) == pytest.approx(3.3333e-6, rel=1e-4)  # A R_eq z/(6 z0³)
+    assert vdw_force(z0, R, R, A, z0) == pytest.approx(6.6667e-6, rel=1e-4)  # A R_eq/(6 z0²)
+    assert vdw_force(10 * z0, R, R, A, z0) == pytest.approx(6.6667e-8, rel=1e-4)  # A R_eq/(6·(10 z0)²)
+    assert vdw_force(0.999 * req / 4, R, R, A, z0) == pytest.approx(A * req / (6 * (0.999 * req / 4) ** 2), rel=1e-4)
+    assert vdw_force(1.001 * req / 4, R, R, A, z0) == 0.0
+    assert vdw_force(0.0, R, R, A, z0) == 0.0
+    assert vdw_force(-1e-7, R, R, A, z0) == 0.0
+
+
+def test_water_content_from_relative_humidity():
+    # t = 25 °C: e_w = 0.61094 exp(17.625·25/268.04) kPa = 3161.7 Pa;
+    # AH = 0.5·3161.7/(461.5·298.15) = 0.011489 kg/m³; ω_c = 0.35/0.65 · AH/1000 = 6.1865e-6
+    assert water_content_from_humidity(0.5, 25.0, 0.35) == pytest.approx(6.1865e-6, rel=1e-4)
+
+
+def pair_world(wc=0.01, capillary=True, vdw=False):
+    mat = Material(gravity=0.0, local_damping=0.0, cor=0.5)
+    coh = Cohesion(capillary=capillary, water_content=wc, vdw=vdw)
+    x = np.array([[0.0, 0.0], [3 * R, 0.0]])
+    return WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=0.01 * critical_timestep(mat, R, R), cohesion=coh)
+
+
+def force_at_gaps(spec, gaps, device):
+    """Teleport disc b to each gap in turn (at rest) and read the force on disc a."""
+    b = Batch([spec], device=device)
+    sim = Simulator(b)
+    out = []
+    for g in gaps:
+        b.particle_x.assign(np.array([[0.0, 0.0], [2 * R + g, 0.0]], dtype=np.float32))
+        b.particle_v.zero_()
+        sim.step()
+        out.append(b.particle_f.numpy()[0, 0])
+    return np.array(out)
+
+
+def test_bridge_hysteresis(device):
+    # V_b = V_L,a + V_L,b = 2 ω_c (4/3) π R³ (one bridge each); D_rupture = V_b^(1/3)
+    wc = 0.01
+    vb = 2 * wc * 4 / 3 * math.pi * R**3
+    d_rup = vb ** (1 / 3)
+    approach = [2 * d_rup, 0.9 * d_rup, 0.5 * d_rup, 0.1 * d_rup, 1e-9]
+    contact = [-1e-7]
+    retreat = [1e-9, 0.1 * d_rup, 0.5 * d_rup, 0.9 * d_rup, 0.99 * d_rup, 1.02 * d_rup, 0.9 * d_rup]
+    f = force_at_gaps(pair_world(wc), approach + contact + retreat, device)
+    fa, fr = f[: len(approach)], f[len(approach) + 1 :]
+    # approaching from afar: no bridge until contact
+    np.testing.assert_array_equal(fa, 0.0)
+    # pulled apart: the bridge pulls a towards b (+x) with Soulié's force up to rupture...
+    for g, fx in zip(retreat[:5], fr[:5]):
+        assert fx == pytest.approx(capillary_force(g, R, R, vb, GAMMA, 0.0), rel=2e-3)
+    # ...and once ruptured it does not come back when the gap closes again
+    assert fr[5] == 0.0 and fr[6] == 0.0
+
+
+def test_liquid_is_conserved_over_bridges(device):
+    # Σ over bridges of V_b = Σ over bridged particles of V_L,i (each particle's
+    # liquid split evenly among its n_i bridges, seed eq 2.20)
+    rng = np.random.default_rng(2)
+    mat = Material(gravity=9.81, local_damping=0.3, friction=0.3)
+    n = 40
+    radii = rng.uniform(0.8 * R, 1.2 * R, n)
+    x, s0 = jittered_positions(rng, radii, (R, R), (21 * R, 40 * R))
+    walls = np.array([[0, 0, 22 * R, 0], [0, 0, 0, 60 * R], [22 * R, 0, 22 * R, 60 * R]])
+    wc = 0.02
+    spec = WorldSpec(mat, x, radii * s0, lo=(-R, -R), hi=(23 * R, 61 * R), dt=0.1 * critical_timestep(mat, 0.4 * R, R), walls=walls, cohesion=Cohesion(capillary=True, water_content=wc))
+    b = Batch([spec], device=device)
+    sim = Simulator(b)
+    sim.steps(8000)  # ~0.2 s: the pile has fallen and bridged
+    assert b.world_status.numpy()[0] == 0, b.world_fail.numpy()
+    K = b.row_capacity
+    state = b.nbr_state.numpy().reshape(n, K)
+    idx = b.nbr_index.numpy().reshape(n, K)
+    cnt = b.nbr_count.numpy()
+    nb = b.particle_nbridge.numpy()
+    r = b.particle_radius.numpy().astype(float)
+    vl = wc * 4 / 3 * math.pi * r**3
+    pairs = {}
+    for i in range(n):
+        for s in range(cnt[i]):
+            if state[i, s]:
+                pairs.setdefault((min(i, idx[i, s]), max(i, idx[i, s])), 0)
+                pairs[min(i, idx[i, s]), max(i, idx[i, s])] += 1
+    assert len(pairs) > 10
+    assert all(v == 2 for v in pairs.values())  # both rows agree on every bridge
+    counts = np.zeros(n, int)
+    for a, c in pairs:
+        counts[a] += 1
+        counts[c] += 1
+    np.testing.assert_array_equal(counts, nb)
+    total_bridges = sum(vl[a] / nb[a] + vl[c] / nb[c] for a, c in pairs)
+    assert total_bridges == pytest.approx(vl[nb > 0].sum(), rel=1e-12)
