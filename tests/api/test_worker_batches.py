@@ -6,7 +6,8 @@ from sqlalchemy import select, update
 
 from api.registry import Registry
 from api.settings import Settings
-from api.worker import Worker, claim_batch, requeue_expired
+from api.claims import claim_batch, requeue_expired
+from api.worker import Worker
 from db.models import Case, utcnow
 
 
@@ -108,7 +109,7 @@ def test_lease_expired_too_often_fails_the_case(client, app, settings):
 
 
 def test_late_results_of_a_lost_lease_are_dropped(client, app, settings, fake):
-    from api.worker import write_results
+    from api.claims import write_results
 
     sid = submit(client, sweep={"cor": [0.2]})
     with app.state.db.session() as s:
@@ -182,7 +183,7 @@ def test_numpy_and_nan_metrics_are_stored_as_plain_json(client, app, settings, f
 def test_start_requeues_cases_of_dead_local_processes_at_once(client, app, settings, fake):
     import socket
 
-    from api.worker import requeue_orphans
+    from api.claims import requeue_orphans
 
     sid = submit(client, sweep={"cor": [0.2, 0.4, 0.6]})
     host = socket.gethostname()
