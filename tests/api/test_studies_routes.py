@@ -128,3 +128,14 @@ def test_scenarios_and_health(client):
     assert client.get("/scenarios/nope").status_code == 404
     h = client.get("/health").json()
     assert h["status"] == "ok" and h["database"] == "sqlite"
+
+
+def test_openapi_lists_every_route_with_a_response_model(client):
+    spec = client.get("/openapi.json").json()
+    for path, method in [("/studies", "post"), ("/studies", "get"), ("/studies/{study_id}", "get"),
+                         ("/studies/{study_id}/cancel", "post"), ("/studies/{study_id}/cases", "get"),
+                         ("/studies/{study_id}/results", "get"), ("/cases/{case_id}", "get"),
+                         ("/scenarios", "get"), ("/health", "get")]:
+        ok = spec["paths"][path][method]["responses"]["202" if method == "post" and path == "/studies" else "200"]
+        assert "$ref" in str(ok["content"]["application/json"]["schema"]), (path, method)
+    assert client.get("/docs").status_code == 200
