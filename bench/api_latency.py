@@ -62,14 +62,15 @@ def wait_done(url: str, sid: str, timeout_s: float = 300) -> None:
 
 
 async def client_loop(url: str, routes: list[tuple[str, str]], n: int, think_s: float, out: dict[str, list[float]],
-                      deadline: float, start_delay_s: float) -> None:
-    """One reader: ``n`` GETs cycling through ``routes`` (label, path), ``think_s`` apart."""
-    await asyncio.sleep(start_delay_s)
+                      deadline: float, start_delay_s: float, warmed: asyncio.Barrier) -> None:
+    """One reader: a warm-up GET (connection opened; counted apart), then, once every reader is
+    warm, ``n`` GETs cycling through ``routes`` (label, path), ``think_s`` apart."""
     async with httpx.AsyncClient(base_url=url, timeout=30) as c:
         t0 = time.perf_counter()
-        (await c.get(routes[0][1])).raise_for_status()  # opens the connection; counted apart
+        (await c.get(routes[0][1])).raise_for_status()
         out.setdefault("warm-up (first request of each client)", []).append(time.perf_counter() - t0)
-        await asyncio.sleep(think_s)
+        await warmed.wait()
+        await asyncio.sleep(start_delay_s)
         for i in range(n):
             if time.monotonic() > deadline:
                 return
@@ -118,8 +119,9 @@ def main() -> None:
         deadline = t0 + args.max_seconds
 
         async def run():
+            warmed = asyncio.Barrier(args.clients)
             await asyncio.gather(*(client_loop(url, routes[k % len(routes):] + routes[:k % len(routes)], args.requests,
-                                               args.think_s, lat, deadline, args.think_s * k / args.clients)
+                                               args.think_s, lat, deadline, args.think_s * k / args.clients, warmed)
                                    for k in range(args.clients)))
 
         asyncio.run(run())
