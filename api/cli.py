@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import sys
 
 import click
@@ -61,10 +62,11 @@ def worker(device, database_url):
     settings = _settings(device, database_url)
     w = Worker(Database(settings.database_url), settings)
     click.echo(f"gelsweep worker {settings.worker_id} on {settings.device}, store {settings.database_url}", err=True)
+    signal.signal(signal.SIGTERM, lambda *_: w.stop(timeout=0))  # a batch in flight goes back to the queue
     try:
         w.loop()
     except KeyboardInterrupt:
-        pass
+        w.stop(timeout=0)
 
 
 @click.command()

@@ -54,18 +54,19 @@ class EngineProcess:
     def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None]) -> list:
         if self.proc is None or not self.proc.is_alive():
             self._start()
-        self.progress.value = 0.0
-        self.conn.send((scenario, cases, device))
+        proc, conn, shared = self.proc, self.conn, self.progress  # close() may clear them meanwhile
+        shared.value = 0.0
+        conn.send((scenario, cases, device))
         try:
-            while not self.conn.poll(self.poll_s):
-                if not self.proc.is_alive():
+            while not conn.poll(self.poll_s):
+                if not proc.is_alive():
                     raise EOFError
-                progress(self.progress.value, "")
-            ok, payload = self.conn.recv()
+                progress(shared.value, "")
+            ok, payload = conn.recv()
         except (EOFError, OSError):
-            self.proc.join(5)
-            code, self.proc = self.proc.exitcode, None
-            raise RuntimeError(f"engine process died (exit code {code})") from None
+            proc.join(5)
+            self.proc = None
+            raise RuntimeError(f"engine process died (exit code {proc.exitcode})") from None
         if not ok:
             raise RuntimeError(payload)
         return payload

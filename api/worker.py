@@ -95,7 +95,8 @@ class Worker:
             error = None
         except Exception as exc:
             results, error = None, f"{type(exc).__name__}: {exc}"
-            log.error("batch failed: %s\n%s", error, traceback.format_exc())
+            if not self._stop.is_set():
+                log.error("batch failed: %s\n%s", error, traceback.format_exc())
         finally:
             done.set()
             beat.join()
