@@ -51,22 +51,27 @@ def curves_svg(curves: list[tuple[str, dict[str, list]]], x: str, y: str, x_unit
         return _svg(fig)
 
 
-def metrics_svg(points: dict[str, list[tuple[float, float]]], x: str, x_unit: str, units: dict[str, str]) -> bytes:
-    """One panel per metric: metric against the swept parameter (mean and spread over seeds)."""
+def metrics_svg(points: dict[str, dict[str, list[tuple[float, float]]]], x: str, x_unit: str,
+                units: dict[str, str]) -> bytes:
+    """One panel per metric, against the swept parameter ``x``: every case as a dot, the mean over
+    seeds as a line; one line per group (the values of the other swept parameters)."""
     names = list(points) or ["(no results yet)"]
     with _lock:
         fig = Figure(figsize=(3.4 * len(names), 3.2))
         for k, name in enumerate(names):
             ax = fig.add_subplot(1, len(names), k + 1)
-            pts = sorted(points.get(name, []))
-            if pts:
-                xs = sorted({p[0] for p in pts})
+            groups = points.get(name, {})
+            for g, (group, pts) in enumerate(sorted(groups.items())):
+                xs = sorted({u for u, _ in pts})
                 means = [sum(v for u, v in pts if u == xv) / sum(1 for u, _ in pts if u == xv) for xv in xs]
-                ax.plot([p[0] for p in pts], [p[1] for p in pts], "o", ms=4, alpha=0.5, color="C0")
-                ax.plot(xs, means, "-", color="C0")
+                color = f"C{g % 10}"
+                ax.plot([u for u, _ in pts], [v for _, v in pts], "o", ms=4, alpha=0.5, color=color)
+                ax.plot(xs, means, "-", color=color, label=group or None)
             ax.set_xlabel(label(x, x_unit))
             ax.set_ylabel(label(name, units.get(name, "-")))
             ax.grid(alpha=0.3)
+            if k == 0 and 1 < len(groups) <= 10:
+                ax.legend(fontsize=7, frameon=False)
         fig.tight_layout()
         return _svg(fig)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -10,6 +11,11 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 DEFAULT_URL = "sqlite:///gelsweep.db"
+
+
+def _compact_json(obj) -> str:
+    """JSON columns without spaces: curves are long lists of numbers."""
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False)
 MIGRATIONS = Path(__file__).with_name("migrations")
 
 
@@ -19,6 +25,7 @@ def make_engine(url: str = DEFAULT_URL, busy_timeout_ms: int = 30_000) -> Engine
         engine = create_engine(
             url,
             connect_args={"check_same_thread": False, "timeout": busy_timeout_ms / 1000},
+            json_serializer=_compact_json,
             pool_size=20,
             max_overflow=40,
         )
@@ -33,7 +40,7 @@ def make_engine(url: str = DEFAULT_URL, busy_timeout_ms: int = 30_000) -> Engine
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=40)
+    return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=40, json_serializer=_compact_json)
 
 
 def migrate(engine: Engine, revision: str = "head") -> None:

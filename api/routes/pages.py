@@ -27,6 +27,7 @@ from ..tables import case_table, study_cases, unit_of
 from .studies import get_study_or_404, study_public, summary, validated_cases
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
+PAGE_ROWS = 500  # cases shown in a study page's table; the CSV has them all
 templates = Jinja2Templates(directory=Path(__file__).parent.parent / "templates")
 SVG = "image/svg+xml"
 
@@ -103,7 +104,8 @@ async def study_page(study_id: str, request: Request, session: SessionDep, regis
     series = list(getattr(scenario, "series_columns", {}) or {})
     finished = sum(info.counts[s] for s in ("done", "failed", "cancelled"))
     return templates.TemplateResponse(request, "study.html", {
-        "s": info, "table": table, "columns": shown, "version": finished, "series": series,
+        "s": info, "rows": table.rows[:PAGE_ROWS], "hidden": max(0, len(table.rows) - PAGE_ROWS),
+        "columns": shown, "version": finished, "series": series,
         "running": info.status in ("queued", "running")})
 
 
@@ -120,8 +122,12 @@ def _curve_axes(scenario, study: Study, session):
     return None, None, None
 
 
+def _fmt(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def _legend(case: Case, swept: list[str], many_seeds: bool) -> str:
-    parts = [f"{p}={case.params.get(p):g}" if isinstance(case.params.get(p), float) else f"{p}={case.params.get(p)}" for p in swept]
+    parts = [f"{p}={_fmt(case.params.get(p))}" for p in swept]
     if many_seeds:
         parts.append(f"seed {case.seed}")
     return ", ".join(parts) or case.id
@@ -157,15 +163,17 @@ def study_metrics(study_id: str, session: SessionDep, registry: RegistryDep, v: 
                 if isinstance(val, (int, float)) and not isinstance(val, bool) and m not in numeric:
                     numeric.append(m)
         names = plots.plot_metrics(study.scenario, numeric)
-        points = {m: [] for m in names}
+        others = study.swept[1:]  # one line per combination of the other swept values
+        points: dict[str, dict[str, list]] = {m: {} for m in names}
         for c in cases:
             xv = c.params.get(x) if x else c.index
-            if not isinstance(xv, (int, float)):
+            if not isinstance(xv, (int, float)) or isinstance(xv, bool):
                 continue
+            group = ", ".join(f"{o}={_fmt(c.params.get(o))}" for o in others)
             for m in names:
                 val = (c.result.metrics if c.result else {}).get(m)
-                if isinstance(val, (int, float)):
-                    points[m].append((float(xv), float(val)))
+                if isinstance(val, (int, float)) and not isinstance(val, bool):
+                    points[m].setdefault(group, []).append((float(xv), float(val)))
         return plots.metrics_svg(points, x or "case index", x_unit, {m: unit_of(m) for m in names})
 
     return Response(_cache.get((study.id, "metrics", _done(session, study)), render), media_type=SVG)

@@ -65,3 +65,10 @@ def test_cancel_button_cancels_and_returns_to_the_page(client):
     assert r.status_code == 303 and r.headers["location"] == f"/ui/studies/{sid}"
     assert client.get(f"/studies/{sid}").json()["counts"]["cancelled"] == 2
     assert "cancel queued cases" not in client.get(f"/ui/studies/{sid}").text
+
+
+def test_metric_plot_draws_one_line_per_value_of_the_other_axis(client, worker):
+    sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0], "friction": [0.1, 0.3]}}).json()["id"]
+    worker.run_once()
+    svg = client.get(f"/ui/studies/{sid}/metrics.svg").text
+    assert "friction=0.1" in svg and "friction=0.3" in svg  # the legend names both groups

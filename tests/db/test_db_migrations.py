@@ -48,3 +48,16 @@ def test_deleting_a_study_removes_its_cases_and_results(tmp_path):
         s.delete(s.get(Study, "s1"))
         s.commit()
         assert s.get(Case, "c1") is None and s.get(Result, "c1") is None
+
+
+def test_json_columns_are_compact_and_refuse_nan(tmp_path):
+    import pytest
+
+    d = Database(f"sqlite:///{tmp_path / 'a.db'}")
+    with d.session() as s:
+        s.add(Study(id="s1", scenario="x", spec={"a": [1, 2]}, case_count=0, engine_version="0"))
+        s.commit()
+        assert s.execute(text("select spec from studies")).scalar() == '{"a":[1,2]}'
+        s.add(Study(id="s2", scenario="x", spec={"a": float("nan")}, case_count=0, engine_version="0"))
+        with pytest.raises(Exception):
+            s.commit()
