@@ -19,8 +19,9 @@ class UnknownScenario(KeyError):
 def _registry() -> dict[str, Scenario]:
     from .collision import CollisionScenario
     from .compression import CompressionScenario
+    from .extrusion import ExtrusionScenario
 
-    return {s.name: s for s in (CollisionScenario(), CompressionScenario())}
+    return {s.name: s for s in (CollisionScenario(), CompressionScenario(), ExtrusionScenario())}
 
 
 _REG: dict[str, Scenario] | None = None

@@ -1,0 +1,489 @@
+"""Scenario ``extrusion``: contact forces in a syringe during extrusion bioprinting (SPEC §8, seed ch. 5).
+
+A 2D syringe of wall segments (``engine/geometry.py``): barrel, converging nozzle,
+needle of inner diameter d and length L, a substrate at the stand-off below the needle
+exit and a piston. Genesis fills the barrel with discs (r = 10 µm by default, seed
+erratum 9) whose radii grow without friction or gravity, then settle under gravity
+with μ = 0 while a temporary wall closes the needle exit, so the cone and the needle
+fill as in a primed syringe. Then the Table 4 parameters are switched on, the outlet
+wall is removed, the piston is placed just above the material and moves down at
+``piston_speed``. Material that leaves the domain (rolls off the substrate) is removed
+and counted as lost.
+
+Outputs per world, all gathered on the device and read once at the end:
+mean contact force per monitoring region (entry, center, exit, substrate) as a time
+series and averaged over the steady window (the last ``steady_fraction`` of the
+piston's travel), the force-chain component ratio μ_c per region (seed eq 5.1), the
+piston force, the masses in barrel, needle, flight, deposit and lost versus time, and
+a time-averaged binned contact-force field for contour plots.
+
+Defaults the seed does not give (particles of r = 10 µm, d = 20 µm):
+
+- ``barrel_width`` 1 mm: 50 diameters, twice the widest needle swept (500 µm), so
+  every needle is a real contraction and the barrel holds ~2000 discs at 1 mm fill;
+- ``cone_angle`` 45° half-angle (a 90° included cone, as in common Luer tips): the cone
+  is then (B - d)/2 tall, 250-400 µm, comparable to the needles;
+- ``fill_height`` 1 mm: material for 0.3 mm of piston travel plus a 0.7 mm reservoir,
+  so the steady window is not starved;
+- ``standoff`` 0.3 mm: between 0.6 and 1.5 needle diameters, the usual printing
+  range (stand-off ≈ nozzle diameter), and 15 particle diameters, so the substrate
+  band and the exit band never overlap;
+- ``substrate_width`` 2 mm: twice the barrel, room for the deposited heap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..contact import particle_mass
+from ..genesis import jittered_positions, particle_count, random_radii
+from ..geometry import REGIONS, Syringe
+from ..model import WorldSpec, critical_timestep
+from ..params import Param, material_from, material_params
+from .base import Case, Scenario, require
+from .common import run_batch
+
+GROW, SETTLE, EXTRUDE = 0, 1, 2
+GENESIS_DAMPING = 0.7  # strong local damping while the syringe is filled: only its end state matters
+PISTON_GAP = 0.25  # the piston starts this many mean radii above the highest particle [-]
+FIELD_BIN_DIAMETERS = 2.0  # contour field bin size in mean diameters [-]
+FIELD_MAX_BINS = 160  # per axis
+MAX_CELLS = 4_000_000  # cell-grid size of one world, so a mistyped length fails fast
+SERIES_COLUMNS = ("time_s", "piston_y_m", "piston_force_N", "barrel_mass_kg", "needle_mass_kg", "in_flight_mass_kg", "deposited_mass_kg", "lost_mass_kg")
+
+PARAMS = material_params() + (
+    Param("radius", 10e-6, "m", "mean particle radius (seed §5.2: 10 µm)", float, low=0.0, low_open=True),
+    Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
+    Param("porosity", 0.25, "-", "target porosity of the generation box, for N = 4A(1-n)/(π<d²>) (seed §3.2)", float, low=0.05, high=0.9),
+    Param("particles", 0, "-", "number of particles; 0 = from porosity and the generation box", int, low=0, high=500000),
+    Param("nozzle_diameter", 200e-6, "m", "needle inner diameter d", float, low=0.0, low_open=True),
+    Param("needle_length", 0.25e-3, "m", "needle length L", float, low=0.0, low_open=True),
+    Param("barrel_width", 1.0e-3, "m", "barrel inner width B (seed gives none: 2× the widest needle swept)", float, low=0.0, low_open=True),
+    Param("cone_angle", 45.0, "deg", "nozzle half-angle between cone wall and needle axis", float, low=5.0, high=85.0),
+    Param("fill_height", 1.0e-3, "m", "height of the barrel box filled with particles at genesis", float, low=0.0, low_open=True),
+    Param("standoff", 0.3e-3, "m", "gap between needle exit and substrate", float, low=0.0, low_open=True),
+    Param("substrate_width", 2.0e-3, "m", "substrate width; material rolling off its ends is lost", float, low=0.0, low_open=True),
+    Param("piston_speed", 1e-3, "m/s", "piston speed (seed: 1 mm/s)", float, low=0.0, low_open=True),
+    Param("piston_travel", 0.3e-3, "m", "piston travel after the outlet opens; duration = travel/speed", float, low=0.0, low_open=True),
+    Param("sample_interval", 1e-3, "s", "time between samples of forces and masses", float, low=0.0, low_open=True),
+    Param("steady_fraction", 0.5, "-", "last fraction of the travel averaged for the steady-state metrics", float, low=0.0, high=1.0, low_open=True),
+    Param("settle_tolerance", 1e-2, "-", "mean unbalanced force / mean weight that ends settling (the fill is disturbed at once by the opening: no strict equilibrium needed)", float, low=0.0, low_open=True),
+    Param("domain_height", 0.0, "m", "largest allowed height substrate→barrel top; 0 = as the geometry needs", float, low=0.0),
+)
+
+
+def syringe_from(p: dict) -> Syringe:
+    return Syringe(
+        nozzle_diameter=p["nozzle_diameter"],
+        needle_length=p["needle_length"],
+        barrel_width=p["barrel_width"],
+        cone_angle=p["cone_angle"],
+        fill_height=p["fill_height"],
+        standoff=p["standoff"],
+        substrate_width=p["substrate_width"],
+        radius=p["radius"],
+        radius_max=p["radius"] * (1.0 + p["radius_spread"]),
+    )
+
+
+@wp.kernel
+def update_extrusion_worlds(
+    world_particle_start: wp.array(dtype=int),
+    world_particle_count: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    particle_radius0: wp.array(dtype=float),
+    particle_growth: wp.array(dtype=float),
+    particle_f: wp.array(dtype=wp.vec2),
+    particle_ncontact: wp.array(dtype=int),
+    world_density: wp.array(dtype=float),
+    world_thickness: wp.array(dtype=float),
+    world_mass_model: wp.array(dtype=int),
+    world_gravity: wp.array(dtype=float),
+    world_mu: wp.array(dtype=float),
+    world_mu_wall: wp.array(dtype=float),
+    world_alpha: wp.array(dtype=float),
+    world_time: wp.array(dtype=wp.float64),
+    wall_f: wp.array(dtype=wp.vec2),
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps
+    cfg_f: wp.array2d(dtype=float),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max
+    # outputs
+    world_status: wp.array(dtype=int),
+    world_gravity_now: wp.array(dtype=float),
+    world_mu_now: wp.array(dtype=float),
+    world_mu_wall_now: wp.array(dtype=float),
+    world_alpha_now: wp.array(dtype=float),
+    world_radius_scale: wp.array(dtype=float),
+    wall_anchor0: wp.array(dtype=wp.vec2),
+    wall_anchor1: wp.array(dtype=wp.vec2),
+    wall_t0: wp.array(dtype=wp.float64),
+    wall_v: wp.array(dtype=wp.vec2),
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
+    wall_active: wp.array(dtype=int),
+    world_sample_slot: wp.array(dtype=int),
+    state_i: wp.array2d(dtype=int),  # phase, phase_step, samples, bottomed
+    state_f: wp.array2d(dtype=float),  # t_open, mass, unbalanced, coordination, material top
+    series: wp.array3d(dtype=float),
+):
+    w = wp.tid()
+    world_sample_slot[w] = -1
+    if world_status[w] != 0:
+        return
+    phase = state_i[w, 0]
+    ps = state_i[w, 1] + 1
+    state_i[w, 1] = ps
+    start = world_particle_start[w]
+    count = world_particle_count[w]
+    rho = world_density[w]
+    th = world_thickness[w]
+    mm = world_mass_model[w]
+    g = world_gravity[w]
+    pw = cfg_i[w, 7]
+
+    if phase == 0:
+        grow = cfg_i[w, 0]
+        s0 = cfg_f[w, 0]
+        frac = wp.min(1.0, float(ps) / float(wp.max(grow, 1)))
+        world_radius_scale[w] = s0 + (1.0 - s0) * frac
+        world_gravity_now[w] = 0.0
+        world_mu_now[w] = 0.0
+        world_mu_wall_now[w] = 0.0
+        world_alpha_now[w] = cfg_f[w, 2]
+        if ps >= grow + cfg_i[w, 1]:
+            state_i[w, 0] = 1
+            state_i[w, 1] = 0
+            world_radius_scale[w] = 1.0
+    elif phase == 1:
+        world_gravity_now[w] = g
+        if ps % cfg_i[w, 2] == 0:
+            unbal = float(0.0)
+            weight = float(0.0)
+            for k in range(count):
+                i = start + k
+                if particle_active[i] != 0:
+                    m = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
+                    unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * g))
+                    weight += m * g
+            ratio = unbal / wp.max(weight, 1e-30)
+            state_f[w, 2] = ratio
+            if (ps >= cfg_i[w, 3] and ratio < cfg_f[w, 1]) or ps >= cfg_i[w, 4]:
+                # syringe filled: Table 4 parameters on, outlet open, piston just above the material
+                top = float(-1e30)
+                mass = float(0.0)
+                nc = int(0)
+                na = int(0)
+                for k in range(count):
+                    i = start + k
+                    if particle_active[i] != 0:
+                        top = wp.max(top, particle_x[i][1] + particle_radius[i])
+                        mass += particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
+                        nc += particle_ncontact[i]
+                        na += 1
+                yp = top + cfg_f[w, 4]
+                a0 = wall_anchor0[pw]
+                a1 = wall_anchor1[pw]
+                wall_anchor0[pw] = wp.vec2(a0[0], yp)
+                wall_anchor1[pw] = wp.vec2(a1[0], yp)
+                wall_p0[pw] = wp.vec2(a0[0], yp)
+                wall_p1[pw] = wp.vec2(a1[0], yp)
+                wall_t0[pw] = world_time[w]
+                wall_v[pw] = wp.vec2(0.0, -cfg_f[w, 3])
+                wall_active[cfg_i[w, 8]] = 0
+                world_mu_now[w] = world_mu[w]
+                world_mu_wall_now[w] = world_mu_wall[w]
+                world_alpha_now[w] = world_alpha[w]
+                state_f[w, 0] = float(world_time[w])
+                state_f[w, 1] = mass
+                state_f[w, 3] = float(nc) / float(wp.max(na, 1))
+                state_f[w, 4] = top
+                state_i[w, 0] = 2
+                state_i[w, 1] = 0
+    else:
+        k = state_i[w, 2]
+        if (ps - 1) % cfg_i[w, 5] == 0 and k < cfg_i[w, 6]:
+            y_top = cfg_f[w, 5]
+            m_barrel = float(0.0)
+            m_needle = float(0.0)
+            m_flight = float(0.0)
+            m_dep = float(0.0)
+            m_lost = float(0.0)
+            for q in range(count):
+                i = start + q
+                m = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
+                y = particle_x[i][1]
+                if particle_active[i] == 0:
+                    m_lost += m
+                elif y > y_top:
+                    m_barrel += m
+                elif y >= 0.0:
+                    m_needle += m
+                elif particle_ncontact[i] == 0:
+                    m_flight += m
+                else:
+                    m_dep += m
+            series[w, k, 0] = float(world_time[w]) - state_f[w, 0]
+            series[w, k, 1] = wall_p0[pw][1]
+            series[w, k, 2] = wall_f[pw][1]
+            series[w, k, 3] = m_barrel
+            series[w, k, 4] = m_needle
+            series[w, k, 5] = m_flight
+            series[w, k, 6] = m_dep
+            series[w, k, 7] = m_lost
+            world_sample_slot[w] = k
+            state_i[w, 2] = k + 1
+        if wp.min(wall_p0[pw][1], wall_p1[pw][1]) < cfg_f[w, 6] + 2.0 * cfg_f[w, 7]:
+            state_i[w, 3] = 1  # the piston reached the nozzle: stop before it crushes the cone's material
+            world_status[w] = 1
+        if ps >= cfg_i[w, 9]:
+            world_status[w] = 1
+
+
+class _World:
+    """Host-side description of one extrusion world."""
+
+    def __init__(self, spec, cfg_i, cfg_f, params, case, syringe, max_steps, field):
+        self.spec, self.cfg_i, self.cfg_f, self.params, self.case = spec, cfg_i, cfg_f, params, case
+        self.syringe, self.max_steps, self.field = syringe, max_steps, field
+
+
+def _build(case: Case) -> _World:
+    p = case.params
+    mat = material_from(p)
+    sy = syringe_from(p)
+    rng = np.random.default_rng(case.seed)
+    r, s = p["radius"], p["radius_spread"]
+    lo, hi = sy.fill_box()
+    n = p["particles"] or particle_count((hi[0] - lo[0]) * (hi[1] - lo[1]), p["porosity"], r, s)
+    radii = random_radii(rng, n, r, s)
+    x, s0 = jittered_positions(rng, radii, lo, hi)
+    rmin, rmax = float(radii.min()), float(radii.max())
+    dt = p["timestep_factor"] * critical_timestep(mat, rmin, rmax)
+    grow, relax, check = 2000, 1000, 100
+    g = max(mat.gravity, 1e-12)
+    # a falling disc under local damping α accelerates at (1-α)·g: settling lasts at least the
+    # time to fall from the fill top to the closed outlet at that rate
+    fall = math.sqrt(2.0 * sy.y_fill_top / ((1.0 - GENESIS_DAMPING) * g))
+    min_settle = int(fall / dt) if mat.gravity > 0 else check
+    max_settle = max(5 * min_settle, 20000)
+    extrude_steps = int(math.ceil(p["piston_travel"] / p["piston_speed"] / dt))
+    every = max(1, int(round(p["sample_interval"] / dt)))
+    samples = extrude_steps // every + 2
+    walls = sy.walls()
+    cfg_i = [grow, relax, check, min_settle, max_settle, every, samples, sy.wall_index("piston"), sy.wall_index("outlet"), extrude_steps]
+    cfg_f = [s0, p["settle_tolerance"], GENESIS_DAMPING, p["piston_speed"], PISTON_GAP * r, sy.y_needle_top, sy.y_barrel_bottom, rmax]
+    spec = WorldSpec(mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt, walls=walls, radius_scale=s0, escape_remove=True)
+    (fx0, fy0), (fx1, fy1) = sy.field_box()
+    bin_ = FIELD_BIN_DIAMETERS * 2.0 * r
+    field = ((fx0, fy0), (fx1, fy1), (min(FIELD_MAX_BINS, max(1, int(round((fx1 - fx0) / bin_)))), min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_))))))
+    max_steps = grow + relax + max_settle + extrude_steps + 1000
+    return _World(spec, cfg_i, cfg_f, p, case, sy, max_steps, field)
+
+
+class ExtrusionBatch:
+    """The device side of an extrusion batch: arrays, the per-world kernel, the sampler, collection."""
+
+    def __init__(self, worlds: list[_World], device: str):
+        from ..kernels_sampling import ContactSampler
+        from ..model import Batch
+        from ..solver import Simulator
+
+        self.worlds = worlds
+        self.device = device
+        self.batch = batch = Batch([w.spec for w in worlds], device=device)
+        W = len(worlds)
+        cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
+        cfg_i[:, 7:9] += batch.np_world_wall_start[:, None]  # wall indices are global in the batch
+        self.cfg_i = cfg_i
+        self.samples = S = int(cfg_i[:, 6].max())
+        self.cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
+        self.cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
+        self.state_i = wp.zeros((W, 4), dtype=int, device=device)
+        self.state_f = wp.zeros((W, 5), dtype=float, device=device)
+        self.series = wp.zeros((W, S, len(SERIES_COLUMNS)), dtype=float, device=device)
+        self.sample_slot = wp.array(np.full(W, -1, np.int32), dtype=int, device=device)
+        self.field_from = np.array([int(math.floor((w.cfg_i[6] - 1) * (1.0 - w.params["steady_fraction"]))) for w in worlds], dtype=np.int32)
+        regions = np.stack([w.syringe.regions() for w in worlds])
+        self.sampler = ContactSampler(batch, regions, S, [w.field for w in worlds], self.field_from)
+        self.sim = Simulator(batch, self.update)
+        self.max_steps = max(w.max_steps for w in worlds)
+
+    def update(self, sim) -> None:
+        b = sim.b
+        wp.launch(
+            update_extrusion_worlds,
+            b.world_count,
+            inputs=[
+                b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_x, b.particle_radius,
+                b.particle_radius0, b.particle_growth, b.particle_f, b.particle_ncontact, b.world_density,
+                b.world_thickness, b.world_mass_model, b.world_gravity, b.world_mu, b.world_mu_wall, b.world_alpha,
+                b.world_time, b.wall_f, self.cfg_i_d, self.cfg_f_d,
+            ],
+            outputs=[
+                b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
+                b.world_radius_scale, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v, b.wall_p0, b.wall_p1,
+                b.wall_active, self.sample_slot, self.state_i, self.state_f, self.series,
+            ],
+            device=self.device,
+        )
+        self.sampler.launch(self.sample_slot)
+
+    def run(self, progress=None) -> float:
+        W = len(self.worlds)
+        cfg_i = self.cfg_i
+
+        def report(status):
+            if progress is None:
+                return
+            st = self.state_i.numpy()
+            frac = np.where(status != 0, 1.0, np.where(st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.1 * st[:, 0]))
+            progress(float(frac.mean()), f"extrusion: {int(np.count_nonzero(status))}/{W} worlds finished")
+
+        chunk = 200 if self.device == "cpu" else 1000
+        return self.sim.run(self.max_steps, chunk=chunk, progress=report)
+
+    def collect(self, wall: float) -> list[dict]:
+        from ..kernels_sampling import force_chain_ratio
+
+        batch, worlds = self.batch, self.worlds
+        status = batch.world_status.numpy()
+        reasons = self.sim.failure_reasons()
+        steps = batch.world_step.numpy()
+        si = self.state_i.numpy()
+        sf = self.state_f.numpy()
+        ser = self.series.numpy().astype(float)
+        rs, fs = self.sampler.read()
+        outs = []
+        for k, w in enumerate(worlds):
+            if status[k] != 1:
+                outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
+                continue
+            p, sy = w.params, w.syringe
+            n_s = int(si[k, 2])
+            cols = {c: ser[k, :n_s, j] for j, c in enumerate(SERIES_COLUMNS)}
+            t = cols["time_s"]
+            reg = rs[k, :n_s]  # (samples, R, 4)
+            ext = cols["in_flight_mass_kg"] + cols["deposited_mass_kg"] + cols["lost_mass_kg"]
+            series = {c: v.tolist() for c, v in cols.items()}
+            series["extruded_mass_kg"] = ext.tolist()
+            with np.errstate(invalid="ignore", divide="ignore"):
+                for j, name in enumerate(REGIONS):
+                    series[f"{name}_N"] = (reg[:, j, 0] / reg[:, j, 1]).tolist()
+                    series[f"{name}_mu_c"] = force_chain_ratio(reg[:, j, 2], reg[:, j, 3]).tolist()
+                    series[f"{name}_contacts"] = reg[:, j, 1].tolist()
+            first = int(self.field_from[k])
+            win = reg[first:].sum(axis=0)  # (R, 4)
+            metrics = {}
+            for j, name in enumerate(REGIONS):
+                metrics[f"{name}_force_N"] = float(win[j, 0] / win[j, 1]) if win[j, 1] > 0 else float("nan")
+                metrics[f"{name}_mu_c"] = float(force_chain_ratio(win[j, 2], win[j, 3]))
+                metrics[f"{name}_contacts_mean"] = float(win[j, 1] / max(1, n_s - first))
+            fp = cols["piston_force_N"]
+            tw = t[first:]
+            rate = float(np.polyfit(tw, ext[first:], 1)[0]) if len(tw) >= 3 else float("nan")
+            mass0 = float(sf[k, 1])
+            top = float(sf[k, 4])
+            solid = mass0 / (p["density"] * p["thickness"]) if p["mass_model"] == "disc" else float("nan")
+            phi = solid / sy.interior_area(top)
+            expected = p["density"] * p["thickness"] * phi * p["barrel_width"] * p["piston_speed"]
+            total = cols["barrel_mass_kg"] + cols["needle_mass_kg"] + ext
+            metrics.update(
+                {
+                    "piston_force_mean_N": float(fp[first:].mean()) if n_s > first else float("nan"),
+                    "piston_force_max_N": float(fp.max()) if n_s else float("nan"),
+                    "piston_pressure_mean_Pa": float(fp[first:].mean() / (p["barrel_width"] * p["thickness"])) if n_s > first else float("nan"),
+                    "initial_mass_kg": mass0,
+                    "extruded_mass_kg": float(ext[-1]) if n_s else 0.0,
+                    "deposited_mass_kg": float(cols["deposited_mass_kg"][-1]) if n_s else 0.0,
+                    "lost_mass_kg": float(cols["lost_mass_kg"][-1]) if n_s else 0.0,
+                    "mass_balance_error": float(np.abs(total - mass0).max() / mass0) if n_s else float("nan"),
+                    "extrusion_rate_kg_per_s": rate,
+                    "continuity_rate_kg_per_s": expected,
+                    "packing_fraction": phi,
+                    "coordination": float(sf[k, 3]),
+                    "settle_unbalanced_ratio": float(sf[k, 2]),
+                    "piston_bottomed": bool(si[k, 3]),
+                    "steady_from_s": float(t[first]) if n_s > first else float("nan"),
+                    "duration_s": float(t[-1]) if n_s else 0.0,
+                    "samples": n_s,
+                    "particles": int(w.spec.n),
+                    "dt_s": float(w.spec.dt),
+                    "steps": int(steps[k]),
+                    "particle_steps": int(steps[k]) * int(w.spec.n),
+                    "wall_time_s": wall,
+                }
+            )
+            nx, ny = (int(v) for v in self.sampler.field_n[k])
+            lo = self.sampler.field_lo_np[k]
+            bn = self.sampler.field_bin_np[k]
+            f = fs[k, : nx * ny].reshape(ny, nx, 2)
+            xc = lo[0] + (np.arange(nx) + 0.5) * bn[0]
+            yc = lo[1] + (np.arange(ny) + 0.5) * bn[1]
+            X, Y = np.meshgrid(xc, yc)
+            n_win = max(1, n_s - first)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.where(f[..., 1] > 0, f[..., 0] / np.maximum(f[..., 1], 1), np.nan)
+                prof = np.where(f[..., 1].sum(axis=1) > 0, f[..., 0].sum(axis=1) / np.maximum(f[..., 1].sum(axis=1), 1), np.nan)
+            metrics["field_nx"], metrics["field_ny"] = nx, ny
+            field = {"x_m": X.ravel().tolist(), "y_m": Y.ravel().tolist(), "mean_force_N": mean.ravel().tolist(), "contacts_per_sample": (f[..., 1] / n_win).ravel().tolist()}
+            profile = {"y_m": yc.tolist(), "mean_force_N": prof.tolist(), "contacts_per_sample": (f[..., 1].sum(axis=1) / n_win).tolist()}
+            outs.append({"status": "done", "metrics": metrics, "series": {"extrusion": series, "force_field": field, "force_profile": profile}})
+        return outs
+
+
+def _simulate(worlds: list[_World], device: str, progress):
+    eb = ExtrusionBatch(worlds, device)
+    wall = eb.run(progress)
+    return eb.collect(wall)
+
+
+EXTRUSION_COLUMNS = (
+    SERIES_COLUMNS[:3]
+    + ("extruded_mass_kg",)
+    + SERIES_COLUMNS[3:]
+    + tuple(f"{r}_N" for r in REGIONS)
+    + tuple(f"{r}_mu_c" for r in REGIONS)
+    + tuple(f"{r}_contacts" for r in REGIONS)
+)
+
+
+class ExtrusionScenario(Scenario):
+    name = "extrusion"
+    description = "Syringe extrusion (seed ch. 5): contact forces at needle entry, center, exit and substrate; piston force; extruded mass."
+    params = PARAMS
+    series_columns = {
+        "extrusion": EXTRUSION_COLUMNS,
+        "force_field": ("x_m", "y_m", "mean_force_N", "contacts_per_sample"),
+        "force_profile": ("y_m", "mean_force_N", "contacts_per_sample"),
+    }
+
+    def check(self, p):
+        r, s = p["radius"], p["radius_spread"]
+        dmax = 2.0 * r * (1.0 + s)
+        require(p["nozzle_diameter"] / dmax >= 3.0, "nozzle_diameter", f"a needle of {p['nozzle_diameter']:g} m passes fewer than 3 of the largest particles (diameter {dmax:g} m); widen it or use smaller radius")
+        require(p["barrel_width"] > p["nozzle_diameter"] + dmax, "barrel_width", f"must exceed nozzle_diameter ({p['nozzle_diameter']:g} m) by a particle diameter; got {p['barrel_width']:g} m")
+        require(p["needle_length"] >= dmax, "needle_length", f"must be at least one particle diameter ({dmax:g} m); got {p['needle_length']:g} m")
+        require(p["fill_height"] >= 4.0 * dmax, "fill_height", f"must hold at least 4 particle diameters ({4 * dmax:g} m); got {p['fill_height']:g} m")
+        require(p["standoff"] >= 3.0 * dmax, "standoff", f"must be at least 3 particle diameters ({3 * dmax:g} m) so material can leave the needle; got {p['standoff']:g} m")
+        require(p["substrate_width"] > p["nozzle_diameter"], "substrate_width", f"must be wider than the needle ({p['nozzle_diameter']:g} m); got {p['substrate_width']:g} m")
+        require(p["piston_travel"] <= 0.6 * p["fill_height"], "piston_travel", f"must be at most 0.6·fill_height ({0.6 * p['fill_height']:g} m): the settled material is lower than the fill box; got {p['piston_travel']:g} m")
+        sy = syringe_from(p)
+        if p["domain_height"] > 0:
+            require(sy.height <= p["domain_height"], "needle_length", f"the syringe (needle {p['needle_length']:g} m + cone {sy.cone_height:g} m + fill {p['fill_height']:g} m + stand-off {p['standoff']:g} m) is {sy.height:g} m tall, more than domain_height {p['domain_height']:g} m")
+        lo, hi = sy.lo(), sy.hi()
+        cell = 2.2 * dmax
+        cells = math.ceil((hi[0] - lo[0]) / cell) * math.ceil((hi[1] - lo[1]) / cell)
+        require(cells <= MAX_CELLS, "radius", f"the domain is {cells} cells of {cell:g} m: too fine for its {hi[0] - lo[0]:g} m × {hi[1] - lo[1]:g} m size")
+        require(p["sample_interval"] < p["piston_travel"] / p["piston_speed"], "sample_interval", "must be shorter than the extrusion, piston_travel/piston_speed")
+
+    def run(self, cases, device="cpu", progress=None):
+        return run_batch(cases, _build, _simulate, device, progress)
+
+    def write_report(self, results, out, swept):
+        from ..report_extrusion import write_report
+
+        return write_report(self, results, out, swept)
