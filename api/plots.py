@@ -14,6 +14,12 @@ from matplotlib.figure import Figure  # noqa: E402
 PREFERRED_METRICS = {
     "compression": ["modulus_Pa", "peak_stress_Pa"],
     "collision": ["measured_cor"],
+    "extrusion": ["entry_force_N", "center_force_N", "exit_force_N", "substrate_force_N"],
+}
+# the curve overlaid on a study page: (series, x column, y column); others: the first two columns
+PREFERRED_CURVES = {
+    "compression": ("stress_strain", "strain", "stress_Pa"),
+    "extrusion": ("extrusion", "time_s", "piston_force_N"),
 }
 SKIP_METRICS = {"wall_time_s", "batch_wall_time_s", "batch_size", "particle_steps", "steps"}
 _lock = threading.Lock()  # matplotlib's font and text caches are not thread-safe

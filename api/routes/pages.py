@@ -110,6 +110,8 @@ async def study_page(study_id: str, request: Request, session: SessionDep, regis
 
 
 def _curve_axes(scenario, study: Study, session):
+    if study.scenario in plots.PREFERRED_CURVES:
+        return plots.PREFERRED_CURVES[study.scenario]
     cols = dict(getattr(scenario, "series_columns", {}) or {})
     for name, c in cols.items():
         if len(c) >= 2:
