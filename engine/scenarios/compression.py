@@ -16,7 +16,7 @@ import warp as wp
 from ..contact import particle_mass
 from ..genesis import jittered_positions, particle_count, random_radii, read_packing
 from ..model import WorldSpec, critical_timestep
-from ..params import Param, material_from, material_params
+from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
 from .common import run_batch
 
@@ -25,7 +25,7 @@ GENESIS_DAMPING = 0.7  # strong local damping while the specimen is made: only i
 FLOATER_GROWTH_STEP = 1.01  # radius factor per floater round (PFC-style radius expansion)
 MAX_GROWTH = 1.05  # a floater grows at most 5 %, so the size distribution stays as asked
 
-PARAMS = material_params() + (
+PARAMS = material_params() + cohesion_params() + (
     Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
     Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
     Param("porosity", 0.35, "-", "target porosity for the particle count N = 4A(1-n)/(π<d²>) (seed §3.2)", float, low=0.05, high=0.9),
@@ -61,7 +61,7 @@ def update_compression_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw
     cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress
     # outputs
     world_status: wp.array(dtype=int),
@@ -77,6 +77,8 @@ def update_compression_worlds(
     wall_v: wp.array(dtype=wp.vec2),
     wall_p0: wp.array(dtype=wp.vec2),
     wall_active: wp.array(dtype=int),
+    world_capillary: wp.array(dtype=int),
+    world_vdw: wp.array(dtype=int),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated
     state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain
     curve: wp.array2d(dtype=wp.vec2),
@@ -94,6 +96,10 @@ def update_compression_worlds(
     mm = world_mass_model[w]
     g = world_gravity[w]
 
+    if phase < 3:
+        # the specimen is made dry; cohesion is part of the test's contact law
+        world_capillary[w] = 0
+        world_vdw[w] = 0
     if phase == 0:
         grow = cfg_i[w, 0]
         s0 = cfg_f[w, 0]
@@ -171,6 +177,8 @@ def update_compression_worlds(
                 world_mu_now[w] = world_mu[w]
                 world_mu_wall_now[w] = world_mu_wall[w]
                 world_alpha_now[w] = world_alpha[w]
+                world_capillary[w] = cfg_i[w, 12]
+                world_vdw[w] = cfg_i[w, 13]
                 state_i[w, 0] = 3
                 state_i[w, 1] = 0
     else:
@@ -239,11 +247,13 @@ def _build(case: Case) -> _World:
     max_settle = max(20 * min_settle, 20000)
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
-    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples]
+    coh = cohesion_from(p, p["porosity"])
+    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw)]
     cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"]]
-    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined)
+    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
-    wd.max_steps = grow + relax + max_settle + 12 * 200 + int(1.6 * load_steps) + 1000
+    seat_steps = int(0.5 * H / (p["platen_speed"] * dt))  # seating may take up to half the box height
+    wd.max_steps = grow + relax + max_settle + 12 * 200 + int(1.3 * load_steps) + seat_steps + 1000
     return wd
 
 
@@ -288,7 +298,7 @@ class CompressionBatch:
             outputs=[
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
                 b.world_radius_scale, b.particle_growth, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v,
-                b.wall_p0, b.wall_active, self.state_i, self.state_f, self.curve,
+                b.wall_p0, b.wall_active, b.world_capillary, b.world_vdw, self.state_i, self.state_f, self.curve,
             ],
             device=self.device,
         )
@@ -346,6 +356,7 @@ class CompressionBatch:
                     "particle_steps": int(steps[k]) * int(w.spec.n),
                     "wall_time_s": wall,
                     "strain_rate_per_s": rate,
+                    "water_content": float(w.spec.cohesion.water_content) if w.spec.cohesion else 0.0,
                     "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
                     "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
                 }

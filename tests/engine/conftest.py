@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 
 def available_devices() -> list[str]:
+    """Every device this machine has; GELSWEEP_TEST_DEVICES=cuda (comma list) narrows it."""
+    import os
+
     import warp as wp
 
     wp.config.quiet = True
     devs = ["cpu"]
     if wp.is_cuda_available():
         devs.append("cuda")
+    only = os.environ.get("GELSWEEP_TEST_DEVICES")
+    if only:
+        devs = [d for d in devs if d in only.split(",")]
     return devs
 
 
