@@ -80,33 +80,40 @@ def _pid_alive(owner: str) -> bool:
     return True
 
 
-def claim_batch(session: Session, owner: str, limit: int) -> list[Case]:
-    """Claim up to ``limit`` queued cases sharing the oldest case's scenario and batch key."""
-    first = session.execute(
-        select(Case.scenario, Case.batch_key).where(Case.status == CaseStatus.queued.value)
-        .order_by(Case.created_at, Case.id).limit(1)
-    ).first()
-    if first is None:
-        session.rollback()
-        return []
-    candidates = select(Case.id).where(
-        Case.status == CaseStatus.queued.value, Case.scenario == first.scenario, Case.batch_key == first.batch_key
-    ).order_by(Case.created_at, Case.id).limit(limit)
-    if session.get_bind().dialect.name == "postgresql":
-        candidates = candidates.with_for_update(skip_locked=True)
-    ids = session.scalars(candidates).all()
-    token = uuid.uuid4().hex
-    now = utcnow()
-    session.execute(
-        update(Case).where(Case.id.in_(ids), Case.status == CaseStatus.queued.value).values(
-            status=CaseStatus.running.value, lease_owner=owner, claim_token=token, heartbeat_at=now,
-            started_at=now, attempts=Case.attempts + 1, progress=0.0),
-        execution_options={"synchronize_session": False},
-    )
-    cases = session.scalars(select(Case).where(Case.claim_token == token).order_by(Case.index)).all()
-    refresh_study_status(session, {c.study_id for c in cases})
-    session.commit()
-    return list(cases)
+def claim_batch(session: Session, owner: str, limit: int, tries: int = 5) -> list[Case]:
+    """Claim up to ``limit`` queued cases sharing the oldest case's scenario and batch key.
+
+    Another worker may claim the same candidates between our read and our update; the
+    update then changes nothing (``WHERE status = 'queued'``) and we try the next ones.
+    """
+    for _ in range(tries):
+        first = session.execute(
+            select(Case.scenario, Case.batch_key).where(Case.status == CaseStatus.queued.value)
+            .order_by(Case.created_at, Case.id).limit(1)
+        ).first()
+        if first is None:
+            session.rollback()
+            return []
+        candidates = select(Case.id).where(
+            Case.status == CaseStatus.queued.value, Case.scenario == first.scenario, Case.batch_key == first.batch_key
+        ).order_by(Case.created_at, Case.id).limit(limit)
+        if session.get_bind().dialect.name == "postgresql":
+            candidates = candidates.with_for_update(skip_locked=True)
+        ids = session.scalars(candidates).all()
+        token = uuid.uuid4().hex
+        now = utcnow()
+        session.execute(
+            update(Case).where(Case.id.in_(ids), Case.status == CaseStatus.queued.value).values(
+                status=CaseStatus.running.value, lease_owner=owner, claim_token=token, heartbeat_at=now,
+                started_at=now, attempts=Case.attempts + 1, progress=0.0),
+            execution_options={"synchronize_session": False},
+        )
+        cases = session.scalars(select(Case).where(Case.claim_token == token).order_by(Case.index)).all()
+        refresh_study_status(session, {c.study_id for c in cases})
+        session.commit()
+        if cases:
+            return list(cases)
+    return []
 
 
 def serve_from_cache(session: Session, cases: list[Case], token: str) -> list[Case]:
