@@ -33,6 +33,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("width", 20e-3, "m", "specimen width L (box)", float, low=0.0, low_open=True),
     Param("height", 10e-3, "m", "box height H for genesis", float, low=0.0, low_open=True),
     Param("platen_speed", 1e-4, "m/s", "top platen speed (seed: 0.1 mm/s)", float, low=0.0, low_open=True),
+    Param("max_inertial_number", 0.0, "-", "if > 0, raise the platen speed up to the value whose inertial number at the seating stress equals this (quasi-static below 1e-3); reported as platen_speedup", float, low=0.0, high=1e-3),
     Param("mode", "confined", "-", "confined (side walls stay) or unconfined (side walls removed after genesis)", str, choices=("confined", "unconfined")),
     Param("max_strain", 0.2, "-", "strain at which the test stops", float, low=0.0, high=0.9, low_open=True),
     Param("strain_increment", 1e-3, "-", "strain between curve samples", float, low=1e-5, high=0.1),
@@ -62,7 +63,7 @@ def update_compression_worlds(
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
     cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw
-    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress
+    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -80,7 +81,7 @@ def update_compression_worlds(
     world_capillary: wp.array(dtype=int),
     world_vdw: wp.array(dtype=int),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated
-    state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain
+    state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed
     curve: wp.array2d(dtype=wp.vec2),
 ):
     w = wp.tid()
@@ -163,7 +164,6 @@ def update_compression_worlds(
                 wall_anchor1[tw] = wp.vec2(a1[0], top)
                 wall_p0[tw] = wp.vec2(a0[0], top)
                 wall_t0[tw] = world_time[w]
-                wall_v[tw] = wp.vec2(0.0, -cfg_f[w, 4])
                 if cfg_i[w, 10] != 0:
                     wall_active[cfg_i[w, 8]] = 0
                     wall_active[cfg_i[w, 9]] = 0
@@ -174,6 +174,13 @@ def update_compression_worlds(
                 if seat <= 0.0:
                     seat = 0.5 * rho * g * (1.0 - state_f[w, 1]) * h0
                 state_f[w, 5] = seat
+                # optional quasi-static speed-up: the fastest platen whose inertial number
+                # I = (v/H0) d sqrt(ρ/p), at the seating stress p, stays at the target
+                speed = cfg_f[w, 4]
+                if cfg_f[w, 11] > 0.0 and seat > 0.0:
+                    speed = wp.max(speed, cfg_f[w, 11] * h0 / (2.0 * cfg_f[w, 12] * wp.sqrt(rho / seat)))
+                wall_v[tw] = wp.vec2(0.0, -speed)
+                state_f[w, 7] = speed
                 world_mu_now[w] = world_mu[w]
                 world_mu_wall_now[w] = world_mu_wall[w]
                 world_alpha_now[w] = world_alpha[w]
@@ -249,7 +256,7 @@ def _build(case: Case) -> _World:
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
     cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw)]
-    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"]]
+    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean())]
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
     seat_steps = int(0.5 * H / (p["platen_speed"] * dt))  # seating may take up to half the box height
@@ -279,7 +286,7 @@ class CompressionBatch:
             if w.params["packing"]:
                 init_i[k, 0] = SETTLE
         self.state_i = wp.array(init_i, dtype=int, device=device)
-        self.state_f = wp.zeros((W, 7), dtype=float, device=device)
+        self.state_f = wp.zeros((W, 8), dtype=float, device=device)
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
         self.sim = Simulator(batch, self.update)
         self.max_steps = max(w.max_steps for w in worlds)
@@ -339,7 +346,8 @@ class CompressionBatch:
             # inertial number I = ε̇ d sqrt(ρ/p), p at least the mean gravity stress of the column
             p_grav = 0.5 * p["density"] * p["gravity"] * h0 * (1.0 - float(sf[k, 1]))
             pressure = np.maximum(np.abs(stress), max(p_grav, 1e-12))
-            rate = p["platen_speed"] / h0
+            speed = float(sf[k, 7])
+            rate = speed / h0
             inertial = rate * 2 * p["radius"] * np.sqrt(p["density"] / pressure)
             m.update(
                 {
@@ -356,6 +364,8 @@ class CompressionBatch:
                     "particle_steps": int(steps[k]) * int(w.spec.n),
                     "wall_time_s": wall,
                     "strain_rate_per_s": rate,
+                    "platen_speed_used_m_per_s": speed,
+                    "platen_speedup": speed / p["platen_speed"],
                     "water_content": float(w.spec.cohesion.water_content) if w.spec.cohesion else 0.0,
                     "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
                     "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
