@@ -1,0 +1,85 @@
+"""The same store on PostgreSQL: migrations, claims with FOR UPDATE SKIP LOCKED, a full round trip.
+
+Skipped where PostgreSQL or psycopg is missing (they are optional: the `postgres` extra).
+"""
+
+import threading
+import time
+
+import pytest
+from pg_cluster import Cluster, available
+from sqlalchemy import text
+
+from db import Base, Database
+
+REASON = available()
+pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
+
+
+@pytest.fixture(scope="module")
+def pg_url():
+    cluster = Cluster()
+    url = cluster.start()
+    yield url
+    cluster.stop()
+
+
+@pytest.fixture
+def db(pg_url):
+    d = Database(pg_url, apply_migrations=False)
+    with d.engine.begin() as c:  # a clean schema per test
+        c.execute(text("DROP SCHEMA public CASCADE; CREATE SCHEMA public"))
+    d = Database(pg_url)
+    yield d
+    d.dispose()
+
+
+def test_migrations_match_the_models_on_postgres(db):
+    from alembic.autogenerate import compare_metadata
+    from alembic.migration import MigrationContext
+
+    with db.engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
+        assert conn.execute(text("select version_num from alembic_version")).scalar() == "0001"
+
+
+def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
+    import sys
+    from pathlib import Path
+
+    from fastapi.testclient import TestClient
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "api"))
+    from fake_scenario import FakeScenario
+
+    from api.main import create_app
+    from api.registry import Registry
+    from api.settings import Settings
+    from api.worker import Worker
+
+    settings = Settings(database_url=pg_url, worker=False, engine_process=False, batch_size=3)
+    app = create_app(settings, Registry({"fake": FakeScenario()}))
+    with TestClient(app) as client:
+        sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.05, "stop": 1, "num": 30}}}).json()["id"]
+        fakes = [FakeScenario(), FakeScenario()]
+        for f in fakes:
+            f.run = (lambda run: lambda cases, **kw: (time.sleep(0.01), run(cases, **kw))[1])(f.run)
+        workers = [Worker(app.state.db, settings.model_copy(update={"worker_id": f"pg{k}"}), Registry({"fake": f}))
+                   for k, f in enumerate(fakes)]
+
+        def drain(w):
+            while w.run_once():
+                pass
+
+        threads = [threading.Thread(target=drain, args=(w,)) for w in workers]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60)
+        ran = sorted(cid for f in fakes for b in f.runs for cid in b)
+        assert ran == sorted(f"{sid}-{i:04d}" for i in range(30)) and all(f.runs for f in fakes)
+        s = client.get(f"/studies/{sid}").json()
+        assert s["status"] == "done" and s["counts"]["done"] == 30
+        rows = client.get(f"/studies/{sid}/results").json()["rows"]
+        assert rows[0]["modulus_Pa"] == pytest.approx(50.0)
+        assert client.get(f"/studies/{sid}/results", params={"format": "csv", "table": "stress_strain"}).text.count("\n") == 1 + 90
