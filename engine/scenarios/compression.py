@@ -174,13 +174,8 @@ def update_compression_worlds(
                 if seat <= 0.0:
                     seat = 0.5 * rho * g * (1.0 - state_f[w, 1]) * h0
                 state_f[w, 5] = seat
-                # optional quasi-static speed-up: the fastest platen whose inertial number
-                # I = (v/H0) d sqrt(ρ/p), at the seating stress p, stays at the target
-                speed = cfg_f[w, 4]
-                if cfg_f[w, 11] > 0.0 and seat > 0.0:
-                    speed = wp.max(speed, cfg_f[w, 11] * h0 / (2.0 * cfg_f[w, 12] * wp.sqrt(rho / seat)))
-                wall_v[tw] = wp.vec2(0.0, -speed)
-                state_f[w, 7] = speed
+                wall_v[tw] = wp.vec2(0.0, -cfg_f[w, 4])
+                state_f[w, 7] = cfg_f[w, 4]
                 world_mu_now[w] = world_mu[w]
                 world_mu_wall_now[w] = world_mu_wall[w]
                 world_alpha_now[w] = world_alpha[w]
@@ -200,6 +195,17 @@ def update_compression_worlds(
             state_i[w, 4] = 1
             state_f[w, 6] = (state_f[w, 0] - h) / state_f[w, 0]
             state_f[w, 0] = h
+            # optional quasi-static speed-up: the fastest platen whose inertial number
+            # I = (v/H0) d sqrt(ρ/p) at the seating stress p equals the target
+            if cfg_f[w, 11] > 0.0 and state_f[w, 5] > 0.0:
+                speed = wp.max(cfg_f[w, 4], cfg_f[w, 11] * h / (2.0 * cfg_f[w, 12] * wp.sqrt(world_density[w] / state_f[w, 5])))
+                a0 = wall_anchor0[tw]
+                a1 = wall_anchor1[tw]
+                wall_anchor0[tw] = wp.vec2(a0[0], wall_p0[tw][1])
+                wall_anchor1[tw] = wp.vec2(a1[0], wall_p0[tw][1])
+                wall_t0[tw] = world_time[w]
+                wall_v[tw] = wp.vec2(0.0, -speed)
+                state_f[w, 7] = speed
         h0 = state_f[w, 0]
         strain = (h0 - h) / h0
         k = state_i[w, 2]
@@ -343,12 +349,12 @@ class CompressionBatch:
             m = curve_metrics(strain, stress)
             p = w.params
             h0 = float(sf[k, 0])
-            # inertial number I = ε̇ d sqrt(ρ/p), p at least the mean gravity stress of the column
-            p_grav = 0.5 * p["density"] * p["gravity"] * h0 * (1.0 - float(sf[k, 1]))
-            pressure = np.maximum(np.abs(stress), max(p_grav, 1e-12))
+            # inertial number I = ε̇ d sqrt(ρ/p), p at least the seating stress (by default
+            # the specimen's mean gravity stress)
+            pressure = np.maximum(np.abs(stress), max(float(sf[k, 5]), 1e-12))
             speed = float(sf[k, 7])
             rate = speed / h0
-            inertial = rate * 2 * p["radius"] * np.sqrt(p["density"] / pressure)
+            inertial = rate * 2 * float(w.cfg_f[12]) * np.sqrt(p["density"] / pressure)
             m.update(
                 {
                     "porosity": float(sf[k, 1]),

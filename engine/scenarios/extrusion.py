@@ -41,6 +41,7 @@ import warp as wp
 from ..contact import particle_mass
 from ..genesis import jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
+from ..kernels_sampling import unbalanced_force_ratio
 from ..model import WorldSpec, critical_timestep
 from ..params import Param, material_from, material_params
 from .base import Case, Scenario, require
@@ -161,15 +162,7 @@ def update_extrusion_worlds(
     elif phase == 1:
         world_gravity_now[w] = g
         if ps % cfg_i[w, 2] == 0:
-            unbal = float(0.0)
-            weight = float(0.0)
-            for k in range(count):
-                i = start + k
-                if particle_active[i] != 0:
-                    m = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
-                    unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * g))
-                    weight += m * g
-            ratio = unbal / wp.max(weight, 1e-30)
+            ratio = unbalanced_force_ratio(start, count, particle_active, particle_radius0, particle_growth, particle_f, rho, th, mm, g)
             state_f[w, 2] = ratio
             if (ps >= cfg_i[w, 3] and ratio < cfg_f[w, 1]) or ps >= cfg_i[w, 4]:
                 # syringe filled: Table 4 parameters on, outlet open, piston just above the material

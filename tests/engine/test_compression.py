@@ -132,3 +132,17 @@ def test_packing_from_csv_is_used_exactly(tmp_path, device):
         bad.write_text("x,y\n1,2\n")
         read_packing(str(bad))
     assert "r" in e.value.reason
+
+
+def test_quasi_static_speed_up_is_bounded_and_reported(device):
+    # I = (v/H0)·d·sqrt(ρ/p): the platen is sped up when seated until I at the seating
+    # stress p0 equals the target; p is floored at p0, so I never exceeds it (the 0.1 %
+    # allowance covers the float32 speed on the device).
+    slow = {**TINY, "platen_speed": 1e-4, "max_inertial_number": 4e-4}
+    r = SC.run([case("fast", **slow)], device=device)[0]
+    assert r.status == "done", r.error
+    m = r.metrics
+    assert m["platen_speedup"] > 1.5
+    assert m["platen_speed_used_m_per_s"] == pytest.approx(1e-4 * m["platen_speedup"])
+    assert m["inertial_number_max"] <= 4e-4 * 1.001
+    assert m["quasi_static"] is True
