@@ -72,8 +72,14 @@ def study_status_from(counts: dict[str, int]) -> str:
 
 
 def refresh_study_status(session: Session, study_ids) -> None:
-    """Recompute the stored status of these studies from their cases (caller commits)."""
-    for sid in set(study_ids):
+    """Recompute the stored status of these studies from their cases (caller commits).
+
+    The study row is locked first (PostgreSQL; SQLite has one writer anyway), so two workers
+    finishing cases of one study at once count each other's committed cases, not a stale view.
+    Studies are locked in id order, so concurrent callers cannot deadlock.
+    """
+    for sid in sorted(set(study_ids)):
+        session.execute(select(Study.id).where(Study.id == sid).with_for_update())
         counts = case_counts(session, sid)
         status = study_status_from(counts)
         values = {"status": status}

@@ -44,3 +44,32 @@ class FakeScenario(Scenario):
                                   {"modulus_Pa": e, "peak_stress_Pa": 0.02 * e, "porosity": 0.2, "wall_time_s": 0.001},
                                   {"stress_strain": {"strain": strain, "stress_Pa": [e * s for s in strain]}}))
         return out
+
+
+def slowed(fake: FakeScenario, seconds: float) -> FakeScenario:
+    """Make each of the fake's batches take ``seconds``, so concurrent workers interleave."""
+    import time
+
+    run = fake.run
+
+    def slow_run(cases, **kw):
+        time.sleep(seconds)
+        return run(cases, **kw)
+
+    fake.run = slow_run
+    return fake
+
+
+def drain_concurrently(workers, timeout_s: float = 60.0) -> None:
+    """Run every worker in its own thread until none finds a case to claim."""
+    import threading
+
+    def drain(w):
+        while w.run_once():
+            pass
+
+    threads = [threading.Thread(target=drain, args=(w,)) for w in workers]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout_s)

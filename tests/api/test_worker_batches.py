@@ -211,27 +211,13 @@ def test_shutdown_mid_batch_gives_the_cases_back(client, app, settings, fake):
 
 
 def test_two_workers_on_one_store_never_run_a_case_twice(client, app, settings):
-    import threading
-    import time
-
-    from fake_scenario import FakeScenario
+    from fake_scenario import FakeScenario, drain_concurrently, slowed
 
     sid = submit(client, sweep={"cor": {"start": 0.05, "stop": 1.0, "num": 40}})
-    fakes = [FakeScenario(), FakeScenario()]
-    for f in fakes:  # a batch takes a little while, so the two workers interleave
-        f.run = (lambda run: lambda cases, **kw: (time.sleep(0.01), run(cases, **kw))[1])(f.run)
+    fakes = [slowed(FakeScenario(), 0.01), slowed(FakeScenario(), 0.01)]
     workers = [Worker(app.state.db, settings.model_copy(update={"batch_size": 3, "worker_id": f"w{k}"}),
                       Registry({"fake": f})) for k, f in enumerate(fakes)]
-
-    def drain(w):
-        while w.run_once():
-            pass
-
-    threads = [threading.Thread(target=drain, args=(w,)) for w in workers]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(60)
+    drain_concurrently(workers)
     ran = [cid for f in fakes for batch in f.runs for cid in batch]
     assert sorted(ran) == sorted(f"{sid}-{i:04d}" for i in range(40))  # each case exactly once
     assert all(f.runs for f in fakes), [(w.settings.worker_id, w.stats) for w in workers]  # and both took part

@@ -3,9 +3,6 @@
 Skipped where PostgreSQL or psycopg is missing (they are optional: the `postgres` extra).
 """
 
-import threading
-import time
-
 import pytest
 from pg_cluster import Cluster, available
 from sqlalchemy import text
@@ -50,7 +47,7 @@ def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
     from fastapi.testclient import TestClient
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "api"))
-    from fake_scenario import FakeScenario
+    from fake_scenario import FakeScenario, drain_concurrently, slowed
 
     from api.main import create_app
     from api.registry import Registry
@@ -61,21 +58,10 @@ def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
     app = create_app(settings, Registry({"fake": FakeScenario()}))
     with TestClient(app) as client:
         sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.05, "stop": 1, "num": 30}}}).json()["id"]
-        fakes = [FakeScenario(), FakeScenario()]
-        for f in fakes:
-            f.run = (lambda run: lambda cases, **kw: (time.sleep(0.01), run(cases, **kw))[1])(f.run)
+        fakes = [slowed(FakeScenario(), 0.01), slowed(FakeScenario(), 0.01)]
         workers = [Worker(app.state.db, settings.model_copy(update={"worker_id": f"pg{k}"}), Registry({"fake": f}))
                    for k, f in enumerate(fakes)]
-
-        def drain(w):
-            while w.run_once():
-                pass
-
-        threads = [threading.Thread(target=drain, args=(w,)) for w in workers]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(60)
+        drain_concurrently(workers)
         ran = sorted(cid for f in fakes for b in f.runs for cid in b)
         assert ran == sorted(f"{sid}-{i:04d}" for i in range(30)) and all(f.runs for f in fakes)
         s = client.get(f"/studies/{sid}").json()
