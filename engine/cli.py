@@ -73,6 +73,9 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
     from .plots import plot_results
 
     plot_results(scenario, results, out, swept)
+    report = getattr(scenario, "write_report", None)
+    if report is not None:
+        report(results, out, swept)
 
 
 def _json_default(o):
