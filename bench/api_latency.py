@@ -67,8 +67,10 @@ async def client_loop(url: str, routes: list[tuple[str, str]], n: int, think_s: 
     warm, ``n`` GETs cycling through ``routes`` (label, path), ``think_s`` apart."""
     async with httpx.AsyncClient(base_url=url, timeout=30) as c:
         t0 = time.perf_counter()
-        (await c.get(routes[0][1])).raise_for_status()
+        r = await c.get(routes[0][1])
+        r.raise_for_status()
         out.setdefault("warm-up (first request of each client)", []).append(time.perf_counter() - t0)
+        out.setdefault("warm-up server", []).append(float(r.headers["server-timing"].split("dur=")[1]) / 1000)
         await warmed.wait()
         await asyncio.sleep(start_delay_s)
         for i in range(n):
@@ -131,6 +133,7 @@ def main() -> None:
         proc.terminate()
         proc.wait(20)
     warm = lat.pop("warm-up (first request of each client)")
+    warm_server = lat.pop("warm-up server")
     server = lat.pop("server")
     every = [x for v in lat.values() for x in v]
     report = {
@@ -143,7 +146,8 @@ def main() -> None:
         "server_side_ms": {"p50": round(1000 * pct(server, 0.5), 2), "p95": round(1000 * pct(server, 0.95), 2)},
         "routes_ms": {k: {"n": len(v), "p50": round(1000 * pct(v, 0.5), 2), "p95": round(1000 * pct(v, 0.95), 2)}
                       for k, v in lat.items()},
-        "warm_up_ms": {"n": len(warm), "p50": round(1000 * pct(warm, 0.5), 2), "max": round(1000 * max(warm), 2)},
+        "warm_up_ms": {"n": len(warm), "p50": round(1000 * pct(warm, 0.5), 2), "max": round(1000 * max(warm), 2),
+                       "in_app_p50": round(1000 * pct(warm_server, 0.5), 2), "in_app_max": round(1000 * max(warm_server), 2)},
         "target_p95_ms": 50.0,
     }
     report["meets_target"] = report["get_ms"]["p95"] < report["target_p95_ms"]
@@ -154,8 +158,9 @@ def main() -> None:
     print(f"GET p50 {report['get_ms']['p50']} ms, p95 {report['get_ms']['p95']} ms, p99 {report['get_ms']['p99']} ms "
           f"(target p95 < 50 ms: {'met' if report['meets_target'] else 'NOT met'})")
     print(f"  time inside the app (Server-Timing): p50 {report['server_side_ms']['p50']} ms, p95 {report['server_side_ms']['p95']} ms")
-    print(f"  (first request of each client, opening its connection, apart: p50 {report['warm_up_ms']['p50']} ms, "
-          f"max {report['warm_up_ms']['max']} ms)")
+    w = report["warm_up_ms"]
+    print(f"  (first request of each client, opening its connection, apart: p50 {w['p50']} ms, max {w['max']} ms; "
+          f"in the app p50 {w['in_app_p50']} ms, max {w['in_app_max']} ms)")
     for k, v in report["routes_ms"].items():
         print(f"  {k:34s} n={v['n']:4d}  p50 {v['p50']:7.2f} ms  p95 {v['p95']:7.2f} ms")
     print(f"wrote {args.out}")
