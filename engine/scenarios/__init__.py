@@ -20,8 +20,9 @@ def _registry() -> dict[str, Scenario]:
     from .collision import CollisionScenario
     from .compression import CompressionScenario
     from .extrusion import ExtrusionScenario
+    from .repose import ReposeScenario
 
-    return {s.name: s for s in (CollisionScenario(), CompressionScenario(), ExtrusionScenario())}
+    return {s.name: s for s in (CollisionScenario(), CompressionScenario(), ExtrusionScenario(), ReposeScenario())}
 
 
 _REG: dict[str, Scenario] | None = None

@@ -1,0 +1,326 @@
+"""Scenario ``repose``: a column of particles released onto a floor (SPEC §7, seed fig 12).
+
+The column is made like a compression specimen (grow, settle under gravity without
+friction) between two temporary walls; then the walls go, the contact law of the test
+(friction, cohesion) is switched on and the column collapses into a heap. When the
+heap is still, its free surface is fitted with a line on each side: the repose angle.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from ..contact import particle_mass
+from ..genesis import jittered_positions, particle_count, random_radii
+from ..model import WorldSpec, critical_timestep
+from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
+from .base import Case, Scenario, require
+from .common import run_batch, with_overrides
+
+GROW, SETTLE, COLLAPSE = 0, 1, 2
+GENESIS_DAMPING = 0.7
+
+PARAMS = with_overrides(material_params(), friction=0.5, wall_friction=0.5) + cohesion_params() + (
+    Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
+    Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
+    Param("porosity", 0.35, "-", "target porosity for the particle count", float, low=0.05, high=0.9),
+    Param("particles", 0, "-", "number of particles; 0 = from the column size and porosity", int, low=0, high=200000),
+    Param("column_width", 4e-3, "m", "width of the released column", float, low=0.0, low_open=True),
+    Param("column_height", 8e-3, "m", "height of the box the column is made in", float, low=0.0, low_open=True),
+    Param("floor_width", 40e-3, "m", "length of the floor (particles beyond its ends are lost)", float, low=0.0, low_open=True),
+    Param("still_speed", 1e-3, "-", "the heap is still when the mean speed is below this × sqrt(g r)", float, low=0.0, low_open=True),
+    Param("max_time", 3.0, "s", "longest collapse time simulated", float, low=0.0, low_open=True),
+)
+
+
+@wp.kernel
+def update_repose_worlds(
+    world_particle_start: wp.array(dtype=int),
+    world_particle_count: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_v: wp.array(dtype=wp.vec2),
+    particle_radius0: wp.array(dtype=float),
+    particle_f: wp.array(dtype=wp.vec2),
+    world_density: wp.array(dtype=float),
+    world_thickness: wp.array(dtype=float),
+    world_mass_model: wp.array(dtype=int),
+    world_gravity: wp.array(dtype=float),
+    world_mu: wp.array(dtype=float),
+    world_mu_wall: wp.array(dtype=float),
+    world_alpha: wp.array(dtype=float),
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, left wall, right wall, min_collapse, max_collapse, capillary, vdw
+    cfg_f: wp.array2d(dtype=float),  # s0, settle tolerance, still speed [m/s], genesis damping
+    # outputs
+    world_status: wp.array(dtype=int),
+    world_gravity_now: wp.array(dtype=float),
+    world_mu_now: wp.array(dtype=float),
+    world_mu_wall_now: wp.array(dtype=float),
+    world_alpha_now: wp.array(dtype=float),
+    world_radius_scale: wp.array(dtype=float),
+    world_capillary: wp.array(dtype=int),
+    world_vdw: wp.array(dtype=int),
+    wall_active: wp.array(dtype=int),
+    state_i: wp.array2d(dtype=int),  # phase, phase_step
+    state_f: wp.array2d(dtype=float),  # mean speed at the end
+):
+    w = wp.tid()
+    if world_status[w] != 0:
+        return
+    phase = state_i[w, 0]
+    ps = state_i[w, 1] + 1
+    state_i[w, 1] = ps
+    start = world_particle_start[w]
+    count = world_particle_count[w]
+    g = world_gravity[w]
+    if phase < 2:
+        world_capillary[w] = 0
+        world_vdw[w] = 0
+        world_mu_now[w] = 0.0
+        world_mu_wall_now[w] = 0.0
+        world_alpha_now[w] = cfg_f[w, 3]
+    if phase == 0:
+        s0 = cfg_f[w, 0]
+        world_radius_scale[w] = s0 + (1.0 - s0) * wp.min(1.0, float(ps) / float(wp.max(cfg_i[w, 0], 1)))
+        world_gravity_now[w] = 0.0
+        if ps >= cfg_i[w, 0] + cfg_i[w, 1]:
+            world_radius_scale[w] = 1.0
+            state_i[w, 0] = 1
+            state_i[w, 1] = 0
+    elif phase == 1:
+        world_gravity_now[w] = g
+        if ps % cfg_i[w, 2] == 0:
+            unbal = float(0.0)
+            weight = float(0.0)
+            for k in range(count):
+                i = start + k
+                m = particle_mass(particle_radius0[i], world_density[w], world_thickness[w], world_mass_model[w])
+                unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * g))
+                weight += m * g
+            if (ps >= cfg_i[w, 3] and unbal < cfg_f[w, 1] * weight) or ps >= cfg_i[w, 4]:
+                # release: the column walls go, the test's contact law comes on
+                wall_active[cfg_i[w, 5]] = 0
+                wall_active[cfg_i[w, 6]] = 0
+                world_mu_now[w] = world_mu[w]
+                world_mu_wall_now[w] = world_mu_wall[w]
+                world_alpha_now[w] = world_alpha[w]
+                world_capillary[w] = cfg_i[w, 9]
+                world_vdw[w] = cfg_i[w, 10]
+                state_i[w, 0] = 2
+                state_i[w, 1] = 0
+    else:
+        if ps % cfg_i[w, 2] == 0:
+            speed = float(0.0)
+            n = int(0)
+            for k in range(count):
+                i = start + k
+                if particle_active[i] != 0:
+                    speed += wp.length(particle_v[i])
+                    n += 1
+            speed = speed / float(wp.max(n, 1))
+            state_f[w, 0] = speed
+            if (ps >= cfg_i[w, 7] and speed < cfg_f[w, 2]) or ps >= cfg_i[w, 8]:
+                world_status[w] = 1
+
+
+class _World:
+    def __init__(self, spec, cfg_i, cfg_f, params, case, max_steps):
+        self.spec, self.cfg_i, self.cfg_f, self.params, self.case, self.max_steps = spec, cfg_i, cfg_f, params, case, max_steps
+
+
+def _build(case: Case) -> _World:
+    p = case.params
+    mat = material_from(p)
+    coh = cohesion_from(p, p["porosity"])
+    rng = np.random.default_rng(case.seed)
+    Wc, Hc, F = p["column_width"], p["column_height"], p["floor_width"]
+    r, s = p["radius"], p["radius_spread"]
+    n = p["particles"] or particle_count(Wc * Hc, p["porosity"], r, s)
+    radii = random_radii(rng, n, r, s)
+    x, s0 = jittered_positions(rng, radii, (-0.5 * Wc, 0.0), (0.5 * Wc, Hc))
+    dt = p["timestep_factor"] * critical_timestep(mat, float(radii.min()), float(radii.max()))
+    walls = np.array([[-0.5 * F, 0.0, 0.5 * F, 0.0], [-0.5 * Wc, 0.0, -0.5 * Wc, 1.5 * Hc], [0.5 * Wc, 0.0, 0.5 * Wc, 1.5 * Hc]])
+    lo, hi = (-0.5 * F - 4 * r, -2.0 * Hc), (0.5 * F + 4 * r, 1.6 * Hc)
+    g = max(mat.gravity, 1e-12)
+    fall = math.sqrt(2.0 * Hc / g)
+    check = 100
+    min_settle = int(fall / dt)
+    max_settle = max(20 * min_settle, 20000)
+    min_collapse = int(5 * fall / dt)
+    max_collapse = int(p["max_time"] / dt)
+    still = p["still_speed"] * math.sqrt(g * r)
+    cfg_i = [2000, 1000, check, min_settle, max_settle, 1, 2, min_collapse, max_collapse, int(coh.capillary), int(coh.vdw)]
+    cfg_f = [s0, 1e-3, still, GENESIS_DAMPING]
+    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
+    return _World(spec, cfg_i, cfg_f, p, case, 3000 + max_settle + max_collapse + 2 * check)
+
+
+def free_surface_angle(x: np.ndarray, y: np.ndarray, r: np.ndarray, bin_width: float) -> dict:
+    """Repose angle [deg] from a line fitted to each flank of the heap's free surface.
+
+    The surface is the highest particle top (y + r) in each bin of width ``bin_width``;
+    each flank is fitted between 15 % and 85 % of the heap height, where the slope is
+    neither the rounded crest nor the thin toe.
+    """
+    top = y + r
+    edges = np.arange(x.min() - bin_width, x.max() + 2 * bin_width, bin_width)
+    idx = np.digitize(x, edges)
+    xs, hs = [], []
+    for b in np.unique(idx):
+        sel = idx == b
+        k = np.argmax(top[sel])
+        xs.append(x[sel][k])
+        hs.append(top[sel][k])
+    xs, hs = np.array(xs), np.array(hs)
+    H = hs.max()
+    crest = xs[np.argmax(hs)]
+    angles = []
+    for side in (-1, 1):
+        sel = (np.sign(xs - crest) == side) & (hs > 0.15 * H) & (hs < 0.85 * H)
+        if np.count_nonzero(sel) >= 3:
+            slope = np.polyfit(xs[sel], hs[sel], 1)[0]
+            angles.append(math.degrees(math.atan(abs(slope))))
+    angle = float(np.mean(angles)) if angles else float("nan")
+    return {"repose_angle_deg": angle, "repose_angle_left_deg": angles[0] if angles else float("nan"), "heap_height_m": float(H), "surface_x_m": xs.tolist(), "surface_h_m": hs.tolist()}
+
+
+class ReposeBatch:
+    def __init__(self, worlds: list[_World], device: str):
+        from ..model import Batch
+        from ..solver import Simulator
+
+        self.worlds, self.device = worlds, device
+        self.batch = batch = Batch([w.spec for w in worlds], device=device)
+        W = len(worlds)
+        cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
+        cfg_i[:, 5:7] += batch.np_world_wall_start[:, None]
+        self.cfg_i = wp.array(cfg_i, dtype=int, device=device)
+        self.cfg_f = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
+        self.state_i = wp.zeros((W, 2), dtype=int, device=device)
+        self.state_f = wp.zeros((W, 1), dtype=float, device=device)
+        self.sim = Simulator(batch, self.update)
+        self.max_steps = max(w.max_steps for w in worlds)
+
+    def update(self, sim) -> None:
+        b = sim.b
+        wp.launch(
+            update_repose_worlds,
+            b.world_count,
+            inputs=[
+                b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_v, b.particle_radius0,
+                b.particle_f, b.world_density, b.world_thickness, b.world_mass_model, b.world_gravity, b.world_mu,
+                b.world_mu_wall, b.world_alpha, self.cfg_i, self.cfg_f,
+            ],
+            outputs=[
+                b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
+                b.world_radius_scale, b.world_capillary, b.world_vdw, b.wall_active, self.state_i, self.state_f,
+            ],
+            device=self.device,
+        )
+
+    def run(self, progress=None) -> float:
+        W = len(self.worlds)
+
+        def report(status):
+            if progress is not None:
+                ph = self.state_i.numpy()[:, 0]
+                frac = np.where(status != 0, 1.0, 0.3 * ph)
+                progress(float(frac.mean()), f"repose: {int(np.count_nonzero(status))}/{W} heaps still")
+
+        return self.sim.run(self.max_steps, chunk=200 if self.device == "cpu" else 1000, progress=report)
+
+    def collect(self, wall: float) -> list[dict]:
+        b = self.batch
+        status = b.world_status.numpy()
+        reasons = self.sim.failure_reasons()
+        x = b.particle_x.numpy().astype(float)
+        r = b.particle_radius.numpy().astype(float)
+        act = b.particle_active.numpy()
+        fsum = b.particle_fsum.numpy().astype(float)
+        steps = b.world_step.numpy()
+        speed = self.state_f.numpy()[:, 0]
+        outs = []
+        for k, w in enumerate(self.worlds):
+            s0, n = int(b.np_world_particle_start[k]), int(b.np_world_particle_count[k])
+            if status[k] != 1:
+                outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
+                continue
+            sl = slice(s0, s0 + n)
+            on = (act[sl] != 0) & (x[sl, 1] > -r[sl])
+            xs, ys, rs = x[sl, 0][on], x[sl, 1][on], r[sl][on]
+            m = free_surface_angle(xs, ys, rs, 2.0 * w.params["radius"])
+            still = speed[k] < w.cfg_f[2]
+            metrics = {
+                "repose_angle_deg": m["repose_angle_deg"],
+                "heap_height_m": m["heap_height_m"],
+                "runout_m": float(np.max(np.abs(xs) + rs)) if len(xs) else float("nan"),
+                "column_aspect_ratio": w.params["column_height"] / w.params["column_width"],
+                "particles": n,
+                "particles_lost": int(n - np.count_nonzero(on)),
+                "still": bool(still),
+                "final_mean_speed_m_per_s": float(speed[k]),
+                "dt_s": float(w.spec.dt),
+                "steps": int(steps[k]),
+                "particle_steps": int(steps[k]) * n,
+                "wall_time_s": wall,
+            }
+            series = {
+                "surface": {"x_m": m["surface_x_m"], "height_m": m["surface_h_m"]},
+                "particles": {"x_m": xs.tolist(), "y_m": ys.tolist(), "r_m": rs.tolist(), "contact_force_N": fsum[sl][on].tolist()},
+            }
+            outs.append({"status": "done", "metrics": metrics, "series": series})
+        return outs
+
+
+def _simulate(worlds, device, progress):
+    rb = ReposeBatch(worlds, device)
+    wall = rb.run(progress)
+    return rb.collect(wall)
+
+
+class ReposeScenario(Scenario):
+    name = "repose"
+    description = "Angle of repose (seed §2.7, fig 12): a column released onto a floor; the heap's slope angle."
+    params = PARAMS
+    series_columns = {"surface": ("x_m", "height_m")}
+
+    def check(self, p):
+        require(p["radius"] * (1 + p["radius_spread"]) * 4 < p["column_width"], "radius", "a column must be at least 4 diameters wide")
+        require(p["floor_width"] > p["column_width"], "floor_width", "must be wider than the column")
+
+    def run(self, cases, device="cpu", progress=None):
+        return run_batch(cases, _build, _simulate, device, progress)
+
+    def write_report(self, results, out: Path, swept: list[str]) -> None:
+        """A picture of each heap, coloured by contact force, with its fitted angle."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from matplotlib.collections import PatchCollection
+        from matplotlib.patches import Circle
+
+        done = [r for r in results if r.status == "done"]
+        if not done:
+            return
+        fig, axes = plt.subplots(len(done), 1, figsize=(8, 2.2 * len(done)), squeeze=False)
+        for ax, r in zip(axes[:, 0], done):
+            p = r.series["particles"]
+            circles = [Circle((x * 1e3, y * 1e3), rr * 1e3) for x, y, rr in zip(p["x_m"], p["y_m"], p["r_m"])]
+            col = PatchCollection(circles, cmap="inferno", linewidths=0)
+            col.set_array(np.array(p["contact_force_N"]))
+            ax.add_collection(col)
+            ax.plot(np.array(r.series["surface"]["x_m"]) * 1e3, np.array(r.series["surface"]["height_m"]) * 1e3, "c-", lw=0.8)
+            ax.set_aspect("equal")
+            ax.autoscale_view()
+            label = ", ".join(f"{n}={r.params[n]}" for n in swept) or f"case {r.id}"
+            ax.set_title(f"{label}: repose angle {r.metrics['repose_angle_deg']:.1f}°", fontsize=9)
+            ax.set_xlabel("x [mm]")
+            ax.set_ylabel("y [mm]")
+            fig.colorbar(col, ax=ax, label="contact force sum [N]")
+        fig.tight_layout()
+        fig.savefig(out / "heaps.png", dpi=120)
+        plt.close(fig)
