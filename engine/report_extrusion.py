@@ -42,7 +42,7 @@ SEED_TABLE = {
 
 FORCE_METRICS = tuple(f"{r}_force_N" for r in REGIONS)
 MU_METRICS = tuple(f"{r}_mu_c" for r in REGIONS)
-OTHER_METRICS = ("piston_force_mean_N", "extrusion_rate_kg_per_s", "continuity_rate_kg_per_s", "extruded_mass_kg", "lost_mass_kg", "packing_fraction")
+OTHER_METRICS = ("piston_force_mean_N", "piston_contact_fraction", "gravity_drained", "extrusion_rate_kg_per_s", "continuity_rate_kg_per_s", "extruded_mass_kg", "lost_mass_kg", "packing_fraction")
 
 
 def _key(r, swept):
@@ -64,7 +64,7 @@ def group_results(results, swept: list[str]) -> list[dict]:
     for g in groups.values():
         stats = {}
         for m in FORCE_METRICS + MU_METRICS + OTHER_METRICS:
-            v = np.array([float(x.metrics.get(m, np.nan)) for x in g["results"]], dtype=float)
+            v = np.array([float(x.metrics.get(m, np.nan)) for x in g["results"]], dtype=float)  # booleans count as 0/1
             v = v[np.isfinite(v)]
             stats[m] = (float(v.mean()) if len(v) else math.nan, float(v.std(ddof=1)) if len(v) > 1 else math.nan, int(len(v)))
         g["stats"] = stats
@@ -228,6 +228,24 @@ def write_seed_comparison(groups, out: Path) -> Path:
             md.append(f"| {d_um} | {L_mm:g} | {r} | {ref[k]:.4g} | {_fmt(mean, std)} | {ratio:.3g} | {op:.3g} | {seed_pct[k]:.3g} |")
     if not matched:
         md.append("| – | – | – | – | no case matches a seed geometry | – | – | – |")
+    md += [
+        "",
+        "## Flow regime",
+        "",
+        "Who drives the flow: the piston (it carries load in most steady samples) or gravity (the",
+        "fill drains through the needle faster than the piston sweeps, ρ·t·φ·B·v, so the piston",
+        "loses the material). Forces of a gravity-drained case are not extrusion forces.",
+        "",
+        "| case | piston in contact (fraction of steady samples) | extrusion rate / piston continuity rate | seeds drained by gravity |",
+        "|---|---|---|---|",
+    ]
+    for g in groups:
+        s = g["stats"]
+        rate, cont = s["extrusion_rate_kg_per_s"][0], s["continuity_rate_kg_per_s"][0]
+        ratio = rate / cont if cont and math.isfinite(rate) else math.nan
+        drained = s["gravity_drained"]
+        n_drained = f"{drained[0] * drained[2]:.0f} of {drained[2]}" if drained[2] else "–"
+        md.append(f"| {g['label']} | {_fmt(*s['piston_contact_fraction'][:2], digits=2)} | {ratio:.3g} | {n_drained} |")
     # orderings: does entry > center, exit hold per case (the seed's main qualitative claim)?
     md += ["", "## Qualitative checks", ""]
     for g in groups:

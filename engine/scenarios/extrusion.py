@@ -52,6 +52,7 @@ GENESIS_DAMPING = 0.7  # strong local damping while the syringe is filled: only 
 PISTON_GAP = 0.25  # the piston starts this many mean radii above the highest particle [-]
 FIELD_BIN_DIAMETERS = 2.0  # contour field bin size in mean diameters [-]
 FIELD_MAX_BINS = 160  # per axis
+DENSE_2D = 0.82  # random dense packing fraction of 2D discs [-]
 MAX_CELLS = 4_000_000  # cell-grid size of one world, so a mistyped length fails fast
 SERIES_COLUMNS = ("time_s", "piston_y_m", "piston_force_N", "barrel_mass_kg", "needle_mass_kg", "in_flight_mass_kg", "deposited_mass_kg", "lost_mass_kg")
 
@@ -384,8 +385,12 @@ class ExtrusionBatch:
             phi = solid / sy.interior_area(top)
             expected = p["density"] * p["thickness"] * phi * p["barrel_width"] * p["piston_speed"]
             total = cols["barrel_mass_kg"] + cols["needle_mass_kg"] + ext
+            contact = float(np.mean(fp[first:] > 0.0)) if n_s > first else float("nan")
             metrics.update(
                 {
+                    "piston_contact_fraction": contact,
+                    # the fill drains faster than the piston pushes: the flow is gravity's, not the piston's
+                    "gravity_drained": bool(contact < 0.5 or rate > 1.5 * expected),
                     "piston_force_mean_N": float(fp[first:].mean()) if n_s > first else float("nan"),
                     "piston_force_max_N": float(fp.max()) if n_s else float("nan"),
                     "piston_pressure_mean_Pa": float(fp[first:].mean() / (p["barrel_width"] * p["thickness"])) if n_s > first else float("nan"),
@@ -465,6 +470,12 @@ class ExtrusionScenario(Scenario):
         require(p["substrate_width"] > p["nozzle_diameter"], "substrate_width", f"must be wider than the needle ({p['nozzle_diameter']:g} m); got {p['substrate_width']:g} m")
         require(p["piston_travel"] <= 0.6 * p["fill_height"], "piston_travel", f"must be at most 0.6·fill_height ({0.6 * p['fill_height']:g} m): the settled material is lower than the fill box; got {p['piston_travel']:g} m")
         sy = syringe_from(p)
+        # the settled fill must fill needle and cone and reach above the piston's stop
+        # (2 r_max over the cone top); packed at most at 2D random-dense φ = 0.82
+        n = p["particles"] or particle_count(p["barrel_width"] * p["fill_height"], p["porosity"], r, s)
+        column = n * math.pi * r * r * (1.0 + s * s / 3.0) / DENSE_2D
+        need = sy.interior_area(sy.y_barrel_bottom + dmax)
+        require(column >= need, "fill_height", f"{n} particles fill {column:.3g} m² packed, less than the {need:.3g} m² of needle, cone and a piston margin; raise fill_height or particles")
         if p["domain_height"] > 0:
             require(sy.height <= p["domain_height"], "needle_length", f"the syringe (needle {p['needle_length']:g} m + cone {sy.cone_height:g} m + fill {p['fill_height']:g} m + stand-off {p['standoff']:g} m) is {sy.height:g} m tall, more than domain_height {p['domain_height']:g} m")
         lo, hi = sy.lo(), sy.hi()

@@ -132,8 +132,12 @@ def test_validation_names_the_field():
         SC.validate({"nozzle_diameter": 60e-6})  # 60/(2·10·1.2) = 2.5 < 3 particles across
     assert e.value.field == "nozzle_diameter"
     with pytest.raises(ParamError) as e:
-        SC.validate({"needle_length": 5e-3, "domain_height": 3e-3})
+        SC.validate({"needle_length": 5e-3, "fill_height": 8e-3, "domain_height": 6e-3})
     assert e.value.field == "needle_length"
+    with pytest.raises(ParamError) as e:
+        # 1 mm of fill cannot fill a 5 mm needle of 200 µm (1 mm²) plus the cone (0.24 mm²)
+        SC.validate({"needle_length": 5e-3, "fill_height": 1e-3})
+    assert e.value.field == "fill_height"
     for name in ("radius", "needle_length", "barrel_width", "piston_speed", "standoff", "fill_height", "sample_interval"):
         for bad in (0.0, -1e-3):
             with pytest.raises(ParamError) as e:
