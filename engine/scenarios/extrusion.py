@@ -17,6 +17,13 @@ piston's travel), the force-chain component ratio μ_c per region (seed eq 5.1),
 piston force, the masses in barrel, needle, flight, deposit and lost versus time, and
 a time-averaged binned contact-force field for contour plots.
 
+Flow regime: without cohesion the Table 4 material (μ = 0.001) drains through the
+needle under gravity like an hourglass. At the seed's 1 mm/s the piston sweeps
+ρ·t·φ·B·v ≈ 0.9 g/s (per metre of thickness) while a 200 µm needle drains ~1.4-3 g/s, so
+the piston loses the material and its force stays zero: ``piston_contact_fraction`` and
+``gravity_drained`` say so per world. Contact forces (particle-particle only; wall
+contacts are left out of the region means) are then those of a gravity flow.
+
 Defaults the seed does not give (particles of r = 10 µm, d = 20 µm):
 
 - ``barrel_width`` 1 mm: 50 diameters, twice the widest needle swept (500 µm), so
