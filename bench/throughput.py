@@ -103,20 +103,8 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     overrides = dict(s.split("=", 1) for s in args.set)
     sizes = [int(x) for x in args.worlds.split(",")]
-    rows = []
-    for w in sizes:
-        r = measure(w, args.device, args.steps, args.phase, overrides)
-        rows.append(r)
-        print(
-            f"{w:5d} worlds × {r['particles_per_world']:.0f} particles: {r['particle_steps_per_second']:.3e} particle-steps/s"
-            f"  ({r['steps_per_second']:.0f} steps/s, {r['seconds']:.2f} s timed, warm-up {r['warmup_steps']} steps in {r['warmup_seconds']:.1f} s)",
-            flush=True,
-        )
-    base = next((r for r in rows if r["worlds"] == 1), None)
-    if base:
-        for r in rows:
-            r["speedup_vs_one_at_a_time"] = r["particle_steps_per_second"] / base["particle_steps_per_second"]
-        print("batched vs one-case-at-a-time: " + ", ".join(f"{r['worlds']}: {r['speedup_vs_one_at_a_time']:.1f}×" for r in rows))
+    path = Path(args.json) if args.json else Path(__file__).parent / "results" / f"throughput_{args.device}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
     out = {
         "benchmark": "throughput",
         "device": args.device,
@@ -124,11 +112,23 @@ def main(argv=None) -> int:
         "warp": wp.__version__,
         "phase": args.phase,
         "overrides": overrides,
-        "results": rows,
+        "results": [],
     }
-    path = Path(args.json) if args.json else Path(__file__).parent / "results" / f"throughput_{args.device}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    rows = out["results"]
+    for w in sizes:
+        r = measure(w, args.device, args.steps, args.phase, overrides)
+        rows.append(r)
+        base = next((x for x in rows if x["worlds"] == 1), None)
+        if base:
+            for x in rows:
+                x["speedup_vs_one_at_a_time"] = x["particle_steps_per_second"] / base["particle_steps_per_second"]
+        print(
+            f"{w:5d} worlds × {r['particles_per_world']:.0f} particles: {r['particle_steps_per_second']:.3e} particle-steps/s"
+            f"  ({r['steps_per_second']:.0f} steps/s, {r['seconds']:.2f} s timed, warm-up {r['warmup_steps']} steps in {r['warmup_seconds']:.1f} s)"
+            + (f", {r['speedup_vs_one_at_a_time']:.1f}× one case at a time" if base else ""),
+            flush=True,
+        )
+        path.write_text(json.dumps(out, indent=2))  # after every size, so a cut-short run keeps its figures
     print(f"wrote {path}")
     return 0
 

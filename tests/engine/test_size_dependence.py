@@ -62,15 +62,16 @@ def test_deformability_modulus_is_size_free_and_seed_law_modulus_grows_with_r():
 
 def fixed_box_specimen(law: str, r: float, seed: int) -> Case:
     modulus = 3.9e3 if law == "deformability" else 3.9e3 / (4 * 0.2e-3)
-    p = SC.validate(dict(stiffness_law=law, modulus=modulus, radius=r, width=10e-3, height=6e-3, platen_speed=1e-3, max_strain=0.1, strain_increment=2.5e-3, friction=0.3))
+    p = SC.validate(dict(stiffness_law=law, modulus=modulus, radius=r, max_inertial_number=5e-4, max_strain=0.1, strain_increment=2.5e-3, friction=0.3))
     return Case(f"{law}-{r:g}-{seed}", p, seed)
 
 
 @pytest.mark.slow
 def test_fixed_box_modulus_against_radius():
-    # The seed's own study: one 10 mm × 6 mm specimen, radii 0.1-0.4 mm. Packings per
-    # radius ∝ r² so every radius averages over ~1200 discs (packing noise ~±7 %).
-    seeds = {0.1e-3: (1,), 0.2e-3: (1, 2, 3, 4), 0.4e-3: tuple(range(1, 17))}
+    # The seed's own study: its 20 mm × 10 mm specimen, radii 0.1-0.4 mm (25 to 100
+    # grain layers; in a 6 mm box 0.4 mm grains came out 25 % softer: wall layers).
+    # Packings per radius ∝ r² so every radius averages over ~2000-4000 discs.
+    seeds = {0.1e-3: (1,), 0.2e-3: (1, 2), 0.4e-3: tuple(range(1, 9))}
     cases = [fixed_box_specimen(law, r, s) for law in ("deformability", "seed") for r in RADII for s in seeds[r]]
     out = SC.run(cases)
     E = {}
