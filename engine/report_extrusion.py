@@ -247,12 +247,13 @@ def write_seed_comparison(groups, out: Path) -> Path:
         n_drained = f"{drained[0] * drained[2]:.0f} of {drained[2]}" if drained[2] else "–"
         md.append(f"| {g['label']} | {_fmt(*s['piston_contact_fraction'][:2], digits=2)} | {ratio:.3g} | {n_drained} |")
     # orderings: does entry > center, exit hold per case (the seed's main qualitative claim)?
+    seed_top = sum(v[0] > max(v[1], v[2]) for v in SEED_TABLE.values())
     md += ["", "## Qualitative checks", ""]
     for g in groups:
         s = g["stats"]
         e, c, x = (s[m][0] for m in FORCE_METRICS[:3])
         if all(math.isfinite(v) for v in (e, c, x)):
-            md.append(f"- {g['label']}: entry {'>' if e > max(c, x) else '≤'} max(center, exit) (seed: entry largest in 10 of 12 cases)")
+            md.append(f"- {g['label']}: entry {'>' if e > max(c, x) else '≤'} max(center, exit) (seed: entry largest in {seed_top} of {len(SEED_TABLE)} cases)")
     p = out / "seed_comparison.md"
     p.write_text("\n".join(md) + "\n")
     return p
