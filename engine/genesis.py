@@ -49,7 +49,9 @@ def jittered_positions(rng: np.random.Generator, radii: np.ndarray, lo, hi) -> t
     ax, ay = w / nx, h / ny
     a = min(ax, ay)
     s0 = min(0.5, 0.45 * a / radii.max())
-    sites = rng.choice(nx * ny, size=n, replace=False)
+    # sites in lattice order: neighbours in space are neighbours in memory, so the
+    # neighbour gathers of a warp touch few cache lines
+    sites = np.sort(rng.choice(nx * ny, size=n, replace=False))
     ix, iy = sites % nx, sites // nx
     half_x = 0.5 * ax - s0 * radii
     half_y = 0.5 * ay - s0 * radii

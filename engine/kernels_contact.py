@@ -62,13 +62,14 @@ def eval_bridges(
     w = particle_world[i]
     if world_status[w] != RUNNING or particle_active[i] == 0:
         return
-    base = i * row_capacity
+    base = i
+    stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
     cnt = int(0)
     if world_capillary[w] != 0:
         wc = world_water_content[w]
         theta = world_theta[w]
         for s in range(nbr_count[i]):
-            j = nbr_index[base + s]
+            j = nbr_index[base + s * stride]
             on = int(0)
             if particle_active[j] != 0:
                 a = wp.min(i, j)
@@ -78,11 +79,11 @@ def eval_bridges(
                 gap = wp.length(particle_x[b] - particle_x[a]) - ra - rb
                 if gap < 0.0:
                     on = 1
-                elif nbr_state[base + s] != 0:
+                elif nbr_state[base + s * stride] != 0:
                     vb = bridge_volume(ra, rb, particle_nbridge[a], particle_nbridge[b], wc)
                     if gap <= rupture_distance(vb, theta):
                         on = 1
-            nbr_state[base + s] = on
+            nbr_state[base + s * stride] = on
             cnt += on
     particle_nbridge_next[i] = cnt
 
@@ -174,10 +175,11 @@ def eval_contacts(
     fsum = float(0.0)
     nc = int(0)
 
-    base = i * row_capacity
+    base = i
+    stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
     mu = world_mu_now[w]
     for s in range(nbr_count[i]):
-        j = nbr_index[base + s]
+        j = nbr_index[base + s * stride]
         if particle_active[j] == 0:
             continue
         # canonical order: a < b
@@ -206,7 +208,7 @@ def eval_contacts(
                 delta,
                 -wp.dot(vrel, n),
                 wp.dot(vrel, t),
-                nbr_shear[base + s],
+                nbr_shear[base + s * stride],
                 kn,
                 ks,
                 dashpot_coefficient(bn, mc, kn),
@@ -215,16 +217,16 @@ def eval_contacts(
                 dt,
                 dashpot,
             )
-            nbr_shear[base + s] = r[2]
+            nbr_shear[base + s * stride] = r[2]
             fa = -r[0] * n + r[1] * t
             tq += ri * r[1]
             nc += 1
             if delta > olim * wp.min(ra, rb):
                 wp.atomic_max(world_fail, w, FAIL_OVERLAP)
         else:
-            nbr_shear[base + s] = 0.0
+            nbr_shear[base + s * stride] = 0.0
         # cohesion pulls a towards b (+n); zero unless switched on for this world
-        if cap != 0 and nbr_state[base + s] != 0:
+        if cap != 0 and nbr_state[base + s * stride] != 0:
             vb = bridge_volume(ra, rb, particle_nbridge_next[a], particle_nbridge_next[b], wc)
             fa += capillary_force(-delta, ra, rb, vb, gamma, theta) * n
         if vdw != 0:
@@ -238,7 +240,7 @@ def eval_contacts(
     # walls: a wall contact is a pair with a mirror particle of the same radius
     mu_w = world_mu_wall_now[w]
     coh_walls = world_wall_cohesion[w]
-    pbase = i * WALL_SLOTS
+    pbase = i
     touched = int(0)
     ws = world_wall_start[w]
     for k in range(world_wall_count[w]):
@@ -255,9 +257,9 @@ def eval_contacts(
         slot = int(-1)
         free = int(-1)
         for q in range(WALL_SLOTS):
-            if pw_id[pbase + q] == wid:
+            if pw_id[pbase + q * stride] == wid:
                 slot = q
-            if pw_id[pbase + q] < 0 and free < 0:
+            if pw_id[pbase + q * stride] < 0 and free < 0:
                 free = q
         # wall bridges hold the particle's share of liquid; the wall brings none
         bridge = int(0)
@@ -267,7 +269,7 @@ def eval_contacts(
             if delta > 0.0:
                 bridge = 1
             elif slot >= 0:
-                if pw_state[pbase + slot] != 0 and -delta <= rupture_distance(vbw, theta):
+                if pw_state[pbase + slot * stride] != 0 and -delta <= rupture_distance(vbw, theta):
                     bridge = 1
         fv = float(0.0)
         if vdw != 0 and coh_walls != 0:
@@ -276,7 +278,7 @@ def eval_contacts(
             continue
         old = float(0.0)
         if slot >= 0:
-            old = pw_shear[pbase + slot]
+            old = pw_shear[pbase + slot * stride]
         else:
             slot = free
         fw = fv * n
@@ -308,18 +310,18 @@ def eval_contacts(
         if bridge != 0:
             fw += capillary_force(-delta, ri, ri, vbw, gamma, theta) * n
         if slot >= 0:
-            pw_id[pbase + slot] = wid
-            pw_shear[pbase + slot] = spring
-            pw_state[pbase + slot] = bridge
+            pw_id[pbase + slot * stride] = wid
+            pw_shear[pbase + slot * stride] = spring
+            pw_state[pbase + slot * stride] = bridge
             touched = touched | (1 << slot)
         f += fw
         fsum += wp.length(fw)
         wp.atomic_add(wall_f, wid, -fw)
     for q in range(WALL_SLOTS):
         if (touched & (1 << q)) == 0:
-            pw_id[pbase + q] = -1
-            pw_shear[pbase + q] = 0.0
-            pw_state[pbase + q] = 0
+            pw_id[pbase + q * stride] = -1
+            pw_shear[pbase + q * stride] = 0.0
+            pw_state[pbase + q * stride] = 0
     # the bridge counts of this step become the next step's "previous" counts
     particle_nbridge[i] = particle_nbridge_next[i]
 

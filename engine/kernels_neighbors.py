@@ -131,7 +131,8 @@ def build_neighbor_rows(
     w = particle_world[i]
     if world_rebuild[w] == 0 or world_status[w] != RUNNING:
         return
-    base = i * row_capacity
+    base = i
+    stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
     if particle_active[i] == 0:
         tmp_count[i] = 0
         return
@@ -153,30 +154,30 @@ def build_neighbor_rows(
                     if j != i:
                         if wp.length(particle_x[j] - xi) < ri + particle_radius[j] + reach:
                             if cnt < row_capacity:
-                                tmp_index[base + cnt] = j
+                                tmp_index[base + cnt * stride] = j
                                 cnt += 1
                             else:
                                 wp.atomic_max(world_fail, w, FAIL_ROW_OVERFLOW)
     # insertion sort by partner index: the summation order then depends on this world only
     for s in range(1, cnt):
-        key = tmp_index[base + s]
+        key = tmp_index[base + s * stride]
         p = s - 1
-        while p >= 0 and tmp_index[base + p] > key:
-            tmp_index[base + p + 1] = tmp_index[base + p]
+        while p >= 0 and tmp_index[base + p * stride] > key:
+            tmp_index[base + (p + 1) * stride] = tmp_index[base + p * stride]
             p -= 1
-        tmp_index[base + p + 1] = key
+        tmp_index[base + (p + 1) * stride] = key
     # carry contact history over from the old row, matched by partner id
     old_n = nbr_count[i]
     for s in range(cnt):
-        j = tmp_index[base + s]
+        j = tmp_index[base + s * stride]
         sh = float(0.0)
         st = int(0)
         for q in range(old_n):
-            if nbr_index[base + q] == j:
-                sh = nbr_shear[base + q]
-                st = nbr_state[base + q]
-        tmp_shear[base + s] = sh
-        tmp_state[base + s] = st
+            if nbr_index[base + q * stride] == j:
+                sh = nbr_shear[base + q * stride]
+                st = nbr_state[base + q * stride]
+        tmp_shear[base + s * stride] = sh
+        tmp_state[base + s * stride] = st
     tmp_count[i] = cnt
 
 
@@ -205,11 +206,12 @@ def commit_neighbor_rows(
     if world_rebuild[w] == 0 or world_status[w] != RUNNING:
         return
     n = tmp_count[i]
-    base = i * row_capacity
+    base = i
+    stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
     for s in range(n):
-        nbr_index[base + s] = tmp_index[base + s]
-        nbr_shear[base + s] = tmp_shear[base + s]
-        nbr_state[base + s] = tmp_state[base + s]
+        nbr_index[base + s * stride] = tmp_index[base + s * stride]
+        nbr_shear[base + s * stride] = tmp_shear[base + s * stride]
+        nbr_state[base + s * stride] = tmp_state[base + s * stride]
     nbr_count[i] = n
     particle_x_ref[i] = particle_x[i]
     particle_r_ref[i] = particle_radius[i]

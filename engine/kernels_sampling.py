@@ -87,13 +87,14 @@ def eval_contact_stats(
     law = world_law[w]
     E = world_modulus[w]
     th = world_thickness[w]
-    base = i * row_capacity
+    base = i
+    stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
     in_field = k >= world_field_from[w]
     gn = field_n[w]
     flo = field_lo[w]
     fb = field_bin[w]
     for s in range(nbr_count[i]):
-        j = nbr_index[base + s]
+        j = nbr_index[base + s * stride]
         if j <= i or particle_active[j] == 0:
             continue
         rj = particle_radius[j]
@@ -104,7 +105,7 @@ def eval_contact_stats(
             continue
         n = d / dist
         fn = normal_stiffness(law, E, ri, rj, th) * delta
-        fs = nbr_shear[base + s]
+        fs = nbr_shear[base + s * stride]
         fvec = -fn * n + fs * perp(n)
         mag = wp.sqrt(fn * fn + fs * fs)
         c = xi + n * (ri - 0.5 * delta)

@@ -167,6 +167,7 @@ class Batch:
         self.particle_r_ref = wp.zeros(N, dtype=float, device=device)
 
         K = row_capacity
+        # neighbour rows and wall slots are slot-major (slot s of particle i at s·N + i)
         self.nbr_count = wp.zeros(N, dtype=int, device=device)
         self.nbr_index = wp.zeros(N * K, dtype=int, device=device)
         self.nbr_shear = wp.zeros(N * K, dtype=float, device=device)

@@ -114,8 +114,8 @@ def test_liquid_is_conserved_over_bridges(device):
     sim.steps(8000)  # ~0.2 s: the pile has fallen and bridged
     assert b.world_status.numpy()[0] == 0, b.world_fail.numpy()
     K = b.row_capacity
-    state = b.nbr_state.numpy().reshape(n, K)
-    idx = b.nbr_index.numpy().reshape(n, K)
+    state = b.nbr_state.numpy().reshape(K, n).T  # rows are slot-major
+    idx = b.nbr_index.numpy().reshape(K, n).T
     cnt = b.nbr_count.numpy()
     nb = b.particle_nbridge.numpy()
     r = b.particle_radius.numpy().astype(float)

@@ -18,6 +18,16 @@ def case(cid, seed=1, **over):
     return Case(cid, SC.validate({**TINY, **over}), seed)
 
 
+def assert_same_stress(device, s1, s0):
+    """Bit-identical on CPU. On CUDA the dynamics are identical too, but the platen
+    reaction σ is a float atomic sum over its ~10-30 contacts, whose order varies:
+    float32 reassociation of n terms moves the sum by at most ~n·2^-24 ≈ 2e-6."""
+    if device == "cpu":
+        np.testing.assert_array_equal(s1, s0)
+    else:
+        np.testing.assert_allclose(s1, s0, rtol=1e-5, atol=1e-6 * np.abs(s0).max())
+
+
 def curve(r):
     s = r.series["stress_strain"]
     return np.array(s["strain"]), np.array(s["stress_Pa"])
@@ -48,8 +58,8 @@ def test_case_alone_equals_case_in_mixed_batch(device):
     e0, s0 = curve(alone)
     e1, s1 = curve(inside)
     assert len(e0) > 5
-    np.testing.assert_array_equal(e0, e1)
-    np.testing.assert_array_equal(s0, s1)
+    np.testing.assert_array_equal(e0, e1)  # strain comes from the platen position: exact everywhere
+    assert_same_stress(device, s1, s0)
     assert alone.metrics["steps"] == inside.metrics["steps"]
 
 
@@ -61,7 +71,7 @@ def test_unstable_world_fails_and_leaves_batch_mates_intact(device):
     assert both[0].status == "failed"
     assert both[0].error and ("blow-up" in both[0].error or "overlap" in both[0].error or "escaped" in both[0].error)
     assert both[1].status == "done"
-    np.testing.assert_array_equal(curve(both[1])[1], curve(solo)[1])
+    assert_same_stress(device, curve(both[1])[1], curve(solo)[1])
 
 
 def test_seed_parameter_set_cannot_carry_its_weight(device):
