@@ -178,17 +178,27 @@ def eval_contacts(
     base = i
     stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
     mu = world_mu_now[w]
+    vi = particle_v[i]
+    wi = particle_w[i]
+    nbi = particle_nbridge_next[i]
     for s in range(nbr_count[i]):
-        j = nbr_index[base + s * stride]
+        slot = base + s * stride
+        j = nbr_index[slot]
         if particle_active[j] == 0:
             continue
-        # canonical order: a < b
-        a = wp.min(i, j)
-        b = wp.max(i, j)
-        xa = particle_x[a]
-        xb = particle_x[b]
-        ra = particle_radius[a]
-        rb = particle_radius[b]
+        # canonical order a < b, so both particles of a pair compute bit-identical
+        # values; i's own data is loaded once, j's only as far as the pair needs it
+        xj = particle_x[j]
+        rj = particle_radius[j]
+        xa = xi
+        xb = xj
+        ra = ri
+        rb = rj
+        if j < i:
+            xa = xj
+            xb = xi
+            ra = rj
+            rb = ri
         d = xb - xa
         dist = wp.length(d)
         if dist <= 0.0:
@@ -198,9 +208,23 @@ def eval_contacts(
         fa = wp.vec2(0.0, 0.0)
         if delta > 0.0:
             t = perp(n)
-            vrel = particle_v[b] - particle_v[a] - (particle_w[a] * ra + particle_w[b] * rb) * t
-            ma = particle_mass(particle_radius0[a] * particle_growth[a], rho, th, mm)
-            mb = particle_mass(particle_radius0[b] * particle_growth[b], rho, th, mm)
+            vj = particle_v[j]
+            wj = particle_w[j]
+            mj = particle_mass(particle_radius0[j] * particle_growth[j], rho, th, mm)
+            va = vi
+            vbb = vj
+            wa = wi
+            wb = wj
+            ma = mi
+            mb = mj
+            if j < i:
+                va = vj
+                vbb = vi
+                wa = wj
+                wb = wi
+                ma = mj
+                mb = mi
+            vrel = vbb - va - (wa * ra + wb * rb) * t
             mc = ma * mb / (ma + mb)
             kn = normal_stiffness(law, E, ra, rb, th)
             ks = kn / kn_ks
@@ -208,7 +232,7 @@ def eval_contacts(
                 delta,
                 -wp.dot(vrel, n),
                 wp.dot(vrel, t),
-                nbr_shear[base + s * stride],
+                nbr_shear[slot],
                 kn,
                 ks,
                 dashpot_coefficient(bn, mc, kn),
@@ -217,21 +241,26 @@ def eval_contacts(
                 dt,
                 dashpot,
             )
-            nbr_shear[base + s * stride] = r[2]
+            nbr_shear[slot] = r[2]
             fa = -r[0] * n + r[1] * t
             tq += ri * r[1]
             nc += 1
             if delta > olim * wp.min(ra, rb):
                 wp.atomic_max(world_fail, w, FAIL_OVERLAP)
         else:
-            nbr_shear[base + s * stride] = 0.0
+            nbr_shear[slot] = 0.0
         # cohesion pulls a towards b (+n); zero unless switched on for this world
-        if cap != 0 and nbr_state[base + s * stride] != 0:
-            vb = bridge_volume(ra, rb, particle_nbridge_next[a], particle_nbridge_next[b], wc)
+        if cap != 0 and nbr_state[slot] != 0:
+            nba = nbi
+            nbb = particle_nbridge_next[j]
+            if j < i:
+                nba = nbb
+                nbb = nbi
+            vb = bridge_volume(ra, rb, nba, nbb, wc)
             fa += capillary_force(-delta, ra, rb, vb, gamma, theta) * n
         if vdw != 0:
             fa += vdw_force(-delta, ra, rb, hamaker, z0) * n
-        if i == a:
+        if i < j:
             f += fa
         else:
             f -= fa
