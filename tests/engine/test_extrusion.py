@@ -168,3 +168,18 @@ def test_a_failed_case_fails_alone():
     res = SC.run([bad, good])
     assert res[0].status == "failed" and res[0].error
     assert res[1].status == "done", res[1].error
+
+
+@pytest.mark.slow
+def test_seed_protocol_without_cohesion_drains_by_gravity():
+    # the seed's syringe at its 1 mm/s with Table 4 contacts and no cohesion: the piston
+    # sweeps ρ·t·φ·B·v ≈ 1140·1·0.75·1e-3·1e-3 ≈ 0.9 g/s while a 200 µm needle drains a
+    # frictionless fill under gravity faster (2D Beverloo, W ∝ ρ_b sqrt(g) (d - k·2r)^1.5
+    # ≈ 1-3 g/s), so the piston loses the material: a regime flag, not a failure.
+    # ~2400 discs × ~3e5 steps: minutes on one CPU core.
+    r = SC.run([Case("seed", SC.validate({}), 0)])[0]
+    assert r.status == "done", r.error
+    m = r.metrics
+    assert m["gravity_drained"] and m["piston_contact_fraction"] < 0.5
+    assert m["extrusion_rate_kg_per_s"] > m["continuity_rate_kg_per_s"]
+    assert m["mass_balance_error"] < 1e-5
