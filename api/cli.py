@@ -14,6 +14,8 @@ from .client import DEFAULT_URL, Client, ServiceError, dump_json
 
 url_option = click.option("--url", envvar="GELSWEEP_URL", default=DEFAULT_URL, show_default=True,
                           help="service URL (env GELSWEEP_URL)")
+token_option = click.option("--token", envvar="GELSWEEP_API_TOKEN", default=None,
+                            help="API token, sent as 'Authorization: Bearer' (env GELSWEEP_API_TOKEN)")
 device_option = click.option("--device", default=None, help="Warp device of the worker: cpu or cuda[:N] (env GELSWEEP_DEVICE)")
 db_option = click.option("--database-url", default=None, help="SQLAlchemy URL (env DATABASE_URL; default sqlite:///gelsweep.db)")
 
@@ -73,9 +75,10 @@ def worker(device, database_url):
 @click.argument("spec", type=click.Path(exists=True, dir_okay=False))
 @click.option("--wait", is_flag=True, help="wait for the study to finish, with a progress bar")
 @url_option
-def submit(spec, wait, url):
+@token_option
+def submit(spec, wait, url, token):
     """Submit SPEC.yaml or SPEC.json; prints the study id."""
-    with Client(url) as c:
+    with Client(url, token=token) as c:
         try:
             sid = c.submit(spec)
         except ServiceError as e:
@@ -91,9 +94,10 @@ def submit(spec, wait, url):
 @click.command()
 @click.argument("study_id")
 @url_option
-def status(study_id, url):
+@token_option
+def status(study_id, url, token):
     """Print a study's status, case counts, progress and ETA as JSON."""
-    with Client(url) as c:
+    with Client(url, token=token) as c:
         try:
             s = c.study(study_id)
         except ServiceError as e:
@@ -108,9 +112,10 @@ def status(study_id, url):
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, writable=True), help="write the per-case table as JSON")
 @click.option("--table", default=None, help="a series instead of the per-case table (e.g. stress_strain)")
 @url_option
-def results(study_id, csv_path, json_path, table, url):
+@token_option
+def results(study_id, csv_path, json_path, table, url, token):
     """Fetch a study's results (one row per case, units in the headers); CSV on stdout by default."""
-    with Client(url) as c:
+    with Client(url, token=token) as c:
         try:
             if csv_path:
                 with open(csv_path, "w") as f:

@@ -1,7 +1,7 @@
 """Python client of the gelsweep service.
 
 >>> from api.client import Client
->>> c = Client("http://127.0.0.1:8000")
+>>> c = Client("http://127.0.0.1:8000")            # token=... or env GELSWEEP_API_TOKEN where the server needs one
 >>> sid = c.submit("examples/cor_sweep.yaml")       # a path, a YAML/JSON string or a dict
 >>> c.wait(sid)                                     # progress bar on stderr
 >>> rows = c.results(sid)                           # one dict per case: params and metrics
@@ -49,9 +49,12 @@ def load_spec(spec: str | Path | dict) -> dict:
 
 
 class Client:
-    def __init__(self, url: str | None = None, timeout: float = 30.0):
+    def __init__(self, url: str | None = None, timeout: float = 30.0, token: str | None = None):
+        """``token`` (default: env GELSWEEP_API_TOKEN) is sent as ``Authorization: Bearer`` on every request."""
         self.url = (url or os.environ.get("GELSWEEP_URL") or DEFAULT_URL).rstrip("/")
-        self.http = httpx.Client(base_url=self.url, timeout=timeout)
+        token = token or os.environ.get("GELSWEEP_API_TOKEN") or None
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self.http = httpx.Client(base_url=self.url, timeout=timeout, headers=headers)
 
     def close(self) -> None:
         self.http.close()

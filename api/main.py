@@ -13,6 +13,7 @@ from fastapi.staticfiles import StaticFiles
 from db import Database
 
 from .registry import Registry
+from .security import READ_METHODS, AccessControl, configured_token
 from .settings import Settings
 
 log = logging.getLogger("gelsweep.api")
@@ -65,8 +66,31 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app = FastAPI(title="gelsweep", summary="Parametric DEM sweeps of hydrogel bioinks", lifespan=lifespan)
     app.state.settings = settings
     app.state.registry = registry
+    app.add_middleware(AccessControl, settings=settings)  # 401 without the token, 413 over the size limit
     app.add_middleware(ServerTiming)
+    if configured_token(settings):
+        _document_bearer(app, settings.read_requires_token)
     for module in (studies, cases, scenarios, health, pages):
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")
     return app
+
+
+def _document_bearer(app: FastAPI, reads_too: bool) -> None:
+    """Declare the bearer token in /openapi.json (the docs page's "Authorize" button)."""
+    default = app.openapi
+
+    def openapi():
+        if app.openapi_schema:
+            return app.openapi_schema
+        schema = default()
+        schema.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {
+            "type": "http", "scheme": "bearer", "description": "GELSWEEP_API_TOKEN"}
+        for path, ops in schema.get("paths", {}).items():
+            for method, op in ops.items():
+                if method.upper() not in READ_METHODS or (reads_too and path != "/health"):
+                    op["security"] = [{"bearer": []}]
+        app.openapi_schema = schema
+        return schema
+
+    app.openapi = openapi

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import socket
 
-from pydantic import AliasChoices, Field
+from pydantic import AliasChoices, Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -32,3 +32,6 @@ class Settings(BaseSettings):
     worker: bool = Field(True, description="whether `serve` starts an in-process worker")
     worker_id: str = Field(default_factory=_default_worker_id)
     page_size: int = Field(50, ge=1, le=1000, description="default page size of list routes")
+    api_token: SecretStr | None = Field(None, description="when set, writes (every POST) need `Authorization: Bearer <token>`")
+    read_requires_token: bool = Field(False, description="reads need the token too (GET /health stays open)")
+    max_body_bytes: int = Field(1_000_000, ge=1, description="largest request body accepted [bytes]; larger: 413")

@@ -69,26 +69,46 @@ class CaseSpec:
     origin: dict[str, int]  # axis name → index of its value in that axis
 
 
+def _finite(v: float | int) -> bool:
+    try:
+        return math.isfinite(v)  # an int too large for a float raises OverflowError
+    except OverflowError:
+        return False
+
+
+def _range_axis(name: str, raw: dict) -> tuple[float, float, int]:
+    """A validated ``{start, stop, num}`` axis as (start, stop, num)."""
+    loc = ["sweep", name]
+    unknown = sorted(set(raw) - {"start", "stop", "num"})
+    if unknown:
+        raise SpecError.at(loc + [unknown[0]], "unknown key; a range is {start, stop, num}")
+    for key in ("start", "stop", "num"):
+        if key not in raw:
+            raise SpecError.at(loc + [key], "missing; a range is {start, stop, num}")
+    for key in ("start", "stop"):
+        v = raw[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+            raise SpecError.at(loc + [key], f"expected a finite number, got {v!r}")
+    num = raw["num"]
+    if isinstance(num, bool) or not isinstance(num, int):
+        raise SpecError.at(loc + ["num"], f"expected a whole number, got {num!r}")
+    if num < 1:
+        raise SpecError.at(loc + ["num"], f"must be >= 1 (an axis needs at least one value); got {num}")
+    return float(raw["start"]), float(raw["stop"]), num
+
+
+def axis_length(name: str, raw: Any) -> int:
+    """Number of values of one sweep axis, without listing a range's values."""
+    if isinstance(raw, dict):
+        return _range_axis(name, raw)[2]
+    return len(axis_values(name, raw))
+
+
 def axis_values(name: str, raw: Any) -> list:
     """The values of one sweep axis; SpecError with the path on a bad axis."""
     loc = ["sweep", name]
     if isinstance(raw, dict):
-        unknown = sorted(set(raw) - {"start", "stop", "num"})
-        if unknown:
-            raise SpecError.at(loc + [unknown[0]], "unknown key; a range is {start, stop, num}")
-        for key in ("start", "stop", "num"):
-            if key not in raw:
-                raise SpecError.at(loc + [key], "missing; a range is {start, stop, num}")
-        for key in ("start", "stop"):
-            v = raw[key]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise SpecError.at(loc + [key], f"expected a finite number, got {v!r}")
-        num = raw["num"]
-        if isinstance(num, bool) or not isinstance(num, int):
-            raise SpecError.at(loc + ["num"], f"expected a whole number, got {num!r}")
-        if num < 1:
-            raise SpecError.at(loc + ["num"], f"must be >= 1 (an axis needs at least one value); got {num}")
-        start, stop = float(raw["start"]), float(raw["stop"])
+        start, stop, num = _range_axis(name, raw)
         if num == 1:
             return [start]
         return [start + (stop - start) * i / (num - 1) for i in range(num)]
@@ -104,7 +124,7 @@ def axis_values(name: str, raw: Any) -> list:
 
 def count_cases(spec: StudySpec) -> int:
     """Number of cases the spec expands to (seeds included), without expanding it."""
-    lengths = [len(axis_values(n, a)) for n, a in spec.sweep.items()]
+    lengths = [axis_length(n, a) for n, a in spec.sweep.items()]  # a range's num is not listed: {num: 1e12} is cheap
     if spec.combine == "zip" and len(set(lengths)) > 1:
         desc = ", ".join(f"{n}: {k}" for n, k in zip(spec.sweep, lengths))
         raise SpecError.at(["sweep"], f"zip needs axes of equal length; got {desc}")
