@@ -50,7 +50,7 @@ from ..genesis import jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
 from ..kernels_sampling import unbalanced_force_ratio
 from ..model import WorldSpec, critical_timestep
-from ..params import Param, material_from, material_params
+from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
 from .common import run_batch
 
@@ -63,7 +63,7 @@ DENSE_2D = 0.82  # random dense packing fraction of 2D discs [-]
 MAX_CELLS = 4_000_000  # cell-grid size of one world, so a mistyped length fails fast
 SERIES_COLUMNS = ("time_s", "piston_y_m", "piston_force_N", "barrel_mass_kg", "needle_mass_kg", "in_flight_mass_kg", "deposited_mass_kg", "lost_mass_kg")
 
-PARAMS = material_params() + (
+PARAMS = material_params() + cohesion_params() + (
     Param("radius", 10e-6, "m", "mean particle radius (seed §5.2: 10 µm)", float, low=0.0, low_open=True),
     Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
     Param("porosity", 0.25, "-", "target porosity of the generation box, for N = 4A(1-n)/(π<d²>) (seed §3.2)", float, low=0.05, high=0.9),
@@ -118,7 +118,7 @@ def update_extrusion_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw
     cfg_f: wp.array2d(dtype=float),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max
     # outputs
     world_status: wp.array(dtype=int),
@@ -134,6 +134,8 @@ def update_extrusion_worlds(
     wall_p0: wp.array(dtype=wp.vec2),
     wall_p1: wp.array(dtype=wp.vec2),
     wall_active: wp.array(dtype=int),
+    world_capillary: wp.array(dtype=int),
+    world_vdw: wp.array(dtype=int),
     world_sample_slot: wp.array(dtype=int),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, samples, bottomed
     state_f: wp.array2d(dtype=float),  # t_open, mass, unbalanced, coordination, material top
@@ -153,6 +155,10 @@ def update_extrusion_worlds(
     mm = world_mass_model[w]
     g = world_gravity[w]
     pw = cfg_i[w, 7]
+    if phase < 2:
+        # the syringe is filled dry; cohesion belongs to the Table 4 contact law
+        world_capillary[w] = 0
+        world_vdw[w] = 0
 
     if phase == 0:
         grow = cfg_i[w, 0]
@@ -198,6 +204,8 @@ def update_extrusion_worlds(
                 world_mu_now[w] = world_mu[w]
                 world_mu_wall_now[w] = world_mu_wall[w]
                 world_alpha_now[w] = world_alpha[w]
+                world_capillary[w] = cfg_i[w, 10]
+                world_vdw[w] = cfg_i[w, 11]
                 state_f[w, 0] = float(world_time[w])
                 state_f[w, 1] = mass
                 state_f[w, 3] = float(nc) / float(wp.max(na, 1))
@@ -275,9 +283,10 @@ def _build(case: Case) -> _World:
     every = max(1, int(round(p["sample_interval"] / dt)))
     samples = extrude_steps // every + 2
     walls = sy.walls()
-    cfg_i = [grow, relax, check, min_settle, max_settle, every, samples, sy.wall_index("piston"), sy.wall_index("outlet"), extrude_steps]
+    coh = cohesion_from(p, p["porosity"])
+    cfg_i = [grow, relax, check, min_settle, max_settle, every, samples, sy.wall_index("piston"), sy.wall_index("outlet"), extrude_steps, int(coh.capillary), int(coh.vdw)]
     cfg_f = [s0, p["settle_tolerance"], GENESIS_DAMPING, p["piston_speed"], PISTON_GAP * r, sy.y_needle_top, sy.y_barrel_bottom, rmax]
-    spec = WorldSpec(mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt, walls=walls, radius_scale=s0, escape_remove=True)
+    spec = WorldSpec(mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
     (fx0, fy0), (fx1, fy1) = sy.field_box()
     bin_ = FIELD_BIN_DIAMETERS * 2.0 * r
     field = ((fx0, fy0), (fx1, fy1), (min(FIELD_MAX_BINS, max(1, int(round((fx1 - fx0) / bin_)))), min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_))))))
@@ -327,7 +336,7 @@ class ExtrusionBatch:
             outputs=[
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
                 b.world_radius_scale, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v, b.wall_p0, b.wall_p1,
-                b.wall_active, self.sample_slot, self.state_i, self.state_f, self.series,
+                b.wall_active, b.world_capillary, b.world_vdw, self.sample_slot, self.state_i, self.state_f, self.series,
             ],
             device=self.device,
         )
