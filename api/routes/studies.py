@@ -8,6 +8,7 @@ went from ~80 ms to ~5 ms). Writes, which may wait for SQLite's write lock, stay
 
 from __future__ import annotations
 
+import re
 from typing import Literal
 
 from fastapi import APIRouter, HTTPException, Query, Response
@@ -24,6 +25,7 @@ from ..store import cancel_study, case_counts, create_study, progress_and_eta
 from ..tables import case_table, series_table, to_csv
 
 router = APIRouter(prefix="/studies", tags=["studies"])
+MAX_SKIP = 2**62  # OFFSET must fit the store's 64-bit integers (SQLite raised OverflowError: a 500)
 
 
 def spec_error(exc: SpecError) -> JSONResponse:
@@ -53,7 +55,7 @@ def submit_study(spec: StudySpec, response: Response, session: SessionDep, regis
 
 @router.get("", response_model=StudiesPublic)
 async def list_studies(session: SessionDep, settings: SettingsDep, status: str | None = None, scenario: str | None = None,
-                 tag: str | None = None, skip: int = Query(0, ge=0), limit: int | None = Query(None, ge=1, le=1000)):
+                 tag: str | None = None, skip: int = Query(0, ge=0, le=MAX_SKIP), limit: int | None = Query(None, ge=1, le=1000)):
     q = select(Study)
     if status:
         q = q.where(Study.status == status)
@@ -100,7 +102,7 @@ def cancel(study_id: str, session: SessionDep):
 
 @router.get("/{study_id}/cases", response_model=CasesPublic)
 async def list_cases(study_id: str, session: SessionDep, settings: SettingsDep, status: str | None = None,
-               skip: int = Query(0, ge=0), limit: int | None = Query(None, ge=1, le=1000)):
+               skip: int = Query(0, ge=0, le=MAX_SKIP), limit: int | None = Query(None, ge=1, le=1000)):
     get_study_or_404(session, study_id)
     q = select(Case).where(Case.study_id == study_id)
     if status:
@@ -127,7 +129,8 @@ async def results(study_id: str, session: SessionDep, registry: RegistryDep,
         if not out.rows and known and table not in known:
             raise HTTPException(404, f"scenario {study.scenario!r} has no table {table!r}; tables: {', '.join(known)}")
     if format == "csv":
-        name = f"{study.id}-{out.table}.csv"
+        # header values are latin-1: a table name such as "\u0100" raised UnicodeEncodeError (a 500)
+        name = re.sub(r"[^A-Za-z0-9._-]", "_", f"{study.id}-{out.table}.csv")
         return PlainTextResponse(to_csv(out), media_type="text/csv",
                                  headers={"Content-Disposition": f'attachment; filename="{name}"'})
     return out

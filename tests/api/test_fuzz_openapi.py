@@ -1,0 +1,198 @@
+"""Property-based fuzzing: no request the API's own OpenAPI schema allows (or nearly allows) gets a 5xx.
+
+A real uvicorn on a loopback port (the real ASGI stack, middleware included), the engine's
+scenarios plus the fake one, no worker. Three passes, counted:
+
+1. schemathesis, every operation of /openapi.json, schema-valid (positive) and schema-invalid
+   (negative) requests; path ids are swapped for ids that exist about half the time, so the
+   routes behind the 404 are fuzzed too;
+2. hypothesis, study specs aimed at the real scenarios: real parameter names, hostile values;
+3. hypothesis, the pages (not in the schema) with existing and random ids and series names.
+
+GELSWEEP_FUZZ_EXAMPLES (default 80) is the hypothesis budget per operation and mode; the
+default run sends ~1,500 requests in well under a minute. The run asserts >= 1,000.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import pytest
+
+schemathesis = pytest.importorskip("schemathesis")
+import httpx  # noqa: E402
+from hypothesis.errors import Unsatisfiable  # noqa: E402
+from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
+
+from fake_scenario import FakeScenario  # noqa: E402
+
+EXAMPLES = int(os.environ.get("GELSWEEP_FUZZ_EXAMPLES", "80"))
+MIN_REQUESTS = 1000
+FUZZ = hsettings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
+                 suppress_health_check=list(HealthCheck))
+SENT = {"n": 0, "by_status": {}}
+
+
+def count(status: int) -> None:
+    SENT["n"] += 1
+    SENT["by_status"][status] = SENT["by_status"].get(status, 0) + 1
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """(base url, app, existing ids) of a loopback uvicorn serving the app."""
+    import uvicorn
+
+    from api.main import create_app
+    from api.registry import Registry
+    from api.settings import Settings
+    from engine import scenarios
+
+    d = tmp_path_factory.mktemp("fuzz")
+    settings = Settings(database_url=f"sqlite:///{d / 'fuzz.db'}", worker=False, engine_process=False, max_cases=200,
+                        max_body_bytes=100_000)
+    registry = Registry({**dict(scenarios.registry()), "fake": FakeScenario()})
+    app = create_app(settings, registry)
+    port = _free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error", lifespan="on"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    t0 = time.monotonic()
+    while not server.started:
+        assert time.monotonic() - t0 < 30, "uvicorn did not start"
+        time.sleep(0.02)
+    with httpx.Client(base_url=url) as c:
+        sid = c.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.4, 0.6]}, "seeds": 2,
+                                       "tags": ["fuzz"]}).json()["id"]
+        sid2 = c.post("/studies", json={"scenario": "collision", "sweep": {"cor": [0.5]}}).json()["id"]
+        # one finished case with a result, so the result and plot routes have something to render
+        from api.worker import Worker
+
+        w = Worker(app.state.db, settings.model_copy(update={"batch_size": 2}), Registry({"fake": FakeScenario()}))
+        assert w.run_once()
+    yield url, app, {"study_id": [sid, sid2], "case_id": [f"{sid}-0000", f"{sid}-0005", f"{sid2}-0000"]}
+    server.should_exit = True
+    thread.join(10)
+
+
+def test_fuzz_every_operation_of_the_openapi_schema(live):
+    import requests
+    from schemathesis.generation.modes import GenerationMode
+
+    url, app, ids = live
+    schema = schemathesis.openapi.from_dict(httpx.get(url + "/openapi.json").json())
+    session = requests.Session()
+    operations = [r.ok() for r in schema.get_all_operations()]
+    assert len(operations) >= 9
+    failures, skipped = [], []
+    for op in operations:
+        for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
+            @FUZZ
+            @given(case=op.as_strategy(generation_mode=mode), pick=st.integers(0, 7))
+            def one(case, pick):
+                for name, known in ids.items():  # about half the time, an id that exists
+                    if case.path_parameters and name in case.path_parameters and pick < 4:
+                        case.path_parameters[name] = known[pick % len(known)]
+                r = case.call(base_url=url, session=session, timeout=30)
+                count(r.status_code)
+                if r.status_code >= 500:
+                    failures.append(f"{op.method.upper()} {op.path} -> {r.status_code}: {case.as_curl_command()}")
+                assert r.status_code < 500, failures[-1]
+
+            try:
+                one()
+            except Unsatisfiable:  # nothing in this operation can be made schema-invalid (no parameters)
+                assert mode == GenerationMode.NEGATIVE, op.path
+                skipped.append(f"{op.method.upper()} {op.path}")
+    assert not failures
+    print(f"\nno negative requests possible for: {', '.join(skipped)}")
+
+
+HOSTILE = st.one_of(
+    st.none(), st.booleans(), st.integers(), st.integers(min_value=2**63 - 2, max_value=2**80),
+    st.floats(allow_nan=False, allow_infinity=False), st.sampled_from([1e308, -1e308, 5e-324, 0, -1, 1, 0.5]),
+    st.text(max_size=20), st.lists(st.integers(), max_size=3), st.dictionaries(st.text(max_size=5), st.integers(), max_size=2),
+)
+
+
+def spec_strategy(registry):
+    names = registry.names()
+
+    def for_scenario(name):
+        params = [p.name for p in registry.get(name).params] + ["nope"]
+        axis = st.one_of(st.lists(HOSTILE, min_size=0, max_size=4),
+                         st.fixed_dictionaries({"start": HOSTILE, "stop": HOSTILE, "num": HOSTILE}), HOSTILE)
+        return st.fixed_dictionaries(
+            {"scenario": st.just(name)},
+            optional={"base": st.dictionaries(st.sampled_from(params), HOSTILE, max_size=4),
+                      "sweep": st.dictionaries(st.sampled_from(params), axis, max_size=2),
+                      "combine": st.sampled_from(["grid", "zip", "x"]), "seeds": HOSTILE,
+                      "name": st.text(max_size=30), "tags": st.lists(st.text(max_size=10), max_size=3)})
+
+    return st.sampled_from(names).flatmap(for_scenario)
+
+
+def test_fuzz_study_specs_with_real_parameter_names(live):
+    url, app, _ = live
+    failures = []
+    with httpx.Client(base_url=url, timeout=30) as c:
+        @hsettings(FUZZ, max_examples=EXAMPLES * 5)
+        @given(spec=spec_strategy(app.state.registry))
+        def one(spec):
+            r = c.post("/studies", json=spec)
+            count(r.status_code)
+            if r.status_code >= 500:
+                failures.append(f"POST /studies {spec!r} -> {r.status_code} {r.text[:200]}")
+            assert r.status_code < 500, failures[-1]
+            assert r.status_code in (202, 422), (spec, r.status_code, r.text)
+
+        one()
+    assert not failures
+
+
+def test_fuzz_pages(live):
+    url, _, ids = live
+    from urllib.parse import quote
+
+    seg = st.one_of(st.sampled_from(ids["study_id"] + ids["case_id"]),
+                    st.text(min_size=1, max_size=20).map(lambda t: quote(t, safe="")))
+    page = st.one_of(
+        st.builds(lambda s: f"/ui/studies/{s}", seg), st.builds(lambda s: f"/ui/studies/{s}/curves.svg", seg),
+        st.builds(lambda s, v: f"/ui/studies/{s}/metrics.svg?v={quote(v)}", seg, st.text(max_size=5)),
+        st.builds(lambda s: f"/ui/cases/{s}", seg),
+        st.builds(lambda s, t: f"/ui/cases/{s}/{t}.svg", seg, st.sampled_from(["stress_strain", "nope", "x"])),
+        st.builds(lambda e: "/?" + httpx.QueryParams({"error": e}).__str__(), st.text(max_size=40)),
+    )
+    failures = []
+    with httpx.Client(base_url=url, timeout=30) as c:
+        @hsettings(FUZZ, max_examples=EXAMPLES * 2)
+        @given(path=page, post=st.booleans())
+        def one(path, post):
+            r = c.post(path.replace(".svg", "/cancel").split("?")[0]) if post and "/ui/studies/" in path else c.get(path)
+            count(r.status_code)
+            if r.status_code >= 500:
+                failures.append(f"{path} -> {r.status_code}")
+            assert r.status_code < 500, failures[-1]
+
+        one()
+    assert not failures
+
+
+def test_fuzzing_sent_enough_requests():
+    """Runs last in this module: the three passes together sent at least MIN_REQUESTS requests."""
+    if SENT["n"] == 0:
+        pytest.skip("the fuzzing tests were deselected")
+    print(f"\nfuzzing: {SENT['n']} requests, by status {dict(sorted(SENT['by_status'].items()))}")
+    assert SENT["n"] >= MIN_REQUESTS or EXAMPLES < 60, SENT
+    assert not any(s >= 500 for s in SENT["by_status"]), SENT
