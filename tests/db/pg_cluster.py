@@ -61,6 +61,17 @@ class Cluster:
                   f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off", "start")
         return f"postgresql+psycopg://gelsweep@/postgres?host={self.sock}"
 
+    def restart(self, down_s: float = 0.0) -> None:
+        """Stop the server at once (clients lose their connections), stay down ``down_s``, start it again."""
+        import time
+
+        if os.environ.get("GELSWEEP_TEST_POSTGRES_URL"):
+            raise RuntimeError("cannot restart an external server (GELSWEEP_TEST_POSTGRES_URL)")
+        self._run(_bin("pg_ctl"), "-D", str(self.data), "-m", "immediate", "-w", "stop")
+        time.sleep(down_s)
+        self._run(_bin("pg_ctl"), "-D", str(self.data), "-w", "-l", str(self.root / "pg.log"), "-o",
+                  f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off", "start")
+
     def stop(self) -> None:
         if self.data.exists():
             self._run(_bin("pg_ctl"), "-D", str(self.data), "-m", "immediate", "stop")
