@@ -77,6 +77,11 @@ class Worker:
     def _run(self, cases: list[Case], token: str) -> None:
         from engine.scenarios import Case as EngineCase
 
+        if self._stop.is_set():  # stopped between the claim and the run: give the batch back unrun
+            with self.db.session() as session:
+                release(session, cases, token)
+            log.info("released %d cases back to the queue on shutdown", len(cases))
+            return
         progress = {"f": 0.0}
         done = threading.Event()
         beat = threading.Thread(target=self._beat, args=(token, progress, done), daemon=True, name="gelsweep-heartbeat")

@@ -222,3 +222,12 @@ def test_two_workers_on_one_store_never_run_a_case_twice(client, app, settings):
     assert sorted(ran) == sorted(f"{sid}-{i:04d}" for i in range(40))  # each case exactly once
     assert all(f.runs for f in fakes), [(w.settings.worker_id, w.stats) for w in workers]  # and both took part
     assert client.get(f"/studies/{sid}").json()["counts"]["done"] == 40
+
+
+def test_stopped_between_claim_and_run_gives_the_batch_back_unrun(client, app, settings, fake):
+    w = Worker(app.state.db, settings, Registry({"fake": fake}))
+    sid = submit(client, sweep={"cor": [0.2, 0.4]})
+    w._stop.set()  # SIGTERM arrived while the batch was being claimed
+    assert w.run_once()
+    assert fake.runs == []
+    assert [(c.status, c.attempts, c.lease_owner) for c in cases(app, sid)] == [("queued", 0, None)] * 2
