@@ -21,7 +21,10 @@ import time
 
 import pytest
 
-schemathesis = pytest.importorskip("schemathesis")
+if os.environ.get("CI"):  # CI installs the test extra: a missing schemathesis is an error there
+    import schemathesis
+else:
+    schemathesis = pytest.importorskip("schemathesis")
 import httpx  # noqa: E402
 from hypothesis.errors import Unsatisfiable  # noqa: E402
 from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402

@@ -3,6 +3,8 @@
 Skipped where PostgreSQL or psycopg is missing (they are optional: the `postgres` extra).
 """
 
+import os
+
 import pytest
 from pg_cluster import Cluster, available
 from sqlalchemy import text
@@ -10,11 +12,13 @@ from sqlalchemy import text
 from db import Base, Database
 
 REASON = available()
-pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
+# skipped where PostgreSQL or psycopg is missing, except in CI (CI=true): there the cluster fixture fails
+pytestmark = pytest.mark.skipif(REASON is not None and not os.environ.get("CI"), reason=REASON or "")
 
 
 @pytest.fixture(scope="module")
 def pg_url():
+    assert REASON is None, f"CI runs the PostgreSQL tests: {REASON}"
     cluster = Cluster()
     url = cluster.start()
     yield url

@@ -20,13 +20,15 @@ from pg_cluster import Cluster, available
 from sqlalchemy import func, select, text
 
 REASON = available()
-pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
+# skipped where PostgreSQL or psycopg is missing, except in CI (CI=true): there the cluster fixture fails
+pytestmark = pytest.mark.skipif(REASON is not None and not os.environ.get("CI"), reason=REASON or "")
 HERE = Path(__file__).resolve().parent
 N = 200
 
 
 @pytest.fixture(scope="module")
 def cluster():
+    assert REASON is None, f"CI runs the PostgreSQL tests: {REASON}"
     c = Cluster()
     c.url = c.start()
     yield c
