@@ -1,4 +1,4 @@
-"""CLI commands added to the engine's ``gelsweep`` group: serve, worker, submit, status, results."""
+"""CLI commands added to the engine's ``gelsweep`` group: serve, worker, wait-for-db, submit, status, results."""
 
 from __future__ import annotations
 
@@ -71,6 +71,34 @@ def worker(device, database_url):
         w.stop(timeout=0)
 
 
+@click.command("wait-for-db")
+@db_option
+@click.option("--timeout", default=60.0, show_default=True, type=float, help="give up after this many seconds")
+def wait_for_db(database_url, timeout):
+    """Wait until the store accepts connections (a container's pre-start step); exit 1 on timeout."""
+    import time
+
+    from sqlalchemy import create_engine, text
+
+    url = _settings(None, database_url).database_url
+    engine = create_engine(url, pool_pre_ping=True)
+    t0, last = time.monotonic(), None
+    try:
+        while True:
+            try:
+                with engine.connect() as conn:
+                    conn.execute(text("select 1"))
+                click.echo(f"store {engine.url.render_as_string(hide_password=True)} is up", err=True)
+                return
+            except Exception as exc:  # not up yet: refused, DNS not ready, starting up
+                last = exc
+            if time.monotonic() - t0 > timeout:
+                raise click.ClickException(f"store not reachable after {timeout:g} s: {type(last).__name__}: {last}")
+            time.sleep(0.5)
+    finally:
+        engine.dispose()
+
+
 @click.command()
 @click.argument("spec", type=click.Path(exists=True, dir_okay=False))
 @click.option("--wait", is_flag=True, help="wait for the study to finish, with a progress bar")
@@ -130,7 +158,7 @@ def results(study_id, csv_path, json_path, table, url, token):
 
 def register(group: click.Group) -> None:
     """Add the service commands to the ``gelsweep`` group."""
-    for cmd in (serve, worker, submit, status, results):
+    for cmd in (serve, worker, wait_for_db, submit, status, results):
         group.add_command(cmd)
 
 

@@ -152,3 +152,18 @@ def test_case_counts_are_bounded_without_listing_huge_ranges(client):
     assert r.status_code == 422 and "finite number" in r.text
     r = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.5]}, "seeds": 1001})
     assert r.status_code == 422
+
+
+def test_wait_for_db_returns_when_the_store_answers_and_fails_after_its_timeout(tmp_path):
+    import time
+
+    from click.testing import CliRunner
+
+    import api.cli as cli
+
+    runner = CliRunner()
+    ok = runner.invoke(cli.main, ["wait-for-db", "--database-url", f"sqlite:///{tmp_path / 'x.db'}"])
+    assert ok.exit_code == 0 and "is up" in ok.output, ok.output
+    t0 = time.monotonic()  # a directory that does not exist: never reachable
+    bad = runner.invoke(cli.main, ["wait-for-db", "--timeout", "1", "--database-url", f"sqlite:///{tmp_path / 'no' / 'x.db'}"])
+    assert bad.exit_code == 1 and "not reachable after 1 s" in bad.output and time.monotonic() - t0 < 5
