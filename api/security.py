@@ -27,11 +27,12 @@ def configured_token(settings: Settings) -> str | None:
     return t or None
 
 
-def bearer_token(headers: list[tuple[bytes, bytes]]) -> str | None:
+def bearer_token(headers: list[tuple[bytes, bytes]]) -> bytes | None:
+    """The raw token of an ``Authorization: Bearer`` header; b"" for another scheme; None without the header."""
     for k, v in headers:
         if k.lower() == b"authorization":
-            scheme, _, value = v.decode("latin-1").strip().partition(" ")
-            return value.strip() if scheme.lower() == "bearer" else ""
+            scheme, _, value = v.strip().partition(b" ")
+            return value.strip() if scheme.lower() == b"bearer" else b""
     return None
 
 
@@ -62,9 +63,9 @@ class AccessControl:
         what = "writes" if method not in READ_METHODS else "this server's reads"
         if given is None:
             return f"{what} need an API token: send 'Authorization: Bearer <token>' (GELSWEEP_API_TOKEN)"
-        if given == "":
+        if given == b"":
             return "the Authorization header must be 'Bearer <token>'"
-        if not hmac.compare_digest(given.encode("utf-8", "surrogateescape"), self.token_bytes):
+        if not hmac.compare_digest(given, self.token_bytes):  # constant-time (for equal lengths)
             return "invalid API token"
         return None
 
