@@ -18,32 +18,12 @@ import warp as wp
 
 from .contact import normal_stiffness, particle_mass, perp
 
+from .kernels_genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
+
 __all__ = ["eval_contact_stats", "ContactSampler", "force_chain_ratio", "unbalanced_force_ratio"]
 
 
-@wp.func
-def unbalanced_force_ratio(
-    start: int,
-    count: int,
-    particle_active: wp.array(dtype=int),
-    particle_radius0: wp.array(dtype=float),
-    particle_growth: wp.array(dtype=float),
-    particle_f: wp.array(dtype=wp.vec2),
-    density: float,
-    thickness: float,
-    mass_model: int,
-    gravity: float,
-):
-    """Σ|F_i + m_i g| / Σ m_i g over one world's active particles [-]: 0 at static equilibrium."""
-    unbal = float(0.0)
-    weight = float(0.0)
-    for k in range(count):
-        i = start + k
-        if particle_active[i] != 0:
-            m = particle_mass(particle_radius0[i] * particle_growth[i], density, thickness, mass_model)
-            unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * gravity))
-            weight += m * gravity
-    return unbal / wp.max(weight, 1e-30)
+
 
 
 @wp.func

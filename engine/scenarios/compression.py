@@ -13,7 +13,7 @@ import math
 import numpy as np
 import warp as wp
 
-from ..contact import particle_mass
+from ..kernels_genesis import genesis_phase
 from ..genesis import jittered_positions, particle_count, random_radii, read_packing
 from ..model import WorldSpec, critical_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
@@ -97,39 +97,19 @@ def update_compression_worlds(
     mm = world_mass_model[w]
     g = world_gravity[w]
 
-    if phase < 3:
-        # the specimen is made dry; cohesion is part of the test's contact law
-        world_capillary[w] = 0
-        world_vdw[w] = 0
-    if phase == 0:
-        grow = cfg_i[w, 0]
-        s0 = cfg_f[w, 0]
-        frac = wp.min(1.0, float(ps) / float(wp.max(grow, 1)))
-        world_radius_scale[w] = s0 + (1.0 - s0) * frac
-        world_gravity_now[w] = 0.0
-        world_mu_now[w] = 0.0
-        world_mu_wall_now[w] = 0.0
-        world_alpha_now[w] = cfg_f[w, 8]
-        if ps >= grow + cfg_i[w, 1]:
-            state_i[w, 0] = 1
+    if phase < 2:
+        # made dry and frictionless; cohesion and friction belong to the test's contact law
+        gen = genesis_phase(
+            w, phase, ps, start, count, cfg_i[w, 0], cfg_i[w, 1], cfg_i[w, 2], cfg_i[w, 3], cfg_i[w, 4],
+            cfg_f[w, 0], cfg_f[w, 1], cfg_f[w, 8], g, rho, th, mm,
+            particle_active, particle_radius0, particle_growth, particle_f,
+            world_radius_scale, world_gravity_now, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw,
+        )
+        if gen[1] >= 0.0:
+            state_f[w, 4] = gen[1]
+        if gen[0] > 0.0:
+            state_i[w, 0] = phase + 1
             state_i[w, 1] = 0
-            world_radius_scale[w] = 1.0
-    elif phase == 1:
-        world_gravity_now[w] = g
-        if ps % cfg_i[w, 2] == 0:
-            unbal = float(0.0)
-            weight = float(0.0)
-            for k in range(count):
-                i = start + k
-                if particle_active[i] != 0:
-                    m = particle_mass(particle_radius0[i], rho, th, mm)
-                    unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * g))
-                    weight += m * g
-            ratio = unbal / wp.max(weight, 1e-30)
-            state_f[w, 4] = ratio
-            if (ps >= cfg_i[w, 3] and ratio < cfg_f[w, 1]) or ps >= cfg_i[w, 4]:
-                state_i[w, 0] = 2
-                state_i[w, 1] = 0
     elif phase == 2:
         if ps % cfg_i[w, 6] == 0:
             floaters = int(0)

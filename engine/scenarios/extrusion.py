@@ -48,7 +48,7 @@ import warp as wp
 from ..contact import particle_mass
 from ..genesis import jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
-from ..kernels_sampling import unbalanced_force_ratio
+from ..kernels_genesis import genesis_phase
 from ..model import WorldSpec, critical_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
@@ -155,63 +155,53 @@ def update_extrusion_worlds(
     mm = world_mass_model[w]
     g = world_gravity[w]
     pw = cfg_i[w, 7]
-    if phase < 2:
-        # the syringe is filled dry; cohesion belongs to the Table 4 contact law
-        world_capillary[w] = 0
-        world_vdw[w] = 0
 
-    if phase == 0:
-        grow = cfg_i[w, 0]
-        s0 = cfg_f[w, 0]
-        frac = wp.min(1.0, float(ps) / float(wp.max(grow, 1)))
-        world_radius_scale[w] = s0 + (1.0 - s0) * frac
-        world_gravity_now[w] = 0.0
-        world_mu_now[w] = 0.0
-        world_mu_wall_now[w] = 0.0
-        world_alpha_now[w] = cfg_f[w, 2]
-        if ps >= grow + cfg_i[w, 1]:
+    if phase < 2:
+        gen = genesis_phase(
+            w, phase, ps, start, count, cfg_i[w, 0], cfg_i[w, 1], cfg_i[w, 2], cfg_i[w, 3], cfg_i[w, 4],
+            cfg_f[w, 0], cfg_f[w, 1], cfg_f[w, 2], g, rho, th, mm,
+            particle_active, particle_radius0, particle_growth, particle_f,
+            world_radius_scale, world_gravity_now, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw,
+        )
+        if gen[1] >= 0.0:
+            state_f[w, 2] = gen[1]
+        if phase == 0 and gen[0] > 0.0:
             state_i[w, 0] = 1
             state_i[w, 1] = 0
-            world_radius_scale[w] = 1.0
-    elif phase == 1:
-        world_gravity_now[w] = g
-        if ps % cfg_i[w, 2] == 0:
-            ratio = unbalanced_force_ratio(start, count, particle_active, particle_radius0, particle_growth, particle_f, rho, th, mm, g)
-            state_f[w, 2] = ratio
-            if (ps >= cfg_i[w, 3] and ratio < cfg_f[w, 1]) or ps >= cfg_i[w, 4]:
-                # syringe filled: Table 4 parameters on, outlet open, piston just above the material
-                top = float(-1e30)
-                mass = float(0.0)
-                nc = int(0)
-                na = int(0)
-                for k in range(count):
-                    i = start + k
-                    if particle_active[i] != 0:
-                        top = wp.max(top, particle_x[i][1] + particle_radius[i])
-                        mass += particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
-                        nc += particle_ncontact[i]
-                        na += 1
-                yp = top + cfg_f[w, 4]
-                a0 = wall_anchor0[pw]
-                a1 = wall_anchor1[pw]
-                wall_anchor0[pw] = wp.vec2(a0[0], yp)
-                wall_anchor1[pw] = wp.vec2(a1[0], yp)
-                wall_p0[pw] = wp.vec2(a0[0], yp)
-                wall_p1[pw] = wp.vec2(a1[0], yp)
-                wall_t0[pw] = world_time[w]
-                wall_v[pw] = wp.vec2(0.0, -cfg_f[w, 3])
-                wall_active[cfg_i[w, 8]] = 0
-                world_mu_now[w] = world_mu[w]
-                world_mu_wall_now[w] = world_mu_wall[w]
-                world_alpha_now[w] = world_alpha[w]
-                world_capillary[w] = cfg_i[w, 10]
-                world_vdw[w] = cfg_i[w, 11]
-                state_f[w, 0] = float(world_time[w])
-                state_f[w, 1] = mass
-                state_f[w, 3] = float(nc) / float(wp.max(na, 1))
-                state_f[w, 4] = top
-                state_i[w, 0] = 2
-                state_i[w, 1] = 0
+        if phase == 1 and gen[0] > 0.0:
+            # syringe filled: Table 4 parameters on, outlet open, piston just above the material
+            top = float(-1e30)
+            mass = float(0.0)
+            nc = int(0)
+            na = int(0)
+            for k in range(count):
+                i = start + k
+                if particle_active[i] != 0:
+                    top = wp.max(top, particle_x[i][1] + particle_radius[i])
+                    mass += particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
+                    nc += particle_ncontact[i]
+                    na += 1
+            yp = top + cfg_f[w, 4]
+            a0 = wall_anchor0[pw]
+            a1 = wall_anchor1[pw]
+            wall_anchor0[pw] = wp.vec2(a0[0], yp)
+            wall_anchor1[pw] = wp.vec2(a1[0], yp)
+            wall_p0[pw] = wp.vec2(a0[0], yp)
+            wall_p1[pw] = wp.vec2(a1[0], yp)
+            wall_t0[pw] = world_time[w]
+            wall_v[pw] = wp.vec2(0.0, -cfg_f[w, 3])
+            wall_active[cfg_i[w, 8]] = 0
+            world_mu_now[w] = world_mu[w]
+            world_mu_wall_now[w] = world_mu_wall[w]
+            world_alpha_now[w] = world_alpha[w]
+            world_capillary[w] = cfg_i[w, 10]
+            world_vdw[w] = cfg_i[w, 11]
+            state_f[w, 0] = float(world_time[w])
+            state_f[w, 1] = mass
+            state_f[w, 3] = float(nc) / float(wp.max(na, 1))
+            state_f[w, 4] = top
+            state_i[w, 0] = 2
+            state_i[w, 1] = 0
     else:
         k = state_i[w, 2]
         if (ps - 1) % cfg_i[w, 5] == 0 and k < cfg_i[w, 6]:

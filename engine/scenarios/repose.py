@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from ..contact import particle_mass
+from ..kernels_genesis import genesis_phase
 from ..genesis import jittered_positions, particle_count, random_radii
 from ..model import WorldSpec, critical_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
@@ -44,6 +44,7 @@ def update_repose_worlds(
     particle_active: wp.array(dtype=int),
     particle_v: wp.array(dtype=wp.vec2),
     particle_radius0: wp.array(dtype=float),
+    particle_growth: wp.array(dtype=float),
     particle_f: wp.array(dtype=wp.vec2),
     world_density: wp.array(dtype=float),
     world_thickness: wp.array(dtype=float),
@@ -77,40 +78,26 @@ def update_repose_worlds(
     count = world_particle_count[w]
     g = world_gravity[w]
     if phase < 2:
-        world_capillary[w] = 0
-        world_vdw[w] = 0
-        world_mu_now[w] = 0.0
-        world_mu_wall_now[w] = 0.0
-        world_alpha_now[w] = cfg_f[w, 3]
-    if phase == 0:
-        s0 = cfg_f[w, 0]
-        world_radius_scale[w] = s0 + (1.0 - s0) * wp.min(1.0, float(ps) / float(wp.max(cfg_i[w, 0], 1)))
-        world_gravity_now[w] = 0.0
-        if ps >= cfg_i[w, 0] + cfg_i[w, 1]:
-            world_radius_scale[w] = 1.0
+        gen = genesis_phase(
+            w, phase, ps, start, count, cfg_i[w, 0], cfg_i[w, 1], cfg_i[w, 2], cfg_i[w, 3], cfg_i[w, 4],
+            cfg_f[w, 0], cfg_f[w, 1], cfg_f[w, 3], g, world_density[w], world_thickness[w], world_mass_model[w],
+            particle_active, particle_radius0, particle_growth, particle_f,
+            world_radius_scale, world_gravity_now, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw,
+        )
+        if phase == 0 and gen[0] > 0.0:
             state_i[w, 0] = 1
             state_i[w, 1] = 0
-    elif phase == 1:
-        world_gravity_now[w] = g
-        if ps % cfg_i[w, 2] == 0:
-            unbal = float(0.0)
-            weight = float(0.0)
-            for k in range(count):
-                i = start + k
-                m = particle_mass(particle_radius0[i], world_density[w], world_thickness[w], world_mass_model[w])
-                unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * g))
-                weight += m * g
-            if (ps >= cfg_i[w, 3] and unbal < cfg_f[w, 1] * weight) or ps >= cfg_i[w, 4]:
-                # release: the column walls go, the test's contact law comes on
-                wall_active[cfg_i[w, 5]] = 0
-                wall_active[cfg_i[w, 6]] = 0
-                world_mu_now[w] = world_mu[w]
-                world_mu_wall_now[w] = world_mu_wall[w]
-                world_alpha_now[w] = world_alpha[w]
-                world_capillary[w] = cfg_i[w, 9]
-                world_vdw[w] = cfg_i[w, 10]
-                state_i[w, 0] = 2
-                state_i[w, 1] = 0
+        if phase == 1 and gen[0] > 0.0:
+            # release: the column walls go, the test's contact law comes on
+            wall_active[cfg_i[w, 5]] = 0
+            wall_active[cfg_i[w, 6]] = 0
+            world_mu_now[w] = world_mu[w]
+            world_mu_wall_now[w] = world_mu_wall[w]
+            world_alpha_now[w] = world_alpha[w]
+            world_capillary[w] = cfg_i[w, 9]
+            world_vdw[w] = cfg_i[w, 10]
+            state_i[w, 0] = 2
+            state_i[w, 1] = 0
     else:
         if ps % cfg_i[w, 2] == 0:
             speed = float(0.0)
@@ -211,7 +198,7 @@ class ReposeBatch:
             b.world_count,
             inputs=[
                 b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_v, b.particle_radius0,
-                b.particle_f, b.world_density, b.world_thickness, b.world_mass_model, b.world_gravity, b.world_mu,
+                b.particle_growth, b.particle_f, b.world_density, b.world_thickness, b.world_mass_model, b.world_gravity, b.world_mu,
                 b.world_mu_wall, b.world_alpha, self.cfg_i, self.cfg_f,
             ],
             outputs=[
