@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
@@ -51,7 +52,7 @@ def params_hash(scenario: str, params: dict[str, Any], seed: int, engine_version
 ProgressFn = Callable[[float, str], None]
 
 
-class Scenario:
+class Scenario(abc.ABC):
     """A named experiment: parameter table, validation, and a batched runner."""
 
     name: str = ""
@@ -73,8 +74,9 @@ class Scenario:
         """Cases with equal keys may share one engine batch."""
         return self.name
 
+    @abc.abstractmethod
     def run(self, cases: list[Case], device: str = "cpu", progress: ProgressFn | None = None) -> list[CaseResult]:
-        raise NotImplementedError  # each scenario implements its batched run
+        """Run ``cases`` as one batch on ``device``; one result per case, in order."""
 
     def describe(self) -> dict:
         return {"name": self.name, "description": self.description, "params": [p.describe() for p in self.params]}
