@@ -61,7 +61,9 @@ def test_deformability_modulus_is_size_free_and_seed_law_modulus_grows_with_r():
 
 
 def fixed_box_specimen(law: str, r: float, seed: int) -> Case:
-    modulus = 3.9e3 if law == "deformability" else 3.9e3 / (4 * 0.2e-3)
+    # eq 2.8 with k_n at r = 0.1 mm equal to the deformability law's: softer would let the
+    # base of a 10 mm column of 0.1 mm grains overlap past the 50 % failure limit
+    modulus = 3.9e3 if law == "deformability" else 3.9e3 / (4 * 0.1e-3)
     p = SC.validate(dict(stiffness_law=law, modulus=modulus, radius=r, max_inertial_number=5e-4, max_strain=0.1, strain_increment=2.5e-3, friction=0.3))
     return Case(f"{law}-{r:g}-{seed}", p, seed)
 
