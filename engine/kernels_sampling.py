@@ -40,7 +40,6 @@ def eval_contact_stats(
     world_law: wp.array(dtype=int),
     world_modulus: wp.array(dtype=float),
     world_thickness: wp.array(dtype=float),
-    row_capacity: int,
     nbr_count: wp.array(dtype=int),
     nbr_index: wp.array(dtype=int),
     nbr_shear: wp.array(dtype=float),
@@ -148,7 +147,7 @@ class ContactSampler:
             b.particle_count,
             inputs=[
                 b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.world_law, b.world_modulus,
-                b.world_thickness, b.row_capacity, b.nbr_count, b.nbr_index, b.nbr_shear, world_sample_slot,
+                b.world_thickness, b.nbr_count, b.nbr_index, b.nbr_shear, world_sample_slot,
                 self.field_from, self.region_box, self.region_count, self.samples, self.field_lo, self.field_bin,
                 self.field_n_d, self.field_capacity,
             ],

@@ -51,6 +51,31 @@ def freeze_failed_worlds(
         world_status[w] = 2
 
 
+@wp.func
+def restart_wall_at_height(
+    k: int,
+    y: float,
+    t: wp.float64,
+    v: wp.vec2,
+    wall_anchor0: wp.array(dtype=wp.vec2),
+    wall_anchor1: wp.array(dtype=wp.vec2),
+    wall_t0: wp.array(dtype=wp.float64),
+    wall_v: wp.array(dtype=wp.vec2),
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
+):
+    """Put horizontal wall ``k`` (platen, piston) at height ``y`` [m] at time ``t`` and
+    move it on at ``v`` [m/s] from there (integrate_walls measures from this anchor)."""
+    a0 = wall_anchor0[k]
+    a1 = wall_anchor1[k]
+    wall_anchor0[k] = wp.vec2(a0[0], y)
+    wall_anchor1[k] = wp.vec2(a1[0], y)
+    wall_p0[k] = wp.vec2(a0[0], y)
+    wall_p1[k] = wp.vec2(a1[0], y)
+    wall_t0[k] = t
+    wall_v[k] = v
+
+
 @wp.kernel
 def integrate_walls(
     wall_world: wp.array(dtype=int),

@@ -14,6 +14,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels_genesis import genesis_phase
+from ..solver import restart_wall_at_height
 from ..genesis import jittered_positions, particle_count, random_radii, read_packing
 from ..model import WorldSpec, critical_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
@@ -77,6 +78,7 @@ def update_compression_worlds(
     wall_t0: wp.array(dtype=wp.float64),
     wall_v: wp.array(dtype=wp.vec2),
     wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
     wall_active: wp.array(dtype=int),
     world_capillary: wp.array(dtype=int),
     world_vdw: wp.array(dtype=int),
@@ -138,12 +140,7 @@ def update_compression_worlds(
                 yb = cfg_f[w, 3]
                 h0 = top - yb
                 tw = cfg_i[w, 7]
-                a0 = wall_anchor0[tw]
-                a1 = wall_anchor1[tw]
-                wall_anchor0[tw] = wp.vec2(a0[0], top)
-                wall_anchor1[tw] = wp.vec2(a1[0], top)
-                wall_p0[tw] = wp.vec2(a0[0], top)
-                wall_t0[tw] = world_time[w]
+                restart_wall_at_height(tw, top, world_time[w], wp.vec2(0.0, -cfg_f[w, 4]), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 if cfg_i[w, 10] != 0:
                     wall_active[cfg_i[w, 8]] = 0
                     wall_active[cfg_i[w, 9]] = 0
@@ -154,7 +151,6 @@ def update_compression_worlds(
                 if seat <= 0.0:
                     seat = 0.5 * rho * g * (1.0 - state_f[w, 1]) * h0
                 state_f[w, 5] = seat
-                wall_v[tw] = wp.vec2(0.0, -cfg_f[w, 4])
                 state_f[w, 7] = cfg_f[w, 4]
                 world_mu_now[w] = world_mu[w]
                 world_mu_wall_now[w] = world_mu_wall[w]
@@ -179,12 +175,7 @@ def update_compression_worlds(
             # I = (v/H0) d sqrt(ρ/p) at the seating stress p equals the target
             if cfg_f[w, 11] > 0.0 and state_f[w, 5] > 0.0:
                 speed = wp.max(cfg_f[w, 4], cfg_f[w, 11] * h / (2.0 * cfg_f[w, 12] * wp.sqrt(world_density[w] / state_f[w, 5])))
-                a0 = wall_anchor0[tw]
-                a1 = wall_anchor1[tw]
-                wall_anchor0[tw] = wp.vec2(a0[0], wall_p0[tw][1])
-                wall_anchor1[tw] = wp.vec2(a1[0], wall_p0[tw][1])
-                wall_t0[tw] = world_time[w]
-                wall_v[tw] = wp.vec2(0.0, -speed)
+                restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 state_f[w, 7] = speed
         h0 = state_f[w, 0]
         strain = (h0 - h) / h0
@@ -291,7 +282,7 @@ class CompressionBatch:
             outputs=[
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
                 b.world_radius_scale, b.particle_growth, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v,
-                b.wall_p0, b.wall_active, b.world_capillary, b.world_vdw, self.state_i, self.state_f, self.curve,
+                b.wall_p0, b.wall_p1, b.wall_active, b.world_capillary, b.world_vdw, self.state_i, self.state_f, self.curve,
             ],
             device=self.device,
         )

@@ -49,6 +49,7 @@ from ..contact import particle_mass
 from ..genesis import jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
 from ..kernels_genesis import genesis_phase
+from ..solver import restart_wall_at_height
 from ..model import WorldSpec, critical_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
@@ -182,14 +183,7 @@ def update_extrusion_worlds(
                     nc += particle_ncontact[i]
                     na += 1
             yp = top + cfg_f[w, 4]
-            a0 = wall_anchor0[pw]
-            a1 = wall_anchor1[pw]
-            wall_anchor0[pw] = wp.vec2(a0[0], yp)
-            wall_anchor1[pw] = wp.vec2(a1[0], yp)
-            wall_p0[pw] = wp.vec2(a0[0], yp)
-            wall_p1[pw] = wp.vec2(a1[0], yp)
-            wall_t0[pw] = world_time[w]
-            wall_v[pw] = wp.vec2(0.0, -cfg_f[w, 3])
+            restart_wall_at_height(pw, yp, world_time[w], wp.vec2(0.0, -cfg_f[w, 3]), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
             wall_active[cfg_i[w, 8]] = 0
             world_mu_now[w] = world_mu[w]
             world_mu_wall_now[w] = world_mu_wall[w]
