@@ -1,0 +1,31 @@
+"""Measured data → what the model gets wrong (calibration, residual patterns, candidate causes).
+
+Public interface (used by the CLI ``gelsweep diagnose`` and the API's ``POST /diagnoses``):
+
+- :func:`engine.diagnosis.measured.load_measured` / ``parse_measured``: measured curves
+  with units → :class:`MeasuredSet` (SI inside).
+- :class:`DiagnosisOptions`: what to calibrate, which candidates to try, budget.
+- :func:`run_diagnosis` ``(measured, options, device, progress) -> dict``: the content of
+  ``diagnosis.json`` (``cause``, ``parameters``, ``baseline_error``, ``extended_error``,
+  ``heldout_gain``, ``candidates``, plus ``baseline``, ``patterns``, ``curves``).
+- :func:`write_report` ``(result, out_dir) -> list[Path]``: ``diagnosis.json``,
+  ``report.md`` and its plots.
+"""
+
+from .options import DiagnosisOptions
+
+__all__ = ["DiagnosisOptions", "run_diagnosis", "write_report"]
+
+
+def run_diagnosis(measured, options: DiagnosisOptions, device: str = "cpu", progress=None) -> dict:
+    """Calibrate, find the misfit patterns, try the candidate causes; returns diagnosis.json's content."""
+    from .analysis import run_diagnosis as _run
+
+    return _run(measured, options, device=device, progress=progress)
+
+
+def write_report(result: dict, out_dir):
+    """Write diagnosis.json, report.md and plots into ``out_dir``; returns the paths written."""
+    from .report import write_report as _write
+
+    return _write(result, out_dir)
