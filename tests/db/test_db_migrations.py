@@ -4,12 +4,16 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect, text
 
-from db import Base, Case, Database, Result, Study, StudyTag
+from db import Base, Case, Database, Diagnosis, DiagnosisFile, Result, Study, StudyTag
+from db.session import make_engine, migrate
+
+HEAD = "0002"
 
 
 def test_migrations_create_every_table_and_match_the_models(tmp_path):
     d = Database(f"sqlite:///{tmp_path / 'a.db'}")
-    assert {"studies", "study_tags", "cases", "results", "alembic_version"} <= set(inspect(d.engine).get_table_names())
+    assert {"studies", "study_tags", "cases", "results", "diagnoses", "diagnosis_files",
+            "alembic_version"} <= set(inspect(d.engine).get_table_names())
     with d.engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     assert diff == [], f"models and migrations differ; add a migration: {diff}"
@@ -24,7 +28,7 @@ def test_migrating_twice_is_harmless_and_keeps_rows(tmp_path):
     again = Database(url)
     with again.session() as s:
         assert s.get(Study, "s1").tag_names == ["t"]
-        assert s.execute(text("select version_num from alembic_version")).scalar() == "0001"
+        assert s.execute(text("select version_num from alembic_version")).scalar() == HEAD
 
 
 def test_sqlite_pragmas(tmp_path):
@@ -61,3 +65,47 @@ def test_json_columns_are_compact_and_refuse_nan(tmp_path):
         s.add(Study(id="s2", scenario="x", spec={"a": float("nan")}, case_count=0, engine_version="0"))
         with pytest.raises(Exception):
             s.commit()
+
+
+def _downgrade(engine, revision: str) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from db.session import MIGRATIONS
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS))
+    with engine.begin() as conn:
+        cfg.attributes["connection"] = conn
+        command.downgrade(cfg, revision)
+
+
+def test_0002_adds_the_diagnoses_to_a_0001_store_and_goes_back(tmp_path):
+    """A store made by 0001 (studies and cases in it) gains the diagnosis tables and keeps its rows."""
+    url = f"sqlite:///{tmp_path / 'a.db'}"
+    engine = make_engine(url)
+    migrate(engine, "0001")
+    assert "diagnoses" not in inspect(engine).get_table_names()
+    with engine.begin() as c:
+        c.execute(text("insert into studies (id, name, scenario, status, spec, swept, case_count, engine_version, created_at)"
+                       " values ('s1', '', 'x', 'queued', '{}', '[]', 0, '0', '2026-01-01 00:00:00')"))
+    d = Database(url)  # to head
+    with d.session() as s:
+        assert s.get(Study, "s1") is not None
+        assert s.execute(text("select version_num from alembic_version")).scalar() == HEAD
+        s.add(Diagnosis(id="d1", options={"seeds": 2}, measured={"tests": []}, measured_format="csv", measured_text="x",
+                        engine_version="0", files=[DiagnosisFile(name="report.md", media_type="text/markdown", size=2,
+                                                                 content=b"# ")]))
+        s.commit()
+        got = s.get(Diagnosis, "d1")
+        assert (got.status, got.attempts, got.progress, got.progress_message) == ("queued", 0, 0.0, "")
+        assert got.updated_at is not None and got.files[0].content == b"# "
+        s.delete(got)
+        s.commit()
+        assert s.get(DiagnosisFile, ("d1", "report.md")) is None  # files go with their diagnosis
+    d.dispose()
+    _downgrade(engine, "0001")
+    assert "diagnoses" not in inspect(engine).get_table_names() and "diagnosis_files" not in inspect(engine).get_table_names()
+    with engine.connect() as c:
+        assert c.execute(text("select count(*) from studies")).scalar() == 1
+    engine.dispose()

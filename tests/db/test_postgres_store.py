@@ -41,7 +41,7 @@ def test_migrations_match_the_models_on_postgres(db):
 
     with db.engine.connect() as conn:
         assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
-        assert conn.execute(text("select version_num from alembic_version")).scalar() == "0001"
+        assert conn.execute(text("select version_num from alembic_version")).scalar() == "0002"
 
 
 def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
