@@ -58,7 +58,7 @@ def dashpot_coefficient(beta: float, m_c: float, k: float):
 
 @wp.func
 def linear_contact(
-    delta: float,
+    fn_elastic: float,
     delta_rate: float,
     vs: float,
     shear_old: float,
@@ -73,10 +73,11 @@ def linear_contact(
     """Linear spring-dashpot with incremental shear spring and Coulomb cap.
 
     Returns (F_n, F_s, stored shear spring force). F_n > 0 repels.
+    ``fn_elastic`` is the spring's normal force, k_n δ for the linear law (or an extension's).
     ``vs`` is the tangential velocity of b relative to a at the contact, along t.
     When sliding, the stored spring force is reset to the Coulomb limit.
     """
-    fn = kn * delta + eta_n * delta_rate
+    fn = fn_elastic + eta_n * delta_rate
     if dashpot == DASHPOT_NO_TENSION:
         fn = wp.max(fn, 0.0)
     spring = shear_old + ks * vs * dt
@@ -141,3 +142,47 @@ def vdw_force(gap: float, ra: float, rb: float, hamaker: float, z0: float):
     if gap < z0:
         return hamaker * req * gap / (6.0 * z0 * z0 * z0)
     return hamaker * req / (6.0 * gap * gap)
+
+
+# --- model extensions (candidate causes of a misfit; each off by default) ---------------
+
+POWER_LAW_REFERENCE = wp.constant(0.05)  # overlap / smaller radius at which the power law equals the linear spring
+
+
+@wp.func
+def power_law_spring(kn: float, delta: float, exponent: float, r_min: float):
+    """Elastic normal force [N]: k_n δ (δ/δ_ref)^(m-1), δ_ref = 5 % of the smaller radius.
+
+    m = 1 is the linear spring; m = 1.5 has Hertz's exponent (stiffening with overlap).
+    """
+    if exponent == 1.0 or delta <= 0.0:
+        return kn * delta
+    return kn * delta * wp.pow(delta / (POWER_LAW_REFERENCE * r_min), exponent - 1.0)
+
+
+@wp.func
+def maxwell_arm(f_old: float, k_arm: float, delta_rate: float, dt: float, tau: float):
+    """Force [N] of a spring k_arm in series with a dashpot of relaxation time τ = η/k_arm.
+
+    The arm sits in parallel with the elastic spring (a standard linear solid): it stiffens
+    fast loading and relaxes with e^(-t/τ) at rest. Updated exactly for a constant rate over
+    the step, so it is stable for any τ/dt.
+    """
+    if tau <= 0.0:
+        return 0.0
+    decay = wp.exp(-dt / tau)
+    return f_old * decay + k_arm * delta_rate * tau * (1.0 - decay)
+
+
+@wp.func
+def rolling_moment(m_old: float, k_roll: float, dtheta: float, cap: float):
+    """Elastic-plastic rolling resistance (Ai et al. 2011, type C) [N m] on particle a.
+
+    M ← M - k_r Δθ_r with Δθ_r = (ω_a - ω_b) dt, capped at μ_r R_r F_n.
+    """
+    m = m_old - k_roll * dtheta
+    if m > cap:
+        m = cap
+    elif m < -cap:
+        m = -cap
+    return m

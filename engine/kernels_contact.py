@@ -13,10 +13,13 @@ from .contact import (
     capillary_force,
     dashpot_coefficient,
     linear_contact,
+    maxwell_arm,
     normal_stiffness,
     particle_liquid,
     particle_mass,
     perp,
+    power_law_spring,
+    rolling_moment,
     rupture_distance,
     vdw_force,
 )
@@ -120,12 +123,20 @@ def eval_contacts(
     world_hamaker: wp.array(dtype=float),
     world_z0: wp.array(dtype=float),
     world_wall_cohesion: wp.array(dtype=int),
+    world_exponent: wp.array(dtype=float),
+    world_tau: wp.array(dtype=float),
+    world_relax_ratio: wp.array(dtype=float),
+    world_mu_roll: wp.array(dtype=float),
+    world_adhesion: wp.array(dtype=float),
+    world_ext_on: wp.array(dtype=int),
+    world_time_scale: wp.array(dtype=float),
     world_wall_start: wp.array(dtype=int),
     world_wall_count: wp.array(dtype=int),
     wall_p0: wp.array(dtype=wp.vec2),
     wall_p1: wp.array(dtype=wp.vec2),
     wall_v: wp.array(dtype=wp.vec2),
     wall_active: wp.array(dtype=int),
+    wall_mu: wp.array(dtype=float),
     row_capacity: int,
     nbr_count: wp.array(dtype=int),
     nbr_index: wp.array(dtype=int),
@@ -133,9 +144,11 @@ def eval_contacts(
     particle_nbridge_next: wp.array(dtype=int),
     # outputs
     nbr_shear: wp.array(dtype=float),
+    nbr_aux: wp.array(dtype=wp.vec2),
     pw_id: wp.array(dtype=int),
     pw_shear: wp.array(dtype=float),
     pw_state: wp.array(dtype=int),
+    pw_aux: wp.array(dtype=wp.vec2),
     particle_nbridge: wp.array(dtype=int),
     particle_f: wp.array(dtype=wp.vec2),
     particle_t: wp.array(dtype=float),
@@ -166,6 +179,18 @@ def eval_contacts(
     vdw = world_vdw[w]
     hamaker = world_hamaker[w]
     z0 = world_z0[w]
+    # model extensions, held off (ext_on = 0) while a scenario makes its specimen
+    expo = float(1.0)
+    tau = float(0.0)
+    mu_r = float(0.0)
+    adh = float(0.0)
+    if world_ext_on[w] != 0:
+        expo = world_exponent[w]
+        tau = world_tau[w] * world_time_scale[w]
+        mu_r = world_mu_roll[w]
+        adh = world_adhesion[w]
+    chi = world_relax_ratio[w]
+    hist = tau > 0.0 or mu_r > 0.0
 
     xi = particle_x[i]
     ri = particle_radius[i]
@@ -228,9 +253,17 @@ def eval_contacts(
             mc = ma * mb / (ma + mb)
             kn = normal_stiffness(law, E, ra, rb, th)
             ks = kn / kn_ks
+            rate = -wp.dot(vrel, n)
+            rr = ra * rb / (ra + rb)
+            fel = power_law_spring(kn, delta, expo, wp.min(ra, rb))
+            aux = wp.vec2(0.0, 0.0)
+            if hist:
+                aux = nbr_aux[slot]
+            # the Maxwell arm may relax to zero but never pulls a contact into tension
+            f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
             r = linear_contact(
-                delta,
-                -wp.dot(vrel, n),
+                fel + f1,
+                rate,
                 wp.dot(vrel, t),
                 nbr_shear[slot],
                 kn,
@@ -244,11 +277,24 @@ def eval_contacts(
             nbr_shear[slot] = r[2]
             fa = -r[0] * n + r[1] * t
             tq += ri * r[1]
+            if hist:
+                mr = float(0.0)
+                if mu_r > 0.0:
+                    mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0))
+                nbr_aux[slot] = wp.vec2(mr, f1)
+                if i < j:
+                    tq += mr
+                else:
+                    tq -= mr
+            if adh > 0.0:
+                fa += (adh * 2.0 * rr * th) * n
             nc += 1
             if delta > olim * wp.min(ra, rb):
                 wp.atomic_max(world_fail, w, FAIL_OVERLAP)
         else:
             nbr_shear[slot] = 0.0
+            if hist:
+                nbr_aux[slot] = wp.vec2(0.0, 0.0)
         # cohesion pulls a towards b (+n); zero unless switched on for this world
         if cap != 0 and nbr_state[slot] != 0:
             nba = nbi
@@ -306,33 +352,49 @@ def eval_contacts(
         if delta <= 0.0 and bridge == 0 and fv == 0.0:
             continue
         old = float(0.0)
+        aux = wp.vec2(0.0, 0.0)
         if slot >= 0:
             old = pw_shear[pbase + slot * stride]
+            if hist:
+                aux = pw_aux[pbase + slot * stride]
         else:
             slot = free
         fw = fv * n
         spring = float(0.0)
+        aux_new = wp.vec2(0.0, 0.0)
         if delta > 0.0:
             t = perp(n)
             vrel = wall_v[wid] - particle_v[i] - (particle_w[i] * ri) * t
             kn = normal_stiffness(law, E, ri, ri, th)
             ks = kn / kn_ks
+            rate = -wp.dot(vrel, n)
+            fel = power_law_spring(kn, delta, expo, ri)
+            f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
+            mu_this = wall_mu[wid]
+            if mu_this < 0.0:
+                mu_this = mu_w
             r = linear_contact(
-                delta,
-                -wp.dot(vrel, n),
+                fel + f1,
+                rate,
                 wp.dot(vrel, t),
                 old,
                 kn,
                 ks,
                 dashpot_coefficient(bn, mi, kn),
                 dashpot_coefficient(bs, mi, ks),
-                mu_w,
+                mu_this,
                 dt,
                 dashpot,
             )
             spring = r[2]
             fw += -r[0] * n + r[1] * t
             tq += ri * r[1]
+            mr = float(0.0)
+            if mu_r > 0.0:
+                rw = ri  # rolling on a flat wall: R_r = R (R_aR_b/(R_a+R_b) with R_b → ∞)
+                mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rw * rw, particle_w[i] * dt, mu_r * rw * wp.max(r[0], 0.0))
+                tq += mr
+            aux_new = wp.vec2(mr, f1)
             nc += 1
             if delta > olim * ri:
                 wp.atomic_max(world_fail, w, FAIL_OVERLAP)
@@ -342,6 +404,8 @@ def eval_contacts(
             pw_id[pbase + slot * stride] = wid
             pw_shear[pbase + slot * stride] = spring
             pw_state[pbase + slot * stride] = bridge
+            if hist:
+                pw_aux[pbase + slot * stride] = aux_new
             touched = touched | (1 << slot)
         f += fw
         fsum += wp.length(fw)
@@ -351,6 +415,8 @@ def eval_contacts(
             pw_id[pbase + q * stride] = -1
             pw_shear[pbase + q * stride] = 0.0
             pw_state[pbase + q * stride] = 0
+            if hist:
+                pw_aux[pbase + q * stride] = wp.vec2(0.0, 0.0)
     # the bridge counts of this step become the next step's "previous" counts
     particle_nbridge[i] = particle_nbridge_next[i]
 

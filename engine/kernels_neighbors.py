@@ -120,11 +120,13 @@ def build_neighbor_rows(
     nbr_index: wp.array(dtype=int),
     nbr_shear: wp.array(dtype=float),
     nbr_state: wp.array(dtype=int),
+    nbr_aux: wp.array(dtype=wp.vec2),
     # outputs
     tmp_count: wp.array(dtype=int),
     tmp_index: wp.array(dtype=int),
     tmp_shear: wp.array(dtype=float),
     tmp_state: wp.array(dtype=int),
+    tmp_aux: wp.array(dtype=wp.vec2),
     world_fail: wp.array(dtype=int),
 ):
     i = wp.tid()
@@ -172,12 +174,15 @@ def build_neighbor_rows(
         j = tmp_index[base + s * stride]
         sh = float(0.0)
         st = int(0)
+        ax = wp.vec2(0.0, 0.0)
         for q in range(old_n):
             if nbr_index[base + q * stride] == j:
                 sh = nbr_shear[base + q * stride]
                 st = nbr_state[base + q * stride]
+                ax = nbr_aux[base + q * stride]
         tmp_shear[base + s * stride] = sh
         tmp_state[base + s * stride] = st
+        tmp_aux[base + s * stride] = ax
     tmp_count[i] = cnt
 
 
@@ -193,11 +198,13 @@ def commit_neighbor_rows(
     tmp_index: wp.array(dtype=int),
     tmp_shear: wp.array(dtype=float),
     tmp_state: wp.array(dtype=int),
+    tmp_aux: wp.array(dtype=wp.vec2),
     # outputs
     nbr_count: wp.array(dtype=int),
     nbr_index: wp.array(dtype=int),
     nbr_shear: wp.array(dtype=float),
     nbr_state: wp.array(dtype=int),
+    nbr_aux: wp.array(dtype=wp.vec2),
     particle_x_ref: wp.array(dtype=wp.vec2),
     particle_r_ref: wp.array(dtype=float),
 ):
@@ -212,6 +219,7 @@ def commit_neighbor_rows(
         nbr_index[base + s * stride] = tmp_index[base + s * stride]
         nbr_shear[base + s * stride] = tmp_shear[base + s * stride]
         nbr_state[base + s * stride] = tmp_state[base + s * stride]
+        nbr_aux[base + s * stride] = tmp_aux[base + s * stride]
     nbr_count[i] = n
     particle_x_ref[i] = particle_x[i]
     particle_r_ref[i] = particle_radius[i]

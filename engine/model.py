@@ -39,6 +39,7 @@ def critical_timestep(mat: Material, r_min: float, r_max: float) -> float:
     else:
         kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
     ks = kn / mat.stiffness_ratio
+    kn *= mat.stiffness_peak_factor
     rot = 2.0 if mat.mass_model == "disc" else 2.5
     k_max = max(kn, ks * rot if mat.rotation else ks)
     if mat.mass_model == "sphere":
@@ -179,6 +180,10 @@ class Batch:
         self.pw_id = arr(np.full(N * 4, -1, i32), int)
         self.pw_shear = wp.zeros(N * 4, dtype=float, device=device)
         self.pw_state = wp.zeros(N * 4, dtype=int, device=device)
+        # extension history per contact: (rolling moment on the lower index [N m], Maxwell arm force [N])
+        self.nbr_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
+        self.tmp_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
+        self.pw_aux = wp.zeros(N * 4, dtype=wp.vec2, device=device)
         self.particle_nbridge = wp.zeros(N, dtype=int, device=device)
         self.particle_nbridge_next = wp.zeros(N, dtype=int, device=device)
 
@@ -198,6 +203,7 @@ class Batch:
         self.wall_t0 = wp.zeros(len(walls), dtype=wp.float64, device=device)
         self.wall_v = arr(wv, wp.vec2)
         self.wall_active = arr(np.ones(len(walls), i32), int)
+        self.wall_mu = arr(np.full(len(walls), -1.0, f32), float)  # per-wall friction; < 0: the world's wall friction
         self.wall_f = wp.zeros(len(walls), dtype=wp.vec2, device=device)
 
         def per_world(values, dtype):
@@ -225,6 +231,16 @@ class Batch:
         self.world_mass_model = per_world([MASS_CODES[m.mass_model] for m in mats], int)
         self.world_dashpot = per_world([DASHPOT_CODES[m.dashpot] for m in mats], int)
         self.world_rotation = per_world([1 if m.rotation else 0 for m in mats], int)
+        self.world_exponent = per_world([m.stiffness_exponent for m in mats], float)
+        self.world_tau = per_world([m.relaxation_time for m in mats], float)
+        self.world_relax_ratio = per_world([m.relaxing_ratio for m in mats], float)
+        self.world_mu_roll = per_world([m.rolling_friction for m in mats], float)
+        self.world_adhesion = per_world([m.adhesion for m in mats], float)
+        # scenarios may hold the extensions off while a specimen is made (0) and set the
+        # factor by which a quasi-static speed-up shortens physical relaxation times
+        self.world_ext_on = per_world(np.ones(W), int)
+        self.world_time_scale = per_world(np.ones(W), float)
+        self.any_history = any(m.rolling_friction > 0 or m.relaxation_time > 0 for m in mats)
         self.world_dt = per_world([s.dt for s in worlds], float)
         self.world_overlap_limit = per_world([s.overlap_limit for s in worlds], float)
         self.world_skin = per_world(skins, float)

@@ -138,6 +138,7 @@ def cor_to_damping_ratio(cor: float) -> float:
 
 
 STIFFNESS_LAWS = ("deformability", "seed")
+EXTENSION_NAMES = ("stiffness_exponent", "relaxation_time", "relaxing_ratio", "rolling_friction", "adhesion")
 DASHPOTS = ("full", "no_tension")
 MASS_MODELS = ("disc", "sphere")
 
@@ -174,6 +175,16 @@ class Material:
     """Gravitational acceleration, acting along -y [m/s²]."""
     rotation: bool = True
     """Whether particles may rotate [-] (off only for verification tests)."""
+    stiffness_exponent: float = 1.0
+    """Power-law normal spring F = k_n δ (δ/δ_ref)^(m-1), δ_ref = 5 % of the smaller radius; 1 = linear [-]."""
+    relaxation_time: float = 0.0
+    """Viscoelastic contact: relaxation time τ of a Maxwell arm beside the normal spring; 0 = off [s]."""
+    relaxing_ratio: float = 1.0
+    """Stiffness of the Maxwell arm over k_n [-]."""
+    rolling_friction: float = 0.0
+    """Rolling resistance coefficient μ_r (moment cap μ_r R_r F_n, R_r = R_aR_b/(R_a+R_b)); 0 = off [-]."""
+    adhesion: float = 0.0
+    """Contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t; 0 = off [Pa]."""
     extra: dict = field(default_factory=dict)
     """Cohesion and model extensions, by name (see their own parameter tables)."""
 
@@ -209,6 +220,25 @@ class Material:
             raise ParamError("dashpot", f"must be one of {', '.join(DASHPOTS)}")
         if self.mass_model not in MASS_MODELS:
             raise ParamError("mass_model", f"must be one of {', '.join(MASS_MODELS)}")
+        if not 0.5 <= self.stiffness_exponent <= 3.0:
+            raise ParamError("stiffness_exponent", f"must be in [0.5, 3]; got {self.stiffness_exponent!r}")
+        for name in ("relaxation_time", "relaxing_ratio", "rolling_friction", "adhesion"):
+            if getattr(self, name) < 0:
+                raise ParamError(name, f"must be >= 0; got {getattr(self, name)!r}")
+
+    @property
+    def stiffness_peak_factor(self) -> float:
+        """Largest tangent normal stiffness over k_n, for the critical time step [-].
+
+        Power law: m (δ/δ_ref)^(m-1) at δ = 25 % of the radius; a Maxwell arm adds its
+        stiffness (instantaneous response).
+        """
+        f = 1.0
+        if self.stiffness_exponent > 1.0:
+            f = self.stiffness_exponent * (0.25 / 0.05) ** (self.stiffness_exponent - 1.0)
+        if self.relaxation_time > 0:
+            f += self.relaxing_ratio
+        return f
 
 
 def material_params() -> tuple[Param, ...]:
@@ -226,6 +256,11 @@ def material_params() -> tuple[Param, ...]:
         Param("dashpot", "full", "-", "normal dashpot mode: full (PFC) or no_tension (F_n >= 0)", str, choices=DASHPOTS),
         Param("mass_model", "disc", "-", "disc (m = ρπr²t) or sphere (m = 4/3 ρπr³, monolayer comparison)", str, choices=MASS_MODELS),
         Param("gravity", 9.81, "m/s^2", "gravitational acceleration (along -y)", float, low=0.0),
+        Param("stiffness_exponent", 1.0, "-", "power-law normal spring F = k_n δ (δ/δ_ref)^(m-1), δ_ref = 5 % of the smaller radius (1 = linear, 1.5 = Hertz-like)", float, low=0.5, high=3.0),
+        Param("relaxation_time", 0.0, "s", "viscoelastic contact: relaxation time τ of a Maxwell arm (stiffness relaxing_ratio·k_n) beside the normal spring; 0 = off", float, low=0.0),
+        Param("relaxing_ratio", 1.0, "-", "stiffness of the viscoelastic Maxwell arm over k_n", float, low=0.0),
+        Param("rolling_friction", 0.0, "-", "rolling resistance μ_r (elastic-plastic, moment cap μ_r R_r F_n); 0 = off", float, low=0.0, high=1.0),
+        Param("adhesion", 0.0, "Pa", "contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t (a simple contact bond); 0 = off", float, low=0.0),
         Param("timestep_factor", 0.2, "-", "time step as a fraction of the critical step 2·sqrt(m_min/k_max)", float, low=0.0, high=10.0, low_open=True),
     )
 
@@ -245,6 +280,7 @@ def material_from(values: dict[str, Any]) -> Material:
         dashpot=values["dashpot"],
         mass_model=values["mass_model"],
         gravity=values["gravity"],
+        **{k: values[k] for k in EXTENSION_NAMES if k in values},
     )
     m.check()
     return m

@@ -143,16 +143,16 @@ class Simulator:
                 inputs=[
                     b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.world_status, b.world_rebuild,
                     *grid, b.world_skin, b.world_range, b.cell_capacity, b.cell_count, b.cell_items, K,
-                    b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state,
+                    b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state, b.nbr_aux,
                 ],
-                outputs=[b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state, b.world_fail],
+                outputs=[b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state, b.tmp_aux, b.world_fail],
                 device=d,
             )
             wp.launch(
                 kn.commit_neighbor_rows,
                 N,
-                inputs=[b.particle_world, b.particle_x, b.particle_radius, b.world_status, b.world_rebuild, K, b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state],
-                outputs=[b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state, b.particle_x_ref, b.particle_r_ref],
+                inputs=[b.particle_world, b.particle_x, b.particle_radius, b.world_status, b.world_rebuild, K, b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state, b.tmp_aux],
+                outputs=[b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state, b.nbr_aux, b.particle_x_ref, b.particle_r_ref],
                 device=d,
             )
         if b.wall_count:
@@ -179,11 +179,13 @@ class Simulator:
                     b.world_thickness, b.world_mass_model, b.world_dashpot, b.world_dt, b.world_overlap_limit,
                     b.world_capillary, b.world_water_content, b.world_gamma, b.world_theta, b.world_vdw, b.world_hamaker,
                     b.world_z0, b.world_wall_cohesion,
-                    b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_v, b.wall_active, K,
+                    b.world_exponent, b.world_tau, b.world_relax_ratio, b.world_mu_roll, b.world_adhesion,
+                    b.world_ext_on, b.world_time_scale,
+                    b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_v, b.wall_active, b.wall_mu, K,
                     b.nbr_count, b.nbr_index, b.nbr_state, b.particle_nbridge_next,
                 ],
                 outputs=[
-                    b.nbr_shear, b.pw_id, b.pw_shear, b.pw_state, b.particle_nbridge, b.particle_f, b.particle_t,
+                    b.nbr_shear, b.nbr_aux, b.pw_id, b.pw_shear, b.pw_state, b.pw_aux, b.particle_nbridge, b.particle_f, b.particle_t,
                     b.particle_ncontact, b.particle_fsum, b.wall_f, b.world_fail,
                 ],
                 device=d,

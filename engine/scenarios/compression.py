@@ -40,6 +40,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("strain_increment", 1e-3, "-", "strain between curve samples", float, low=1e-5, high=0.1),
     Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
     Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
+    Param("platen_friction", -1.0, "-", "friction coefficient of the two platens during the test; < 0: same as wall_friction", float, low=-1.0),
     Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate)", str),
 )
 
@@ -63,8 +64,8 @@ def update_compression_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw
-    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom
+    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -82,6 +83,9 @@ def update_compression_worlds(
     wall_active: wp.array(dtype=int),
     world_capillary: wp.array(dtype=int),
     world_vdw: wp.array(dtype=int),
+    world_ext_on: wp.array(dtype=int),
+    world_time_scale: wp.array(dtype=float),
+    wall_mu: wp.array(dtype=float),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated
     state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed
     curve: wp.array2d(dtype=wp.vec2),
@@ -157,6 +161,10 @@ def update_compression_worlds(
                 world_alpha_now[w] = world_alpha[w]
                 world_capillary[w] = cfg_i[w, 12]
                 world_vdw[w] = cfg_i[w, 13]
+                world_ext_on[w] = 1
+                if cfg_f[w, 13] >= 0.0:
+                    wall_mu[tw] = cfg_f[w, 13]
+                    wall_mu[cfg_i[w, 14]] = cfg_f[w, 13]
                 state_i[w, 0] = 3
                 state_i[w, 1] = 0
     else:
@@ -177,6 +185,8 @@ def update_compression_worlds(
                 speed = wp.max(cfg_f[w, 4], cfg_f[w, 11] * h / (2.0 * cfg_f[w, 12] * wp.sqrt(world_density[w] / state_f[w, 5])))
                 restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 state_f[w, 7] = speed
+                # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
+                world_time_scale[w] = cfg_f[w, 4] / speed
         h0 = state_f[w, 0]
         strain = (h0 - h) / h0
         k = state_i[w, 2]
@@ -232,8 +242,8 @@ def _build(case: Case) -> _World:
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw)]
-    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean())]
+    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0]
+    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"]]
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
     seat_steps = int(0.5 * H / (p["platen_speed"] * dt))  # seating may take up to half the box height
@@ -255,6 +265,8 @@ class CompressionBatch:
         S = max(w.cfg_i[11] for w in worlds)
         cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
         cfg_i[:, 7:10] += batch.np_world_wall_start[:, None]  # wall indices are global in the batch
+        cfg_i[:, 14] += batch.np_world_wall_start
+        batch.world_ext_on.zero_()  # model extensions act in the test, not while the specimen is made
         self.cfg_i = cfg_i
         self.cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
         self.cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
@@ -282,7 +294,8 @@ class CompressionBatch:
             outputs=[
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
                 b.world_radius_scale, b.particle_growth, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v,
-                b.wall_p0, b.wall_p1, b.wall_active, b.world_capillary, b.world_vdw, self.state_i, self.state_f, self.curve,
+                b.wall_p0, b.wall_p1, b.wall_active, b.world_capillary, b.world_vdw, b.world_ext_on, b.world_time_scale,
+                b.wall_mu, self.state_i, self.state_f, self.curve,
             ],
             device=self.device,
         )
