@@ -1,5 +1,8 @@
 """The store side of the work queue: leases, claims, the result cache, and writing results.
 
+Diagnoses (one row, one long job) are claimed with the same rules, at the end of this module:
+a worker takes one when it finds no case to run.
+
 Each step is a small function of a Session, so the claim can use PostgreSQL's
 ``FOR UPDATE SKIP LOCKED`` (it does when the dialect is postgresql) without touching the
 rest. On SQLite there is one writer; the claim's conditional UPDATE
@@ -13,10 +16,10 @@ import os
 import uuid
 from datetime import timedelta
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy import and_, delete, or_, select, update
 from sqlalchemy.orm import Session, undefer
 
-from db.models import Case, CaseStatus, Result, utcnow
+from db.models import Case, CaseStatus, Diagnosis, DiagnosisFile, DiagnosisStatus, Result, utcnow
 
 from .jsonsafe import plain
 from .store import refresh_study_status
@@ -50,9 +53,8 @@ def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
 def requeue_orphans(session: Session, worker_id: str) -> int:
     """At start-up: re-queue running cases whose owner is this worker id (a previous life of this
     process) or a dead process on this host (``host:pid`` ids), without waiting for their lease."""
-    host = worker_id.rsplit(":", 1)[0]
     owners = session.scalars(select(Case.lease_owner).where(Case.status == CaseStatus.running.value).distinct()).all()
-    orphans = [o for o in owners if o and (o == worker_id or (o.rsplit(":", 1)[0] == host and not _pid_alive(o)))]
+    orphans = _orphaned(owners, worker_id)
     if not orphans:
         return 0
     study_ids = session.scalars(select(Case.study_id).where(Case.lease_owner.in_(orphans)).distinct()).all()
@@ -62,6 +64,12 @@ def requeue_orphans(session: Session, worker_id: str) -> int:
     session.commit()
     log.warning("re-queued %d cases left running by %s", n, ", ".join(orphans))
     return n
+
+
+def _orphaned(owners, worker_id: str) -> list[str]:
+    """The lease owners that are this worker id or a dead process on this host."""
+    host = worker_id.rsplit(":", 1)[0]
+    return [o for o in owners if o and (o == worker_id or (o.rsplit(":", 1)[0] == host and not _pid_alive(o)))]
 
 
 def _pid_alive(owner: str) -> bool:
@@ -192,3 +200,119 @@ def fail_batch(session: Session, cases: list[Case], token: str, error: str) -> N
 
 def _num(v, default):
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else default
+
+
+# --- diagnoses: one row is one job; the same lease rules as cases -------------------------------
+
+
+def devices_served(device: str) -> list[str]:
+    """The device requests a worker on ``device`` takes (besides none): its own name, and ``cuda`` for any CUDA device."""
+    return [device, "cuda"] if device.startswith("cuda:") else [device]
+
+
+def claim_diagnosis(session: Session, owner: str, device: str, tries: int = 5) -> Diagnosis | None:
+    """Claim the oldest queued diagnosis this worker's device can run (FOR UPDATE SKIP LOCKED on PostgreSQL)."""
+    wanted = or_(Diagnosis.device.is_(None), Diagnosis.device.in_(devices_served(device)))
+    for _ in range(tries):
+        q = select(Diagnosis.id).where(Diagnosis.status == DiagnosisStatus.queued.value, wanted).order_by(
+            Diagnosis.created_at, Diagnosis.id).limit(1)
+        if session.get_bind().dialect.name == "postgresql":
+            q = q.with_for_update(skip_locked=True)
+        did = session.scalar(q)
+        if did is None:
+            session.rollback()
+            return None
+        token, now = uuid.uuid4().hex, utcnow()
+        n = session.execute(
+            update(Diagnosis).where(Diagnosis.id == did, Diagnosis.status == DiagnosisStatus.queued.value).values(
+                status=DiagnosisStatus.running.value, lease_owner=owner, claim_token=token, heartbeat_at=now,
+                started_at=now, attempts=Diagnosis.attempts + 1, progress=0.0, progress_message="claimed",
+                updated_at=now),
+            execution_options={"synchronize_session": False},
+        ).rowcount
+        session.commit()
+        if n:  # else another worker took it between our read and our update: try the next one
+            return session.scalars(select(Diagnosis).where(Diagnosis.id == did).options(undefer(Diagnosis.measured_text))
+                                   .execution_options(populate_existing=True)).one()
+    return None
+
+
+def diagnosis_heartbeat(session: Session, token: str, progress: float, message: str) -> int:
+    now = utcnow()
+    n = session.execute(update(Diagnosis).where(Diagnosis.claim_token == token,
+                                                Diagnosis.status == DiagnosisStatus.running.value)
+                        .values(heartbeat_at=now, updated_at=now, progress=min(max(float(progress), 0.0), 1.0),
+                                progress_message=str(message)[:500])).rowcount
+    session.commit()
+    return n
+
+
+def write_diagnosis(session: Session, diagnosis_id: str, token: str, result: dict, files, report_error: str | None,
+                    wall_s: float) -> bool:
+    """Store the result and report files in one transaction; False (nothing stored) if the lease was lost."""
+    now = utcnow()
+    cause = result.get("cause")
+    owned = session.execute(update(Diagnosis).where(
+        Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value)
+        .values(status=DiagnosisStatus.done.value, result=plain(result), error=None, report_error=report_error,
+                cause=None if cause is None else str(cause)[:200], progress=1.0, progress_message="done",
+                finished_at=now, updated_at=now, lease_owner=None, wall_time_s=wall_s)).rowcount
+    if owned:
+        session.execute(delete(DiagnosisFile).where(DiagnosisFile.diagnosis_id == diagnosis_id))
+        for name, media_type, content in files:
+            session.add(DiagnosisFile(diagnosis_id=diagnosis_id, name=name, media_type=media_type, size=len(content),
+                                      content=content))
+    session.commit()
+    return bool(owned)
+
+
+def fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, wall_s: float | None = None) -> None:
+    now = utcnow()
+    session.execute(update(Diagnosis).where(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,
+                                            Diagnosis.status == DiagnosisStatus.running.value).values(
+        status=DiagnosisStatus.failed.value, error=error, finished_at=now, updated_at=now, lease_owner=None,
+        wall_time_s=wall_s))
+    session.commit()
+
+
+def release_diagnosis(session: Session, diagnosis_id: str, token: str) -> None:
+    """Give a claimed diagnosis back to the queue (a worker shutting down), its attempt not counted."""
+    session.execute(update(Diagnosis).where(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,
+                                            Diagnosis.status == DiagnosisStatus.running.value).values(
+        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
+        progress_message="released by a stopping worker", attempts=Diagnosis.attempts - 1, updated_at=utcnow()))
+    session.commit()
+
+
+def requeue_expired_diagnoses(session: Session, lease_s: float, max_attempts: int) -> int:
+    """Running diagnoses whose heartbeat is older than ``lease_s`` go back to the queue, or fail after max_attempts."""
+    now = utcnow()
+    cutoff = now - timedelta(seconds=lease_s)
+    running = and_(Diagnosis.status == DiagnosisStatus.running.value,
+                   or_(Diagnosis.heartbeat_at.is_(None), Diagnosis.heartbeat_at < cutoff))
+    failed = session.execute(update(Diagnosis).where(running, Diagnosis.attempts >= max_attempts).values(
+        status=DiagnosisStatus.failed.value, error=f"lease expired {max_attempts} times (worker lost)",
+        lease_owner=None, claim_token=None, finished_at=now, updated_at=now)).rowcount
+    n = session.execute(update(Diagnosis).where(running).values(
+        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
+        progress_message="lease expired: queued again", updated_at=now)).rowcount
+    session.commit()
+    if n or failed:
+        log.warning("re-queued %d diagnoses with expired leases, failed %d", n, failed)
+    return n
+
+
+def requeue_orphan_diagnoses(session: Session, worker_id: str) -> int:
+    """At start-up: re-queue running diagnoses left by a previous life of this worker or a dead process on this host."""
+    owners = session.scalars(select(Diagnosis.lease_owner).where(
+        Diagnosis.status == DiagnosisStatus.running.value).distinct()).all()
+    orphans = _orphaned(owners, worker_id)
+    if not orphans:
+        return 0
+    n = session.execute(update(Diagnosis).where(Diagnosis.status == DiagnosisStatus.running.value,
+                                                Diagnosis.lease_owner.in_(orphans)).values(
+        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
+        progress_message="worker restarted: queued again", updated_at=utcnow())).rowcount
+    session.commit()
+    log.warning("re-queued %d diagnoses left running by %s", n, ", ".join(orphans))
+    return n

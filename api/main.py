@@ -42,7 +42,7 @@ class ServerTiming:
 def create_app(settings: Settings | None = None, registry: Registry | None = None,
                start_worker: bool | None = None) -> FastAPI:
     """The API and pages; with ``start_worker`` (default: settings.worker) an in-process worker runs too."""
-    from .routes import cases, health, pages, scenarios, studies
+    from .routes import cases, diagnoses, health, pages, scenarios, studies
 
     settings = settings or Settings()
     registry = registry or Registry()
@@ -70,7 +70,7 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.add_middleware(ServerTiming)
     if configured_token(settings):
         _document_bearer(app, settings.read_requires_token)
-    for module in (studies, cases, scenarios, health, pages):
+    for module in (studies, cases, diagnoses, scenarios, health, pages):
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")
     return app

@@ -129,3 +129,49 @@ class Health(BaseModel):
     engine_version: str
     database: str
     worker: dict[str, Any] | None
+
+
+class DiagnosisCreated(BaseModel):
+    id: str
+    status: str
+    links: dict[str, str]
+    """self (this JSON), page (HTML), report (HTML), curves (CSV), measured (SI JSON)."""
+
+
+class DiagnosisSummary(BaseModel):
+    id: str
+    status: str
+    progress: float
+    """Fraction of the analysis done [-]."""
+    progress_message: str
+    cause: str | None
+    """The justified cause found (None: none, or not done yet)."""
+    source: str
+    device: str | None
+    attempts: int
+    created_at: datetime
+    finished_at: datetime | None
+
+
+class DiagnosesPublic(BaseModel):
+    data: list[DiagnosisSummary]
+    count: int
+
+
+class DiagnosisPublic(DiagnosisSummary):
+    engine_version: str
+    measured_format: str
+    options: dict[str, Any]
+    result: dict[str, Any] | None
+    """run_diagnosis's result (diagnosis.json), when done."""
+    error: str | None
+    """Why it failed, when failed."""
+    report_error: str | None
+    report_files: list[str]
+    lease_owner: str | None
+    heartbeat_at: datetime | None
+    started_at: datetime | None
+    updated_at: datetime
+    wall_time_s: float | None
+    """Wall time of the analysis [s]."""
+    links: dict[str, str]

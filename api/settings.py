@@ -30,6 +30,7 @@ class Settings(BaseSettings):
     max_attempts: int = Field(3, ge=1, description="a case whose lease expired this many times fails")
     engine_process: bool = Field(True, description="run engine batches in a child process (off: in the worker thread)")
     worker: bool = Field(True, description="whether `serve` starts an in-process worker")
+    worker_diagnoses: bool = Field(True, description="an idle worker (no case to claim) runs a queued diagnosis")
     worker_id: str = Field(default_factory=_default_worker_id)
     page_size: int = Field(50, ge=1, le=1000, description="default page size of list routes")
     api_token: SecretStr | None = Field(None, description="when set, writes (every POST) need `Authorization: Bearer <token>`")

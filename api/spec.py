@@ -184,3 +184,22 @@ def _locate(field: str | None, origin: dict[str, int], spec: StudySpec) -> list:
         return ["base"]
     # a cross-field check on a default value, or an unknown name: point at base.<field>
     return ["base", field]
+
+
+class MeasuredUpload(BaseModel):
+    """Measured compression curves, as a file's text; the engine's parser reads them (units in the columns)."""
+
+    model_config = ConfigDict(extra="forbid")
+    format: Literal["csv", "json"] = Field(description="how ``text`` is written")
+    text: str = Field(description="the file's content")
+    source: str = Field("upload", max_length=200, description="a name for messages and the report (the file name)")
+
+
+class DiagnosisRequest(BaseModel):
+    """A diagnosis: measured curves and the options of the analysis (see engine.diagnosis.DiagnosisOptions)."""
+
+    model_config = ConfigDict(extra="forbid")
+    measured: MeasuredUpload
+    options: dict[str, Any] = Field(default_factory=dict, description="DiagnosisOptions fields: calibrate, seeds, ...")
+    device: str | None = Field(None, pattern="^(cpu|cuda(:[0-9]+)?)$",
+                               description="run only on a worker of this device (cuda: any CUDA device); none: any worker")

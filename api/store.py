@@ -1,4 +1,4 @@
-"""Study and case bookkeeping on top of db/: create, count, summarise, cancel."""
+"""Study and case bookkeeping on top of db/: create, count, summarise, cancel; diagnoses are created here too."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from datetime import datetime
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
-from db.models import FINISHED, Case, CaseStatus, Study, StudyStatus, StudyTag, utcnow
+from db.models import FINISHED, Case, CaseStatus, Diagnosis, DiagnosisStatus, Study, StudyStatus, StudyTag, utcnow
 
 from .spec import CaseSpec, StudySpec
 
@@ -49,6 +49,17 @@ def create_study(session: Session, spec: StudySpec, scenario, cases: list[CaseSp
     session.add(study)
     session.commit()
     return study
+
+
+def create_diagnosis(session: Session, *, options: dict, measured: dict, fmt: str, text: str, source: str,
+                     device: str | None, engine_version: str) -> Diagnosis:
+    """Store a checked diagnosis, queued (options and measured curves as JSON, the upload as received)."""
+    d = Diagnosis(id=new_id("d"), status=DiagnosisStatus.queued.value, options=options, measured=measured,
+                  measured_format=fmt, measured_text=text, measured_source=source[:200], device=device,
+                  engine_version=engine_version, created_at=utcnow())
+    session.add(d)
+    session.commit()
+    return d
 
 
 def case_counts(session: Session, study_id: str) -> dict[str, int]:

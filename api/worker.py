@@ -1,5 +1,9 @@
 """The worker: claim a batch of compatible queued cases, run it as one engine batch, store results.
 
+A cycle that finds no case to claim takes one queued diagnosis instead (cases first: a
+diagnosis runs for many batches' time), runs it the same way (lease, heartbeat, progress in
+its row, engine child process) and stores its result and report files.
+
 The store-side steps (claim, cache, heartbeat, write) are in claims.py; this module runs
 the loop, the heartbeat thread and the engine (in a child process by default).
 """
@@ -13,16 +17,23 @@ import traceback
 from dataclasses import dataclass, field
 
 from db import Database
-from db.models import Case
+from db.models import Case, Diagnosis
 
-from .claims import (claim_batch, fail_batch, heartbeat, release, requeue_expired, requeue_orphans,
-                     serve_from_cache, write_results)
+from .claims import (claim_batch, claim_diagnosis, diagnosis_heartbeat, fail_batch, fail_diagnosis, heartbeat, release,
+                     release_diagnosis, requeue_expired, requeue_expired_diagnoses, requeue_orphan_diagnoses,
+                     requeue_orphans, serve_from_cache, write_diagnosis, write_results)
+from .engine_process import EngineError
 from .registry import Registry
 from .settings import Settings
 
 __all__ = ["Worker", "WorkerStats"]
 
 log = logging.getLogger("gelsweep.worker")
+
+
+def _reason(exc: Exception) -> str:
+    """``"Type: message"``; an error from the engine child already reads so (not "RuntimeError: Type: ...")."""
+    return str(exc) if isinstance(exc, EngineError) else f"{type(exc).__name__}: {exc}"
 
 
 @dataclass
@@ -34,6 +45,8 @@ class WorkerStats:
     cases_cached: int = 0
     cases_failed: int = 0
     requeued: int = 0
+    diagnoses_done: int = 0
+    diagnoses_failed: int = 0
     last_error: str | None = None
     busy: bool = False
 
@@ -49,6 +62,8 @@ class Worker:
     settings: Settings
     registry: Registry = field(default_factory=Registry)
     stats: WorkerStats = field(default_factory=WorkerStats)
+    diagnosis_runner: str = "api.diagnosis:execute"
+    """``module:function`` run for a diagnosis (in the engine child process when there is one)."""
 
     def __post_init__(self):
         self._stop = threading.Event()
@@ -60,17 +75,23 @@ class Worker:
             self._engine = EngineProcess()
 
     def run_once(self) -> bool:
-        """One cycle; True if a batch was claimed."""
+        """One cycle; True if a batch (or, with no case queued, a diagnosis) was claimed."""
         s = self.settings
         with self.db.session() as session:
             self.stats.requeued += requeue_expired(session, s.lease_s, s.max_attempts)
+            self.stats.requeued += requeue_expired_diagnoses(session, s.lease_s, s.max_attempts)
             cases = claim_batch(session, s.worker_id, s.batch_size)
             if not cases:
-                return False
-            token = cases[0].claim_token
-            todo = serve_from_cache(session, cases, token)
-            self.stats.cases_cached += len(cases) - len(todo)
-        if todo:
+                diagnosis = claim_diagnosis(session, s.worker_id, s.device) if s.worker_diagnoses else None
+                if diagnosis is None:
+                    return False
+            else:
+                token = cases[0].claim_token
+                todo = serve_from_cache(session, cases, token)
+                self.stats.cases_cached += len(cases) - len(todo)
+        if not cases:
+            self._run_diagnosis(diagnosis)
+        elif todo:
             self._run(todo, token)
         return True
 
@@ -99,7 +120,7 @@ class Worker:
                 results = self.registry.get(name).run(batch, device=self.settings.device, progress=report)
             error = None
         except Exception as exc:
-            results, error = None, f"{type(exc).__name__}: {exc}"
+            results, error = None, _reason(exc)
             if not self._stop.is_set():
                 log.error("batch failed: %s\n%s", error, traceback.format_exc())
         finally:
@@ -121,18 +142,72 @@ class Worker:
                 self.stats.cases_simulated += len(cases)
                 self.stats.cases_failed += sum(r.status != "done" for r in results)
 
-    def _beat(self, token: str, progress: dict, done: threading.Event) -> None:
+    def _run_diagnosis(self, d: Diagnosis) -> None:
+        token = d.claim_token
+        if self._stop.is_set():  # stopped between the claim and the run: give it back unrun
+            with self.db.session() as session:
+                release_diagnosis(session, d.id, token)
+            log.info("released diagnosis %s back to the queue on shutdown", d.id)
+            return
+        progress = {"f": 0.0, "msg": "starting"}
+        done = threading.Event()
+        beat = threading.Thread(target=self._beat, args=(token, progress, done, diagnosis_heartbeat), daemon=True,
+                                name="gelsweep-heartbeat")
+        beat.start()
+        job = {"format": d.measured_format, "text": d.measured_text, "source": d.measured_source,
+               "options": dict(d.options)}
+
+        def report(f, msg=""):
+            progress["f"], progress["msg"] = float(f), str(msg or progress["msg"])
+
+        t0 = time.perf_counter()
+        self.stats.busy = True
+        try:
+            log.info("running diagnosis %s on %s", d.id, self.settings.device)
+            if self._engine is not None:
+                out = self._engine.run_diagnosis(self.diagnosis_runner, job, self.settings.device, report)
+            else:
+                from .diagnosis import resolve
+
+                out = resolve(self.diagnosis_runner)(job, device=self.settings.device, progress=report)
+            result, files, report_error = out
+            error = None
+        except Exception as exc:
+            result, error = None, _reason(exc)
+            if not self._stop.is_set():
+                log.error("diagnosis %s failed: %s\n%s", d.id, error, traceback.format_exc())
+        finally:
+            done.set()
+            beat.join()
+            self.stats.busy = False
+        wall = time.perf_counter() - t0
+        with self.db.session() as session:
+            if result is None and self._stop.is_set():  # shut down mid-run: not the diagnosis' fault
+                release_diagnosis(session, d.id, token)
+                log.info("released diagnosis %s back to the queue on shutdown", d.id)
+            elif result is None:
+                fail_diagnosis(session, d.id, token, error, wall)
+                self.stats.diagnoses_failed += 1
+                self.stats.last_error = error
+            elif write_diagnosis(session, d.id, token, result, files, report_error, wall):
+                self.stats.diagnoses_done += 1
+            else:
+                log.warning("diagnosis %s finished after its lease was lost; result dropped", d.id)
+
+    def _beat(self, token: str, progress: dict, done: threading.Event, write=None) -> None:
         while not done.wait(self.settings.heartbeat_s):
             try:
                 with self.db.session() as session:
-                    heartbeat(session, token, progress["f"])
+                    if write is None:
+                        heartbeat(session, token, progress["f"])
+                    else:
+                        write(session, token, progress["f"], progress["msg"])
             except Exception:  # a busy store must not kill the batch; the next beat retries
                 log.exception("heartbeat failed")
 
     def loop(self) -> None:
         if self._thread is None:  # run in the foreground (`gelsweep worker`)
-            with self.db.session() as session:
-                self.stats.requeued += requeue_orphans(session, self.settings.worker_id)
+            self._requeue_orphans()
         while not self._stop.is_set():
             try:
                 if not self.run_once():
@@ -142,9 +217,13 @@ class Worker:
                 log.exception("worker cycle failed")
                 self._stop.wait(self.settings.poll_s)
 
-    def start(self) -> None:
+    def _requeue_orphans(self) -> None:
         with self.db.session() as session:
             self.stats.requeued += requeue_orphans(session, self.settings.worker_id)
+            self.stats.requeued += requeue_orphan_diagnoses(session, self.settings.worker_id)
+
+    def start(self) -> None:
+        self._requeue_orphans()
         self._thread = threading.Thread(target=self.loop, daemon=True, name="gelsweep-worker")
         self._thread.start()
 

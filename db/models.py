@@ -158,6 +158,8 @@ class Diagnosis(Base):
     engine_version: Mapped[str] = mapped_column(String(32))
     result: Mapped[dict | None] = mapped_column(JSON, nullable=True, deferred=True)
     """``run_diagnosis``'s result (diagnosis.json's content), when done."""
+    cause: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    """The result's ``cause`` (None: none justified), copied out for lists without loading the result."""
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     report_error: Mapped[str | None] = mapped_column(Text, nullable=True)
     """Why the report could not be written (the result is kept all the same)."""

@@ -15,7 +15,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 from sqlalchemy import select
 
-from db.models import Case, Study
+from db.models import Case, Diagnosis, Study
 
 from .. import plots
 from ..demo import DEMO_SPEC
@@ -24,6 +24,8 @@ from ..registry import UnknownScenario, engine_version
 from ..spec import SpecError, StudySpec
 from ..store import cancel_study, create_study
 from ..tables import case_table, study_cases, unit_of
+from .diagnoses import diagnosis_public, finished_result, get_diagnosis_or_404
+from .diagnoses import summary as diagnosis_summary
 from .studies import get_study_or_404, study_public, summary, validated_cases
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
@@ -64,8 +66,10 @@ def _scenario(registry, name):
 @router.get("/", response_class=HTMLResponse)
 async def index(request: Request, session: SessionDep, error: str | None = None):
     studies = session.scalars(select(Study).order_by(Study.created_at.desc()).limit(50))
+    diagnoses = session.scalars(select(Diagnosis).order_by(Diagnosis.created_at.desc()).limit(20))
     return templates.TemplateResponse(request, "index.html", {
-        "studies": [summary(s) for s in studies], "demo": DEMO_SPEC, "error": error})
+        "studies": [summary(s) for s in studies], "diagnoses": [diagnosis_summary(d) for d in diagnoses],
+        "demo": DEMO_SPEC, "error": error})
 
 
 @router.post("/ui/demo", response_class=RedirectResponse, status_code=303)
@@ -210,3 +214,38 @@ def case_plot(case_id: str, series: str, session: SessionDep):
         raise HTTPException(404, f"no series {series!r} for case {case_id!r}")
     x, y = list(s)[:2]
     return Response(plots.curves_svg([(c.id, s)], x, y, unit_of(x), unit_of(y), series), media_type=SVG)
+
+
+@router.get("/ui/diagnoses/{diagnosis_id}", response_class=HTMLResponse)
+async def diagnosis_page(diagnosis_id: str, request: Request, session: SessionDep):
+    d = diagnosis_public(get_diagnosis_or_404(session, diagnosis_id, Diagnosis.result))
+    r = d.result or {}
+    candidates = [c for c in (r.get("candidates") or []) if isinstance(c, dict)]
+    patterns = [p for p in (r.get("patterns") or []) if isinstance(p, dict)]
+    scalars = [(k, r.get(k), unit_of(k)) for k in ("baseline_error", "extended_error", "heldout_gain") if k in r]
+    parameters = [(k, v, unit_of(k)) for k, v in (r.get("parameters") or {}).items()] if isinstance(
+        r.get("parameters"), dict) else []
+    return templates.TemplateResponse(request, "diagnosis.html", {
+        "d": d, "candidates": candidates, "patterns": patterns, "scalars": scalars, "parameters": parameters,
+        "has_curves": bool(r.get("curves")), "running": d.status in ("queued", "running")})
+
+
+@router.get("/ui/diagnoses/{diagnosis_id}/curves.svg", response_class=Response)
+def diagnosis_curves(diagnosis_id: str, session: SessionDep):
+    """Measured (dots-free lines), baseline and extended model curves of every test, stress against strain."""
+    d = finished_result(session, diagnosis_id)
+
+    def render():
+        lines = []
+        for c in d.result.get("curves") or []:
+            if not isinstance(c, dict) or not isinstance(c.get("strain"), list):
+                continue
+            for col, what in (("measured_Pa", "measured"), ("baseline_Pa", "baseline"), ("extended_Pa", "extended")):
+                ys = c.get(col)
+                if isinstance(ys, list) and any(y is not None for y in ys):
+                    pts = [(x, y) for x, y in zip(c["strain"], ys) if x is not None and y is not None]
+                    lines.append((f"{c.get('test_id', '?')} {what}", {"strain": [x for x, _ in pts],
+                                                                      "stress_Pa": [y for _, y in pts]}))
+        return plots.curves_svg(lines, "strain", "stress_Pa", "-", "Pa", "measured and model curves")
+
+    return Response(_cache.get((d.id, "diagnosis-curves", str(d.finished_at)), render), media_type=SVG)

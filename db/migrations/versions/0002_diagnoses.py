@@ -26,6 +26,7 @@ def upgrade() -> None:
     sa.Column('device', sa.String(length=16), nullable=True),
     sa.Column('engine_version', sa.String(length=32), nullable=False),
     sa.Column('result', sa.JSON(), nullable=True),
+    sa.Column('cause', sa.String(length=200), nullable=True),
     sa.Column('error', sa.Text(), nullable=True),
     sa.Column('report_error', sa.Text(), nullable=True),
     sa.Column('progress', sa.Float(), nullable=False),
