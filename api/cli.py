@@ -1,4 +1,5 @@
-"""CLI commands added to the engine's ``gelsweep`` group: serve, worker, wait-for-db, submit, status, results."""
+"""CLI commands added to the engine's ``gelsweep`` group: serve, worker, wait-for-db, submit, status, results,
+submit-diagnosis, diagnosis-status."""
 
 from __future__ import annotations
 
@@ -156,9 +157,110 @@ def results(study_id, csv_path, json_path, table, url, token):
             raise click.ClickException(str(e)) from None
 
 
+LIST_OPTIONS = ("candidates", "holdout")
+
+
+def _option_value(key: str, text: str):
+    """A --option value: JSON where it parses (numbers, lists, objects, true/false/null), else the text;
+    ``candidates`` and ``holdout`` also take a comma list."""
+    try:
+        value = json.loads(text)
+    except ValueError:
+        value = text
+    if key in LIST_OPTIONS and not isinstance(value, list):
+        return [t.strip() for t in text.split(",") if t.strip()]
+    return value
+
+
+def diagnosis_options(pairs: tuple[str, ...], calibrate: tuple[str, ...]) -> dict:
+    """Options from ``--option key=value`` (``fixed.particles=120`` sets one fixed parameter) and
+    ``--calibrate name=low,high``."""
+    options: dict = {}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise click.BadParameter(f"expected KEY=VALUE, got {pair!r}", param_hint="--option")
+        head, dot, sub = key.partition(".")
+        if dot:
+            if not isinstance(options.setdefault(head, {}), dict):
+                raise click.BadParameter(f"{head} is set as a value and as {key}", param_hint="--option")
+            options[head][sub] = _option_value(sub, value.strip())
+        else:
+            options[key] = _option_value(key, value.strip())
+    for item in calibrate:
+        name, eq, bounds = item.partition("=")
+        try:
+            low, high = (float(b) for b in bounds.split(","))
+        except ValueError:
+            raise click.BadParameter(f"expected NAME=LOW,HIGH, got {item!r}", param_hint="--calibrate") from None
+        if not eq or not name.strip():
+            raise click.BadParameter(f"expected NAME=LOW,HIGH, got {item!r}", param_hint="--calibrate")
+        options.setdefault("calibrate", {})[name.strip()] = [low, high]
+    return options
+
+
+@click.command("submit-diagnosis")
+@click.argument("measured", type=click.Path(exists=True, dir_okay=False, allow_dash=True))
+@click.option("--option", "pairs", multiple=True, metavar="KEY=VALUE",
+              help="a diagnosis option: seeds=3, samples=16, candidates=a,b, holdout=T2, fixed.particles=120 (repeatable)")
+@click.option("--calibrate", multiple=True, metavar="NAME=LOW,HIGH",
+              help="calibrate this baseline parameter within bounds, SI (repeatable; default modulus=1e3,1e5)")
+@click.option("--format", "fmt", type=click.Choice(["csv", "json"]), default=None,
+              help="how MEASURED is written (default: its extension; '-' reads stdin)")
+@click.option("--device", default=None, help="run only on a worker of this device: cpu, cuda or cuda:N (default: any)")
+@click.option("--wait", is_flag=True, help="wait for the diagnosis to finish, with a progress bar")
+@click.option("--timeout", default=None, type=float, help="with --wait: give up after this many seconds")
+@url_option
+@token_option
+def submit_diagnosis(measured, pairs, calibrate, fmt, device, wait, timeout, url, token):
+    """Submit measured curves (MEASURED.csv or .json, units in the header) for a diagnosis; prints its id."""
+    from pathlib import Path
+
+    options = diagnosis_options(pairs, calibrate)
+    source = sys.stdin.read() if measured == "-" else Path(measured)
+    with Client(url, token=token) as c:
+        try:
+            did = c.submit_diagnosis(source, options, format=fmt, device=device)
+        except ServiceError as e:
+            raise click.ClickException(str(e)) from None
+        click.echo(did)
+        if wait:
+            try:
+                d = c.wait_diagnosis(did, timeout=timeout,
+                                     progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS")))
+            except TimeoutError as e:
+                raise click.ClickException(str(e)) from None
+            found = (d.get("result") or {}).get("cause") if d["status"] == "done" else d.get("error")
+            click.echo(f"{did}: {d['status']} ({found or 'no cause justified'})", err=True)
+            if d["status"] != "done":
+                sys.exit(1)
+
+
+@click.command("diagnosis-status")
+@click.argument("diagnosis_id")
+@url_option
+@token_option
+def diagnosis_status(diagnosis_id, url, token):
+    """Print a diagnosis' status, progress and, when done, its finding (cause, parameters, errors) as JSON."""
+    with Client(url, token=token) as c:
+        try:
+            d = c.diagnosis(diagnosis_id)
+        except ServiceError as e:
+            raise click.ClickException(str(e)) from None
+    keep = ("id", "status", "progress", "progress_message", "source", "device", "attempts", "error", "report_error",
+            "created_at", "started_at", "finished_at", "wall_time_s")
+    out = {k: d.get(k) for k in keep}
+    r = d.get("result") or {}
+    if r:
+        out["finding"] = {k: r.get(k) for k in ("cause", "parameters", "baseline_error", "extended_error", "heldout_gain")}
+    out["links"] = {k: f"{c.url}{v}" for k, v in (d.get("links") or {}).items()}
+    click.echo(json.dumps(out, indent=1))
+
+
 def register(group: click.Group) -> None:
     """Add the service commands to the ``gelsweep`` group."""
-    for cmd in (serve, worker, wait_for_db, submit, status, results):
+    for cmd in (serve, worker, wait_for_db, submit, status, results, submit_diagnosis, diagnosis_status):
         group.add_command(cmd)
 
 

@@ -6,6 +6,9 @@
 >>> c.wait(sid)                                     # progress bar on stderr
 >>> rows = c.results(sid)                           # one dict per case: params and metrics
 >>> curves = c.curves(sid)                          # case id -> {"strain": [...], "stress_Pa": [...]}
+>>> did = c.submit_diagnosis("gel.csv", {"calibrate": {"modulus": [1e3, 1e5]}})   # measured curves: CSV or JSON
+>>> d = c.wait_diagnosis(did, timeout=3600)          # d["result"]["cause"], d["result"]["parameters"], ...
+>>> text = c.diagnosis_curves(did)                  # CSV: test_id, strain [-], measured_Pa, baseline_Pa, extended_Pa
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import yaml
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 FINISHED = ("done", "failed", "cancelled")
+DIAGNOSIS_FINISHED = ("done", "failed")
 
 
 class ServiceError(RuntimeError):
@@ -46,6 +50,18 @@ def load_spec(spec: str | Path | dict) -> dict:
     if not isinstance(data, dict):
         raise ValueError("a study spec is a mapping (scenario, base, sweep, ...)")
     return data
+
+
+def load_measured(measured: str | Path, fmt: str | None = None) -> tuple[str, str, str]:
+    """(text, format, source) of measured curves: a .csv/.json file (format from the extension), or their text."""
+    text = str(measured)
+    if isinstance(measured, Path) or (len(text) < 4096 and "\n" not in text and Path(text).is_file()):
+        path = Path(measured)
+        ext = path.suffix.lower().lstrip(".")
+        return path.read_text(encoding="utf-8-sig"), fmt or (ext if ext in ("csv", "json") else "csv"), path.name
+    if fmt is None:
+        fmt = "json" if text.lstrip().startswith(("{", "[")) else "csv"
+    return text, fmt, "text"
 
 
 class Client:
@@ -146,6 +162,58 @@ class Client:
             for c in cols:
                 d[c].append(row[c])
         return out
+
+    def submit_diagnosis(self, measured: str | Path, options: dict | None = None, format: str | None = None,
+                         device: str | None = None) -> str:
+        """Submit measured curves (a .csv/.json path or the text) for a diagnosis; returns its id.
+
+        ``options`` are DiagnosisOptions fields (``calibrate``, ``seeds``, ``candidates``, ...);
+        raises ServiceError naming the bad option or measured column on 422.
+        """
+        text, fmt, source = load_measured(measured, format)
+        body = {"measured": {"format": fmt, "text": text, "source": source[:200]}, "options": dict(options or {})}
+        if device:
+            body["device"] = device
+        return self._check(self.http.post("/diagnoses", json=body)).json()["id"]
+
+    def diagnosis(self, diagnosis_id: str) -> dict:
+        """Status, progress and options; ``result`` when done, ``error`` when failed."""
+        return self._get(f"/diagnoses/{diagnosis_id}").json()
+
+    def diagnoses(self, **filters) -> list[dict]:
+        return self._get("/diagnoses", **filters).json()["data"]
+
+    def wait_diagnosis(self, diagnosis_id: str, timeout: float | None = None, poll_s: float = 2.0,
+                       progress: bool = False) -> dict:
+        """Poll until the diagnosis is done or failed; returns its record. TimeoutError after ``timeout`` s."""
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=100, unit="%", desc=diagnosis_id, bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
+        t0 = time.monotonic()
+        try:
+            while True:
+                d = self.diagnosis(diagnosis_id)
+                if bar is not None:
+                    bar.n = round(100 * d["progress"], 1)
+                    bar.set_postfix_str(d.get("progress_message") or d["status"], refresh=True)
+                if d["status"] in DIAGNOSIS_FINISHED:
+                    return d
+                if timeout is not None and time.monotonic() - t0 > timeout:
+                    raise TimeoutError(f"diagnosis {diagnosis_id} not finished after {timeout} s (status {d['status']})")
+                time.sleep(poll_s)
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def diagnosis_curves(self, diagnosis_id: str) -> str:
+        """CSV of the measured, baseline and extended curves (units in the header)."""
+        return self._get(f"/diagnoses/{diagnosis_id}/curves.csv").text
+
+    def diagnosis_file(self, diagnosis_id: str, name: str = "report.md") -> bytes:
+        """One file of the report (report.md, diagnosis.json, a plot) as written by the worker."""
+        return self._get(f"/diagnoses/{diagnosis_id}/files/{name}").content
 
 
 def dump_json(obj, path: str | Path) -> None:

@@ -1,6 +1,7 @@
 """A fast stand-in for the engine's diagnosis: a measured-data parser, run_diagnosis and write_report.
 
-``install(monkeypatch)`` puts this module in place of ``engine.diagnosis.measured`` and patches
+``install(monkeypatch)`` puts this module in place of ``engine.diagnosis.measured`` (and
+``engine.diagnosis.candidates``: the fake's CANDIDATES are what options may name) and patches
 ``engine.diagnosis.run_diagnosis`` / ``write_report``, so the service's own code
 (api/diagnosis.py) runs unchanged on top of it. Measured CSV: ``test_id,strain,stress_kPa``;
 JSON: ``{"tests": [{"id", "strain": [...], "stress_Pa": [...]}]}``.
@@ -21,6 +22,7 @@ import numpy as np
 
 CSV = "test_id,strain,stress_kPa\nA,0.0,0.0\nA,0.05,1.0\nA,0.10,2.5\nB,0.0,0.0\nB,0.05,1.2\nB,0.10,2.9\n"
 CALLS: list[dict] = []  # one entry per run_diagnosis call (in this process)
+CANDIDATES = {"strain_stiffening": None, "adhesion": None, "viscous": None}
 
 
 class MeasuredDataError(ValueError):
@@ -122,6 +124,7 @@ def install(monkeypatch) -> None:
     import engine.diagnosis as dx
 
     monkeypatch.setitem(sys.modules, "engine.diagnosis.measured", sys.modules[__name__])
+    monkeypatch.setitem(sys.modules, "engine.diagnosis.candidates", sys.modules[__name__])
     monkeypatch.setattr(dx, "run_diagnosis", run_diagnosis)
     monkeypatch.setattr(dx, "write_report", write_report)
     CALLS.clear()
@@ -131,7 +134,7 @@ def execute_in_child(job, device="cpu", progress=None):
     """The worker's runner inside the spawned engine process: the fakes in place, then the service's own code."""
     import engine.diagnosis as dx
 
-    sys.modules["engine.diagnosis.measured"] = sys.modules[__name__]
+    sys.modules["engine.diagnosis.measured"] = sys.modules["engine.diagnosis.candidates"] = sys.modules[__name__]
     dx.run_diagnosis, dx.write_report = run_diagnosis, write_report
     from api.diagnosis import execute
 

@@ -70,6 +70,7 @@ def test_submit_is_201_with_links_and_stores_checked_options_and_si_curves(clien
     ({"calibrate": {"modulus": [5.0, 1.0]}}, ["body", "options", "calibrate"]),
     ({"scenario": "extrusion"}, ["body", "options", "scenario"]),
     ({"holdout": 5}, ["body", "options"]),
+    ({"candidates": ["adhesion", "gravity"]}, ["body", "options", "candidates"]),
 ])
 def test_bad_options_are_422_naming_the_option(client, options, loc):
     r = client.post("/diagnoses", json=body(**options))
@@ -365,3 +366,77 @@ def test_the_engine_child_process_runs_a_diagnosis(client, app, settings, fake):
     with app.state.db.session() as s:
         assert s.scalar(select(DiagnosisFile.size).where(DiagnosisFile.name == "plots/fit.png")) == len(
             fake_diagnosis.tiny_png())
+
+
+@pytest.fixture
+def api(client):
+    from api.client import Client
+
+    c = Client("http://testserver")
+    c.http = client
+    return c
+
+
+def test_client_round_trip(api, worker, tmp_path):
+    from api.client import ServiceError
+
+    path = tmp_path / "gel.csv"
+    path.write_text(CSV)
+    did = api.submit_diagnosis(path, {"seeds": 3})
+    assert api.diagnosis(did)["status"] == "queued" and api.diagnosis(did)["source"] == "gel.csv"
+    with pytest.raises(TimeoutError):
+        api.wait_diagnosis(did, timeout=0.05, poll_s=0.01)
+    worker.run_once()
+    d = api.wait_diagnosis(did, timeout=5, poll_s=0.01)
+    assert d["status"] == "done" and d["result"]["cause"] == "strain_stiffening" and d["options"]["seeds"] == 3
+    assert api.diagnosis_curves(did).splitlines()[0] == "test_id,strain [-],measured_Pa,baseline_Pa,extended_Pa"
+    assert api.diagnosis_file(did).startswith(b"# Diagnosis")
+    assert [x["id"] for x in api.diagnoses()] == [did]
+    text_id = api.submit_diagnosis(CSV)  # text, not a path: the format is guessed
+    assert api.diagnosis(text_id)["measured_format"] == "csv" and api.diagnosis(text_id)["source"] == "text"
+    json_id = api.submit_diagnosis('{"tests": [{"id": "J", "strain": [0, 0.1], "stress_Pa": [0, 5]}]}')
+    assert api.diagnosis(json_id)["measured_format"] == "json"
+    with pytest.raises(ServiceError) as e:
+        api.submit_diagnosis(path, {"seeds": 0})
+    assert e.value.status == 422 and "options.seeds" in str(e.value)
+    with pytest.raises(ServiceError) as e:
+        api.diagnosis("nope")
+    assert e.value.status == 404
+
+
+def test_cli_submit_diagnosis_and_status(api, worker, tmp_path, monkeypatch):
+    import json
+
+    from click.testing import CliRunner
+
+    import api.cli as cli
+
+    monkeypatch.setattr(cli, "Client", lambda url, token=None: api)
+    monkeypatch.setattr(api, "close", lambda: None)
+    path = tmp_path / "gel.csv"
+    path.write_text(CSV)
+    run = CliRunner().invoke
+    r = run(cli.main, ["submit-diagnosis", str(path), "--option", "seeds=3", "--option", "holdout=B",
+                       "--option", "fixed.particles=120", "--option", "candidates=adhesion,viscous",
+                       "--calibrate", "modulus=2e3,8e4", "--calibrate", "friction=0.1,0.9"])
+    assert r.exit_code == 0, r.output
+    did = r.output.strip()
+    d = api.diagnosis(did)
+    assert d["options"]["seeds"] == 3 and d["options"]["holdout"] == ["B"] and d["options"]["fixed"] == {"particles": 120}
+    assert d["options"]["calibrate"] == {"modulus": [2e3, 8e4], "friction": [0.1, 0.9]}
+    assert d["options"]["candidates"] == ["adhesion", "viscous"]
+    status = json.loads(run(cli.main, ["diagnosis-status", did]).output)
+    assert status["status"] == "queued" and "finding" not in status
+    assert status["links"]["report"] == f"http://testserver/diagnoses/{did}/report"
+    worker.run_once()
+    status = json.loads(run(cli.main, ["diagnosis-status", did]).output)
+    assert status["status"] == "done" and status["finding"]["cause"] == "strain_stiffening"
+    assert status["finding"]["parameters"] == {"modulus": 2.5e4, "stiffening": 3.0}
+    stdin = run(cli.main, ["submit-diagnosis", "-", "--format", "csv"], input=CSV)
+    assert stdin.exit_code == 0 and api.diagnosis(stdin.output.strip())["measured_format"] == "csv"
+    bad = run(cli.main, ["submit-diagnosis", str(path), "--option", "seeds=0"])
+    assert bad.exit_code == 1 and "options.seeds" in bad.output
+    for args in (["--calibrate", "modulus=1"], ["--calibrate", "=1,2"], ["--option", "seeds"]):
+        bad = run(cli.main, ["submit-diagnosis", str(path), *args])
+        assert bad.exit_code == 2, (args, bad.output)
+    assert run(cli.main, ["diagnosis-status", "nope"]).exit_code == 1
