@@ -27,7 +27,7 @@ MEDIA_TYPES = {
     ".csv": "text/csv; charset=utf-8", ".txt": "text/plain; charset=utf-8", ".pdf": "application/pdf",
 }
 MAX_FILE_BYTES = 20_000_000  # one report file; larger ones are left out (named in report_error)
-ENGINE_PARTS = ("measured", "analysis", "report")
+ENGINE_PARTS = ("measured", "candidates", "analysis", "report")
 
 
 class EngineMissing(RuntimeError):

@@ -7,7 +7,12 @@ scenarios plus the fake one, no worker. Three passes, counted:
    (negative) requests; path ids are swapped for ids that exist about half the time, so the
    routes behind the 404 are fuzzed too;
 2. hypothesis, study specs aimed at the real scenarios: real parameter names, hostile values;
-3. hypothesis, the pages (not in the schema) with existing and random ids and series names.
+3. hypothesis, the pages (not in the schema) with existing and random ids and series names;
+4. hypothesis, diagnosis uploads aimed at the engine's measured-data parser: real column names
+   and units, hostile cells, odd JSON.
+
+POST /diagnoses may answer 503 only while a module it needs (engine.diagnosis.measured,
+.candidates) is not installed (api.diagnosis.engine_missing); those are counted apart.
 
 GELSWEEP_FUZZ_EXAMPLES (default 80) is the hypothesis budget per operation and mode; the
 default run sends ~1,500 requests in well under a minute. The run asserts >= 1,000.
@@ -15,6 +20,7 @@ default run sends ~1,500 requests in well under a minute. The run asserts >= 1,0
 
 from __future__ import annotations
 
+import json
 import os
 import threading
 import time
@@ -35,12 +41,25 @@ EXAMPLES = int(os.environ.get("GELSWEEP_FUZZ_EXAMPLES", "80"))
 MIN_REQUESTS = 1000
 FUZZ = hsettings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
                  suppress_health_check=list(HealthCheck))
-SENT = {"n": 0, "by_status": {}}
+SENT = {"n": 0, "by_status": {}, "engine_missing": 0}
 
 
 def count(status: int) -> None:
     SENT["n"] += 1
     SENT["by_status"][status] = SENT["by_status"].get(status, 0) + 1
+
+
+def engine_missing_503(method: str, path: str, r) -> bool:
+    """A 503 from POST /diagnoses while the diagnosis engine is really missing here: expected, counted apart."""
+    from api.diagnosis import engine_missing
+
+    if not (r.status_code == 503 and method.upper() == "POST" and path.rstrip("/") == "/diagnoses"):
+        return False
+    if engine_missing() is None or "diagnosis engine is not installed" not in r.text:
+        return False
+    SENT["n"] += 1
+    SENT["engine_missing"] += 1
+    return True
 
 
 def _free_port() -> int:
@@ -84,9 +103,40 @@ def live(tmp_path_factory):
 
         w = Worker(app.state.db, settings.model_copy(update={"batch_size": 2}), Registry({"fake": FakeScenario()}))
         assert w.run_once()
-    yield url, app, {"study_id": [sid, sid2], "case_id": [f"{sid}-0000", f"{sid}-0005", f"{sid2}-0000"]}
+    done_id, queued_id = _diagnoses(app)
+    yield url, app, {"study_id": [sid, sid2], "case_id": [f"{sid}-0000", f"{sid}-0005", f"{sid2}-0000"],
+                     "diagnosis_id": [done_id, queued_id], "name": ["report.md", "plots/fit.png", "compression", "fake"]}
     server.should_exit = True
     thread.join(10)
+
+
+def _diagnoses(app) -> tuple[str, str]:
+    """A done diagnosis (result and report files, as the fake engine makes them) and a queued one, stored directly."""
+    import fake_diagnosis
+    from api.claims import claim_diagnosis, write_diagnosis
+    from api.jsonsafe import plain
+    from api.store import create_diagnosis
+
+    measured = fake_diagnosis.parse_measured(fake_diagnosis.CSV, "csv", "fuzz.csv")
+    with app.state.db.session() as s:
+        ids = [create_diagnosis(s, options={"seeds": 2}, measured=measured.to_json(), fmt="csv",
+                                text=fake_diagnosis.CSV, source="fuzz.csv", device="cpu", engine_version="0").id
+               for _ in range(2)]
+        d = claim_diagnosis(s, "fuzz", "cpu")
+
+        class Opts:
+            seeds, calibrate, seed_offset = 2, {}, 0
+
+        result = fake_diagnosis.run_diagnosis(measured, Opts())
+        import tempfile
+        from pathlib import Path
+
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = fake_diagnosis.write_report(plain(result), tmp)
+            files = [(Path(p).relative_to(tmp).as_posix(), "image/png" if str(p).endswith(".png") else "text/plain",
+                      Path(p).read_bytes()) for p in paths]
+        assert write_diagnosis(s, d.id, d.claim_token, plain(result), files, None, 0.1)
+    return ids[0], ids[1]
 
 
 def test_fuzz_every_operation_of_the_openapi_schema(live):
@@ -108,6 +158,8 @@ def test_fuzz_every_operation_of_the_openapi_schema(live):
                     if case.path_parameters and name in case.path_parameters and pick < 4:
                         case.path_parameters[name] = known[pick % len(known)]
                 r = case.call(base_url=url, session=session, timeout=30)
+                if engine_missing_503(op.method, op.path, r):
+                    return
                 count(r.status_code)
                 if r.status_code >= 500:
                     failures.append(f"{op.method.upper()} {op.path} -> {r.status_code}: {case.as_curl_command()}")
@@ -170,11 +222,17 @@ def test_fuzz_pages(live):
 
     seg = st.one_of(st.sampled_from(ids["study_id"] + ids["case_id"]),
                     st.text(min_size=1, max_size=20).map(lambda t: quote(t, safe="")))
+    dseg = st.one_of(st.sampled_from(ids["diagnosis_id"]), st.text(min_size=1, max_size=20).map(lambda t: quote(t, safe="")))
     page = st.one_of(
         st.builds(lambda s: f"/ui/studies/{s}", seg), st.builds(lambda s: f"/ui/studies/{s}/curves.svg", seg),
         st.builds(lambda s, v: f"/ui/studies/{s}/metrics.svg?v={quote(v)}", seg, st.text(max_size=5)),
         st.builds(lambda s: f"/ui/cases/{s}", seg),
         st.builds(lambda s, t: f"/ui/cases/{s}/{t}.svg", seg, st.sampled_from(["stress_strain", "nope", "x"])),
+        st.builds(lambda s: f"/ui/diagnoses/{s}", dseg), st.builds(lambda s: f"/ui/diagnoses/{s}/curves.svg", dseg),
+        st.builds(lambda s: f"/diagnoses/{s}/report", dseg),
+        st.builds(lambda s, n: f"/diagnoses/{s}/files/{n}", dseg,
+                  st.one_of(st.sampled_from(["report.md", "plots/fit.png", "../report.md", "plots/../report.md"]),
+                            st.text(min_size=1, max_size=20).map(lambda t: quote(t, safe="/")))),
         st.builds(lambda e: "/?" + httpx.QueryParams({"error": e}).__str__(), st.text(max_size=40)),
     )
     failures = []
@@ -192,10 +250,63 @@ def test_fuzz_pages(live):
     assert not failures
 
 
+MEASURED_COLUMNS = ["test_id", "test", "strain [-]", "strain [%]", "strain", "stress [kPa]", "stress_Pa", "stress [mPa]",
+                    "stress", "path", "time [s]", "platen_speed [mm/s]", "strain_rate [1/s]", "radius [mm]",
+                    "temperature_C", "porosity [%]", "nope [x]", "", "strain [-]"]
+CELLS = st.one_of(st.sampled_from(["0", "0.1", "-1", "1e400", "nan", "inf", "", "A", "loading", "unload", "1,5", '"']),
+                  st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=6))
+
+
+def measured_strategy():
+    def csv_text(header, rows, sep):
+        return "\n".join([sep.join(header), *(sep.join(r) for r in rows)]) + "\n"
+
+    header = st.lists(st.sampled_from(MEASURED_COLUMNS), min_size=0, max_size=5)
+    csv_body = header.flatmap(lambda h: st.builds(
+        csv_text, st.just(h), st.lists(st.lists(CELLS, min_size=len(h), max_size=len(h)), max_size=8),
+        st.sampled_from([",", ";", "\t"])))
+    num = st.one_of(st.floats(allow_nan=False, allow_infinity=False), st.integers(-10, 10), st.text(max_size=3), st.none())
+    test = st.fixed_dictionaries({}, optional={
+        "id": st.one_of(st.text(max_size=4), st.integers()), "strain": st.lists(num, max_size=6),
+        "stress": st.lists(num, max_size=6), "units": st.dictionaries(st.sampled_from(["strain", "stress", "x"]),
+                                                                      st.sampled_from(["-", "%", "kPa", "Pa", "?", ""])),
+        "path": st.lists(st.sampled_from(["loading", "unloading", "x"]), max_size=6),
+        "conditions": st.dictionaries(st.sampled_from(["platen_speed", "radius", "nope"]), num, max_size=2)})
+    json_body = st.one_of(st.builds(lambda ts: json.dumps({"tests": ts}), st.lists(test, max_size=3)),
+                          st.builds(json.dumps, HOSTILE), st.text(max_size=30))
+    return st.one_of(st.tuples(st.just("csv"), csv_body), st.tuples(st.just("json"), json_body),
+                     st.tuples(st.sampled_from(["csv", "json"]), st.text(max_size=60)))
+
+
+def test_fuzz_diagnosis_uploads_against_the_measured_parser(live):
+    url, _, _ = live
+    failures = []
+    options = st.one_of(st.just({}), st.fixed_dictionaries({}, optional={
+        "seeds": HOSTILE, "calibrate": st.one_of(HOSTILE, st.dictionaries(st.sampled_from(["modulus", "x"]),
+                                                                           st.lists(HOSTILE, max_size=3), max_size=2)),
+        "holdout": HOSTILE, "fixed": HOSTILE, "nope": HOSTILE}))
+    with httpx.Client(base_url=url, timeout=30) as c:
+        @hsettings(FUZZ, max_examples=EXAMPLES * 3)
+        @given(measured=measured_strategy(), options=options)
+        def one(measured, options):
+            fmt, text = measured
+            r = c.post("/diagnoses", json={"measured": {"format": fmt, "text": text}, "options": options})
+            if engine_missing_503("POST", "/diagnoses", r):
+                return
+            count(r.status_code)
+            if r.status_code >= 500:
+                failures.append(f"POST /diagnoses {fmt} {text!r} {options!r} -> {r.status_code} {r.text[:200]}")
+            assert r.status_code in (201, 422), failures[-1] if failures else (r.status_code, r.text)
+
+        one()
+    assert not failures
+
+
 def test_fuzzing_sent_enough_requests():
     """Runs last in this module: the three passes together sent at least MIN_REQUESTS requests."""
     if SENT["n"] == 0:
         pytest.skip("the fuzzing tests were deselected")
-    print(f"\nfuzzing: {SENT['n']} requests, by status {dict(sorted(SENT['by_status'].items()))}")
+    print(f"\nfuzzing: {SENT['n']} requests, by status {dict(sorted(SENT['by_status'].items()))}, "
+          f"{SENT['engine_missing']} answered 503 while the diagnosis engine is missing")
     assert SENT["n"] >= MIN_REQUESTS or EXAMPLES < 60, SENT
     assert not any(s >= 500 for s in SENT["by_status"]), SENT

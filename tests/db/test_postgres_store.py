@@ -73,3 +73,51 @@ def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
         rows = client.get(f"/studies/{sid}/results").json()["rows"]
         assert rows[0]["modulus_Pa"] == pytest.approx(50.0)
         assert client.get(f"/studies/{sid}/results", params={"format": "csv", "table": "stress_strain"}).text.count("\n") == 1 + 90
+
+
+def _queued_diagnoses(db, n: int) -> list[str]:
+    from api.store import create_diagnosis
+
+    with db.session() as s:
+        return [create_diagnosis(s, options={}, measured={"tests": []}, fmt="csv", text=f"t{k}", source="pg",
+                                 device=None, engine_version="0").id for k in range(n)]
+
+
+def test_a_diagnosis_locked_by_one_claim_is_skipped_by_another(db):
+    """FOR UPDATE SKIP LOCKED: a second worker claims the next diagnosis instead of waiting on the first's lock."""
+    from sqlalchemy import select
+
+    from api.claims import claim_diagnosis
+    from db.models import Diagnosis
+
+    first, second, _ = _queued_diagnoses(db, 3)
+    with db.session() as holder, db.session() as other:
+        # a claim in flight: the oldest queued row locked, not yet updated
+        assert holder.scalar(select(Diagnosis.id).where(Diagnosis.id == first).with_for_update()) == first
+        got = claim_diagnosis(other, "pg-b", "cpu")
+        assert got.id == second and got.status == "running" and got.lease_owner == "pg-b"
+        holder.rollback()
+    with db.session() as s:
+        assert claim_diagnosis(s, "pg-a", "cpu").id == first
+
+
+def test_concurrent_workers_claim_each_diagnosis_once(db):
+    import threading
+
+    from api.claims import claim_diagnosis
+
+    ids = _queued_diagnoses(db, 12)
+    claimed, lock = [], threading.Lock()
+
+    def drain(owner):
+        with db.session() as s:
+            while (d := claim_diagnosis(s, owner, "cpu")) is not None:
+                with lock:
+                    claimed.append(d.id)
+
+    threads = [threading.Thread(target=drain, args=(f"pg{k}",)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert sorted(claimed) == sorted(ids)  # every one, none twice
