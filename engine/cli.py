@@ -172,6 +172,76 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, out, quiet):
             click.echo(f"  case {r.id} failed: {r.error}", err=True)
 
 
+@main.command("diagnose")
+@click.argument("measured", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--scenario", default="compression", show_default=True, help="scenario the measured curves come from")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="hold a scenario parameter fixed (repeatable)")
+@click.option("--calibrate", "calibrate", multiple=True, metavar="NAME=LOW,HIGH", help="baseline parameter to calibrate within bounds (repeatable; default modulus=1e3,1e5)")
+@click.option("--candidates", default="", metavar="A,B,...", help="candidate causes to try (default: all; see --list-candidates)")
+@click.option("--holdout", "holdout", multiple=True, metavar="TEST_ID", help="hold this test out of the fit (repeatable; default: the middle-rate test of three or more)")
+@click.option("--seeds", default=2, show_default=True, type=click.IntRange(1, 64), help="packings averaged per simulated curve")
+@click.option("--samples", default=12, show_default=True, type=click.IntRange(2, 4096), help="parameter samples per model and iteration")
+@click.option("--iterations", default=3, show_default=True, type=click.IntRange(1, 50), help="calibration iterations (one engine batch each)")
+@click.option("--first-seed", default=0, show_default=True, type=int, help="first packing seed of the analysis")
+@click.option("--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batches run")
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="report folder")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds, samples, iterations, first_seed, device, out, quiet):
+    """Calibrate against MEASURED curves (CSV/JSON, units in the header), name what the model misses and why.
+
+    Writes OUT/diagnosis.json, OUT/report.md (with plots) and OUT/curves.csv.
+    """
+    from .diagnosis import DiagnosisOptions, run_diagnosis, write_report
+    from .diagnosis.measured import MeasuredDataError, load_measured
+
+    try:
+        ms = load_measured(measured)
+    except MeasuredDataError as e:
+        click.echo(f"error: measured data: {e}", err=True)
+        sys.exit(2)
+    cal = {}
+    for c in calibrate:
+        n, v = _split_assign(c, "--calibrate")
+        try:
+            lo, hi = (float(x) for x in v.split(","))
+        except ValueError:
+            click.echo(f"error: parameter calibrate: {n}: expected LOW,HIGH numbers, got {v!r}", err=True)
+            sys.exit(2)
+        cal[n] = (lo, hi)
+    try:
+        from . import scenarios
+
+        sc = scenarios.get(scenario)
+        fixed = {n: sc.validate({n: v})[n] for n, v in (_split_assign(s, "--set") for s in sets)}
+        for n in cal:
+            sc.validate({n: cal[n][0]})
+        opts = DiagnosisOptions(scenario=scenario, fixed=fixed, calibrate=cal or DiagnosisOptions().calibrate,
+                                candidates=tuple(x.strip() for x in candidates.split(",") if x.strip()) or None,
+                                seeds=seeds, samples=samples, iterations=iterations, holdout=tuple(holdout), seed_offset=first_seed).check()
+    except ParamError as e:
+        click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
+        sys.exit(2)
+    from tqdm import tqdm
+
+    bar = tqdm(total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr)
+
+    def progress(frac: float, msg: str) -> None:
+        bar.n = int(1000 * min(max(frac, 0.0), 1.0))
+        bar.set_postfix_str(msg, refresh=False)
+        bar.refresh()
+
+    try:
+        result = run_diagnosis(ms, opts, device=device, progress=progress)
+    except ParamError as e:
+        bar.close()
+        click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
+        sys.exit(2)
+    bar.close()
+    write_report(result, out)
+    cause = result["cause"] or "none (no extension justified)"
+    click.echo(f"cause: {cause}; held-out error {result['baseline_error']:.1%} -> {result['extended_error']:.1%}; wrote {out}/report.md", err=True)
+
+
 def _register_service() -> None:
     try:
         from api.cli import register

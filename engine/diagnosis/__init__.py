@@ -17,11 +17,14 @@ from .options import DiagnosisOptions
 __all__ = ["DiagnosisOptions", "run_diagnosis", "write_report"]
 
 
-def run_diagnosis(measured, options: DiagnosisOptions, device: str = "cpu", progress=None) -> dict:
-    """Calibrate, find the misfit patterns, try the candidate causes; returns diagnosis.json's content."""
+def run_diagnosis(measured, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate=None) -> dict:
+    """Calibrate, find the misfit patterns, try the candidate causes; returns diagnosis.json's content.
+
+    ``simulate`` replaces the engine (a callable of a job list, see analysis.Simulate).
+    """
     from .analysis import run_diagnosis as _run
 
-    return _run(measured, options, device=device, progress=progress)
+    return _run(measured, options, device=device, progress=progress, simulate=simulate)
 
 
 def write_report(result: dict, out_dir):

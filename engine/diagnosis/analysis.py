@@ -1,0 +1,529 @@
+"""Calibrate the baseline, name where it misses, try the candidate causes, pick the one that earns its place.
+
+Every calibration iteration of every model (baseline and candidates) is ONE engine batch:
+``samples × tests × seeds`` worlds per model. The parameter search is an iterative Bayesian
+filter (as GrainLearning's): samples carry likelihood weights exp(-(e² - e_min²)/(2h²)),
+with h set so that a quarter of them count (effective sample size), and the next samples
+are drawn around resampled ones with the weighted covariance. Every model's simulations use
+the same packing seeds (common random numbers), so packing noise does not pass for a
+parameter effect between samples.
+
+Data split: a model is fitted to the *training* points and judged on *held-out* points it
+never saw: whole tests (by default the middle-rate test when there are three or more) and
+the top quarter of every training test's strain range (extrapolation). A candidate is
+justified when it improves the information criterion (BIC with the effective number of
+independent points, since neighbouring residuals of a curve are correlated) by at least
+:data:`MIN_DELTA_BIC` and lowers the held-out error by at least :data:`MIN_HELDOUT_GAIN`.
+The cause named is the justified candidate with the largest held-out gain.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .candidates import CANDIDATES, Dimension, Model, candidate_space
+from .measured import MeasuredSet, MeasuredTest
+from .options import DiagnosisOptions
+
+__all__ = ["run_diagnosis", "EngineSimulator", "MIN_DELTA_BIC", "MIN_HELDOUT_GAIN", "relative_error"]
+
+MIN_DELTA_BIC = 6.0  # "strong" evidence on Kass & Raftery's scale
+MIN_HELDOUT_GAIN = 0.10  # at least 10 % lower error on data the fit never saw
+TRAIN_STRAIN_FRACTION = 0.75  # points above this fraction of a test's largest strain are held out
+FAILED_ERROR = 10.0  # relative error charged to a sample whose simulation failed
+
+Job = tuple[dict, int]  # (scenario parameters, packing seed)
+Simulate = Callable[[list[Job], Callable[[float, str], None] | None], list[tuple[np.ndarray, np.ndarray] | None]]
+
+
+class EngineSimulator:
+    """Runs a list of jobs as one batch of the scenario; returns (strain, stress [Pa]) or None per job."""
+
+    def __init__(self, scenario: str = "compression", device: str = "cpu"):
+        self.scenario = scenario
+        self.device = device
+
+    def __call__(self, jobs: list[Job], progress=None):
+        from .. import scenarios
+        from ..params import ParamError
+        from ..scenarios import Case
+
+        sc = scenarios.get(self.scenario)
+        cases, where, out = [], [], [None] * len(jobs)
+        for k, (params, seed) in enumerate(jobs):
+            try:
+                cases.append(Case(f"j{k}", sc.validate(params), seed))
+                where.append(k)
+            except (ParamError, ValueError):
+                pass
+        if cases:
+            for k, r in zip(where, sc.run(cases, device=self.device, progress=progress)):
+                if r.status == "done":
+                    ss = r.series["stress_strain"]
+                    out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))
+        return out
+
+
+@dataclass
+class _Test:
+    test: MeasuredTest
+    params: dict
+    train: np.ndarray  # bool mask over the test's points
+    held: np.ndarray
+    held_out_test: bool
+    rate: float  # strain rate [1/s] (nan if unknown)
+
+
+def relative_error(sim: np.ndarray | None, meas: np.ndarray, mask: np.ndarray) -> float:
+    """RMS of (simulated - measured) over ``mask``, relative to the RMS measured stress [-]."""
+    if not mask.any():
+        return float("nan")
+    if sim is None or not np.all(np.isfinite(sim[mask])):
+        return FAILED_ERROR
+    scale = math.sqrt(float(np.mean(meas[mask] ** 2))) or 1.0
+    return math.sqrt(float(np.mean((sim[mask] - meas[mask]) ** 2))) / scale
+
+
+def _combine(errors: list[float]) -> float:
+    e = [x for x in errors if not math.isnan(x)]
+    return math.sqrt(sum(x * x for x in e) / len(e)) if e else float("nan")
+
+
+def _test_params(t: MeasuredTest, fixed: dict) -> dict:
+    p = dict(fixed)
+    p.setdefault("max_inertial_number", 1e-3)  # quasi-static speed-up; relaxation times are rescaled with it
+    c = dict(t.conditions)
+    if "strain_rate" in c and "platen_speed" not in c:
+        from .. import scenarios
+
+        height = p.get("height", scenarios.get("compression").validate({})["height"])
+        c["platen_speed"] = c.pop("strain_rate") * height
+    c.pop("strain_rate", None)
+    p.update(c)
+    emax = min(0.9, 1.02 * float(t.max_strain))
+    p["max_strain"] = emax
+    p["strain_increment"] = min(0.005, emax / 40.0)
+    return p
+
+
+def _rate(t: MeasuredTest, params: dict) -> float:
+    if "strain_rate" in t.conditions:
+        return float(t.conditions["strain_rate"])
+    if "platen_speed" in params:
+        from .. import scenarios
+
+        h = params.get("height", scenarios.get("compression").validate({})["height"])
+        return float(params["platen_speed"]) / h
+    return float("nan")
+
+
+def _split(ms: MeasuredSet, options: DiagnosisOptions) -> list[_Test]:
+    tests = [t.loading() for t in ms.tests]
+    ids = [t.id for t in tests]
+    for h in options.holdout:
+        if h not in ids:
+            from ..params import ParamError
+
+            raise ParamError("holdout", f"no test {h!r} in the measured data (tests: {', '.join(ids)})")
+    out = []
+    for t in tests:
+        p = _test_params(t, options.fixed)
+        out.append(_Test(t, p, np.zeros(len(t.strain), bool), np.zeros(len(t.strain), bool), False, _rate(t, p)))
+    held_ids = set(options.holdout)
+    if not held_ids and len(out) >= 3:
+        rates = np.array([x.rate for x in out])
+        order = np.argsort(rates) if np.all(np.isfinite(rates)) else np.arange(len(out))
+        held_ids = {out[int(order[len(out) // 2])].test.id}
+    for x in out:
+        if x.test.id in held_ids:
+            x.held_out_test = True
+            x.held[:] = True
+        else:
+            upper = x.test.strain > TRAIN_STRAIN_FRACTION * x.test.max_strain
+            x.train[:] = ~upper
+            x.held[:] = upper
+    return out
+
+
+def _lhs(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
+    u = (np.argsort(rng.random((n, d)), axis=0) + rng.random((n, d))) / n
+    return u
+
+
+def _weights(err: np.ndarray, target_ess: float) -> np.ndarray:
+    """Likelihood weights exp(-(e² - e_min²)/(2h²)) with h chosen for the target effective sample size."""
+    e2 = err**2 - np.min(err**2)
+    if np.all(e2 == 0):
+        return np.full(len(err), 1.0 / len(err))
+    lo, hi = 1e-12, 1e3
+    for _ in range(100):
+        h = math.sqrt(lo * hi)
+        w = np.exp(-e2 / (2 * h * h))
+        w /= w.sum()
+        ess = 1.0 / np.sum(w * w)
+        if ess < target_ess:
+            lo = h
+        else:
+            hi = h
+    return w
+
+
+class _Calibration:
+    """Samples, errors and posterior of one model."""
+
+    def __init__(self, model: Model, base_params: dict, n_samples: int, rng: np.random.Generator):
+        self.model, self.base_params, self.n, self.rng = model, base_params, n_samples, rng
+        self.u: list[np.ndarray] = []
+        self.train: list[float] = []
+        # stress scales nearly ∝ E_c: each sample also says where its best-scaled copy sits
+        # (modulus × c*, c* the least-squares scale of its curves); the search works on these
+        self.u_scaled: list[np.ndarray] = []
+        self.train_scaled: list[float] = []
+        self.held: list[float] = []
+        self.curves: list[list[np.ndarray | None]] = []
+
+    @property
+    def d(self) -> int:
+        return len(self.model.dims)
+
+    def add(self, u: np.ndarray, curves: list, tests: list["_Test"]) -> None:
+        self.u.append(np.asarray(u, float))
+        self.curves.append(curves)
+        self.train.append(_combine([relative_error(cv, x.test.stress, x.train) for cv, x in zip(curves, tests)]))
+        self.held.append(_combine([relative_error(cv, x.test.stress, x.held) for cv, x in zip(curves, tests)]))
+        us, es = np.asarray(u, float).copy(), self.train[-1]
+        j = next((k for k, d in enumerate(self.model.dims) if d.name == "modulus"), None)
+        if j is not None and all(cv is not None for cv in curves):
+            num = den = 0.0
+            for cv, x in zip(curves, tests):
+                m = x.train & np.isfinite(cv)
+                if m.any():
+                    w = 1.0 / (float(np.mean(x.test.stress[m] ** 2)) or 1.0)
+                    num += w * float(cv[m] @ x.test.stress[m]) / m.sum()
+                    den += w * float(cv[m] @ cv[m]) / m.sum()
+            if num > 0 and den > 0:
+                c = num / den
+                dim = self.model.dims[j]
+                us[j] = dim.to_unit(min(max(dim.from_unit(us[j]) * c, dim.low), dim.high))
+                es = _combine([relative_error(c * cv, x.test.stress, x.train) for cv, x in zip(curves, tests)])
+        self.u_scaled.append(us)
+        self.train_scaled.append(es)
+
+    def propose(self, iteration: int) -> np.ndarray:
+        if iteration == 0 or not self.u:
+            return _lhs(self.rng, self.n, self.d)
+        U = np.array(self.u + self.u_scaled)
+        E = np.array(self.train + self.train_scaled)
+        w = _weights(E, max(2.0, self.n / 4))
+        mean = w @ U
+        cov = (U - mean).T @ ((U - mean) * w[:, None]) + 1e-4 * np.eye(self.d)
+        # a quarter of every iteration keeps exploring the whole box, so that a second
+        # basin is not lost once the filter has settled on the first
+        n_explore = max(1, self.n // 4)
+        n_local = self.n - 1 - n_explore
+        centres = U[self.rng.choice(len(U), size=n_local, p=w)]
+        new = np.vstack([centres + self.rng.multivariate_normal(np.zeros(self.d), 0.5 * cov, size=n_local), _lhs(self.rng, n_explore, self.d)])
+        best = U[int(np.argmin(E))]
+        guess = self._surrogate_minimum(U, E)
+        if guess is None:
+            guess = best + 0.25 * self.rng.multivariate_normal(np.zeros(self.d), cov)
+        return np.clip(np.vstack([guess[None, :], new]), 0.0, 1.0)
+
+    def _surrogate_minimum(self, U: np.ndarray, E: np.ndarray) -> np.ndarray | None:
+        """Minimum of a quadratic fitted to e² over the best samples (None if it has none).
+
+        The filter finds the basin; the quadratic walks to its bottom in one step, which
+        a few dozen samples of a random search would not.
+        """
+        e2 = E**2
+        d = self.d
+        n_terms = 1 + d + d * (d + 1) // 2
+        k = min(len(U), max(2 * n_terms, 6))
+        if k < n_terms + 1:
+            return None
+        best = U[int(np.argmin(e2))]
+        sel = np.argsort(np.sum((U - best) ** 2, axis=1))[:k]  # the best sample's neighbourhood: one basin
+        X = U[sel]
+        cols = [np.ones(k)] + [X[:, i] for i in range(d)] + [X[:, i] * X[:, j] for i in range(d) for j in range(i, d)]
+        coef, *_ = np.linalg.lstsq(np.column_stack(cols), e2[sel], rcond=None)
+        g = coef[1 : 1 + d]
+        H = np.zeros((d, d))
+        q = 1 + d
+        for i in range(d):
+            for j in range(i, d):
+                H[i, j] += coef[q] * (2.0 if i == j else 1.0)
+                if i != j:
+                    H[j, i] += coef[q]
+                q += 1
+        try:
+            if np.any(np.linalg.eigvalsh(H) <= 0):
+                return None
+            x = np.linalg.solve(H, -g)
+        except np.linalg.LinAlgError:
+            return None
+        lo, hi = X.min(axis=0), X.max(axis=0)
+        span = np.maximum(hi - lo, 1e-3)
+        return np.clip(x, lo - 0.5 * span, hi + 0.5 * span)
+
+    def params(self, u: np.ndarray) -> dict:
+        p = dict(self.base_params)
+        p.update(self.model.fixed)
+        for dim, x in zip(self.model.dims, u):
+            p[dim.name] = dim.from_unit(float(x))
+        return p
+
+    def best(self) -> int:
+        return int(np.argmin(self.train))
+
+    def summary(self) -> dict:
+        k = self.best()
+        U = np.array(self.u)
+        w = _weights(np.array(self.train), max(2.0, self.n / 4))
+        best = self.params(U[k])
+        unc = {}
+        for j, dim in enumerate(self.model.dims):
+            vals = np.array([dim.from_unit(float(x)) for x in U[:, j]])
+            if dim.log:
+                lv = np.log(vals)
+                m = float(w @ lv)
+                s = math.sqrt(max(float(w @ (lv - m) ** 2), 0.0))
+                unc[dim.name] = {"mean": math.exp(m), "low": math.exp(m - s), "high": math.exp(m + s), "relative_std": math.expm1(s)}
+            else:
+                m = float(w @ vals)
+                s = math.sqrt(max(float(w @ (vals - m) ** 2), 0.0))
+                unc[dim.name] = {"mean": m, "low": m - s, "high": m + s, "std": s}
+        return {
+            "parameters": {d.name: best[d.name] for d in self.model.dims} | dict(self.model.fixed),
+            "uncertainty": unc,
+            "train_error": self.train[k],
+            "heldout_error": self.held[k],
+            "samples": len(U),
+        }
+
+
+def _effective_points(residuals: list[np.ndarray]) -> float:
+    """Independent points in correlated residual series: n / (1 + 2 Σ ρ_k), summed over tests."""
+    total = 0.0
+    for r in residuals:
+        n = len(r)
+        if n < 3:
+            total += n
+            continue
+        r = r - r.mean()
+        var = float(r @ r)
+        tau = 1.0
+        if var > 0:
+            for k in range(1, n // 2):
+                rho = float(r[:-k] @ r[k:]) / var
+                if rho <= 0:
+                    break
+                tau += 2 * rho
+        total += n / tau
+    return max(total, 2.0)
+
+
+def _bic(err: float, n_eff: float, k: int) -> float:
+    return n_eff * math.log(max(err, 1e-12) ** 2) + k * math.log(n_eff)
+
+
+def _patterns(tests: list[_Test], base_curves: list[np.ndarray | None]) -> list[dict]:
+    """Named shapes of the baseline's misfit, each with its evidence."""
+    out = []
+    rel = []
+    for x, sim in zip(tests, base_curves):
+        m = x.test.stress
+        scale = math.sqrt(float(np.mean(m**2))) or 1.0
+        rel.append(None if sim is None else (m - sim) / scale)
+    # trend of the residual over the upper half of each test's strain range
+    trends = []
+    for x, r in zip(tests, rel):
+        if r is None:
+            continue
+        e = x.test.strain
+        upper = e >= 0.5 * e.max()
+        if upper.sum() >= 3:
+            slope = np.polyfit(e[upper], r[upper], 1)[0]
+            trends.append((x.test.id, float(slope * (e.max() - 0.5 * e.max()))))
+    if trends:
+        ups = [t for t in trends if t[1] > 0.05]
+        downs = [t for t in trends if t[1] < -0.05]
+        text = ", ".join(f"{i}: {v:+.1%}" for i, v in trends)
+        out.append({"name": "stiffening_at_large_strain", "detected": len(ups) > len(trends) / 2,
+                    "evidence": f"measured minus baseline over the upper half of the strain range changes by (per test, of the RMS stress) {text}"})
+        out.append({"name": "softening_at_large_strain", "detected": len(downs) > len(trends) / 2,
+                    "evidence": f"same trend, read the other way: {text}"})
+    # rate dependence: mean residual per test against log strain rate
+    rates = np.array([x.rate for x in tests])
+    means = np.array([np.mean(r) if r is not None else np.nan for r in rel])
+    ok = np.isfinite(rates) & np.isfinite(means) & (rates > 0)
+    if ok.sum() >= 2 and len(set(np.round(np.log10(rates[ok]), 3))) >= 2:
+        lr = np.log10(rates[ok])
+        c = float(np.corrcoef(lr, means[ok])[0, 1]) if ok.sum() > 2 else float(np.sign((means[ok][1] - means[ok][0]) * (lr[1] - lr[0])))
+        spread = float(means[ok].max() - means[ok].min())
+        detail = ", ".join(f"{x.test.id} ({x.rate:.3g}/s): {mm:+.1%}" for x, mm, o in zip(tests, means, ok) if o)
+        out.append({"name": "rate_dependence_between_tests", "detected": abs(c) >= 0.8 and spread >= 0.05,
+                    "evidence": f"mean residual per test {detail}; correlation with log rate {c:+.2f}, spread {spread:.1%}"})
+    # toe: measured softer than the model at the start of loading
+    toes = []
+    for x, r in zip(tests, rel):
+        if r is None:
+            continue
+        e = x.test.strain
+        first = e <= 0.15 * e.max()
+        if first.sum() >= 2:
+            toes.append((x.test.id, float(np.mean(r[first]))))
+    if toes:
+        out.append({"name": "toe_region", "detected": all(v < -0.05 for _, v in toes),
+                    "evidence": "mean residual over the first 15 % of strain: " + ", ".join(f"{i}: {v:+.1%}" for i, v in toes)})
+    # softening after a peak
+    soft = []
+    for x, sim in zip(tests, base_curves):
+        m = x.test.stress
+        k = int(np.argmax(m))
+        if k < 0.9 * len(m) and m[k] > 0:
+            drop = float((m[k] - m[-1]) / m[k])
+            sdrop = float((sim[k] - sim[-1]) / sim[k]) if sim is not None and sim[k] > 0 else float("nan")
+            soft.append((x.test.id, drop, sdrop))
+    if soft:
+        out.append({"name": "softening_after_peak", "detected": any(d > 0.05 and not (sd >= 0.5 * d) for _, d, sd in soft),
+                    "evidence": "; ".join(f"{i}: measured drops {d:.1%} after its peak, baseline {sd:.1%}" for i, d, sd in soft)})
+    # level: the baseline cannot match the overall stress level
+    allr = np.concatenate([r for r in rel if r is not None]) if any(r is not None for r in rel) else np.zeros(0)
+    if len(allr):
+        out.append({"name": "level_offset", "detected": abs(float(allr.mean())) > 0.05,
+                    "evidence": f"mean residual over all points {float(allr.mean()):+.1%} of the RMS stress"})
+    return out
+
+
+def _unloading_patterns(ms: MeasuredSet) -> list[dict]:
+    out = []
+    for t in ms.tests:
+        unload = t.path == "unloading"
+        if unload.any() and (~unload).sum() >= 3:
+            load_e, load_s = t.strain[~unload], t.stress[~unload]
+            ue, us = t.strain[unload], t.stress[unload]
+            below = float(np.mean(np.interp(ue, load_e, load_s) - us)) / (float(np.sqrt(np.mean(load_s**2))) or 1.0)
+            out.append({"name": "hysteresis_on_unloading", "detected": below > 0.05, "test": t.id,
+                        "evidence": f"test {t.id}: unloading runs {below:.1%} (of the RMS stress) below loading; the compression scenario simulates loading only, so no candidate here can address it"})
+    return out
+
+
+def _sim_curve(runs: list[tuple[np.ndarray, np.ndarray] | None], strain: np.ndarray) -> np.ndarray | None:
+    """Mean over packings of the simulated stress at the measured strains (nan beyond a run's end)."""
+    vals = []
+    for r in runs:
+        if r is None or len(r[0]) < 2:
+            continue
+        e, s = r
+        v = np.interp(strain, e, s, right=np.nan)
+        vals.append(v)
+    if not vals:
+        return None
+    return np.mean(vals, axis=0)
+
+
+def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate: Simulate | None = None) -> dict:
+    """The whole analysis; returns diagnosis.json's content (see the module docstring)."""
+    t_start = time.perf_counter()
+    options.check()
+    sim = simulate or EngineSimulator(options.scenario, device)
+    tests = _split(measured, options)
+    baseline_dims = [Dimension(n, lo, hi, log=hi / lo > 10) for n, (lo, hi) in options.calibrate.items()]
+    durations = [float(x.test.max_strain / x.rate) for x in tests if np.isfinite(x.rate) and x.rate > 0] or [1.0]
+    scale = {
+        "durations_s": durations,
+        "stress_Pa": max(float(x.test.stress.max()) for x in tests),
+        "radius_m": float(np.mean([x.params.get("radius", 0.2e-3) for x in tests])),
+    }
+    names = list(options.candidates) if options.candidates is not None else list(CANDIDATES)
+    models = [Model("baseline", "the model as given", baseline_dims)] + [candidate_space(n, baseline_dims, options.fixed, scale) for n in names]
+    import zlib
+
+    cals = [_Calibration(m, {}, options.samples, np.random.default_rng([options.seed_offset, zlib.crc32(m.name.encode())])) for m in models]
+    seeds = [options.seed_offset + q for q in range(options.seeds)]
+    n_sims = 0
+    for it in range(options.iterations):
+        proposals = [c.propose(it) for c in cals]
+        jobs: list[Job] = []
+        for c, U in zip(cals, proposals):
+            for u in U:
+                mp = c.params(u)
+                for x in tests:
+                    p = dict(x.params)
+                    p.update(mp)
+                    for s in seeds:
+                        jobs.append((p, s))
+
+        def report(frac, msg, it=it):
+            if progress:
+                progress((it + frac) / options.iterations, f"iteration {it + 1}/{options.iterations}: {msg}")
+
+        runs = sim(jobs, report)
+        n_sims += len(jobs)
+        k = 0
+        for c, U in zip(cals, proposals):
+            for u in U:
+                curves = []
+                for x in tests:
+                    curves.append(_sim_curve(runs[k : k + len(seeds)], x.test.strain))
+                    k += len(seeds)
+                c.add(u, curves, tests)
+    base = cals[0]
+    kb = base.best()
+    base_curves = base.curves[kb]
+    residuals = []
+    for cv, x in zip(base_curves, tests):
+        if cv is not None and x.train.any():
+            residuals.append((x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0))
+    n_eff = _effective_points(residuals)
+    bsum = base.summary()
+    bsum["bic"] = _bic(bsum["train_error"], n_eff, base.d)
+    candidates = []
+    for c in cals[1:]:
+        s = c.summary()
+        s["name"] = c.model.name
+        s["mechanism"] = c.model.mechanism
+        s["added"] = list(c.model.added)
+        s["bic"] = _bic(s["train_error"], n_eff, c.d)
+        s["delta_bic"] = bsum["bic"] - s["bic"]
+        s["heldout_gain"] = (bsum["heldout_error"] - s["heldout_error"]) / bsum["heldout_error"] if bsum["heldout_error"] > 0 else 0.0
+        s["justified"] = bool(s["delta_bic"] >= MIN_DELTA_BIC and s["heldout_gain"] >= MIN_HELDOUT_GAIN)
+        candidates.append(s)
+    justified = [c for c in candidates if c["justified"]]
+    cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
+    ext_cal = next(c for c in cals if cause and c.model.name == cause["name"]) if cause else base
+    ext_curves = ext_cal.curves[ext_cal.best()]
+    curves = []
+    for x, b, e in zip(tests, base_curves, ext_curves):
+        curves.append({
+            "test_id": x.test.id,
+            "strain": x.test.strain.tolist(),
+            "measured_Pa": x.test.stress.tolist(),
+            "baseline_Pa": [None if b is None or not np.isfinite(v) else float(v) for v in (b if b is not None else x.test.strain * np.nan)],
+            "extended_Pa": [None if e is None or not np.isfinite(v) else float(v) for v in (e if e is not None else x.test.strain * np.nan)],
+            "held_out": x.held.tolist(),
+        })
+    return {
+        "cause": cause["name"] if cause else None,
+        "mechanism": cause["mechanism"] if cause else None,
+        "parameters": cause["parameters"] if cause else {},
+        "baseline_error": bsum["heldout_error"],
+        "extended_error": cause["heldout_error"] if cause else bsum["heldout_error"],
+        "heldout_gain": cause["heldout_gain"] if cause else 0.0,
+        "candidates": candidates,
+        "baseline": bsum,
+        "patterns": _patterns(tests, base_curves) + _unloading_patterns(measured),
+        "curves": curves,
+        "tests": [{"id": x.test.id, "conditions": x.test.conditions, "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
+                   "held_out_test": x.held_out_test, "train_points": int(x.train.sum()), "heldout_points": int(x.held.sum())} for x in tests],
+        "criteria": {"min_delta_bic": MIN_DELTA_BIC, "min_heldout_gain": MIN_HELDOUT_GAIN, "effective_points": n_eff,
+                     "train_strain_fraction": TRAIN_STRAIN_FRACTION, "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests"},
+        "options": options.to_json(),
+        "simulations": n_sims,
+        "wall_time_s": time.perf_counter() - t_start,
+    }

@@ -1,0 +1,130 @@
+"""The analysis layer (calibration, split, selection) against a closed-form stand-in for the engine.
+
+The stand-in maps the same parameters as the engine's compression test to a stress-strain
+curve in closed form, with a packing-dependent wiggle that plays the packing noise. It
+tests the statistics only; tests/engine/diagnosis/test_hidden_effects.py hides the effects
+in real engine data.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from engine.diagnosis import DiagnosisOptions, run_diagnosis, write_report
+from engine.diagnosis.analysis import relative_error
+from engine.diagnosis.synthetic import synthesize
+from engine.params import ParamError
+
+HEIGHT = 3e-3
+
+
+def toy_curve(p: dict, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """σ(ε) [Pa] of a stand-in specimen: 0.3 E ε times the mechanisms' closed forms.
+
+    power law: (ε/0.05)^(m-1); Maxwell arm (stiffness = the spring's, relaxation time τ,
+    strain rate ε̇ = v/H): + 0.3 E ε̇ τ (1 - e^(-ε/(ε̇ τ))); platen friction μ_p:
+    × (1 + 4 μ_p ε); rolling μ_r: + 0.3 E μ_r 0.02 (1 - e^(-ε/0.02)); adhesion σ_a:
+    - 0.2 σ_a (1 - e^(-ε/0.01)); seed stiffness law: E → E·4R/t. Packing noise: 2 % wiggle.
+    """
+    e = np.arange(0.0, p["max_strain"] + 1e-12, p["strain_increment"])
+    E = p["modulus"] * (4 * p.get("radius", 0.2e-3) / 1.0 if p.get("stiffness_law") == "seed" else 1.0)
+    m = p.get("stiffness_exponent", 1.0)
+    s = 0.3 * E * e * np.power(np.maximum(e, 1e-12) / 0.05, m - 1)
+    tau = p.get("relaxation_time", 0.0)
+    if tau > 0:
+        rate = p["platen_speed"] / HEIGHT
+        s = s + 0.3 * E * rate * tau * (1 - np.exp(-e / (rate * tau)))
+    mu_p = p.get("platen_friction", -1.0)
+    s = s * (1 + 4 * max(mu_p, 0.0) * e)
+    s = s + 0.3 * E * p.get("rolling_friction", 0.0) * 0.02 * (1 - np.exp(-e / 0.02))
+    s = s - 0.2 * p.get("adhesion", 0.0) * (1 - np.exp(-e / 0.01))
+    s = s * (1 + 0.02 * np.sin(60 * e + 1.7 * seed))
+    return e, s
+
+
+def toy_simulate(jobs, progress=None):
+    return [toy_curve(p, seed) for p, seed in jobs]
+
+
+# strain rates 1e-3, 3.3e-3, 1e-2 /s: with τ = 3 s the arm's plateau 0.3 E ε̇τ (ε̇τ = 0.003-0.03,
+# well below the strains of 0.1) is what identifies τ; the slow test pins E
+TESTS = [{"id": "slow", "platen_speed": 3e-6}, {"id": "mid", "platen_speed": 1e-5}, {"id": "fast", "platen_speed": 3e-5}]
+FIXED = {"height": HEIGHT}
+
+
+def diagnose(truth: dict, **opts):
+    ms = synthesize(FIXED, {"modulus": 8e3, **truth}, TESTS, seeds=(1000,), noise=0.03, simulate=toy_simulate)
+    o = DiagnosisOptions(fixed=FIXED, calibrate={"modulus": (1e3, 1e5)}, seeds=2, samples=16, iterations=4, **opts)
+    return run_diagnosis(ms, o, simulate=toy_simulate)
+
+
+@pytest.mark.parametrize(
+    "candidate,param,value",
+    [
+        ("power_law_stiffness", "stiffness_exponent", 1.6),
+        ("viscoelastic_contact", "relaxation_time", 3.0),
+    ],
+)
+def test_hidden_effect_is_named_and_recovered(candidate, param, value):
+    # the data carry one effect the analysis is not told about (other packings, 3 % noise):
+    # it must name that candidate, recover the parameter within 25 % and gain on held-out data.
+    # (The stand-in's other mechanisms are there as rivals; their closed forms are not all
+    # distinguishable from each other - its platen friction mimics the power law - so the
+    # per-mechanism checks on engine data are in test_hidden_effects.py.)
+    r = diagnose({param: value})
+    assert r["cause"] == candidate, [(c["name"], round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]]
+    assert r["parameters"][param] == pytest.approx(value, rel=0.25)
+    assert r["heldout_gain"] > 0 and r["extended_error"] < r["baseline_error"]
+
+
+def test_baseline_data_select_no_extension():
+    r = diagnose({})
+    assert r["cause"] is None, [(c["name"], round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]]
+    assert r["baseline"]["parameters"]["modulus"] == pytest.approx(8e3, rel=0.1)
+
+
+def test_rate_dependence_is_named_as_a_pattern():
+    r = diagnose({"relaxation_time": 3.0})
+    pats = {p["name"]: p for p in r["patterns"]}
+    assert pats["rate_dependence_between_tests"]["detected"]
+
+
+def test_middle_rate_test_is_held_out():
+    r = diagnose({}, candidates=("power_law_stiffness",), )
+    held = {t["id"]: t["held_out_test"] for t in r["tests"]}
+    assert held == {"slow": False, "mid": True, "fast": False}
+
+
+def test_report_files(tmp_path):
+    r = diagnose({"stiffness_exponent": 1.6}, candidates=("power_law_stiffness", "platen_friction"))
+    paths = write_report(r, tmp_path)
+    names = {p.name for p in paths}
+    assert {"diagnosis.json", "report.md", "curves.csv", "curves.png", "candidates.png"} <= names
+    import json
+
+    d = json.loads((tmp_path / "diagnosis.json").read_text())
+    assert {"cause", "parameters", "baseline_error", "extended_error", "heldout_gain", "candidates"} <= set(d)
+    assert (tmp_path / "curves.csv").read_text().splitlines()[0] == "test_id,strain,measured_Pa,baseline_Pa,extended_Pa,held_out"
+    assert "power_law_stiffness" in (tmp_path / "report.md").read_text()
+
+
+def test_relative_error_definition():
+    # RMS(sim - meas)/RMS(meas): meas = [1, 1], sim = [1.1, 0.9] → 0.1
+    m = np.array([1.0, 1.0])
+    assert relative_error(np.array([1.1, 0.9]), m, np.array([True, True])) == pytest.approx(0.1)
+
+
+def test_bad_options_name_the_field():
+    with pytest.raises(ParamError) as e:
+        DiagnosisOptions(candidates=("telepathy",)).check()
+    assert e.value.field == "candidates"
+    with pytest.raises(ParamError) as e:
+        DiagnosisOptions(calibrate={"modulus": (5.0, 1.0)}).check()
+    assert e.value.field == "calibrate"
+    ms = synthesize(FIXED, {"modulus": 8e3}, TESTS, simulate=toy_simulate)
+    with pytest.raises(ParamError) as e:
+        run_diagnosis(ms, DiagnosisOptions(holdout=("nope",)), simulate=toy_simulate)
+    assert e.value.field == "holdout"

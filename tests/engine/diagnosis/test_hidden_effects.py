@@ -1,0 +1,74 @@
+"""Hidden effects in engine-made "measured" data: the diagnosis must find each one (slow: run on a GPU).
+
+For every candidate mechanism: three compression tests at strain rates 1e-3, 3e-3 and 1e-2 /s
+made by the engine with the mechanism on, on packings the analysis never uses (seeds 1000+),
+plus 3 % noise per point. The analysis is given the baseline (modulus free in 1-30 kPa)
+and all candidates; it must name the hidden one, recover its parameter within 25 % and gain
+on held-out data (the middle-rate test and the top quarter of the others' strain range).
+Data from the baseline itself must select nothing.
+
+    GELSWEEP_TEST_DEVICES=cuda python -m pytest -m slow tests/engine/diagnosis/test_hidden_effects.py
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from engine.diagnosis import DiagnosisOptions, run_diagnosis
+from engine.diagnosis.synthetic import synthesize
+
+pytestmark = pytest.mark.slow
+
+HEIGHT = 4e-3
+# a small confined specimen (~160 discs of r = 0.2 mm), frictional so that rolling
+# resistance and platen friction have something to act on
+FIXED = {"width": 8e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
+TRUE_MODULUS = 5e3
+# strain rates 1e-3, 3e-3, 1e-2 /s; with τ = 3 s the Maxwell arm's plateau (ε̇τ = 0.003-0.03)
+# sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
+TESTS = [{"id": "slow", "platen_speed": 1e-3 * HEIGHT}, {"id": "mid", "platen_speed": 3e-3 * HEIGHT}, {"id": "fast", "platen_speed": 1e-2 * HEIGHT}]
+OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iterations=3)
+
+
+def _summary(r):
+    return [(c["name"], {k: round(v, 4) for k, v in c["parameters"].items() if isinstance(v, float)}, round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]]
+
+
+@pytest.mark.parametrize(
+    "candidate,param,value",
+    [
+        ("power_law_stiffness", "stiffness_exponent", 1.5),
+        ("viscoelastic_contact", "relaxation_time", 3.0),
+        ("rolling_resistance", "rolling_friction", 0.3),
+        ("cohesion", "adhesion", 200.0),
+        ("platen_friction", "platen_friction", 0.8),
+    ],
+)
+def test_engine_hidden_effect_is_found(device, candidate, param, value):
+    ms = synthesize(FIXED, {"modulus": TRUE_MODULUS, param: value}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
+    r = run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, **OPTIONS), device=device)
+    print(candidate, r["cause"], r["baseline_error"], r["extended_error"], _summary(r))
+    assert r["cause"] == candidate, _summary(r)
+    assert r["parameters"][param] == pytest.approx(value, rel=0.25)
+    assert r["heldout_gain"] > 0
+
+
+def test_engine_baseline_data_select_nothing(device):
+    ms = synthesize(FIXED, {"modulus": TRUE_MODULUS}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
+    r = run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, **OPTIONS), device=device)
+    print("null", r["cause"], r["baseline"]["parameters"], _summary(r))
+    assert r["cause"] is None, _summary(r)
+    assert r["baseline"]["parameters"]["modulus"] == pytest.approx(TRUE_MODULUS, rel=0.25)
+
+
+def test_engine_grain_size_names_the_stiffness_law(device):
+    # SPEC erratum 10: "measured" moduli that do not depend on grain size (deformability law,
+    # radii 0.1/0.2/0.4 mm), a baseline with the seed law (k_n = 2E_c(R_a+R_b), modulus ∝ R):
+    # the diagnosis must name the stiffness law
+    tests = [{"id": f"r{r * 1e3:.1f}mm", "radius": r, "platen_speed": 1e-2 * HEIGHT} for r in (0.1e-3, 0.2e-3, 0.4e-3)]
+    fixed = dict(FIXED, stiffness_law="seed")
+    ms = synthesize(dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=0.1, seeds=(1000,), noise=0.03, device=device)
+    opts = DiagnosisOptions(fixed=fixed, calibrate={"modulus": (1e5, 3e7)}, candidates=("stiffness_law", "power_law_stiffness", "platen_friction"), seeds=2, samples=10, iterations=3)
+    r = run_diagnosis(ms, opts, device=device)
+    print("grain size", r["cause"], _summary(r))
+    assert r["cause"] == "stiffness_law", _summary(r)
