@@ -23,6 +23,7 @@ from db.models import Diagnosis, DiagnosisFile, DiagnosisStatus
 
 from ..deps import SessionDep, SettingsDep
 from ..diagnosis import EngineMissing, UploadError, measured_json, parse_options, parse_upload
+from ..jsonsafe import plain
 from ..registry import engine_version
 from ..reports import render_markdown
 from ..schemas import DiagnosesPublic, DiagnosisCreated, DiagnosisPublic, DiagnosisSummary
@@ -66,8 +67,6 @@ def submit_diagnosis(body: DiagnosisRequest, response: Response, session: Sessio
         raise HTTPException(503, str(exc)) from None
     if errors:
         return upload_error(errors)
-    from ..jsonsafe import plain
-
     d = create_diagnosis(session, options=plain(options.to_json()), measured=measured_json(measured),
                          fmt=body.measured.format, text=body.measured.text, source=body.measured.source,
                          device=body.device, engine_version=engine_version())

@@ -35,14 +35,6 @@ def submit(client, **options) -> str:
     return r.json()["id"]
 
 
-def row(app, did) -> Diagnosis:
-    from sqlalchemy.orm import undefer
-
-    with app.state.db.session() as s:
-        return s.scalars(select(Diagnosis).where(Diagnosis.id == did).options(
-            undefer(Diagnosis.result), undefer(Diagnosis.measured))).one()
-
-
 def test_submit_is_201_with_links_and_stores_checked_options_and_si_curves(client, app):
     r = client.post("/diagnoses", json=body(seeds=3, calibrate={"modulus": [2e3, 9e4]}))
     assert r.status_code == 201, r.text
