@@ -144,7 +144,6 @@ def update_compression_worlds(
                 yb = cfg_f[w, 3]
                 h0 = top - yb
                 tw = cfg_i[w, 7]
-                restart_wall_at_height(tw, top, world_time[w], wp.vec2(0.0, -cfg_f[w, 4]), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 if cfg_i[w, 10] != 0:
                     wall_active[cfg_i[w, 8]] = 0
                     wall_active[cfg_i[w, 9]] = 0
@@ -155,7 +154,16 @@ def update_compression_worlds(
                 if seat <= 0.0:
                     seat = 0.5 * rho * g * (1.0 - state_f[w, 1]) * h0
                 state_f[w, 5] = seat
-                state_f[w, 7] = cfg_f[w, 4]
+                # optional quasi-static speed-up, from the approach on: the fastest platen
+                # whose inertial number I = (v/H0) d sqrt(ρ/p) at the seating stress p equals
+                # the target (approaching at a slow nominal speed could take longer than the test)
+                speed = cfg_f[w, 4]
+                if cfg_f[w, 11] > 0.0 and seat > 0.0:
+                    speed = wp.max(speed, cfg_f[w, 11] * h0 / (2.0 * cfg_f[w, 12] * wp.sqrt(rho / seat)))
+                restart_wall_at_height(tw, top, world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
+                state_f[w, 7] = speed
+                # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
+                world_time_scale[w] = cfg_f[w, 4] / speed
                 world_mu_now[w] = world_mu[w]
                 world_mu_wall_now[w] = world_mu_wall[w]
                 world_alpha_now[w] = world_alpha[w]
@@ -179,13 +187,11 @@ def update_compression_worlds(
             state_i[w, 4] = 1
             state_f[w, 6] = (state_f[w, 0] - h) / state_f[w, 0]
             state_f[w, 0] = h
-            # optional quasi-static speed-up: the fastest platen whose inertial number
-            # I = (v/H0) d sqrt(ρ/p) at the seating stress p equals the target
+            # the seated height is the test's H0: the speed-up is set again from it
             if cfg_f[w, 11] > 0.0 and state_f[w, 5] > 0.0:
                 speed = wp.max(cfg_f[w, 4], cfg_f[w, 11] * h / (2.0 * cfg_f[w, 12] * wp.sqrt(world_density[w] / state_f[w, 5])))
                 restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 state_f[w, 7] = speed
-                # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
                 world_time_scale[w] = cfg_f[w, 4] / speed
         h0 = state_f[w, 0]
         strain = (h0 - h) / h0
