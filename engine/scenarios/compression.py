@@ -45,6 +45,14 @@ PARAMS = material_params() + cohesion_params() + (
 )
 
 
+@wp.func
+def quasi_static_speed(nominal: float, target_inertial: float, height: float, mean_radius: float, density: float, pressure: float):
+    """Fastest platen speed [m/s] whose inertial number I = (v/H) d sqrt(ρ/p) equals the target (never below nominal)."""
+    if target_inertial <= 0.0 or pressure <= 0.0:
+        return nominal
+    return wp.max(nominal, target_inertial * height / (2.0 * mean_radius * wp.sqrt(density / pressure)))
+
+
 @wp.kernel
 def update_compression_worlds(
     world_particle_start: wp.array(dtype=int),
@@ -157,9 +165,7 @@ def update_compression_worlds(
                 # optional quasi-static speed-up, from the approach on: the fastest platen
                 # whose inertial number I = (v/H0) d sqrt(ρ/p) at the seating stress p equals
                 # the target (approaching at a slow nominal speed could take longer than the test)
-                speed = cfg_f[w, 4]
-                if cfg_f[w, 11] > 0.0 and seat > 0.0:
-                    speed = wp.max(speed, cfg_f[w, 11] * h0 / (2.0 * cfg_f[w, 12] * wp.sqrt(rho / seat)))
+                speed = quasi_static_speed(cfg_f[w, 4], cfg_f[w, 11], h0, cfg_f[w, 12], rho, seat)
                 restart_wall_at_height(tw, top, world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 state_f[w, 7] = speed
                 # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
@@ -189,7 +195,7 @@ def update_compression_worlds(
             state_f[w, 0] = h
             # the seated height is the test's H0: the speed-up is set again from it
             if cfg_f[w, 11] > 0.0 and state_f[w, 5] > 0.0:
-                speed = wp.max(cfg_f[w, 4], cfg_f[w, 11] * h / (2.0 * cfg_f[w, 12] * wp.sqrt(world_density[w] / state_f[w, 5])))
+                speed = quasi_static_speed(cfg_f[w, 4], cfg_f[w, 11], h, cfg_f[w, 12], rho, state_f[w, 5])
                 restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 state_f[w, 7] = speed
                 world_time_scale[w] = cfg_f[w, 4] / speed
