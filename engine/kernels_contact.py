@@ -91,339 +91,367 @@ def eval_bridges(
     particle_nbridge_next[i] = cnt
 
 
-@wp.kernel
-def eval_contacts(
-    particle_world: wp.array(dtype=int),
-    particle_active: wp.array(dtype=int),
-    particle_x: wp.array(dtype=wp.vec2),
-    particle_v: wp.array(dtype=wp.vec2),
-    particle_w: wp.array(dtype=float),
-    particle_radius: wp.array(dtype=float),
-    particle_radius0: wp.array(dtype=float),
-    particle_growth: wp.array(dtype=float),
-    world_status: wp.array(dtype=int),
-    world_law: wp.array(dtype=int),
-    world_modulus: wp.array(dtype=float),
-    world_kn_ks: wp.array(dtype=float),
-    world_beta_n: wp.array(dtype=float),
-    world_beta_s: wp.array(dtype=float),
-    world_mu_now: wp.array(dtype=float),
-    world_mu_wall_now: wp.array(dtype=float),
-    world_density: wp.array(dtype=float),
-    world_thickness: wp.array(dtype=float),
-    world_mass_model: wp.array(dtype=int),
-    world_dashpot: wp.array(dtype=int),
-    world_dt: wp.array(dtype=float),
-    world_overlap_limit: wp.array(dtype=float),
-    world_capillary: wp.array(dtype=int),
-    world_water_content: wp.array(dtype=float),
-    world_gamma: wp.array(dtype=float),
-    world_theta: wp.array(dtype=float),
-    world_vdw: wp.array(dtype=int),
-    world_hamaker: wp.array(dtype=float),
-    world_z0: wp.array(dtype=float),
-    world_wall_cohesion: wp.array(dtype=int),
-    world_exponent: wp.array(dtype=float),
-    world_tau: wp.array(dtype=float),
-    world_relax_ratio: wp.array(dtype=float),
-    world_mu_roll: wp.array(dtype=float),
-    world_adhesion: wp.array(dtype=float),
-    world_ext_on: wp.array(dtype=int),
-    world_time_scale: wp.array(dtype=float),
-    world_wall_start: wp.array(dtype=int),
-    world_wall_count: wp.array(dtype=int),
-    wall_p0: wp.array(dtype=wp.vec2),
-    wall_p1: wp.array(dtype=wp.vec2),
-    wall_v: wp.array(dtype=wp.vec2),
-    wall_active: wp.array(dtype=int),
-    wall_mu: wp.array(dtype=float),
-    row_capacity: int,
-    nbr_count: wp.array(dtype=int),
-    nbr_index: wp.array(dtype=int),
-    nbr_state: wp.array(dtype=int),
-    particle_nbridge_next: wp.array(dtype=int),
-    # outputs
-    nbr_shear: wp.array(dtype=float),
-    nbr_aux: wp.array(dtype=wp.vec2),
-    pw_id: wp.array(dtype=int),
-    pw_shear: wp.array(dtype=float),
-    pw_state: wp.array(dtype=int),
-    pw_aux: wp.array(dtype=wp.vec2),
-    particle_nbridge: wp.array(dtype=int),
-    particle_f: wp.array(dtype=wp.vec2),
-    particle_t: wp.array(dtype=float),
-    particle_ncontact: wp.array(dtype=int),
-    particle_fsum: wp.array(dtype=float),
-    wall_f: wp.array(dtype=wp.vec2),
-    world_fail: wp.array(dtype=int),
-):
-    i = wp.tid()
-    w = particle_world[i]
-    if world_status[w] != RUNNING or particle_active[i] == 0:
-        return
-    law = world_law[w]
-    E = world_modulus[w]
-    th = world_thickness[w]
-    rho = world_density[w]
-    mm = world_mass_model[w]
-    dt = world_dt[w]
-    bn = world_beta_n[w]
-    bs = world_beta_s[w]
-    kn_ks = world_kn_ks[w]
-    dashpot = world_dashpot[w]
-    olim = world_overlap_limit[w]
-    cap = world_capillary[w]
-    wc = world_water_content[w]
-    gamma = world_gamma[w]
-    theta = world_theta[w]
-    vdw = world_vdw[w]
-    hamaker = world_hamaker[w]
-    z0 = world_z0[w]
-    # model extensions, held off (ext_on = 0) while a scenario makes its specimen
-    expo = float(1.0)
-    tau = float(0.0)
-    mu_r = float(0.0)
-    adh = float(0.0)
-    if world_ext_on[w] != 0:
-        expo = world_exponent[w]
-        tau = world_tau[w] * world_time_scale[w]
-        mu_r = world_mu_roll[w]
-        adh = world_adhesion[w]
-    chi = world_relax_ratio[w]
-    hist = tau > 0.0 or mu_r > 0.0
+def _make_eval_contacts(extensions: bool):
+    """The contact kernel, compiled with or without the model extensions.
 
-    xi = particle_x[i]
-    ri = particle_radius[i]
-    mi = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
-    f = wp.vec2(0.0, 0.0)
-    tq = float(0.0)
-    fsum = float(0.0)
-    nc = int(0)
+    Batches that use none of them (the common case) run the variant without their code:
+    the extra registers of the extended one cost ~40 % of the contact kernel's throughput
+    on an H100.
+    """
 
-    base = i
-    stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
-    mu = world_mu_now[w]
-    vi = particle_v[i]
-    wi = particle_w[i]
-    nbi = particle_nbridge_next[i]
-    for s in range(nbr_count[i]):
-        slot = base + s * stride
-        j = nbr_index[slot]
-        if particle_active[j] == 0:
-            continue
-        # canonical order a < b, so both particles of a pair compute bit-identical
-        # values; i's own data is loaded once, j's only as far as the pair needs it
-        xj = particle_x[j]
-        rj = particle_radius[j]
-        xa = xi
-        xb = xj
-        ra = ri
-        rb = rj
-        if j < i:
-            xa = xj
-            xb = xi
-            ra = rj
-            rb = ri
-        d = xb - xa
-        dist = wp.length(d)
-        if dist <= 0.0:
-            continue
-        delta = ra + rb - dist
-        n = d / dist
-        fa = wp.vec2(0.0, 0.0)
-        if delta > 0.0:
-            t = perp(n)
-            vj = particle_v[j]
-            wj = particle_w[j]
-            mj = particle_mass(particle_radius0[j] * particle_growth[j], rho, th, mm)
-            va = vi
-            vbb = vj
-            wa = wi
-            wb = wj
-            ma = mi
-            mb = mj
+    @wp.kernel(module="unique")
+    def eval_contacts(
+        particle_world: wp.array(dtype=int),
+        particle_active: wp.array(dtype=int),
+        particle_x: wp.array(dtype=wp.vec2),
+        particle_v: wp.array(dtype=wp.vec2),
+        particle_w: wp.array(dtype=float),
+        particle_radius: wp.array(dtype=float),
+        particle_radius0: wp.array(dtype=float),
+        particle_growth: wp.array(dtype=float),
+        world_status: wp.array(dtype=int),
+        world_law: wp.array(dtype=int),
+        world_modulus: wp.array(dtype=float),
+        world_kn_ks: wp.array(dtype=float),
+        world_beta_n: wp.array(dtype=float),
+        world_beta_s: wp.array(dtype=float),
+        world_mu_now: wp.array(dtype=float),
+        world_mu_wall_now: wp.array(dtype=float),
+        world_density: wp.array(dtype=float),
+        world_thickness: wp.array(dtype=float),
+        world_mass_model: wp.array(dtype=int),
+        world_dashpot: wp.array(dtype=int),
+        world_dt: wp.array(dtype=float),
+        world_overlap_limit: wp.array(dtype=float),
+        world_capillary: wp.array(dtype=int),
+        world_water_content: wp.array(dtype=float),
+        world_gamma: wp.array(dtype=float),
+        world_theta: wp.array(dtype=float),
+        world_vdw: wp.array(dtype=int),
+        world_hamaker: wp.array(dtype=float),
+        world_z0: wp.array(dtype=float),
+        world_wall_cohesion: wp.array(dtype=int),
+        world_exponent: wp.array(dtype=float),
+        world_tau: wp.array(dtype=float),
+        world_relax_ratio: wp.array(dtype=float),
+        world_mu_roll: wp.array(dtype=float),
+        world_adhesion: wp.array(dtype=float),
+        world_ext_on: wp.array(dtype=int),
+        world_time_scale: wp.array(dtype=float),
+        world_wall_start: wp.array(dtype=int),
+        world_wall_count: wp.array(dtype=int),
+        wall_p0: wp.array(dtype=wp.vec2),
+        wall_p1: wp.array(dtype=wp.vec2),
+        wall_v: wp.array(dtype=wp.vec2),
+        wall_active: wp.array(dtype=int),
+        wall_mu: wp.array(dtype=float),
+        row_capacity: int,
+        nbr_count: wp.array(dtype=int),
+        nbr_index: wp.array(dtype=int),
+        nbr_state: wp.array(dtype=int),
+        particle_nbridge_next: wp.array(dtype=int),
+        # outputs
+        nbr_shear: wp.array(dtype=float),
+        nbr_aux: wp.array(dtype=wp.vec2),
+        pw_id: wp.array(dtype=int),
+        pw_shear: wp.array(dtype=float),
+        pw_state: wp.array(dtype=int),
+        pw_aux: wp.array(dtype=wp.vec2),
+        particle_nbridge: wp.array(dtype=int),
+        particle_f: wp.array(dtype=wp.vec2),
+        particle_t: wp.array(dtype=float),
+        particle_ncontact: wp.array(dtype=int),
+        particle_fsum: wp.array(dtype=float),
+        wall_f: wp.array(dtype=wp.vec2),
+        world_fail: wp.array(dtype=int),
+    ):
+        i = wp.tid()
+        w = particle_world[i]
+        if world_status[w] != RUNNING or particle_active[i] == 0:
+            return
+        law = world_law[w]
+        E = world_modulus[w]
+        th = world_thickness[w]
+        rho = world_density[w]
+        mm = world_mass_model[w]
+        dt = world_dt[w]
+        bn = world_beta_n[w]
+        bs = world_beta_s[w]
+        kn_ks = world_kn_ks[w]
+        dashpot = world_dashpot[w]
+        olim = world_overlap_limit[w]
+        cap = world_capillary[w]
+        wc = world_water_content[w]
+        gamma = world_gamma[w]
+        theta = world_theta[w]
+        vdw = world_vdw[w]
+        hamaker = world_hamaker[w]
+        z0 = world_z0[w]
+        # model extensions, held off (ext_on = 0) while a scenario makes its specimen
+        expo = float(1.0)
+        tau = float(0.0)
+        mu_r = float(0.0)
+        adh = float(0.0)
+        chi = float(0.0)
+        if wp.static(extensions):
+            if world_ext_on[w] != 0:
+                expo = world_exponent[w]
+                tau = world_tau[w] * world_time_scale[w]
+                mu_r = world_mu_roll[w]
+                adh = world_adhesion[w]
+            chi = world_relax_ratio[w]
+        hist = tau > 0.0 or mu_r > 0.0
+
+        xi = particle_x[i]
+        ri = particle_radius[i]
+        mi = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
+        f = wp.vec2(0.0, 0.0)
+        tq = float(0.0)
+        fsum = float(0.0)
+        nc = int(0)
+
+        base = i
+        stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
+        mu = world_mu_now[w]
+        vi = particle_v[i]
+        wi = particle_w[i]
+        nbi = particle_nbridge_next[i]
+        for s in range(nbr_count[i]):
+            slot = base + s * stride
+            j = nbr_index[slot]
+            if particle_active[j] == 0:
+                continue
+            # canonical order a < b, so both particles of a pair compute bit-identical
+            # values; i's own data is loaded once, j's only as far as the pair needs it
+            xj = particle_x[j]
+            rj = particle_radius[j]
+            xa = xi
+            xb = xj
+            ra = ri
+            rb = rj
             if j < i:
-                va = vj
-                vbb = vi
-                wa = wj
-                wb = wi
-                ma = mj
-                mb = mi
-            vrel = vbb - va - (wa * ra + wb * rb) * t
-            mc = ma * mb / (ma + mb)
-            kn = normal_stiffness(law, E, ra, rb, th)
-            ks = kn / kn_ks
-            rate = -wp.dot(vrel, n)
-            rr = ra * rb / (ra + rb)
-            fel = power_law_spring(kn, delta, expo, wp.min(ra, rb))
-            aux = wp.vec2(0.0, 0.0)
-            if hist:
-                aux = nbr_aux[slot]
-            # the Maxwell arm may relax to zero but never pulls a contact into tension
-            f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
-            r = linear_contact(
-                fel + f1,
-                rate,
-                wp.dot(vrel, t),
-                nbr_shear[slot],
-                kn,
-                ks,
-                dashpot_coefficient(bn, mc, kn),
-                dashpot_coefficient(bs, mc, ks),
-                mu,
-                dt,
-                dashpot,
-            )
-            nbr_shear[slot] = r[2]
-            fa = -r[0] * n + r[1] * t
-            tq += ri * r[1]
-            if hist:
-                mr = float(0.0)
-                if mu_r > 0.0:
-                    mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0))
-                nbr_aux[slot] = wp.vec2(mr, f1)
-                if i < j:
-                    tq += mr
-                else:
-                    tq -= mr
-            if adh > 0.0:
-                fa += (adh * 2.0 * rr * th) * n
-            nc += 1
-            if delta > olim * wp.min(ra, rb):
-                wp.atomic_max(world_fail, w, FAIL_OVERLAP)
-        else:
-            nbr_shear[slot] = 0.0
-            if hist:
-                nbr_aux[slot] = wp.vec2(0.0, 0.0)
-        # cohesion pulls a towards b (+n); zero unless switched on for this world
-        if cap != 0 and nbr_state[slot] != 0:
-            nba = nbi
-            nbb = particle_nbridge_next[j]
-            if j < i:
-                nba = nbb
-                nbb = nbi
-            vb = bridge_volume(ra, rb, nba, nbb, wc)
-            fa += capillary_force(-delta, ra, rb, vb, gamma, theta) * n
-        if vdw != 0:
-            fa += vdw_force(-delta, ra, rb, hamaker, z0) * n
-        if i < j:
-            f += fa
-        else:
-            f -= fa
-        fsum += wp.length(fa)
-
-    # walls: a wall contact is a pair with a mirror particle of the same radius
-    mu_w = world_mu_wall_now[w]
-    coh_walls = world_wall_cohesion[w]
-    pbase = i
-    touched = int(0)
-    ws = world_wall_start[w]
-    for k in range(world_wall_count[w]):
-        wid = ws + k
-        if wall_active[wid] == 0:
-            continue
-        c = closest_on_segment(xi, wall_p0[wid], wall_p1[wid])
-        d = c - xi
-        dist = wp.length(d)
-        if dist <= 0.0:
-            continue
-        delta = ri - dist
-        n = d / dist
-        slot = int(-1)
-        free = int(-1)
-        for q in range(WALL_SLOTS):
-            if pw_id[pbase + q * stride] == wid:
-                slot = q
-            if pw_id[pbase + q * stride] < 0 and free < 0:
-                free = q
-        # wall bridges hold the particle's share of liquid; the wall brings none
-        bridge = int(0)
-        vbw = float(0.0)
-        if cap != 0 and coh_walls != 0:
-            vbw = particle_liquid(ri, wc) / float(wp.max(particle_nbridge_next[i], 1))
+                xa = xj
+                xb = xi
+                ra = rj
+                rb = ri
+            d = xb - xa
+            dist = wp.length(d)
+            if dist <= 0.0:
+                continue
+            delta = ra + rb - dist
+            n = d / dist
+            fa = wp.vec2(0.0, 0.0)
             if delta > 0.0:
-                bridge = 1
-            elif slot >= 0:
-                if pw_state[pbase + slot * stride] != 0 and -delta <= rupture_distance(vbw, theta):
-                    bridge = 1
-        fv = float(0.0)
-        if vdw != 0 and coh_walls != 0:
-            fv = vdw_force(-delta, ri, ri, hamaker, z0)
-        if delta <= 0.0 and bridge == 0 and fv == 0.0:
-            continue
-        old = float(0.0)
-        aux = wp.vec2(0.0, 0.0)
-        if slot >= 0:
-            old = pw_shear[pbase + slot * stride]
-            if hist:
-                aux = pw_aux[pbase + slot * stride]
-        else:
-            slot = free
-        fw = fv * n
-        spring = float(0.0)
-        aux_new = wp.vec2(0.0, 0.0)
-        if delta > 0.0:
-            t = perp(n)
-            vrel = wall_v[wid] - particle_v[i] - (particle_w[i] * ri) * t
-            kn = normal_stiffness(law, E, ri, ri, th)
-            ks = kn / kn_ks
-            rate = -wp.dot(vrel, n)
-            fel = power_law_spring(kn, delta, expo, ri)
-            f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
-            mu_this = wall_mu[wid]
-            if mu_this < 0.0:
-                mu_this = mu_w
-            r = linear_contact(
-                fel + f1,
-                rate,
-                wp.dot(vrel, t),
-                old,
-                kn,
-                ks,
-                dashpot_coefficient(bn, mi, kn),
-                dashpot_coefficient(bs, mi, ks),
-                mu_this,
-                dt,
-                dashpot,
-            )
-            spring = r[2]
-            fw += -r[0] * n + r[1] * t
-            tq += ri * r[1]
-            mr = float(0.0)
-            if mu_r > 0.0:
-                rw = ri  # rolling on a flat wall: R_r = R (R_aR_b/(R_a+R_b) with R_b → ∞)
-                mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rw * rw, particle_w[i] * dt, mu_r * rw * wp.max(r[0], 0.0))
-                tq += mr
-            aux_new = wp.vec2(mr, f1)
-            nc += 1
-            if delta > olim * ri:
-                wp.atomic_max(world_fail, w, FAIL_OVERLAP)
-        if bridge != 0:
-            fw += capillary_force(-delta, ri, ri, vbw, gamma, theta) * n
-        if slot >= 0:
-            pw_id[pbase + slot * stride] = wid
-            pw_shear[pbase + slot * stride] = spring
-            pw_state[pbase + slot * stride] = bridge
-            if hist:
-                pw_aux[pbase + slot * stride] = aux_new
-            touched = touched | (1 << slot)
-        f += fw
-        fsum += wp.length(fw)
-        wp.atomic_add(wall_f, wid, -fw)
-    for q in range(WALL_SLOTS):
-        if (touched & (1 << q)) == 0:
-            pw_id[pbase + q * stride] = -1
-            pw_shear[pbase + q * stride] = 0.0
-            pw_state[pbase + q * stride] = 0
-            if hist:
-                pw_aux[pbase + q * stride] = wp.vec2(0.0, 0.0)
-    # the bridge counts of this step become the next step's "previous" counts
-    particle_nbridge[i] = particle_nbridge_next[i]
+                t = perp(n)
+                vj = particle_v[j]
+                wj = particle_w[j]
+                mj = particle_mass(particle_radius0[j] * particle_growth[j], rho, th, mm)
+                va = vi
+                vbb = vj
+                wa = wi
+                wb = wj
+                ma = mi
+                mb = mj
+                if j < i:
+                    va = vj
+                    vbb = vi
+                    wa = wj
+                    wb = wi
+                    ma = mj
+                    mb = mi
+                vrel = vbb - va - (wa * ra + wb * rb) * t
+                mc = ma * mb / (ma + mb)
+                kn = normal_stiffness(law, E, ra, rb, th)
+                ks = kn / kn_ks
+                rate = -wp.dot(vrel, n)
+                rr = ra * rb / (ra + rb)
+                fel = kn * delta
+                f1 = float(0.0)
+                aux = wp.vec2(0.0, 0.0)
+                if wp.static(extensions):
+                    fel = power_law_spring(kn, delta, expo, wp.min(ra, rb))
+                    if hist:
+                        aux = nbr_aux[slot]
+                    # the Maxwell arm may relax to zero but never pulls a contact into tension
+                    f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
+                r = linear_contact(
+                    fel + f1,
+                    rate,
+                    wp.dot(vrel, t),
+                    nbr_shear[slot],
+                    kn,
+                    ks,
+                    dashpot_coefficient(bn, mc, kn),
+                    dashpot_coefficient(bs, mc, ks),
+                    mu,
+                    dt,
+                    dashpot,
+                )
+                nbr_shear[slot] = r[2]
+                fa = -r[0] * n + r[1] * t
+                tq += ri * r[1]
+                if wp.static(extensions):
+                    if hist:
+                        mr = float(0.0)
+                        if mu_r > 0.0:
+                            mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0))
+                        nbr_aux[slot] = wp.vec2(mr, f1)
+                        if i < j:
+                            tq += mr
+                        else:
+                            tq -= mr
+                    if adh > 0.0:
+                        fa += (adh * 2.0 * rr * th) * n
+                nc += 1
+                if delta > olim * wp.min(ra, rb):
+                    wp.atomic_max(world_fail, w, FAIL_OVERLAP)
+            else:
+                nbr_shear[slot] = 0.0
+                if wp.static(extensions):
+                    if hist:
+                        nbr_aux[slot] = wp.vec2(0.0, 0.0)
+            # cohesion pulls a towards b (+n); zero unless switched on for this world
+            if cap != 0 and nbr_state[slot] != 0:
+                nba = nbi
+                nbb = particle_nbridge_next[j]
+                if j < i:
+                    nba = nbb
+                    nbb = nbi
+                vb = bridge_volume(ra, rb, nba, nbb, wc)
+                fa += capillary_force(-delta, ra, rb, vb, gamma, theta) * n
+            if vdw != 0:
+                fa += vdw_force(-delta, ra, rb, hamaker, z0) * n
+            if i < j:
+                f += fa
+            else:
+                f -= fa
+            fsum += wp.length(fa)
 
-    particle_f[i] = f
-    particle_t[i] = tq
-    particle_ncontact[i] = nc
-    particle_fsum[i] = fsum
+        # walls: a wall contact is a pair with a mirror particle of the same radius
+        mu_w = world_mu_wall_now[w]
+        coh_walls = world_wall_cohesion[w]
+        pbase = i
+        touched = int(0)
+        ws = world_wall_start[w]
+        for k in range(world_wall_count[w]):
+            wid = ws + k
+            if wall_active[wid] == 0:
+                continue
+            c = closest_on_segment(xi, wall_p0[wid], wall_p1[wid])
+            d = c - xi
+            dist = wp.length(d)
+            if dist <= 0.0:
+                continue
+            delta = ri - dist
+            n = d / dist
+            slot = int(-1)
+            free = int(-1)
+            for q in range(WALL_SLOTS):
+                if pw_id[pbase + q * stride] == wid:
+                    slot = q
+                if pw_id[pbase + q * stride] < 0 and free < 0:
+                    free = q
+            # wall bridges hold the particle's share of liquid; the wall brings none
+            bridge = int(0)
+            vbw = float(0.0)
+            if cap != 0 and coh_walls != 0:
+                vbw = particle_liquid(ri, wc) / float(wp.max(particle_nbridge_next[i], 1))
+                if delta > 0.0:
+                    bridge = 1
+                elif slot >= 0:
+                    if pw_state[pbase + slot * stride] != 0 and -delta <= rupture_distance(vbw, theta):
+                        bridge = 1
+            fv = float(0.0)
+            if vdw != 0 and coh_walls != 0:
+                fv = vdw_force(-delta, ri, ri, hamaker, z0)
+            if delta <= 0.0 and bridge == 0 and fv == 0.0:
+                continue
+            old = float(0.0)
+            aux = wp.vec2(0.0, 0.0)
+            if slot >= 0:
+                old = pw_shear[pbase + slot * stride]
+                if wp.static(extensions):
+                    if hist:
+                        aux = pw_aux[pbase + slot * stride]
+            else:
+                slot = free
+            fw = fv * n
+            spring = float(0.0)
+            aux_new = wp.vec2(0.0, 0.0)
+            if delta > 0.0:
+                t = perp(n)
+                vrel = wall_v[wid] - particle_v[i] - (particle_w[i] * ri) * t
+                kn = normal_stiffness(law, E, ri, ri, th)
+                ks = kn / kn_ks
+                rate = -wp.dot(vrel, n)
+                fel = kn * delta
+                f1 = float(0.0)
+                mu_this = mu_w
+                if wp.static(extensions):
+                    fel = power_law_spring(kn, delta, expo, ri)
+                    f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
+                    if wall_mu[wid] >= 0.0:
+                        mu_this = wall_mu[wid]
+                r = linear_contact(
+                    fel + f1,
+                    rate,
+                    wp.dot(vrel, t),
+                    old,
+                    kn,
+                    ks,
+                    dashpot_coefficient(bn, mi, kn),
+                    dashpot_coefficient(bs, mi, ks),
+                    mu_this,
+                    dt,
+                    dashpot,
+                )
+                spring = r[2]
+                fw += -r[0] * n + r[1] * t
+                tq += ri * r[1]
+                if wp.static(extensions):
+                    mr = float(0.0)
+                    if mu_r > 0.0:
+                        rw = ri  # rolling on a flat wall: R_r = R (R_aR_b/(R_a+R_b) with R_b → ∞)
+                        mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rw * rw, particle_w[i] * dt, mu_r * rw * wp.max(r[0], 0.0))
+                        tq += mr
+                    aux_new = wp.vec2(mr, f1)
+                nc += 1
+                if delta > olim * ri:
+                    wp.atomic_max(world_fail, w, FAIL_OVERLAP)
+            if bridge != 0:
+                fw += capillary_force(-delta, ri, ri, vbw, gamma, theta) * n
+            if slot >= 0:
+                pw_id[pbase + slot * stride] = wid
+                pw_shear[pbase + slot * stride] = spring
+                pw_state[pbase + slot * stride] = bridge
+                if wp.static(extensions):
+                    if hist:
+                        pw_aux[pbase + slot * stride] = aux_new
+                touched = touched | (1 << slot)
+            f += fw
+            fsum += wp.length(fw)
+            wp.atomic_add(wall_f, wid, -fw)
+        for q in range(WALL_SLOTS):
+            if (touched & (1 << q)) == 0:
+                pw_id[pbase + q * stride] = -1
+                pw_shear[pbase + q * stride] = 0.0
+                pw_state[pbase + q * stride] = 0
+                if wp.static(extensions):
+                    if hist:
+                        pw_aux[pbase + q * stride] = wp.vec2(0.0, 0.0)
+        # the bridge counts of this step become the next step's "previous" counts
+        particle_nbridge[i] = particle_nbridge_next[i]
+
+        particle_f[i] = f
+        particle_t[i] = tq
+        particle_ncontact[i] = nc
+        particle_fsum[i] = fsum
+
+    return eval_contacts
+
+
+eval_contacts = _make_eval_contacts(True)
+eval_contacts_plain = _make_eval_contacts(False)
 
 
 @wp.kernel

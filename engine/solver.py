@@ -112,6 +112,8 @@ class Simulator:
         self._graph = None
         self._graph_steps = 0
         self.steps_taken = 0
+        # compile in the model extensions only where a world (or a wall's own friction) uses them
+        self.extensions = batch.any_extension or (batch.wall_count > 0 and bool(np.any(batch.wall_mu.numpy() >= 0)))
 
     # -- one step -----------------------------------------------------------------
     def step(self) -> None:
@@ -170,7 +172,7 @@ class Simulator:
             )
         if N:
             wp.launch(
-                kc.eval_contacts,
+                kc.eval_contacts if self.extensions else kc.eval_contacts_plain,
                 N,
                 inputs=[
                     b.particle_world, b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius,

@@ -48,6 +48,17 @@ class EngineSimulator:
         self.scenario = scenario
         self.device = device
 
+    def make_packings(self, params: list[dict], seeds: list[int], folder) -> list[list[str]]:
+        """One packing per (test parameters, seed), made once: every sample then starts from it."""
+        from .. import scenarios
+        from ..scenarios import Case
+        from ..scenarios.compression import make_packings
+
+        sc = scenarios.get(self.scenario)
+        cases = [Case(f"p{k}_{s}", sc.validate(p), s) for k, p in enumerate(params) for s in seeds]
+        paths = make_packings(cases, self.device, folder)
+        return [paths[k * len(seeds) : (k + 1) * len(seeds)] for k in range(len(params))]
+
     def __call__(self, jobs: list[Job], progress=None):
         from .. import scenarios
         from ..params import ParamError
@@ -447,17 +458,27 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     cals = [_Calibration(m, {}, options.samples, np.random.default_rng([options.seed_offset, zlib.crc32(m.name.encode())])) for m in models]
     seeds = [options.seed_offset + q for q in range(options.seeds)]
     n_sims = 0
+    # common packings: made once per (test, seed) at the middle of the calibration box, so
+    # that a sample's error changes with its parameters and not with a re-made packing
+    import tempfile
+
+    tmp = tempfile.TemporaryDirectory(prefix="gelsweep-packings-")
+    packings = None
+    if hasattr(sim, "make_packings"):
+        ref = {d.name: d.from_unit(0.5) for d in baseline_dims}
+        packings = sim.make_packings([dict(x.params, **ref) for x in tests], seeds, tmp.name)
     for it in range(options.iterations):
         proposals = [c.propose(it) for c in cals]
         jobs: list[Job] = []
         for c, U in zip(cals, proposals):
             for u in U:
                 mp = c.params(u)
-                for x in tests:
+                for ti, x in enumerate(tests):
                     p = dict(x.params)
                     p.update(mp)
-                    for s in seeds:
-                        jobs.append((p, s))
+                    for si, s in enumerate(seeds):
+                        q = dict(p, packing=packings[ti][si]) if packings else p
+                        jobs.append((q, s))
 
         def report(frac, msg, it=it):
             if progress:
@@ -473,11 +494,15 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
                     curves.append(_sim_curve(runs[k : k + len(seeds)], x.test.strain))
                     k += len(seeds)
                 c.add(u, curves, tests)
+    tmp.cleanup()
     base = cals[0]
     kb = base.best()
     base_curves = base.curves[kb]
+    # correlation of residuals measured on the best-fitting model: a model that misses
+    # systematically has correlated residuals, which would understate the independent points
+    best_cal = min(cals, key=lambda c: c.train[c.best()])
     residuals = []
-    for cv, x in zip(base_curves, tests):
+    for cv, x in zip(best_cal.curves[best_cal.best()], tests):
         if cv is not None and x.train.any():
             residuals.append((x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0))
     n_eff = _effective_points(residuals)

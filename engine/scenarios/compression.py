@@ -224,8 +224,8 @@ def _build(case: Case) -> _World:
     if p["packing"]:
         x, radii = read_packing(p["packing"])
         s0, grow, relax = 1.0, 0, 1
-        if x[:, 0].min() - radii.min() < -1e-12 or x[:, 0].max() > L or x[:, 1].min() < 0 or x[:, 1].max() > H:
-            raise ValueError(f"packing: particles must lie inside the box 0 <= x <= width ({L} m), 0 <= y <= height ({H} m)")
+        if x[:, 0].min() < 0 or x[:, 0].max() > L or x[:, 1].min() < 0 or x[:, 1].max() > H:
+            raise ValueError(f"packing: particle centres must lie inside the box 0 <= x <= width ({L} m), 0 <= y <= height ({H} m)")
     else:
         r, s = p["radius"], p["radius_spread"]
         n = p["particles"] or particle_count(L * H, p["porosity"], r, s)
@@ -290,6 +290,8 @@ class CompressionBatch:
         self.state_f = wp.zeros((W, 8), dtype=float, device=device)
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
         self.sim = Simulator(batch, self.update)
+        if any(w.params["platen_friction"] >= 0 for w in worlds):
+            self.sim.extensions = True  # the platens' own friction is set on the device, at loading
         self.max_steps = max(w.max_steps for w in worlds)
 
     def update(self, sim) -> None:
@@ -375,6 +377,42 @@ class CompressionBatch:
             )
             outs.append({"status": "done", "metrics": m, "series": {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}})
         return outs
+
+
+def make_packings(cases: list[Case], device: str, folder) -> list[str]:
+    """Run genesis only (grow, settle, floaters) for each case; write each packing as x,y,r CSV [m].
+
+    A study that varies contact parameters can then start every sample from the same
+    packings (``packing`` parameter), so the packing does not change with the parameters.
+    """
+    from pathlib import Path
+
+    worlds = [_build(c) for c in cases]
+    cb = CompressionBatch(worlds, device)
+    chunk = 200 if device == "cpu" else 1000
+    while cb.sim.steps_taken < cb.max_steps:
+        cb.sim.steps(chunk)
+        phase = cb.state_i.numpy()[:, 0]
+        status = cb.batch.world_status.numpy()
+        if np.all((phase == LOAD) | (status != 0)):
+            break
+    status = cb.batch.world_status.numpy()
+    reasons = cb.sim.failure_reasons()
+    x = cb.batch.particle_x.numpy()
+    r = cb.batch.particle_radius.numpy()
+    active = cb.batch.particle_active.numpy()
+    out = []
+    for k, c in enumerate(cases):
+        if status[k] not in (0, 1):
+            raise RuntimeError(f"genesis of case {c.id} failed: {reasons[k]}")
+        s0, n = cb.batch.np_world_particle_start[k], cb.batch.np_world_particle_count[k]
+        sel = slice(s0, s0 + n)
+        keep = active[sel] != 0
+        path = Path(folder) / f"packing_{k}.csv"
+        rows = np.column_stack([x[sel][keep].astype(float), r[sel][keep].astype(float)])
+        np.savetxt(path, rows, delimiter=",", header="x,y,r", comments="", fmt="%.9e")
+        out.append(str(path))
+    return out
 
 
 def _simulate(worlds: list[_World], device: str, progress):
