@@ -19,15 +19,20 @@ from engine.diagnosis.synthetic import synthesize
 
 pytestmark = pytest.mark.slow
 
-HEIGHT = 4e-3
+import os
+
+# GELSWEEP_DIAGNOSIS_SIZE=small: a ~60-disc specimen, one packing per curve and 8 samples,
+# so that the whole file runs on a CPU in about half an hour (noisier, so a harder test)
+SMALL = os.environ.get("GELSWEEP_DIAGNOSIS_SIZE", "") == "small"
+HEIGHT = 3e-3 if SMALL else 4e-3
 # a small confined specimen (~160 discs of r = 0.2 mm), frictional so that rolling
 # resistance and platen friction have something to act on
-FIXED = {"width": 8e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
+FIXED = {"width": 4e-3 if SMALL else 8e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
 TRUE_MODULUS = 5e3
 # strain rates 1e-3, 3e-3, 1e-2 /s; with τ = 3 s the Maxwell arm's plateau (ε̇τ = 0.003-0.03)
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
 TESTS = [{"id": "slow", "platen_speed": 1e-3 * HEIGHT}, {"id": "mid", "platen_speed": 3e-3 * HEIGHT}, {"id": "fast", "platen_speed": 1e-2 * HEIGHT}]
-OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iterations=3)
+OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=1 if SMALL else 2, samples=8 if SMALL else 10, iterations=3)
 
 
 def _summary(r):
@@ -68,7 +73,7 @@ def test_engine_grain_size_names_the_stiffness_law(device):
     tests = [{"id": f"r{r * 1e3:.1f}mm", "radius": r, "platen_speed": 1e-2 * HEIGHT} for r in (0.1e-3, 0.2e-3, 0.4e-3)]
     fixed = dict(FIXED, stiffness_law="seed")
     ms = synthesize(dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=0.1, seeds=(1000,), noise=0.03, device=device)
-    opts = DiagnosisOptions(fixed=fixed, calibrate={"modulus": (1e5, 3e7)}, candidates=("stiffness_law", "power_law_stiffness", "platen_friction"), seeds=2, samples=10, iterations=3)
+    opts = DiagnosisOptions(fixed=fixed, calibrate={"modulus": (1e5, 3e7)}, candidates=("stiffness_law", "power_law_stiffness", "platen_friction"), seeds=OPTIONS["seeds"], samples=OPTIONS["samples"], iterations=3)
     r = run_diagnosis(ms, opts, device=device)
     print("grain size", r["cause"], _summary(r))
     assert r["cause"] == "stiffness_law", _summary(r)
