@@ -13,7 +13,9 @@ never saw: whole tests (by default the middle-rate test when there are three or 
 the top quarter of every training test's strain range (extrapolation). A candidate is
 justified when it improves the information criterion (BIC with the effective number of
 independent points, since neighbouring residuals of a curve are correlated) by at least
-:data:`MIN_DELTA_BIC` and lowers the held-out error by at least :data:`MIN_HELDOUT_GAIN`.
+:data:`MIN_DELTA_BIC`, lowers the held-out error by at least :data:`MIN_HELDOUT_GAIN`, and
+lowers it by more than the packing noise (how far one packing's curve strays from the mean of
+the analysis's packings; needs ``seeds`` ≥ 2).
 The cause named is the justified candidate with the largest held-out gain.
 """
 
@@ -197,6 +199,7 @@ class _Calibration:
         self.train_scaled: list[float] = []
         self.held: list[float] = []
         self.curves: list[list[np.ndarray | None]] = []
+        self.spread: list[float] = []  # packing-to-packing spread of each sample's curves [-]
 
     @property
     def d(self) -> int:
@@ -424,6 +427,23 @@ def _unloading_patterns(ms: MeasuredSet) -> list[dict]:
     return out
 
 
+def _packing_spread(runs, strain: np.ndarray, meas: np.ndarray) -> float:
+    """RMS deviation of one packing's curve from the mean over packings, relative to the RMS measured stress [-].
+
+    The floor of any model's error: the measured specimen is one more packing.
+    """
+    vals = [np.interp(strain, r[0], r[1], right=np.nan) for r in runs if r is not None and len(r[0]) >= 2]
+    if len(vals) < 2:
+        return float("nan")
+    v = np.array(vals)
+    ok = np.all(np.isfinite(v), axis=0)
+    if not ok.any():
+        return float("nan")
+    dev = v[:, ok] - v[:, ok].mean(axis=0)
+    scale = math.sqrt(float(np.mean(meas[ok] ** 2))) or 1.0
+    return math.sqrt(float(np.mean(dev**2)) * len(vals) / (len(vals) - 1)) / scale
+
+
 def _sim_curve(runs: list[tuple[np.ndarray, np.ndarray] | None], strain: np.ndarray) -> np.ndarray | None:
     """Mean over packings of the simulated stress at the measured strains (nan beyond a run's end)."""
     vals = []
@@ -489,11 +509,13 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         k = 0
         for c, U in zip(cals, proposals):
             for u in U:
-                curves = []
+                curves, spreads = [], []
                 for x in tests:
                     curves.append(_sim_curve(runs[k : k + len(seeds)], x.test.strain))
+                    spreads.append(_packing_spread(runs[k : k + len(seeds)], x.test.strain, x.test.stress))
                     k += len(seeds)
                 c.add(u, curves, tests)
+                c.spread.append(_combine(spreads))
     tmp.cleanup()
     base = cals[0]
     kb = base.best()
@@ -507,6 +529,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
             residuals.append((x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0))
     n_eff = _effective_points(residuals)
     bsum = base.summary()
+    bsum["packing_spread"] = base.spread[kb]
     bsum["bic"] = _bic(bsum["train_error"], n_eff, base.d)
     candidates = []
     for c in cals[1:]:
@@ -517,7 +540,12 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         s["bic"] = _bic(s["train_error"], n_eff, c.d)
         s["delta_bic"] = bsum["bic"] - s["bic"]
         s["heldout_gain"] = (bsum["heldout_error"] - s["heldout_error"]) / bsum["heldout_error"] if bsum["heldout_error"] > 0 else 0.0
-        s["justified"] = bool(s["delta_bic"] >= MIN_DELTA_BIC and s["heldout_gain"] >= MIN_HELDOUT_GAIN)
+        # the gain must also beat the packing noise: the measured specimen is one more packing,
+        # and a sample's error moves by about that much with the packing alone
+        noise = bsum["packing_spread"]
+        beats_noise = not math.isfinite(noise) or bsum["heldout_error"] - s["heldout_error"] > noise
+        s["beats_packing_noise"] = bool(beats_noise)
+        s["justified"] = bool(s["delta_bic"] >= MIN_DELTA_BIC and s["heldout_gain"] >= MIN_HELDOUT_GAIN and beats_noise)
         candidates.append(s)
     justified = [c for c in candidates if c["justified"]]
     cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
@@ -546,6 +574,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         "curves": curves,
         "tests": [{"id": x.test.id, "conditions": x.test.conditions, "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
                    "held_out_test": x.held_out_test, "train_points": int(x.train.sum()), "heldout_points": int(x.held.sum())} for x in tests],
+        "packing_spread": bsum["packing_spread"],
         "criteria": {"min_delta_bic": MIN_DELTA_BIC, "min_heldout_gain": MIN_HELDOUT_GAIN, "effective_points": n_eff,
                      "train_strain_fraction": TRAIN_STRAIN_FRACTION, "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests"},
         "options": options.to_json(),

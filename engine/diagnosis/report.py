@@ -36,6 +36,11 @@ def report_markdown(result: dict, plots: list[str]) -> str:
                   f"{_pct(result['criteria']['min_heldout_gain'])} with ΔBIC ≥ {result['criteria']['min_delta_bic']:g}. "
                   "The baseline's misfit is within what its parameters and the packing noise explain.", "",
                   f"Baseline held-out error: {_pct(result['baseline_error'])}.", ""]
+    ps = result.get("packing_spread")
+    if ps is not None and isinstance(ps, float) and math.isfinite(ps):
+        lines += [f"Packing noise: one packing's curve deviates from the mean over the analysis's packings by "
+                  f"{_pct(ps)} (RMS, of the measured stress level). The measured specimen is one more packing, so errors "
+                  "near this level are what the specimen size allows; a larger specimen or more `--seeds` lowers it.", ""]
     lines += ["## Calibrated baseline", "", "| parameter | best | posterior mean | 1σ range |", "|---|---|---|---|"]
     for k, v in b["parameters"].items():
         u = b["uncertainty"].get(k, {})

@@ -92,6 +92,14 @@ def test_rate_dependence_is_named_as_a_pattern():
     assert pats["rate_dependence_between_tests"]["detected"]
 
 
+def test_packing_spread_is_reported():
+    # the stand-in's packings differ by a 2 % wiggle, 0.02 sin(60ε + 1.7 seed): two packings'
+    # curves deviate from their mean by ~0.02·|sin(0.85)|·0.7 ≈ 1 % of the stress (RMS); the
+    # measure must see it, well below the 3 % noise it must not include
+    r = diagnose({}, candidates=("power_law_stiffness",))
+    assert 0.002 < r["packing_spread"] < 0.03
+
+
 def test_middle_rate_test_is_held_out():
     r = diagnose({}, candidates=("power_law_stiffness",), )
     held = {t["id"]: t["held_out_test"] for t in r["tests"]}

@@ -8,6 +8,7 @@ on held-out data (the middle-rate test and the top quarter of the others' strain
 Data from the baseline itself must select nothing.
 
     GELSWEEP_TEST_DEVICES=cuda python -m pytest -m slow tests/engine/diagnosis/test_hidden_effects.py
+    (one diagnosis is three batches of ~420 worlds; run groups of tests in parallel with -k)
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ import os
 # GELSWEEP_DIAGNOSIS_SIZE=small: a ~60-disc specimen, one packing per curve and 8 samples,
 # so that the whole file runs on a CPU in about half an hour (noisier, so a harder test)
 SMALL = os.environ.get("GELSWEEP_DIAGNOSIS_SIZE", "") == "small"
-HEIGHT = 3e-3 if SMALL else 4e-3
-# a small confined specimen (~160 discs of r = 0.2 mm), frictional so that rolling
-# resistance and platen friction have something to act on
-FIXED = {"width": 4e-3 if SMALL else 8e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
+# default: the thesis's 20 mm × 10 mm specimen (~1020 discs of r = 0.2 mm): in a 160-disc
+# specimen one packing's curve differs from another's by more than most effects here
+# (packing_spread in the report), so a GPU is needed. Frictional, so that rolling
+# resistance and platen friction have something to act on.
+HEIGHT = 3e-3 if SMALL else 10e-3
+FIXED = {"width": 4e-3 if SMALL else 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
 TRUE_MODULUS = 5e3
 # strain rates 1e-3, 3e-3, 1e-2 /s; with τ = 3 s the Maxwell arm's plateau (ε̇τ = 0.003-0.03)
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
