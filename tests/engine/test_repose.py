@@ -35,3 +35,18 @@ def test_friction_steepens_the_heap(device):
     assert rough.metrics["heap_height_m"] > smooth.metrics["heap_height_m"]
     assert rough.metrics["repose_angle_deg"] > smooth.metrics["repose_angle_deg"]
     assert rough.metrics["runout_m"] > SMALL["column_width"] / 2
+
+
+def test_rolling_resistance_raises_the_heap_to_realistic_angles(device):
+    # free-rolling discs make a low heap (~8° here); with elastic-plastic rolling resistance
+    # the heap stands at the 20-40° that DEM studies with rolling resistance report for
+    # μ = 0.5 (e.g. Zhou et al. 2002; Ai et al. 2011), steeper for larger μ_r
+    base = {**SMALL, "friction": 0.5}
+    cases = [Case(f"mu_r={m}", SC.validate({**base, "rolling_friction": m}), 1) for m in (0.0, 0.1, 0.3)]
+    free, some, much = SC.run(cases, device=device)
+    assert free.status == some.status == much.status == "done", (free.error, some.error, much.error)
+    a0, a1, a3 = (r.metrics["repose_angle_deg"] for r in (free, some, much))
+    assert a0 < 15.0
+    assert 20.0 <= a1 <= 40.0
+    assert a3 > a1
+    assert much.metrics["runout_m"] < free.metrics["runout_m"]
