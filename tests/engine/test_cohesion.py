@@ -135,3 +135,28 @@ def test_liquid_is_conserved_over_bridges(device):
     np.testing.assert_array_equal(counts, nb)
     total_bridges = sum(vl[a] / nb[a] + vl[c] / nb[c] for a, c in pairs)
     assert total_bridges == pytest.approx(vl[nb > 0].sum(), rel=1e-12)
+
+
+@pytest.mark.slow
+def test_compression_strength_grows_with_water_content(device):
+    # the purpose of seed §3.6: strength against water content. Cohesion only matters where
+    # bridges compete with weight and contact forces: discs of thickness t = 2r (a bridge of
+    # ~8e-5 N against a weight of ~5e-7 N), E_c = 1 MPa so that the bridge force alone keeps
+    # overlaps small, unconfined so that nothing but cohesion holds the specimen together.
+    # No closed form gives the strength; the test asks for the ordering, per packing and in the
+    # mean, and for a rise from ω_c = 0.001 to 0.05 larger than twice the packing scatter.
+    # (Measured on CPU, 163 discs: mean peaks 379 / 513 / 616 Pa, each seed in order.)
+    from engine import scenarios
+    from engine.scenarios import Case
+
+    sc = scenarios.get("compression")
+    base = dict(width=8e-3, height=4e-3, thickness=4e-4, modulus=1e6, mode="unconfined", friction=0.5,
+                max_inertial_number=1e-3, max_strain=0.1, strain_increment=0.005, capillary=True)
+    contents = (0.001, 0.01, 0.05)
+    cases = [Case(f"w{w}-s{s}", sc.validate(dict(base, water_content=w)), s) for w in contents for s in range(3)]
+    rs = sc.run(cases, device=device)
+    assert all(r.status == "done" for r in rs), [r.error for r in rs]
+    peak = np.array([r.metrics["peak_stress_Pa"] for r in rs]).reshape(len(contents), 3)
+    assert np.all(np.diff(peak.mean(axis=1)) > 0), peak
+    assert np.count_nonzero(np.all(np.diff(peak, axis=0) > 0, axis=0)) >= 2, peak  # in order for most packings
+    assert peak[-1].mean() - peak[0].mean() > 2 * peak[0].std(), peak
