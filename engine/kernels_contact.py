@@ -343,6 +343,9 @@ def _make_eval_contacts(extensions: bool):
             if dist <= 0.0:
                 continue
             delta = ri - dist
+            # a wall out of reach needs no slot bookkeeping: only cohesion acts across a gap
+            if delta <= 0.0 and (coh_walls == 0 or (cap == 0 and vdw == 0)):
+                continue
             n = d / dist
             slot = int(-1)
             free = int(-1)
@@ -432,7 +435,8 @@ def _make_eval_contacts(extensions: bool):
             fsum += wp.length(fw)
             wp.atomic_add(wall_f, wid, -fw)
         for q in range(WALL_SLOTS):
-            if (touched & (1 << q)) == 0:
+            # clear only slots that still hold a wall this particle left (saves the stores)
+            if (touched & (1 << q)) == 0 and pw_id[pbase + q * stride] >= 0:
                 pw_id[pbase + q * stride] = -1
                 pw_shear[pbase + q * stride] = 0.0
                 pw_state[pbase + q * stride] = 0
