@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session, undefer
 
 from db.models import Case, CaseStatus, Diagnosis, DiagnosisFile, DiagnosisStatus, Result, utcnow
 
-from .jsonsafe import plain
+from engine.jsonsafe import plain
 from .store import refresh_study_status
 
 log = logging.getLogger("gelsweep.worker")

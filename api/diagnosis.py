@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
-from .jsonsafe import plain
+from engine.jsonsafe import plain
 
 log = logging.getLogger("gelsweep.diagnosis")
 

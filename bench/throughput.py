@@ -36,7 +36,7 @@ def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict)
 
     from engine import scenarios
     from engine.scenarios import Case
-    from engine.scenarios.compression import LOAD, CompressionBatch, _build
+    from engine.scenarios.compression import CompressionBatch, _build
 
     sc = scenarios.get("compression")
     params = sc.validate(overrides)
@@ -47,15 +47,8 @@ def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict)
     sim = cb.sim
     chunk = 500 if device != "cpu" else 100
     t0 = time.perf_counter()
-    warm = 0
     if phase == "load":
-        while warm < 200000:
-            sim.steps(chunk)
-            warm += chunk
-            ph = cb.state_i.numpy()[:, 0]
-            st = cb.batch.world_status.numpy()
-            if np.all((ph == LOAD) | (st != 0)):
-                break
+        warm = cb.run_genesis(200000, chunk)
     else:
         sim.steps(chunk)
         warm = chunk

@@ -209,12 +209,7 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
             sys.exit(2)
         cal[n] = (lo, hi)
     try:
-        from . import scenarios
-
-        sc = scenarios.get(scenario)
-        fixed = {n: sc.validate({n: v})[n] for n, v in (_split_assign(s, "--set") for s in sets)}
-        for n in cal:
-            sc.validate({n: cal[n][0]})
+        fixed = dict(_split_assign(s, "--set") for s in sets)  # checked and coerced by the options
         opts = DiagnosisOptions(scenario=scenario, fixed=fixed, calibrate=cal or DiagnosisOptions().calibrate,
                                 candidates=tuple(x.strip() for x in candidates.split(",") if x.strip()) or None,
                                 seeds=seeds, samples=samples, iterations=iterations, holdout=tuple(holdout), seed_offset=first_seed).check()

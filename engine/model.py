@@ -240,8 +240,9 @@ class Batch:
         # factor by which a quasi-static speed-up shortens physical relaxation times
         self.world_ext_on = per_world(np.ones(W), int)
         self.world_time_scale = per_world(np.ones(W), float)
-        self.any_history = any(m.rolling_friction > 0 or m.relaxation_time > 0 for m in mats)
-        self.any_extension = self.any_history or any(m.stiffness_exponent != 1.0 or m.adhesion > 0 for m in mats)
+        self.any_extension = any(
+            m.rolling_friction > 0 or m.relaxation_time > 0 or m.stiffness_exponent != 1.0 or m.adhesion > 0 for m in mats
+        )
         self.world_dt = per_world([s.dt for s in worlds], float)
         self.world_overlap_limit = per_world([s.overlap_limit for s in worlds], float)
         self.world_skin = per_world(skins, float)

@@ -23,7 +23,7 @@ from db.models import Diagnosis, DiagnosisFile, DiagnosisStatus
 
 from ..deps import SessionDep, SettingsDep
 from ..diagnosis import EngineMissing, UploadError, measured_json, parse_options, parse_upload
-from ..jsonsafe import plain
+from engine.jsonsafe import plain
 from ..registry import engine_version
 from ..reports import render_markdown
 from ..schemas import DiagnosesPublic, DiagnosisCreated, DiagnosisPublic, DiagnosisSummary

@@ -22,12 +22,15 @@ The cause named is the justified candidate with the largest held-out gain.
 from __future__ import annotations
 
 import math
+import tempfile
 import time
+import zlib
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
+from ..params import ParamError
 from .candidates import CANDIDATES, Dimension, Model, candidate_space
 from .measured import MeasuredSet, MeasuredTest
 from .options import DiagnosisOptions
@@ -63,7 +66,6 @@ class EngineSimulator:
 
     def __call__(self, jobs: list[Job], progress=None):
         from .. import scenarios
-        from ..params import ParamError
         from ..scenarios import Case
 
         sc = scenarios.get(self.scenario)
@@ -107,17 +109,21 @@ def _combine(errors: list[float]) -> float:
     return math.sqrt(sum(x * x for x in e) / len(e)) if e else float("nan")
 
 
+def _box_height(params: dict) -> float:
+    """The compression box height [m] these parameters give (the scenario's default if unset)."""
+    from .. import scenarios
+
+    return float(params["height"]) if "height" in params else scenarios.get("compression").validate({})["height"]
+
+
 def _test_params(t: MeasuredTest, fixed: dict) -> dict:
     p = dict(fixed)
     p.setdefault("max_inertial_number", 1e-3)  # quasi-static speed-up; relaxation times are rescaled with it
     c = dict(t.conditions)
-    if "strain_rate" in c and "platen_speed" not in c:
-        from .. import scenarios
-
-        height = p.get("height", scenarios.get("compression").validate({})["height"])
-        c["platen_speed"] = c.pop("strain_rate") * height
-    c.pop("strain_rate", None)
+    rate = c.pop("strain_rate", None)
     p.update(c)
+    if rate is not None and "platen_speed" not in c:
+        p["platen_speed"] = rate * _box_height(p)
     emax = min(0.9, 1.02 * float(t.max_strain))
     p["max_strain"] = emax
     p["strain_increment"] = min(0.005, emax / 40.0)
@@ -128,10 +134,7 @@ def _rate(t: MeasuredTest, params: dict) -> float:
     if "strain_rate" in t.conditions:
         return float(t.conditions["strain_rate"])
     if "platen_speed" in params:
-        from .. import scenarios
-
-        h = params.get("height", scenarios.get("compression").validate({})["height"])
-        return float(params["platen_speed"]) / h
+        return float(params["platen_speed"]) / _box_height(params)
     return float("nan")
 
 
@@ -140,8 +143,6 @@ def _split(ms: MeasuredSet, options: DiagnosisOptions) -> list[_Test]:
     ids = [t.id for t in tests]
     for h in options.holdout:
         if h not in ids:
-            from ..params import ParamError
-
             raise ParamError("holdout", f"no test {h!r} in the measured data (tests: {', '.join(ids)})")
     out = []
     for t in tests:
@@ -189,8 +190,8 @@ def _weights(err: np.ndarray, target_ess: float) -> np.ndarray:
 class _Calibration:
     """Samples, errors and posterior of one model."""
 
-    def __init__(self, model: Model, base_params: dict, n_samples: int, rng: np.random.Generator):
-        self.model, self.base_params, self.n, self.rng = model, base_params, n_samples, rng
+    def __init__(self, model: Model, n_samples: int, rng: np.random.Generator):
+        self.model, self.n, self.rng = model, n_samples, rng
         self.u: list[np.ndarray] = []
         self.train: list[float] = []
         # stress scales nearly ∝ E_c: each sample also says where its best-scaled copy sits
@@ -285,8 +286,7 @@ class _Calibration:
         return np.clip(x, lo - 0.5 * span, hi + 0.5 * span)
 
     def params(self, u: np.ndarray) -> dict:
-        p = dict(self.base_params)
-        p.update(self.model.fixed)
+        p = dict(self.model.fixed)
         for dim, x in zip(self.model.dims, u):
             p[dim.name] = dim.from_unit(float(x))
         return p
@@ -473,15 +473,11 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     }
     names = list(options.candidates) if options.candidates is not None else list(CANDIDATES)
     models = [Model("baseline", "the model as given", baseline_dims)] + [candidate_space(n, baseline_dims, options.fixed, scale) for n in names]
-    import zlib
-
-    cals = [_Calibration(m, {}, options.samples, np.random.default_rng([options.seed_offset, zlib.crc32(m.name.encode())])) for m in models]
+    cals = [_Calibration(m, options.samples, np.random.default_rng([options.seed_offset, zlib.crc32(m.name.encode())])) for m in models]
     seeds = [options.seed_offset + q for q in range(options.seeds)]
     n_sims = 0
     # common packings: made once per (test, seed) at the middle of the calibration box, so
     # that a sample's error changes with its parameters and not with a re-made packing
-    import tempfile
-
     tmp = tempfile.TemporaryDirectory(prefix="gelsweep-packings-")
     packings = None
     if hasattr(sim, "make_packings"):

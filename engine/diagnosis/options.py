@@ -44,6 +44,7 @@ class DiagnosisOptions:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
                 raise ParamError(name, f"must be a whole number in [{lo}, {hi}]; got {v!r}")
+        self._check_against_scenario()
         if self.candidates is not None:
             from .candidates import CANDIDATES
 
@@ -51,6 +52,23 @@ class DiagnosisOptions:
                 if c not in CANDIDATES:
                     raise ParamError("candidates", f"unknown candidate {c!r}; known: {', '.join(CANDIDATES)}")
         return self
+
+    def _check_against_scenario(self) -> None:
+        """Fixed values and calibration bounds must be admissible scenario parameters (coerced in place)."""
+        from .. import scenarios
+
+        sc = scenarios.get(self.scenario)
+        try:
+            full = sc.validate(dict(self.fixed))
+        except ParamError as e:
+            raise ParamError("fixed", f"{e.field}: {e.reason}") from None
+        self.fixed = {k: full[k] for k in self.fixed}
+        for name, (lo, hi) in self.calibrate.items():
+            for v in (lo, hi):
+                try:
+                    sc.validate({**self.fixed, name: v})
+                except ParamError as e:
+                    raise ParamError("calibrate", f"{name}: {e.reason}") from None
 
     def to_json(self) -> dict:
         d = asdict(self)

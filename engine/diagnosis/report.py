@@ -6,6 +6,8 @@ import json
 import math
 from pathlib import Path
 
+from ..jsonsafe import plain
+
 __all__ = ["write_report", "report_markdown"]
 
 
@@ -128,7 +130,7 @@ def write_report(result: dict, out_dir) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     p = out / "diagnosis.json"
-    p.write_text(json.dumps(result, indent=2, default=float, allow_nan=False) if _finite(result) else json.dumps(_nan_to_none(result), indent=2))
+    p.write_text(json.dumps(plain(result), indent=2))  # NaN → null: strict JSON readers accept it
     written.append(p)
     p = out / "curves.csv"
     with p.open("w") as f:
@@ -144,22 +146,3 @@ def write_report(result: dict, out_dir) -> list[Path]:
     written.append(p)
     return written
 
-
-def _finite(obj) -> bool:
-    if isinstance(obj, float):
-        return math.isfinite(obj)
-    if isinstance(obj, dict):
-        return all(_finite(v) for v in obj.values())
-    if isinstance(obj, (list, tuple)):
-        return all(_finite(v) for v in obj)
-    return True
-
-
-def _nan_to_none(obj):
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _nan_to_none(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_nan_to_none(v) for v in obj]
-    return obj

@@ -314,6 +314,18 @@ class CompressionBatch:
             device=self.device,
         )
 
+    def run_genesis(self, limit: int, chunk: int) -> int:
+        """Step until every world is loading (or has stopped), at most ``limit`` steps; returns the steps taken."""
+        taken = 0
+        while taken < limit:
+            self.sim.steps(chunk)
+            taken += chunk
+            phase = self.state_i.numpy()[:, 0]
+            status = self.batch.world_status.numpy()
+            if np.all((phase == LOAD) | (status != 0)):
+                break
+        return taken
+
     def run(self, progress=None) -> float:
         W = len(self.worlds)
         cfg_i = self.cfg_i
@@ -389,13 +401,7 @@ def make_packings(cases: list[Case], device: str, folder) -> list[str]:
 
     worlds = [_build(c) for c in cases]
     cb = CompressionBatch(worlds, device)
-    chunk = 200 if device == "cpu" else 1000
-    while cb.sim.steps_taken < cb.max_steps:
-        cb.sim.steps(chunk)
-        phase = cb.state_i.numpy()[:, 0]
-        status = cb.batch.world_status.numpy()
-        if np.all((phase == LOAD) | (status != 0)):
-            break
+    cb.run_genesis(cb.max_steps, 200 if device == "cpu" else 1000)
     status = cb.batch.world_status.numpy()
     reasons = cb.sim.failure_reasons()
     x = cb.batch.particle_x.numpy()

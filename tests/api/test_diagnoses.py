@@ -63,6 +63,9 @@ def test_submit_is_201_with_links_and_stores_checked_options_and_si_curves(clien
     ({"scenario": "extrusion"}, ["body", "options", "scenario"]),
     ({"holdout": 5}, ["body", "options"]),
     ({"candidates": ["adhesion", "gravity"]}, ["body", "options", "candidates"]),
+    ({"fixed": {"widht": 0.02}}, ["body", "options", "fixed"]),
+    ({"fixed": {"friction": -1}}, ["body", "options", "fixed"]),
+    ({"calibrate": {"gravitas": [1, 2]}}, ["body", "options", "calibrate"]),
 ])
 def test_bad_options_are_422_naming_the_option(client, options, loc):
     r = client.post("/diagnoses", json=body(**options))

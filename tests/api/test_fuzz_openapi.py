@@ -114,7 +114,7 @@ def _diagnoses(app) -> tuple[str, str]:
     """A done diagnosis (result and report files, as the fake engine makes them) and a queued one, stored directly."""
     import fake_diagnosis
     from api.claims import claim_diagnosis, write_diagnosis
-    from api.jsonsafe import plain
+    from engine.jsonsafe import plain
     from api.store import create_diagnosis
 
     measured = fake_diagnosis.parse_measured(fake_diagnosis.CSV, "csv", "fuzz.csv")

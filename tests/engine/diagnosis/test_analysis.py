@@ -132,6 +132,14 @@ def test_bad_options_name_the_field():
     with pytest.raises(ParamError) as e:
         DiagnosisOptions(calibrate={"modulus": (5.0, 1.0)}).check()
     assert e.value.field == "calibrate"
+    # fixed values and calibration bounds are checked against the scenario's own table
+    with pytest.raises(ParamError) as e:
+        DiagnosisOptions(fixed={"widht": 0.02}).check()
+    assert e.value.field == "fixed" and "widht" in e.value.reason
+    with pytest.raises(ParamError) as e:
+        DiagnosisOptions(calibrate={"friction": (0.1, 2e3), "cor": (0.5, 2.0)}).check()
+    assert e.value.field == "calibrate" and "cor" in e.value.reason
+    assert DiagnosisOptions(fixed={"width": "8e-3"}).check().fixed == {"width": 8e-3}  # coerced (CLI strings)
     ms = synthesize(FIXED, {"modulus": 8e3}, TESTS, simulate=toy_simulate)
     with pytest.raises(ParamError) as e:
         run_diagnosis(ms, DiagnosisOptions(holdout=("nope",)), simulate=toy_simulate)

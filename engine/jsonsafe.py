@@ -1,4 +1,4 @@
-"""Engine outputs → plain JSON values (numpy scalars and arrays to Python; NaN and ±inf to None)."""
+"""Results → plain JSON values (numpy scalars and arrays to Python; NaN and ±inf to None)."""
 
 from __future__ import annotations
 
