@@ -201,12 +201,14 @@ class _Calibration:
         self.held: list[float] = []
         self.curves: list[list[np.ndarray | None]] = []
         self.spread: list[float] = []  # packing-to-packing spread of each sample's curves [-]
+        self.embedded: list[bool] = []  # a baseline sample reused at this model's null (not simulated again)
 
     @property
     def d(self) -> int:
         return len(self.model.dims)
 
-    def add(self, u: np.ndarray, curves: list, tests: list["_Test"]) -> None:
+    def add(self, u: np.ndarray, curves: list, tests: list["_Test"], embedded: bool = False) -> None:
+        self.embedded.append(embedded)
         self.u.append(np.asarray(u, float))
         self.curves.append(curves)
         self.train.append(_combine([relative_error(cv, x.test.stress, x.train) for cv, x in zip(curves, tests)]))
@@ -299,6 +301,8 @@ class _Calibration:
         U = np.array(self.u)
         w = _weights(np.array(self.train), max(2.0, self.n / 4))
         best = self.params(U[k])
+        if self.embedded[k]:
+            best.update(self.model.null)
         unc = {}
         for j, dim in enumerate(self.model.dims):
             vals = np.array([dim.from_unit(float(x)) for x in U[:, j]])
@@ -316,7 +320,9 @@ class _Calibration:
             "uncertainty": unc,
             "train_error": self.train[k],
             "heldout_error": self.held[k],
-            "samples": len(U),
+            "samples": len(U) - sum(self.embedded),
+            "baseline_samples_reused": sum(self.embedded),
+            "best_is_baseline": bool(self.embedded[k]),
         }
 
 
@@ -472,7 +478,10 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         "radius_m": float(np.mean([x.params.get("radius", 0.2e-3) for x in tests])),
     }
     names = list(options.candidates) if options.candidates is not None else list(CANDIDATES)
-    models = [Model("baseline", "the model as given", baseline_dims)] + [candidate_space(n, baseline_dims, options.fixed, scale) for n in names]
+    from .. import scenarios
+
+    base_params = scenarios.get(options.scenario).validate(dict(options.fixed))  # with the scenario's defaults
+    models = [Model("baseline", "the model as given", baseline_dims)] + [candidate_space(n, baseline_dims, base_params, scale) for n in names]
     cals = [_Calibration(m, options.samples, np.random.default_rng([options.seed_offset, zlib.crc32(m.name.encode())])) for m in models]
     seeds = [options.seed_offset + q for q in range(options.seeds)]
     n_sims = 0
@@ -483,6 +492,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     if hasattr(sim, "make_packings"):
         ref = {d.name: d.from_unit(0.5) for d in baseline_dims}
         packings = sim.make_packings([dict(x.params, **ref) for x in tests], seeds, tmp.name)
+    base = cals[0]
     for it in range(options.iterations):
         proposals = [c.propose(it) for c in cals]
         jobs: list[Job] = []
@@ -512,8 +522,17 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
                     k += len(seeds)
                 c.add(u, curves, tests)
                 c.spread.append(_combine(spreads))
+        # a nested candidate contains the baseline (its added parameter at the null value):
+        # the baseline's samples are its samples too, so it never fits worse than the baseline
+        # only because its own search missed the baseline's optimum
+        n_new = len(proposals[0])
+        for c in cals[1:]:
+            if c.model.null is None:
+                continue
+            for q in range(len(base.u) - n_new, len(base.u)):
+                c.add(np.append(base.u[q], c.model.null_unit), base.curves[q], tests, embedded=True)
+                c.spread.append(base.spread[q])
     tmp.cleanup()
-    base = cals[0]
     kb = base.best()
     base_curves = base.curves[kb]
     # correlation of residuals measured on the best-fitting model: a model that misses

@@ -47,6 +47,10 @@ class Model:
     fixed: dict = field(default_factory=dict)
     added: tuple[str, ...] = ()
     """Parameters this model adds to the baseline (what a diagnosis reports as the cause's)."""
+    null: dict | None = None
+    """Values of the added parameters at which this model IS the baseline (None: not nested)."""
+    null_unit: float | None = None
+    """Unit coordinate of the added dimension nearest to ``null`` (where the baseline's samples sit in this model's space)."""
 
 
 # name → (mechanism, added scenario parameter or None for a discrete switch)
@@ -77,22 +81,39 @@ def candidate_space(name: str, baseline: list[Dimension], base_params: dict, dat
     mech, param = CANDIDATES[name]
     dims = list(baseline)
     fixed: dict = {}
+    # null: the added parameter's "off" value (the engine's default), where the model is the
+    # baseline exactly; the baseline's simulations are then samples of this model too
+    null: dict | None = None
+    null_at = 0.0
     if name == "power_law_stiffness":
         dims.append(Dimension("stiffness_exponent", 1.0, 2.5))
+        null = {"stiffness_exponent": 1.0}
     elif name == "viscoelastic_contact":
         d = data_scale["durations_s"]
         dims.append(Dimension("relaxation_time", 0.01 * min(d), 10.0 * max(d), log=True))
+        null = {"relaxation_time": 0.0}
     elif name == "rolling_resistance":
         dims.append(Dimension("rolling_friction", 0.0, 0.5))
+        null = {"rolling_friction": 0.0}
     elif name == "cohesion":
         s = data_scale["stress_Pa"]
         dims.append(Dimension("adhesion", 1e-3 * s, 2.0 * s, log=True))
+        null = {"adhesion": 0.0}
     elif name == "platen_friction":
         dims.append(Dimension("platen_friction", 0.0, 1.0))
+        null = {"platen_friction": -1.0}  # the engine's "platens have the walls' friction"
+        null_at = float(base_params.get("wall_friction", 0.0))
     elif name == "stiffness_law":
         law = base_params.get("stiffness_law", "deformability")
         other = "seed" if law == "deformability" else "deformability"
         fixed["stiffness_law"] = other
         f = _law_factor(law, other, data_scale["radius_m"], base_params.get("thickness", 1.0))
         dims = [Dimension(d.name, d.low * f, d.high * f, d.log) if d.name == "modulus" else d for d in dims]
-    return Model(name, mech, dims, fixed, added=(param,) if param else ("stiffness_law",))
+    if null is not None and param in base_params:  # the baseline already sets it: that is its null
+        null = {param: base_params[param]}
+        null_at = float(base_params[param]) if param != "platen_friction" or base_params[param] >= 0 else null_at
+    null_unit = None
+    if null is not None:
+        d = dims[-1]
+        null_unit = min(max(d.to_unit(min(max(null_at, d.low), d.high)), 0.0), 1.0)
+    return Model(name, mech, dims, fixed, added=(param,) if param else ("stiffness_law",), null=null, null_unit=null_unit)

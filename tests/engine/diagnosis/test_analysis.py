@@ -86,6 +86,29 @@ def test_baseline_data_select_no_extension():
     assert r["baseline"]["parameters"]["modulus"] == pytest.approx(8e3, rel=0.1)
 
 
+def test_nested_candidates_never_fit_worse_than_the_baseline():
+    # a candidate whose added parameter has an "off" value contains the baseline: the
+    # baseline's samples are its samples too, so its best training error is at most the
+    # baseline's (equal when the baseline's best wins, which then reports the null value).
+    # The stiffness-law switch is not nested and reuses nothing.
+    r = diagnose({})
+    base = r["baseline"]
+    for c in r["candidates"]:
+        if c["name"] == "stiffness_law":
+            assert c["baseline_samples_reused"] == 0
+            continue
+        assert c["baseline_samples_reused"] == base["samples"], c["name"]
+        assert c["train_error"] <= base["train_error"], c["name"]
+        if c["best_is_baseline"]:
+            assert c["train_error"] == base["train_error"]
+            assert c["delta_bic"] < 0 and not c["justified"]  # same fit, one parameter more
+    nulls = {"power_law_stiffness": ("stiffness_exponent", 1.0), "rolling_resistance": ("rolling_friction", 0.0), "cohesion": ("adhesion", 0.0)}
+    for c in r["candidates"]:
+        if c["best_is_baseline"] and c["name"] in nulls:
+            name, v = nulls[c["name"]]
+            assert c["parameters"][name] == v
+
+
 def test_rate_dependence_is_named_as_a_pattern():
     r = diagnose({"relaxation_time": 3.0})
     pats = {p["name"]: p for p in r["patterns"]}
