@@ -17,6 +17,13 @@ independent points, since neighbouring residuals of a curve are correlated) by a
 lowers it by more than the packing noise (how far one packing's curve strays from the mean of
 the analysis's packings; needs ``seeds`` ≥ 2).
 The cause named is the justified candidate with the largest held-out gain.
+
+A candidate whose added parameter has an "off" value (exponent 1, no arm, no rolling
+resistance, no adhesion, platens as the walls) contains the baseline: the baseline's
+simulations count as its samples too. All errors and the packing noise that the selection
+uses come from a last verification batch: every model's best parameters re-run on fresh
+packings (at least two) that no calibration saw, so that the best of many noisy samples
+does not pass for a better model.
 """
 
 from __future__ import annotations
@@ -489,8 +496,8 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     # that a sample's error changes with its parameters and not with a re-made packing
     tmp = tempfile.TemporaryDirectory(prefix="gelsweep-packings-")
     packings = None
+    ref = {d.name: d.from_unit(0.5) for d in baseline_dims}
     if hasattr(sim, "make_packings"):
-        ref = {d.name: d.from_unit(0.5) for d in baseline_dims}
         packings = sim.make_packings([dict(x.params, **ref) for x in tests], seeds, tmp.name)
     base = cals[0]
     for it in range(options.iterations):
@@ -508,7 +515,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
 
         def report(frac, msg, it=it):
             if progress:
-                progress((it + frac) / options.iterations, f"iteration {it + 1}/{options.iterations}: {msg}")
+                progress((it + frac) / (options.iterations + 1), f"iteration {it + 1}/{options.iterations}: {msg}")
 
         runs = sim(jobs, report)
         n_sims += len(jobs)
@@ -532,23 +539,73 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
             for q in range(len(base.u) - n_new, len(base.u)):
                 c.add(np.append(base.u[q], c.model.null_unit), base.curves[q], tests, embedded=True)
                 c.spread.append(base.spread[q])
+    # verification: every model's best parameters once more, on packings the calibration never
+    # used. The best of many noisy samples looks better than it is (more so for a model with
+    # more room to fit the noise); on fresh packings, common to all models, the comparison is
+    # fair, and with at least two of them the packing noise is always measured.
+    vseeds = [options.seed_offset + options.seeds + q for q in range(max(2, options.seeds))]
+    vpack = sim.make_packings([dict(x.params, **ref) for x in tests], vseeds, tmp.name) if packings else None
+    jobs = []
+    owners = []
+    for c in cals:
+        kc = c.best()
+        if c.embedded[kc]:
+            continue  # the baseline's own best: verified as the baseline
+        mp = c.params(c.u[kc])
+        owners.append(c)
+        for ti, x in enumerate(tests):
+            for si, sd in enumerate(vseeds):
+                q = dict(x.params)
+                q.update(mp)
+                jobs.append((dict(q, packing=vpack[ti][si]) if vpack else q, sd))
+    if progress:
+        progress(options.iterations / (options.iterations + 1), "verifying each model's best on fresh packings")
+    runs = sim(jobs, None)
+    n_sims += len(jobs)
     tmp.cleanup()
+    verified = {}
+    k = 0
+    for c in owners:
+        curves, spreads = [], []
+        for x in tests:
+            curves.append(_sim_curve(runs[k : k + len(vseeds)], x.test.strain))
+            spreads.append(_packing_spread(runs[k : k + len(vseeds)], x.test.strain, x.test.stress))
+            k += len(vseeds)
+        verified[c.model.name] = {
+            "curves": curves,
+            "train_error": _combine([relative_error(cv, x.test.stress, x.train) for cv, x in zip(curves, tests)]),
+            "heldout_error": _combine([relative_error(cv, x.test.stress, x.held) for cv, x in zip(curves, tests)]),
+            "packing_spread": _combine(spreads),
+        }
+    for c in cals:
+        if c.model.name not in verified:
+            verified[c.model.name] = verified[base.model.name]
     kb = base.best()
-    base_curves = base.curves[kb]
+    vb = verified[base.model.name]
+    base_curves = vb["curves"]
     # correlation of residuals measured on the best-fitting model: a model that misses
     # systematically has correlated residuals, which would understate the independent points
-    best_cal = min(cals, key=lambda c: c.train[c.best()])
+    best_v = min(verified.values(), key=lambda v: v["train_error"])
     residuals = []
-    for cv, x in zip(best_cal.curves[best_cal.best()], tests):
+    for cv, x in zip(best_v["curves"], tests):
         if cv is not None and x.train.any():
             residuals.append((x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0))
     n_eff = _effective_points(residuals)
-    bsum = base.summary()
-    bsum["packing_spread"] = base.spread[kb]
+
+    def verified_summary(c):
+        s = c.summary()
+        v = verified[c.model.name]
+        s["calibration_train_error"], s["calibration_heldout_error"] = s["train_error"], s["heldout_error"]
+        s["train_error"], s["heldout_error"] = v["train_error"], v["heldout_error"]
+        return s
+
+    bsum = verified_summary(base)
+    bsum["packing_spread"] = vb["packing_spread"]
+    bsum["calibration_packing_spread"] = base.spread[kb]
     bsum["bic"] = _bic(bsum["train_error"], n_eff, base.d)
     candidates = []
     for c in cals[1:]:
-        s = c.summary()
+        s = verified_summary(c)
         s["name"] = c.model.name
         s["mechanism"] = c.model.mechanism
         s["added"] = list(c.model.added)
@@ -564,8 +621,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         candidates.append(s)
     justified = [c for c in candidates if c["justified"]]
     cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
-    ext_cal = next(c for c in cals if cause and c.model.name == cause["name"]) if cause else base
-    ext_curves = ext_cal.curves[ext_cal.best()]
+    ext_curves = verified[cause["name"]]["curves"] if cause else base_curves
     curves = []
     for x, b, e in zip(tests, base_curves, ext_curves):
         curves.append({
@@ -590,6 +646,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         "tests": [{"id": x.test.id, "conditions": x.test.conditions, "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
                    "held_out_test": x.held_out_test, "train_points": int(x.train.sum()), "heldout_points": int(x.held.sum())} for x in tests],
         "packing_spread": bsum["packing_spread"],
+        "verification_seeds": vseeds,
         "criteria": {"min_delta_bic": MIN_DELTA_BIC, "min_heldout_gain": MIN_HELDOUT_GAIN, "effective_points": n_eff,
                      "train_strain_fraction": TRAIN_STRAIN_FRACTION, "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests"},
         "options": options.to_json(),

@@ -40,21 +40,25 @@ def report_markdown(result: dict, plots: list[str]) -> str:
                   f"Baseline held-out error: {_pct(result['baseline_error'])}.", ""]
     ps = result.get("packing_spread")
     if ps is not None and isinstance(ps, float) and math.isfinite(ps):
-        lines += [f"Packing noise: one packing's curve deviates from the mean over the analysis's packings by "
+        lines += [f"Packing noise: one packing's curve deviates from the mean over the verification packings by "
                   f"{_pct(ps)} (RMS, of the measured stress level). The measured specimen is one more packing, so errors "
                   "near this level are what the specimen size allows; a larger specimen or more `--seeds` lowers it.", ""]
     lines += ["## Calibrated baseline", "", "| parameter | best | posterior mean | 1σ range |", "|---|---|---|---|"]
     for k, v in b["parameters"].items():
         u = b["uncertainty"].get(k, {})
         lines.append(f"| `{k}` | {_fmt(v)} | {_fmt(u.get('mean'))} | {_fmt(u.get('low'))} – {_fmt(u.get('high'))} |")
+    vs = result.get("verification_seeds") or []
     lines += ["", f"Training error {_pct(b['train_error'])}, held-out error {_pct(b['heldout_error'])} "
-              f"({b['samples']} samples; error = {result['criteria']['error']}).", ""]
+              f"({b['samples']} samples; error = {result['criteria']['error']}). Every error here is that of the "
+              f"model's best parameters re-run on {len(vs)} packings the calibration never used (seeds {', '.join(map(str, vs))}), "
+              "the same for every model: the best of many noisy samples would look better than it is.", ""]
     lines += ["## Where the baseline misses", ""]
     for p in result["patterns"]:
         mark = "**found**" if p["detected"] else "not found"
         lines.append(f"- `{p['name']}`: {mark}. {p['evidence']}")
     lines += ["", "## Candidate causes", "",
-              "Each calibrated with the baseline's parameters; ΔBIC uses "
+              "Each calibrated with the baseline's parameters (a candidate whose parameter can be switched off also "
+              "counts the baseline's samples as its own); ΔBIC uses "
               f"{result['criteria']['effective_points']:.1f} effective independent points.", "",
               "| candidate | added parameters | train error | held-out error | held-out gain | ΔBIC | justified |", "|---|---|---|---|---|---|---|"]
     for c in sorted(result["candidates"], key=lambda c: -c["heldout_gain"]):

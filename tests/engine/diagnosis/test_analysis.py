@@ -98,9 +98,9 @@ def test_nested_candidates_never_fit_worse_than_the_baseline():
             assert c["baseline_samples_reused"] == 0
             continue
         assert c["baseline_samples_reused"] == base["samples"], c["name"]
-        assert c["train_error"] <= base["train_error"], c["name"]
-        if c["best_is_baseline"]:
-            assert c["train_error"] == base["train_error"]
+        assert c["calibration_train_error"] <= base["calibration_train_error"], c["name"]
+        if c["best_is_baseline"]:  # verified as the baseline (the same simulations)
+            assert c["train_error"] == base["train_error"] and c["heldout_error"] == base["heldout_error"]
             assert c["delta_bic"] < 0 and not c["justified"]  # same fit, one parameter more
     nulls = {"power_law_stiffness": ("stiffness_exponent", 1.0), "rolling_resistance": ("rolling_friction", 0.0), "cohesion": ("adhesion", 0.0)}
     for c in r["candidates"]:

@@ -26,7 +26,11 @@ def test_diagnose_writes_the_report(tmp_path):
     d = json.loads((out / "diagnosis.json").read_text())
     assert {"cause", "parameters", "baseline_error", "extended_error", "heldout_gain", "candidates", "patterns"} <= set(d)
     assert [c["name"] for c in d["candidates"]] == ["power_law_stiffness"]
-    assert d["simulations"] == (1 + 1) * 2 * 2 * 1  # models × samples × tests × seeds
+    # calibration: models × samples × tests × seeds; verification: each model's best (unless it
+    # is the baseline's own) × tests × 2 fresh packings
+    verified = 1 + sum(not c["best_is_baseline"] for c in d["candidates"])
+    assert d["simulations"] == (1 + 1) * 2 * 2 * 1 + verified * 2 * 2
+    assert d["verification_seeds"] == [1, 2]  # after the calibration's seed 0
     # 0.06 mm/min = 1e-6 m/s: the lab units reached the simulation in SI
     speeds = {t["id"]: t["conditions"]["platen_speed"] for t in d["tests"]}
     assert speeds["A"] == pytest.approx(1e-6) and speeds["B"] == pytest.approx(1e-5)
