@@ -168,18 +168,21 @@ def build_neighbor_rows(
             tmp_index[base + (p + 1) * stride] = tmp_index[base + p * stride]
             p -= 1
         tmp_index[base + (p + 1) * stride] = key
-    # carry contact history over from the old row, matched by partner id
+    # carry contact history over from the old row, matched by partner id: both rows are
+    # sorted by partner index, so one merge walk finds every match
     old_n = nbr_count[i]
+    q = int(0)
     for s in range(cnt):
         j = tmp_index[base + s * stride]
         sh = float(0.0)
         st = int(0)
         ax = wp.vec2(0.0, 0.0)
-        for q in range(old_n):
-            if nbr_index[base + q * stride] == j:
-                sh = nbr_shear[base + q * stride]
-                st = nbr_state[base + q * stride]
-                ax = nbr_aux[base + q * stride]
+        while q < old_n and nbr_index[base + q * stride] < j:
+            q += 1
+        if q < old_n and nbr_index[base + q * stride] == j:
+            sh = nbr_shear[base + q * stride]
+            st = nbr_state[base + q * stride]
+            ax = nbr_aux[base + q * stride]
         tmp_shear[base + s * stride] = sh
         tmp_state[base + s * stride] = st
         tmp_aux[base + s * stride] = ax
