@@ -20,22 +20,20 @@ from engine.diagnosis.synthetic import synthesize
 
 pytestmark = pytest.mark.slow
 
-import os
-
-# GELSWEEP_DIAGNOSIS_SIZE=small: a ~60-disc specimen, one packing per curve and 8 samples,
-# so that the whole file runs on a CPU in about half an hour (noisier, so a harder test)
-SMALL = os.environ.get("GELSWEEP_DIAGNOSIS_SIZE", "") == "small"
-# default: the thesis's 20 mm × 10 mm specimen (~1020 discs of r = 0.2 mm): in a 160-disc
-# specimen one packing's curve differs from another's by more than most effects here
-# (packing_spread in the report), so a GPU is needed. Frictional, so that rolling
-# resistance and platen friction have something to act on.
-HEIGHT = 3e-3 if SMALL else 10e-3
-FIXED = {"width": 4e-3 if SMALL else 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
+# the thesis's 20 mm × 10 mm specimen (~1020 discs of r = 0.2 mm), two packings per curve:
+# smaller specimens cannot carry these effects. Measured on CPU: at 4 mm × 3 mm (~60 discs)
+# two packings' stresses at 2.5 % strain differ 2.7× (26 vs 10 Pa), and a diagnosis of
+# baseline data put E_c at 1.15 kPa for 5 kPa; at 8 mm × 4 mm (~160 discs) the packing
+# spread is 11 % of the stress and hidden rolling resistance (μ_r = 0.3) is absorbed by the
+# modulus (baseline held-out error 7 %, no candidate beats the noise). Frictional, so that
+# rolling resistance and platen friction have something to act on.
+HEIGHT = 10e-3
+FIXED = {"width": 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
 TRUE_MODULUS = 5e3
 # strain rates 1e-3, 3e-3, 1e-2 /s; with τ = 3 s the Maxwell arm's plateau (ε̇τ = 0.003-0.03)
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
 TESTS = [{"id": "slow", "platen_speed": 1e-3 * HEIGHT}, {"id": "mid", "platen_speed": 3e-3 * HEIGHT}, {"id": "fast", "platen_speed": 1e-2 * HEIGHT}]
-OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=1 if SMALL else 2, samples=8 if SMALL else 10, iterations=3)
+OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iterations=3)
 
 
 def _summary(r):
