@@ -399,7 +399,9 @@ def make_packings(cases: list[Case], device: str, folder) -> list[str]:
     """
     from pathlib import Path
 
-    worlds = [_build(c) for c in cases]
+    # genesis is the same in both modes (side walls stand until it ends); an unconfined case
+    # would lose them during the platen's approach and spread before the packing is read
+    worlds = [_build(Case(c.id, dict(c.params, mode="confined"), c.seed)) for c in cases]
     cb = CompressionBatch(worlds, device)
     cb.run_genesis(cb.max_steps, 200 if device == "cpu" else 1000)
     status = cb.batch.world_status.numpy()

@@ -156,3 +156,18 @@ def test_quasi_static_speed_up_is_bounded_and_reported(device):
     assert m["platen_speed_used_m_per_s"] == pytest.approx(1e-4 * m["platen_speedup"])
     assert m["inertial_number_max"] <= 4e-4 * 1.001
     assert m["quasi_static"] is True
+
+
+def test_packings_of_unconfined_cases_are_taken_before_the_side_walls_go(tmp_path):
+    # make_packings writes the specimen genesis made, inside the box; an unconfined case
+    # loses its side walls once genesis ends, and its specimen spreads while the platen
+    # approaches - a packing read then would not fit the box it is meant for
+    from engine.scenarios.compression import make_packings
+
+    cases = [case(f"u{s}", seed=s, mode="unconfined", friction=0.0) for s in (1, 2)]
+    for path in make_packings(cases, "cpu", tmp_path):
+        a = np.loadtxt(path, delimiter=",", skiprows=1)
+        assert a[:, 0].min() >= 0 and a[:, 0].max() <= TINY["width"]
+        assert a[:, 1].min() >= 0 and a[:, 1].max() <= TINY["height"]
+        r = SC.run([case("from_packing", mode="unconfined", packing=path)], device="cpu")[0]
+        assert r.status == "done", r.error
