@@ -40,19 +40,34 @@ def _summary(r):
     return [(c["name"], {k: round(v, 4) for k, v in c["parameters"].items() if isinstance(v, float)}, round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]]
 
 
+# Each mechanism is hidden in the test where it acts. Measured on CPU at this size (fast rate,
+# common packings, E_c = 5 kPa; "shape" = what remains after the best rescaling of the
+# baseline curve, which a modulus change could absorb):
+# - confined: packing noise 4.5 % of the stress, shape noise 2.5 %; power law m = 1.5 changes
+#   the shape by 8.9 %, the Maxwell arm (τ = 3 s) the level by ×1.39 at 1e-2/s (rate-dependent,
+#   so not absorbable by one modulus); rolling resistance μ_r = 0.3 (shape 2.0 %, level ×0.97)
+#   and adhesion 200 Pa (shape 1.9 %, level ×1.02) change less than the packing noise: a
+#   confined specimen's boundary stress hardly feels them;
+# - unconfined: packing noise 9.4 %, shape noise ~8.5 %; adhesion 200 Pa raises the stress
+#   ×2.9 (shape 24 %), rolling resistance 0.3 ×1.32 (the strength plateau, which the modulus
+#   does not set).
+UNCONFINED = {"mode": "unconfined"}
+
+
 @pytest.mark.parametrize(
-    "candidate,param,value",
+    "candidate,param,value,mode",
     [
-        ("power_law_stiffness", "stiffness_exponent", 1.5),
-        ("viscoelastic_contact", "relaxation_time", 3.0),
-        ("rolling_resistance", "rolling_friction", 0.3),
-        ("cohesion", "adhesion", 200.0),
-        ("platen_friction", "platen_friction", 0.8),
+        ("power_law_stiffness", "stiffness_exponent", 1.5, {}),
+        ("viscoelastic_contact", "relaxation_time", 3.0, {}),
+        ("rolling_resistance", "rolling_friction", 0.3, UNCONFINED),
+        ("cohesion", "adhesion", 200.0, UNCONFINED),
+        ("platen_friction", "platen_friction", 0.8, {}),
     ],
 )
-def test_engine_hidden_effect_is_found(device, candidate, param, value):
-    ms = synthesize(FIXED, {"modulus": TRUE_MODULUS, param: value}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
-    r = run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, **OPTIONS), device=device)
+def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
+    fixed = dict(FIXED, **mode)
+    ms = synthesize(fixed, {"modulus": TRUE_MODULUS, param: value}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
+    r = run_diagnosis(ms, DiagnosisOptions(fixed=fixed, **OPTIONS), device=device)
     print(candidate, r["cause"], r["baseline_error"], r["extended_error"], _summary(r))
     assert r["cause"] == candidate, _summary(r)
     assert r["parameters"][param] == pytest.approx(value, rel=0.25)
