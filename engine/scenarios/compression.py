@@ -72,7 +72,7 @@ def update_compression_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only
     cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction
     # outputs
     world_status: wp.array(dtype=int),
@@ -181,6 +181,8 @@ def update_compression_worlds(
                     wall_mu[cfg_i[w, 14]] = cfg_f[w, 13]
                 state_i[w, 0] = 3
                 state_i[w, 1] = 0
+                if cfg_i[w, 15] != 0:
+                    world_status[w] = 1  # genesis only: the specimen as made, before any platen moves
     else:
         tw = cfg_i[w, 7]
         h = wall_p0[tw][1] - cfg_f[w, 3]
@@ -254,7 +256,7 @@ def _build(case: Case) -> _World:
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0]
+    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0]
     cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"]]
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
@@ -399,9 +401,12 @@ def make_packings(cases: list[Case], device: str, folder) -> list[str]:
     """
     from pathlib import Path
 
-    # genesis is the same in both modes (side walls stand until it ends); an unconfined case
-    # would lose them during the platen's approach and spread before the packing is read
-    worlds = [_build(Case(c.id, dict(c.params, mode="confined"), c.seed)) for c in cases]
+    # each world stops the moment its genesis ends: in a batch, worlds that finish early would
+    # otherwise be loaded by their platens (and an unconfined one spread without its side
+    # walls) while the others finish
+    worlds = [_build(c) for c in cases]
+    for w in worlds:
+        w.cfg_i[15] = 1
     cb = CompressionBatch(worlds, device)
     cb.run_genesis(cb.max_steps, 200 if device == "cpu" else 1000)
     status = cb.batch.world_status.numpy()

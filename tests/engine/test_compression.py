@@ -158,16 +158,20 @@ def test_quasi_static_speed_up_is_bounded_and_reported(device):
     assert m["quasi_static"] is True
 
 
-def test_packings_of_unconfined_cases_are_taken_before_the_side_walls_go(tmp_path):
-    # make_packings writes the specimen genesis made, inside the box; an unconfined case
-    # loses its side walls once genesis ends, and its specimen spreads while the platen
-    # approaches - a packing read then would not fit the box it is meant for
+def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
+    # make_packings writes each specimen the moment its genesis ends: alone or beside a case
+    # that takes longer, the packing is the same (the early one is not loaded by its platen
+    # meanwhile, nor, unconfined, left to spread without its side walls), and it fits the box
     from engine.scenarios.compression import make_packings
 
     cases = [case(f"u{s}", seed=s, mode="unconfined", friction=0.0) for s in (1, 2)]
-    for path in make_packings(cases, "cpu", tmp_path):
-        a = np.loadtxt(path, delimiter=",", skiprows=1)
+    together = make_packings(cases, "cpu", tmp_path)
+    for k, c in enumerate(cases):
+        (tmp_path / c.id).mkdir()
+        alone = make_packings([c], "cpu", tmp_path / c.id)[0]
+        a, b = (np.loadtxt(p, delimiter=",", skiprows=1) for p in (together[k], alone))
+        np.testing.assert_array_equal(a, b)
         assert a[:, 0].min() >= 0 and a[:, 0].max() <= TINY["width"]
         assert a[:, 1].min() >= 0 and a[:, 1].max() <= TINY["height"]
-        r = SC.run([case("from_packing", mode="unconfined", packing=path)], device="cpu")[0]
-        assert r.status == "done", r.error
+    r = SC.run([case("from_packing", mode="unconfined", packing=together[0])], device="cpu")[0]
+    assert r.status == "done", r.error
