@@ -471,6 +471,16 @@ def _sim_curve(runs: list[tuple[np.ndarray, np.ndarray] | None], strain: np.ndar
     return np.mean(vals, axis=0)
 
 
+def _curves_from(runs: list, k: int, tests: list[_Test], n_seeds: int) -> tuple[list, list, int]:
+    """One sample's mean curve and packing spread per test, from ``runs[k:]`` (``n_seeds`` runs a test); the next k."""
+    curves, spreads = [], []
+    for x in tests:
+        curves.append(_sim_curve(runs[k : k + n_seeds], x.test.strain))
+        spreads.append(_packing_spread(runs[k : k + n_seeds], x.test.strain, x.test.stress))
+        k += n_seeds
+    return curves, spreads, k
+
+
 def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate: Simulate | None = None) -> dict:
     """The whole analysis; returns diagnosis.json's content (see the module docstring)."""
     t_start = time.perf_counter()
@@ -522,11 +532,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         k = 0
         for c, U in zip(cals, proposals):
             for u in U:
-                curves, spreads = [], []
-                for x in tests:
-                    curves.append(_sim_curve(runs[k : k + len(seeds)], x.test.strain))
-                    spreads.append(_packing_spread(runs[k : k + len(seeds)], x.test.strain, x.test.stress))
-                    k += len(seeds)
+                curves, spreads, k = _curves_from(runs, k, tests, len(seeds))
                 c.add(u, curves, tests)
                 c.spread.append(_combine(spreads))
         # a nested candidate contains the baseline (its added parameter at the null value):
@@ -566,11 +572,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     verified = {}
     k = 0
     for c in owners:
-        curves, spreads = [], []
-        for x in tests:
-            curves.append(_sim_curve(runs[k : k + len(vseeds)], x.test.strain))
-            spreads.append(_packing_spread(runs[k : k + len(vseeds)], x.test.strain, x.test.stress))
-            k += len(vseeds)
+        curves, spreads, k = _curves_from(runs, k, tests, len(vseeds))
         verified[c.model.name] = {
             "curves": curves,
             "train_error": _combine([relative_error(cv, x.test.stress, x.train) for cv, x in zip(curves, tests)]),
