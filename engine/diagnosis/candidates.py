@@ -75,45 +75,40 @@ def _law_factor(law_from: str, law_to: str, radius: float, thickness: float) -> 
 def candidate_space(name: str, baseline: list[Dimension], base_params: dict, data_scale: dict) -> Model:
     """The model of candidate ``name``: baseline dimensions plus its own.
 
+    ``base_params``: the baseline's full scenario parameters (validated, defaults filled);
     ``data_scale``: ``durations_s`` (test durations), ``stress_Pa`` (largest measured stress),
     ``radius_m`` (mean particle radius) for data-dependent ranges.
     """
     mech, param = CANDIDATES[name]
     dims = list(baseline)
     fixed: dict = {}
-    # null: the added parameter's "off" value (the engine's default), where the model is the
-    # baseline exactly; the baseline's simulations are then samples of this model too
-    null: dict | None = None
-    null_at = 0.0
     if name == "power_law_stiffness":
         dims.append(Dimension("stiffness_exponent", 1.0, 2.5))
-        null = {"stiffness_exponent": 1.0}
     elif name == "viscoelastic_contact":
         d = data_scale["durations_s"]
         dims.append(Dimension("relaxation_time", 0.01 * min(d), 10.0 * max(d), log=True))
-        null = {"relaxation_time": 0.0}
     elif name == "rolling_resistance":
         dims.append(Dimension("rolling_friction", 0.0, 0.5))
-        null = {"rolling_friction": 0.0}
     elif name == "cohesion":
         s = data_scale["stress_Pa"]
         dims.append(Dimension("adhesion", 1e-3 * s, 2.0 * s, log=True))
-        null = {"adhesion": 0.0}
     elif name == "platen_friction":
         dims.append(Dimension("platen_friction", 0.0, 1.0))
-        null = {"platen_friction": -1.0}  # the engine's "platens have the walls' friction"
-        null_at = float(base_params.get("wall_friction", 0.0))
     elif name == "stiffness_law":
         law = base_params.get("stiffness_law", "deformability")
         other = "seed" if law == "deformability" else "deformability"
         fixed["stiffness_law"] = other
         f = _law_factor(law, other, data_scale["radius_m"], base_params.get("thickness", 1.0))
         dims = [Dimension(d.name, d.low * f, d.high * f, d.log) if d.name == "modulus" else d for d in dims]
-    if null is not None and param in base_params:  # the baseline already sets it: that is its null
+    # null: the baseline's own value of the added parameter (the engine's "off" unless the
+    # baseline sets it), where this model IS the baseline: the baseline's simulations are then
+    # samples of this model too. Not for the stiffness-law switch, which adds no parameter.
+    null = null_unit = None
+    if param is not None:
         null = {param: base_params[param]}
-        null_at = float(base_params[param]) if param != "platen_friction" or base_params[param] >= 0 else null_at
-    null_unit = None
-    if null is not None:
+        at = float(base_params[param])
+        if param == "platen_friction" and at < 0:
+            at = float(base_params["wall_friction"])  # < 0: the platens have the walls' friction
         d = dims[-1]
-        null_unit = min(max(d.to_unit(min(max(null_at, d.low), d.high)), 0.0), 1.0)
+        null_unit = d.to_unit(min(max(at, d.low), d.high))
     return Model(name, mech, dims, fixed, added=(param,) if param else ("stiffness_law",), null=null, null_unit=null_unit)
