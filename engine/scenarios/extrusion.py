@@ -199,34 +199,10 @@ def update_extrusion_worlds(
     else:
         k = state_i[w, 2]
         if (ps - 1) % cfg_i[w, 5] == 0 and k < cfg_i[w, 6]:
-            y_top = cfg_f[w, 5]
-            m_barrel = float(0.0)
-            m_needle = float(0.0)
-            m_flight = float(0.0)
-            m_dep = float(0.0)
-            m_lost = float(0.0)
-            for q in range(count):
-                i = start + q
-                m = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
-                y = particle_x[i][1]
-                if particle_active[i] == 0:
-                    m_lost += m
-                elif y > y_top:
-                    m_barrel += m
-                elif y >= 0.0:
-                    m_needle += m
-                elif particle_ncontact[i] == 0:
-                    m_flight += m
-                else:
-                    m_dep += m
+            # the masses of this sample are summed over the particles by accumulate_sample_masses
             series[w, k, 0] = float(world_time[w]) - state_f[w, 0]
             series[w, k, 1] = wall_p0[pw][1]
             series[w, k, 2] = wall_f[pw][1]
-            series[w, k, 3] = m_barrel
-            series[w, k, 4] = m_needle
-            series[w, k, 5] = m_flight
-            series[w, k, 6] = m_dep
-            series[w, k, 7] = m_lost
             world_sample_slot[w] = k
             state_i[w, 2] = k + 1
         if wp.min(wall_p0[pw][1], wall_p1[pw][1]) < cfg_f[w, 6] + 2.0 * cfg_f[w, 7]:
@@ -234,6 +210,45 @@ def update_extrusion_worlds(
             world_status[w] = 1
         if ps >= cfg_i[w, 9]:
             world_status[w] = 1
+
+
+@wp.kernel
+def accumulate_sample_masses(
+    particle_world: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius0: wp.array(dtype=float),
+    particle_growth: wp.array(dtype=float),
+    particle_ncontact: wp.array(dtype=int),
+    world_density: wp.array(dtype=float),
+    world_thickness: wp.array(dtype=float),
+    world_mass_model: wp.array(dtype=int),
+    world_sample_slot: wp.array(dtype=int),
+    cfg_f: wp.array2d(dtype=float),
+    # outputs
+    series: wp.array3d(dtype=float),
+):
+    # one thread per particle, not a loop in the world's one thread: a serial pass over a
+    # world's thousands of particles stalls the whole batch's step on a GPU. Float atomics,
+    # as in eval_contact_stats: these sums are outputs, never fed back into the dynamics.
+    i = wp.tid()
+    w = particle_world[i]
+    k = world_sample_slot[w]
+    if k < 0:
+        return
+    m = particle_mass(particle_radius0[i] * particle_growth[i], world_density[w], world_thickness[w], world_mass_model[w])
+    y = particle_x[i][1]
+    col = 7  # lost: left the domain
+    if particle_active[i] != 0:
+        if y > cfg_f[w, 5]:
+            col = 3  # barrel
+        elif y >= 0.0:
+            col = 4  # needle
+        elif particle_ncontact[i] == 0:
+            col = 5  # in flight
+        else:
+            col = 6  # deposited
+    wp.atomic_add(series, w, k, col, m)
 
 
 class _World:
@@ -324,6 +339,17 @@ class ExtrusionBatch:
             ],
             device=self.device,
         )
+        if b.particle_count:
+            wp.launch(
+                accumulate_sample_masses,
+                b.particle_count,
+                inputs=[
+                    b.particle_world, b.particle_active, b.particle_x, b.particle_radius0, b.particle_growth,
+                    b.particle_ncontact, b.world_density, b.world_thickness, b.world_mass_model, self.sample_slot, self.cfg_f_d,
+                ],
+                outputs=[self.series],
+                device=self.device,
+            )
         self.sampler.launch(self.sample_slot)
 
     def run(self, progress=None) -> float:
