@@ -571,12 +571,21 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     tmp.cleanup()
     verified = {}
     k = 0
+    nv = len(vseeds)
     for c in owners:
-        curves, spreads, k = _curves_from(runs, k, tests, len(vseeds))
+        k0 = k
+        curves, spreads, k = _curves_from(runs, k, tests, nv)
+        # each verification packing alone as well: the models share these packings, so the
+        # per-packing differences between two models show how much of a gain the packing makes
+        per_packing = [
+            _combine([relative_error(_sim_curve([runs[k0 + ti * nv + si]], x.test.strain), x.test.stress, x.held) for ti, x in enumerate(tests)])
+            for si in range(nv)
+        ]
         verified[c.model.name] = {
             "curves": curves,
             "train_error": _combine([relative_error(cv, x.test.stress, x.train) for cv, x in zip(curves, tests)]),
             "heldout_error": _combine([relative_error(cv, x.test.stress, x.held) for cv, x in zip(curves, tests)]),
+            "heldout_error_per_packing": per_packing,
             "packing_spread": _combine(spreads),
         }
     for c in cals:
@@ -599,6 +608,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         v = verified[c.model.name]
         s["calibration_train_error"], s["calibration_heldout_error"] = s["train_error"], s["heldout_error"]
         s["train_error"], s["heldout_error"] = v["train_error"], v["heldout_error"]
+        s["heldout_error_per_packing"] = v["heldout_error_per_packing"]
         return s
 
     bsum = verified_summary(base)

@@ -13,10 +13,15 @@ Data from the baseline itself must select nothing.
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
+
 import pytest
 
 from engine.diagnosis import DiagnosisOptions, run_diagnosis
 from engine.diagnosis.synthetic import synthesize
+from engine.jsonsafe import plain
 
 pytestmark = pytest.mark.slow
 
@@ -39,6 +44,14 @@ TRUE_MODULUS = 5e3
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
 TESTS = [{"id": "slow", "platen_speed": 1e-3 * HEIGHT}, {"id": "mid", "platen_speed": 3e-3 * HEIGHT}, {"id": "fast", "platen_speed": 1e-2 * HEIGHT}]
 OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iterations=3)
+
+
+def _keep(name, r):
+    """Write the whole diagnosis to $GELSWEEP_DIAGNOSIS_DUMP/<name>.json when set, to study a run afterwards."""
+    folder = os.environ.get("GELSWEEP_DIAGNOSIS_DUMP")
+    if folder:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        (Path(folder) / f"{name}.json").write_text(json.dumps(plain({k: v for k, v in r.items() if k != "curves"}), indent=1))
 
 
 def _summary(r):
@@ -73,6 +86,7 @@ def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
     fixed = dict(FIXED, **mode)
     ms = synthesize(fixed, {"modulus": TRUE_MODULUS, param: value}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
     r = run_diagnosis(ms, DiagnosisOptions(fixed=fixed, **OPTIONS), device=device)
+    _keep(candidate, r)
     print(candidate, r["cause"], r["baseline_error"], r["extended_error"], _summary(r))
     assert r["cause"] == candidate, _summary(r)
     assert r["parameters"][param] == pytest.approx(value, rel=0.25)
@@ -82,6 +96,7 @@ def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
 def test_engine_baseline_data_select_nothing(device):
     ms = synthesize(FIXED, {"modulus": TRUE_MODULUS}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
     r = run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, **OPTIONS), device=device)
+    _keep("baseline", r)
     print("null", r["cause"], r["baseline"]["parameters"], _summary(r))
     assert r["cause"] is None, _summary(r)
     assert r["baseline"]["parameters"]["modulus"] == pytest.approx(TRUE_MODULUS, rel=0.25)
