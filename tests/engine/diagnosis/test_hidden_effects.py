@@ -69,7 +69,14 @@ def _summary(r):
 # - unconfined: packing noise 9.4 %, shape noise ~8.5 %; adhesion 200 Pa raises the stress
 #   ×2.9 (shape 24 %), rolling resistance 0.3 ×1.32 (the strength plateau, which the modulus
 #   does not set).
+# - platen friction 0.8 against the walls' 0.1 (quasi-static speed-up, 2 packings): the stress
+#   moves by 0-8 %, no more than the packing noise, confined, unconfined, and unconfined with
+#   adhesion 200 Pa; free discs roll along a platen instead of sliding on it. With rolling
+#   resistance 0.3 as well (unconfined, adhesion 200 Pa) it raises the stress ×1.10-1.19 on
+#   both packings: the test where platen friction acts, with both held at their values in the
+#   baseline the analysis is given.
 UNCONFINED = {"mode": "unconfined"}
+PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3}
 
 
 @pytest.mark.parametrize(
@@ -79,7 +86,7 @@ UNCONFINED = {"mode": "unconfined"}
         ("viscoelastic_contact", "relaxation_time", 3.0, {}),
         ("rolling_resistance", "rolling_friction", 0.3, UNCONFINED),
         ("cohesion", "adhesion", 200.0, UNCONFINED),
-        ("platen_friction", "platen_friction", 0.8, {}),
+        ("platen_friction", "platen_friction", 0.8, PLATENS_GRIP),
     ],
 )
 def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
