@@ -75,6 +75,14 @@ def _summary(r):
 #   resistance 0.3 as well (unconfined, adhesion 200 Pa) it raises the stress ×1.10-1.19 on
 #   both packings: the test where platen friction acts, with both held at their values in the
 #   baseline the analysis is given.
+# First GPU run (H100, 2 + 2 packings, before the platen test moved): baseline data selected
+# nothing (E_c 5.08 kPa); the Maxwell arm and adhesion were named with τ = 14.4 s and 98 Pa;
+# the power law was not named (m = 1.19, its gain below the packing noise); rolling
+# resistance was taken for cohesion. Measured on CPU after it, common packings at the
+# speed-up: after each packing's best scale factor, two packings' curves still differ by
+# 3.7-4 % in shape; m = 1.5 changes the shape by 9.5 %, m = 2 by 14 % but with 7.3 % between
+# packings, and the run's (τ 14.4 s, E_c 4.14 kPa) differs from the truth by 7 % RMS. The
+# recoveries are limited by packing noise: more packings per curve, not larger effects.
 UNCONFINED = {"mode": "unconfined"}
 PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3}
 
