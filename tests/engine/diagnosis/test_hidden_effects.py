@@ -126,5 +126,6 @@ def test_engine_grain_size_names_the_stiffness_law(device):
     ms = synthesize(dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=0.1, seeds=(1000,), noise=0.03, device=device)
     opts = DiagnosisOptions(fixed=fixed, calibrate={"modulus": (1e5, 3e7)}, candidates=("stiffness_law", "power_law_stiffness", "platen_friction"), seeds=OPTIONS["seeds"], samples=OPTIONS["samples"], iterations=3)
     r = run_diagnosis(ms, opts, device=device)
+    _keep("grain_size", r)
     print("grain size", r["cause"], _summary(r))
     assert r["cause"] == "stiffness_law", _summary(r)
