@@ -41,7 +41,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
     Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
     Param("platen_friction", -1.0, "-", "friction coefficient of the two platens during the test; < 0: same as wall_friction", float, low=-1.0),
-    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate)", str),
+    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law, for at most 5x the fall time", str),
 )
 
 
@@ -252,7 +252,12 @@ def _build(case: Case) -> _World:
     fall = math.sqrt(2.0 * H / g)
     check = 100
     min_settle = int(fall / dt) if mat.gravity > 0 else check
-    max_settle = max(20 * min_settle, 20000)
+    # a packing read from CSV is settled already and only re-settles at this run's contact
+    # law. At a stiffer E_c than it was made at, frictionless creep keeps the unbalanced force
+    # a few 1e-3 of the weight for tens of thousands of steps (measured: 0.006 after 20 000
+    # steps at 30 kPa from a 5.5 kPa packing, 0.002 after 82 000), and in a batch the slowest
+    # world sets everyone's pace; so its re-settle ends at 5 × the fall time at the latest
+    max_settle = max((5 if p["packing"] else 20) * min_settle, 20000)
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])

@@ -175,3 +175,22 @@ def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
         assert a[:, 1].min() >= 0 and a[:, 1].max() <= TINY["height"]
     r = SC.run([case("from_packing", mode="unconfined", packing=together[0])], device="cpu")[0]
     assert r.status == "done", r.error
+
+
+def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
+    # A CSV packing is settled already; at another contact law it only re-settles, and its
+    # world must not hold a batch for the 20 fall times a fresh genesis may take. With a
+    # tolerance no settle can meet, the re-settle ends at 5 × min_settle, where min_settle =
+    # fall time sqrt(2H/g) / dt (plus the one relaxation step and one floater check of 200).
+    from engine.scenarios.compression import CompressionBatch, _build, make_packings
+
+    (path,) = make_packings([case("p")], "cpu", tmp_path)
+    w = _build(case("stiff", packing=path, modulus=3e4, settle_tolerance=1e-12))
+    min_settle, max_settle = w.cfg_i[3], w.cfg_i[4]
+    assert max_settle == max(5 * min_settle, 20000)
+    w.cfg_i[15] = 1  # stop when the specimen is made
+    cb = CompressionBatch([w], "cpu")
+    cb.run_genesis(cb.max_steps, 500)
+    steps = int(cb.batch.world_step.numpy()[0])
+    assert max_settle < steps <= max_settle + 1 + 200 + 1, steps
+    assert _build(case("fresh", modulus=3e4)).cfg_i[4] == max(20 * min_settle, 20000)
