@@ -83,6 +83,11 @@ def _summary(r):
 # 3.7-4 % in shape; m = 1.5 changes the shape by 9.5 %, m = 2 by 14 % but with 7.3 % between
 # packings, and the run's (τ 14.4 s, E_c 4.14 kPa) differs from the truth by 7 % RMS. The
 # recoveries are limited by packing noise: more packings per curve, not larger effects.
+# Unconfined without cohesion the specimen slumps under its own weight (40-60 Pa): the
+# baseline's error against E_c is not monotonic and changes with the packings (at 15 kPa 0.12
+# on one pair, 0.33 on another), so E_c is not identifiable and the rolling test can name the
+# wrong cause; rolling resistance raises the slump ×1.16-1.34 (spread 7.5-10 %) but a
+# cohesive specimen (adhesion 200 Pa) by 0 to −9 %.
 UNCONFINED = {"mode": "unconfined"}
 PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3}
 
