@@ -41,7 +41,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
     Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
     Param("platen_friction", -1.0, "-", "friction coefficient of the two platens during the test; < 0: same as wall_friction", float, low=-1.0),
-    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law, for at most 5x the fall time", str),
+    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law, for at most 5 fall times or 20 000 steps, whichever is more", str),
 )
 
 
@@ -256,7 +256,8 @@ def _build(case: Case) -> _World:
     # law. At a stiffer E_c than it was made at, frictionless creep keeps the unbalanced force
     # a few 1e-3 of the weight for tens of thousands of steps (measured: 0.006 after 20 000
     # steps at 30 kPa from a 5.5 kPa packing, 0.002 after 82 000), and in a batch the slowest
-    # world sets everyone's pace; so its re-settle ends at 5 × the fall time at the latest
+    # world sets everyone's pace; so its re-settle ends after 5 fall times (or the 20 000-step
+    # floor) at the latest
     max_settle = max((5 if p["packing"] else 20) * min_settle, 20000)
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1

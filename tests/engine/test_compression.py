@@ -180,17 +180,21 @@ def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
 def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     # A CSV packing is settled already; at another contact law it only re-settles, and its
     # world must not hold a batch for the 20 fall times a fresh genesis may take. With a
-    # tolerance no settle can meet, the re-settle ends at 5 × min_settle, where min_settle =
-    # fall time sqrt(2H/g) / dt (plus the one relaxation step and one floater check of 200).
+    # tolerance no settle can meet, the re-settle ends at the first check (every 100 steps)
+    # at or after 5 × min_settle, where min_settle = fall time sqrt(2H/g) / dt; the floater
+    # phase then checks once, 200 steps on, and the world is done. Stiff enough that 5 fall
+    # times exceed the 20 000-step floor, so the 5× branch is the one tested.
     from engine.scenarios.compression import CompressionBatch, _build, make_packings
 
     (path,) = make_packings([case("p")], "cpu", tmp_path)
-    w = _build(case("stiff", packing=path, modulus=3e4, settle_tolerance=1e-12))
+    w = _build(case("stiff", packing=path, modulus=2e5, settle_tolerance=1e-12))
     min_settle, max_settle = w.cfg_i[3], w.cfg_i[4]
-    assert max_settle == max(5 * min_settle, 20000)
+    assert 5 * min_settle > 20000 and max_settle == 5 * min_settle
     w.cfg_i[15] = 1  # stop when the specimen is made
     cb = CompressionBatch([w], "cpu")
     cb.run_genesis(cb.max_steps, 500)
     steps = int(cb.batch.world_step.numpy()[0])
-    assert max_settle < steps <= max_settle + 1 + 200 + 1, steps
-    assert _build(case("fresh", modulus=3e4)).cfg_i[4] == max(20 * min_settle, 20000)
+    settle_end = -(-max_settle // 100) * 100
+    assert settle_end <= steps <= settle_end + 200, (steps, settle_end)
+    fresh = _build(case("fresh", modulus=2e5))
+    assert fresh.cfg_i[4] == max(20 * fresh.cfg_i[3], 20000)

@@ -33,12 +33,13 @@ pytestmark = pytest.mark.slow
 # modulus (baseline held-out error 7 %, no candidate beats the noise). Frictional, so that
 # rolling resistance and platen friction have something to act on.
 HEIGHT = 10e-3
-# The platen runs at the quasi-static speed-up (inertial number 1e-3, SPEC §6), with relaxation
-# times scaled by the same factor, so every test costs ~7 000 load steps instead of 0.37-3.7 M
-# (at 1e-3 /s nominal a batch would run 17 min on a GPU). Measured on CPU at this size, common
-# packings: with τ = 0 the 1e-3 and 1e-2 /s curves are then identical, and τ = 3 s raises the
-# stress at strain 0.1 by ×1.36 at 1e-2 /s (×1.39 without the speed-up) and ×1.08 at 1e-3 /s.
-FIXED = {"width": 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1, "max_inertial_number": 1e-3}
+# The analysis (and so synthesize) runs every test at the quasi-static speed-up unless told
+# otherwise (inertial number 1e-3, relaxation times scaled by the same factor), so every test
+# costs ~7 000 load steps instead of 0.37-3.7 M at the nominal speeds. Measured on CPU at this
+# size, common packings: with τ = 0 the 1e-3 and 1e-2 /s curves are then identical, and τ = 3 s
+# raises the stress at strain 0.1 by ×1.36 at 1e-2 /s (×1.39 without the speed-up) and ×1.08
+# at 1e-3 /s.
+FIXED = {"width": 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
 TRUE_MODULUS = 5e3
 # strain rates 1e-3, 3e-3, 1e-2 /s; with τ = 3 s the Maxwell arm's plateau (ε̇τ = 0.003-0.03)
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
