@@ -24,6 +24,8 @@ from .contact import (
     vdw_force,
 )
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 RUNNING = wp.constant(0)
 FAIL_OVERLAP = wp.constant(2)
 WALL_SLOTS = wp.constant(4)
@@ -91,15 +93,15 @@ def eval_bridges(
     particle_nbridge_next[i] = cnt
 
 
-def _make_eval_contacts(extensions: bool):
-    """The contact kernel, compiled with or without the model extensions.
+def _make_eval_contacts(extensions: bool, cohesion: bool):
+    """The contact kernel, compiled with or without the model extensions and cohesion.
 
-    Batches that use none of them (the common case) run the variant without their code:
-    the extra registers of the extended one cost ~40 % of the contact kernel's throughput
-    on an H100.
+    Batches that use neither (the common case) run the variant without their code: the
+    extra registers of the extended one cost ~40 % of the contact kernel's throughput on
+    an H100, and fewer registers let more threads hide the neighbour gathers.
     """
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", enable_backward=False)
     def eval_contacts(
         particle_world: wp.array(dtype=int),
         particle_active: wp.array(dtype=int),
@@ -180,13 +182,24 @@ def _make_eval_contacts(extensions: bool):
         kn_ks = world_kn_ks[w]
         dashpot = world_dashpot[w]
         olim = world_overlap_limit[w]
-        cap = world_capillary[w]
-        wc = world_water_content[w]
-        gamma = world_gamma[w]
-        theta = world_theta[w]
-        vdw = world_vdw[w]
-        hamaker = world_hamaker[w]
-        z0 = world_z0[w]
+        # cohesion laws, compiled out (constant off) for batches where no world uses them
+        cap = int(0)
+        vdw = int(0)
+        coh_walls = int(0)
+        wc = float(0.0)
+        gamma = float(0.0)
+        theta = float(0.0)
+        hamaker = float(0.0)
+        z0 = float(0.0)
+        if wp.static(cohesion):
+            cap = world_capillary[w]
+            vdw = world_vdw[w]
+            coh_walls = world_wall_cohesion[w]
+            wc = world_water_content[w]
+            gamma = world_gamma[w]
+            theta = world_theta[w]
+            hamaker = world_hamaker[w]
+            z0 = world_z0[w]
         # model extensions, held off (ext_on = 0) while a scenario makes its specimen
         expo = float(1.0)
         tau = float(0.0)
@@ -215,7 +228,9 @@ def _make_eval_contacts(extensions: bool):
         mu = world_mu_now[w]
         vi = particle_v[i]
         wi = particle_w[i]
-        nbi = particle_nbridge_next[i]
+        nbi = int(0)
+        if wp.static(cohesion):
+            nbi = particle_nbridge_next[i]
         for s in range(nbr_count[i]):
             slot = base + s * stride
             j = nbr_index[slot]
@@ -329,7 +344,6 @@ def _make_eval_contacts(extensions: bool):
 
         # walls: a wall contact is a pair with a mirror particle of the same radius
         mu_w = world_mu_wall_now[w]
-        coh_walls = world_wall_cohesion[w]
         pbase = i
         touched = int(0)
         ws = world_wall_start[w]
@@ -444,7 +458,8 @@ def _make_eval_contacts(extensions: bool):
                     if hist:
                         pw_aux[pbase + q * stride] = wp.vec2(0.0, 0.0)
         # the bridge counts of this step become the next step's "previous" counts
-        particle_nbridge[i] = particle_nbridge_next[i]
+        if wp.static(cohesion):
+            particle_nbridge[i] = particle_nbridge_next[i]
 
         particle_f[i] = f
         particle_t[i] = tq
@@ -454,8 +469,9 @@ def _make_eval_contacts(extensions: bool):
     return eval_contacts
 
 
-eval_contacts = _make_eval_contacts(True)
-eval_contacts_plain = _make_eval_contacts(False)
+eval_contacts = _make_eval_contacts(True, True)
+eval_contacts_cohesive = _make_eval_contacts(False, True)
+eval_contacts_plain = _make_eval_contacts(False, False)
 
 
 @wp.kernel

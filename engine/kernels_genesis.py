@@ -11,6 +11,8 @@ import warp as wp
 
 from .contact import particle_mass
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 
 @wp.func
 def unbalanced_force_ratio(

@@ -4,6 +4,8 @@ import warp as wp
 
 from .contact import particle_inertia, particle_mass
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 RUNNING = wp.constant(0)
 FAIL_NAN = wp.constant(1)
 FAIL_ESCAPED = wp.constant(3)

@@ -10,6 +10,8 @@ and whenever the rebuild happens (partners out of contact add exact zeros).
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 RUNNING = wp.constant(0)
 FAIL_CELL_OVERFLOW = wp.constant(5)
 FAIL_ROW_OVERFLOW = wp.constant(4)

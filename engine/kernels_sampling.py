@@ -20,6 +20,8 @@ from .contact import normal_stiffness, particle_mass, perp
 
 from .kernels_genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 __all__ = ["eval_contact_stats", "ContactSampler", "force_chain_ratio", "unbalanced_force_ratio"]
 
 

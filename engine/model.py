@@ -249,6 +249,7 @@ class Batch:
         self.world_range = per_world([s.reach() for s in worlds], float)
         coh = [s.cohesion or Cohesion() for s in worlds]
         self.any_capillary = any(c.capillary for c in coh)
+        self.any_cohesion = any(c.capillary or c.vdw for c in coh)
         self.world_capillary = per_world([int(c.capillary) for c in coh], int)
         self.world_water_content = per_world([c.water_content for c in coh], float)
         self.world_gamma = per_world([c.surface_tension for c in coh], float)

@@ -16,6 +16,8 @@ from . import kernels_integrate as ki
 from . import kernels_neighbors as kn
 from .model import FAIL_REASONS, Batch
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 __all__ = ["Simulator", "RUNNING", "DONE", "FAILED"]
 
 RUNNING, DONE, FAILED = 0, 1, 2
@@ -112,8 +114,9 @@ class Simulator:
         self._graph = None
         self._graph_steps = 0
         self.steps_taken = 0
-        # compile in the model extensions only where a world (or a wall's own friction) uses them
-        self.extensions = batch.any_extension or (batch.wall_count > 0 and bool(np.any(batch.wall_mu.numpy() >= 0)))
+        # compile in the model extensions and cohesion only where a world (or a wall's own friction) uses them
+        extensions = batch.any_extension or (batch.wall_count > 0 and bool(np.any(batch.wall_mu.numpy() >= 0)))
+        self.contact_kernel = kc.eval_contacts if extensions else kc.eval_contacts_cohesive if batch.any_cohesion else kc.eval_contacts_plain
 
     # -- one step -----------------------------------------------------------------
     def step(self) -> None:
@@ -172,7 +175,7 @@ class Simulator:
             )
         if N:
             wp.launch(
-                kc.eval_contacts if self.extensions else kc.eval_contacts_plain,
+                self.contact_kernel,
                 N,
                 inputs=[
                     b.particle_world, b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius,

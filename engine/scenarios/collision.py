@@ -16,6 +16,8 @@ from ..params import Param, material_from, material_params
 from .base import Case, Scenario, require
 from .common import run_batch, with_overrides
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 PARAMS = with_overrides(material_params(), cor=0.5, gravity=0.0, local_damping=0.0, timestep_factor=0.0025) + (
     Param("radius_a", 0.2e-3, "m", "radius of disc a", float, low=0.0, low_open=True),
     Param("radius_b", 0.2e-3, "m", "radius of disc b", float, low=0.0, low_open=True),

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import warp as wp
 
+from .. import kernels_contact as kc
 from ..kernels_genesis import genesis_phase
 from ..solver import restart_wall_at_height
 from ..genesis import jittered_positions, particle_count, random_radii, read_packing
@@ -20,6 +21,8 @@ from ..model import WorldSpec, critical_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
 from .common import run_batch
+
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
 GROW, SETTLE, FLOAT, LOAD = 0, 1, 2, 3
 GENESIS_DAMPING = 0.7  # strong local damping while the specimen is made: only its end state matters
@@ -299,7 +302,7 @@ class CompressionBatch:
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
         self.sim = Simulator(batch, self.update)
         if any(w.params["platen_friction"] >= 0 for w in worlds):
-            self.sim.extensions = True  # the platens' own friction is set on the device, at loading
+            self.sim.contact_kernel = kc.eval_contacts  # the platens' own friction is set on the device, at loading
         self.max_steps = max(w.max_steps for w in worlds)
 
     def update(self, sim) -> None:

@@ -55,6 +55,8 @@ from ..params import Param, cohesion_from, cohesion_params, material_from, mater
 from .base import Case, Scenario, require
 from .common import run_batch
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 GROW, SETTLE, EXTRUDE = 0, 1, 2
 GENESIS_DAMPING = 0.7  # strong local damping while the syringe is filled: only its end state matters
 PISTON_GAP = 0.25  # the piston starts this many mean radii above the highest particle [-]

@@ -21,6 +21,8 @@ from ..params import Param, cohesion_from, cohesion_params, material_from, mater
 from .base import Case, Scenario, require
 from .common import run_batch, with_overrides
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
+
 GROW, SETTLE, COLLAPSE = 0, 1, 2
 GENESIS_DAMPING = 0.7
 
