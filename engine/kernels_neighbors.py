@@ -15,6 +15,7 @@ wp.set_module_options({"enable_backward": False})  # no gradients are taken: ski
 RUNNING = wp.constant(0)
 FAIL_CELL_OVERFLOW = wp.constant(5)
 FAIL_ROW_OVERFLOW = wp.constant(4)
+ROW_MAX = wp.constant(16)  # the most partners a neighbour row can hold (Batch's row_capacity is at most this)
 
 
 @wp.kernel
@@ -145,6 +146,11 @@ def build_neighbor_rows(
     gn = world_grid_n[w]
     cc = cell_coord(xi, world_grid_lo[w], world_cell_size[w], gn[0], gn[1])
     reach = world_skin[w] + world_range[w]
+    # the row is built and kept sorted by partner index in a local vector (registers or
+    # thread-local memory), not in the strided global rows: the insertion sort's chain of
+    # dependent reads and writes then stays on the chip. Sorted rows make the summation
+    # order depend on this world only, and let one merge walk carry the history over.
+    row = wp.vector(length=ROW_MAX, dtype=int)
     cnt = int(0)
     for dy in range(-1, 2):
         for dx in range(-1, 2):
@@ -158,24 +164,18 @@ def build_neighbor_rows(
                     if j != i:
                         if wp.length(particle_x[j] - xi) < ri + particle_radius[j] + reach:
                             if cnt < row_capacity:
-                                tmp_index[base + cnt * stride] = j
+                                p = cnt
+                                while p > 0 and row[p - 1] > j:
+                                    row[p] = row[p - 1]
+                                    p -= 1
+                                row[p] = j
                                 cnt += 1
                             else:
                                 wp.atomic_max(world_fail, w, FAIL_ROW_OVERFLOW)
-    # insertion sort by partner index: the summation order then depends on this world only
-    for s in range(1, cnt):
-        key = tmp_index[base + s * stride]
-        p = s - 1
-        while p >= 0 and tmp_index[base + p * stride] > key:
-            tmp_index[base + (p + 1) * stride] = tmp_index[base + p * stride]
-            p -= 1
-        tmp_index[base + (p + 1) * stride] = key
-    # carry contact history over from the old row, matched by partner id: both rows are
-    # sorted by partner index, so one merge walk finds every match
     old_n = nbr_count[i]
     q = int(0)
     for s in range(cnt):
-        j = tmp_index[base + s * stride]
+        j = row[s]
         sh = float(0.0)
         st = int(0)
         ax = wp.vec2(0.0, 0.0)
@@ -185,6 +185,7 @@ def build_neighbor_rows(
             sh = nbr_shear[base + q * stride]
             st = nbr_state[base + q * stride]
             ax = nbr_aux[base + q * stride]
+        tmp_index[base + s * stride] = j
         tmp_shear[base + s * stride] = sh
         tmp_state[base + s * stride] = st
         tmp_aux[base + s * stride] = ax

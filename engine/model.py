@@ -110,7 +110,10 @@ class Batch:
         import warp as wp
 
         from .contact import DASHPOT_CODES, LAW_CODES, MASS_CODES
+        from .kernels_neighbors import ROW_MAX
 
+        if not 1 <= row_capacity <= int(ROW_MAX):
+            raise ValueError(f"row_capacity: must be 1-{int(ROW_MAX)} partners (the neighbour kernel's local row); got {row_capacity}")
         self.device = device
         self.worlds = worlds
         self.world_count = W = len(worlds)
