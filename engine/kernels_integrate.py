@@ -3,6 +3,7 @@
 import warp as wp
 
 from .contact import particle_inertia, particle_mass
+from .kernels_neighbors import needs_rebuild
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -41,12 +42,16 @@ def integrate_particles(
     world_lo: wp.array(dtype=wp.vec2),
     world_hi: wp.array(dtype=wp.vec2),
     world_escape_remove: wp.array(dtype=int),
+    particle_x_ref: wp.array(dtype=wp.vec2),
+    particle_r_ref: wp.array(dtype=float),
+    world_skin: wp.array(dtype=float),
     # outputs
     particle_active: wp.array(dtype=int),
     particle_x: wp.array(dtype=wp.vec2),
     particle_v: wp.array(dtype=wp.vec2),
     particle_w: wp.array(dtype=float),
     particle_radius: wp.array(dtype=float),
+    world_force_rebuild: wp.array(dtype=int),
     world_fail: wp.array(dtype=int),
 ):
     i = wp.tid()
@@ -81,7 +86,12 @@ def integrate_particles(
             particle_active[i] = 0
         else:
             wp.atomic_max(world_fail, w, FAIL_ESCAPED)
+    r = particle_radius0[i] * particle_growth[i] * world_radius_scale[w]
     particle_x[i] = x
     particle_v[i] = v
     particle_w[i] = om
-    particle_radius[i] = particle_radius0[i] * particle_growth[i] * world_radius_scale[w]
+    particle_radius[i] = r
+    # the next step's rebuild test, made here where x and r are at hand (nothing moves or
+    # grows a particle between this kernel and the next step's neighbour update)
+    if particle_active[i] != 0 and needs_rebuild(x, r, particle_x_ref[i], particle_r_ref[i], world_skin[w]):
+        world_force_rebuild[w] = 1

@@ -29,38 +29,10 @@ def reset_rebuild_flags(
     world_force_rebuild[w] = 0
 
 
-@wp.kernel
-def eval_rebuild_need(
-    particle_world: wp.array(dtype=int),
-    particle_active: wp.array(dtype=int),
-    particle_x: wp.array(dtype=wp.vec2),
-    particle_radius: wp.array(dtype=float),
-    particle_x_ref: wp.array(dtype=wp.vec2),
-    particle_r_ref: wp.array(dtype=float),
-    world_status: wp.array(dtype=int),
-    world_skin: wp.array(dtype=float),
-    # outputs
-    world_rebuild: wp.array(dtype=int),
-):
-    i = wp.tid()
-    w = particle_world[i]
-    if world_status[w] != RUNNING or particle_active[i] == 0:
-        return
-    moved = wp.length(particle_x[i] - particle_x_ref[i]) + (particle_radius[i] - particle_r_ref[i])
-    if moved > 0.5 * world_skin[w]:
-        world_rebuild[w] = 1
-
-
-@wp.kernel
-def clear_cells(
-    cell_world: wp.array(dtype=int),
-    world_rebuild: wp.array(dtype=int),
-    # outputs
-    cell_count: wp.array(dtype=int),
-):
-    c = wp.tid()
-    if world_rebuild[cell_world[c]] != 0:
-        cell_count[c] = 0
+@wp.func
+def needs_rebuild(x: wp.vec2, r: float, x_ref: wp.vec2, r_ref: float, skin: float):
+    """True once a particle has moved, or grown, by more than half the skin since its row was built."""
+    return wp.length(x - x_ref) + (r - r_ref) > 0.5 * skin
 
 
 @wp.func
@@ -199,6 +171,10 @@ def commit_neighbor_rows(
     particle_radius: wp.array(dtype=float),
     world_status: wp.array(dtype=int),
     world_rebuild: wp.array(dtype=int),
+    world_grid_lo: wp.array(dtype=wp.vec2),
+    world_grid_n: wp.array(dtype=wp.vec2i),
+    world_cell_size: wp.array(dtype=float),
+    world_cell_start: wp.array(dtype=int),
     row_capacity: int,
     tmp_count: wp.array(dtype=int),
     tmp_index: wp.array(dtype=int),
@@ -213,11 +189,17 @@ def commit_neighbor_rows(
     nbr_aux: wp.array(dtype=wp.vec2),
     particle_x_ref: wp.array(dtype=wp.vec2),
     particle_r_ref: wp.array(dtype=float),
+    cell_count: wp.array(dtype=int),
 ):
     i = wp.tid()
     w = particle_world[i]
     if world_rebuild[w] == 0 or world_status[w] != RUNNING:
         return
+    # the rows are built, so the cells are done with: each particle empties its own, which
+    # leaves the whole grid empty for the next rebuild without a pass over every cell
+    gn = world_grid_n[w]
+    cc = cell_coord(particle_x[i], world_grid_lo[w], world_cell_size[w], gn[0], gn[1])
+    cell_count[world_cell_start[w] + cc[1] * gn[0] + cc[0]] = 0
     n = tmp_count[i]
     base = i
     stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)

@@ -126,14 +126,6 @@ class Simulator:
         K = b.row_capacity
         wp.launch(kn.reset_rebuild_flags, W, inputs=[b.world_force_rebuild], outputs=[b.world_rebuild], device=d)
         if N:
-            wp.launch(
-                kn.eval_rebuild_need,
-                N,
-                inputs=[b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.particle_x_ref, b.particle_r_ref, b.world_status, b.world_skin],
-                outputs=[b.world_rebuild],
-                device=d,
-            )
-            wp.launch(kn.clear_cells, b.cell_count_total, inputs=[b.cell_world, b.world_rebuild], outputs=[b.cell_count], device=d)
             grid = [b.world_grid_lo, b.world_grid_n, b.world_cell_size, b.world_cell_start]
             wp.launch(
                 kn.bin_particles,
@@ -156,8 +148,8 @@ class Simulator:
             wp.launch(
                 kn.commit_neighbor_rows,
                 N,
-                inputs=[b.particle_world, b.particle_x, b.particle_radius, b.world_status, b.world_rebuild, K, b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state, b.tmp_aux],
-                outputs=[b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state, b.nbr_aux, b.particle_x_ref, b.particle_r_ref],
+                inputs=[b.particle_world, b.particle_x, b.particle_radius, b.world_status, b.world_rebuild, *grid, K, b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state, b.tmp_aux],
+                outputs=[b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state, b.nbr_aux, b.particle_x_ref, b.particle_r_ref, b.cell_count],
                 device=d,
             )
         if b.wall_count:
@@ -202,8 +194,9 @@ class Simulator:
                     b.particle_world, b.particle_radius0, b.particle_growth, b.particle_f, b.particle_t, b.world_status,
                     b.world_dt, b.world_gravity_now, b.world_alpha_now, b.world_density, b.world_thickness,
                     b.world_mass_model, b.world_rotation, b.world_radius_scale, b.world_lo, b.world_hi, b.world_escape_remove,
+                    b.particle_x_ref, b.particle_r_ref, b.world_skin,
                 ],
-                outputs=[b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius, b.world_fail],
+                outputs=[b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius, b.world_force_rebuild, b.world_fail],
                 device=d,
             )
         wp.launch(freeze_failed_worlds, W, inputs=[b.world_fail], outputs=[b.world_status], device=d)
