@@ -18,17 +18,6 @@ FAIL_ROW_OVERFLOW = wp.constant(4)
 ROW_MAX = wp.constant(16)  # the most partners a neighbour row can hold (Batch's row_capacity is at most this)
 
 
-@wp.kernel
-def reset_rebuild_flags(
-    world_force_rebuild: wp.array(dtype=int),
-    # outputs
-    world_rebuild: wp.array(dtype=int),
-):
-    w = wp.tid()
-    world_rebuild[w] = world_force_rebuild[w]
-    world_force_rebuild[w] = 0
-
-
 @wp.func
 def needs_rebuild(x: wp.vec2, r: float, x_ref: wp.vec2, r_ref: float, skin: float):
     """True once a particle has moved, or grown, by more than half the skin since its row was built."""

@@ -272,7 +272,7 @@ class Batch:
 
         self.world_status = wp.zeros(W, dtype=int, device=device)
         self.world_fail = wp.zeros(W, dtype=int, device=device)
-        self.world_rebuild = wp.zeros(W, dtype=int, device=device)
-        self.world_force_rebuild = arr(np.ones(W, i32), int)
+        self.world_rebuild = arr(np.ones(W, i32), int)  # every world builds its rows at the first step
+        self.world_force_rebuild = wp.zeros(W, dtype=int, device=device)
         self.world_time = wp.zeros(W, dtype=wp.float64, device=device)
         self.world_step = wp.zeros(W, dtype=int, device=device)

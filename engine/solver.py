@@ -34,8 +34,13 @@ def advance_world_time(
     # outputs
     world_time: wp.array(dtype=wp.float64),
     world_step: wp.array(dtype=int),
+    world_force_rebuild: wp.array(dtype=int),
+    world_rebuild: wp.array(dtype=int),
 ):
     w = wp.tid()
+    # the next step's rebuild flag, raised by this step's integrator (one launch fewer a step)
+    world_rebuild[w] = world_force_rebuild[w]
+    world_force_rebuild[w] = 0
     if world_status[w] != 0:
         return
     world_time[w] = world_time[w] + wp.float64(world_dt[w])
@@ -124,7 +129,6 @@ class Simulator:
         d = self.device
         N, W = b.particle_count, b.world_count
         K = b.row_capacity
-        wp.launch(kn.reset_rebuild_flags, W, inputs=[b.world_force_rebuild], outputs=[b.world_rebuild], device=d)
         if N:
             grid = [b.world_grid_lo, b.world_grid_n, b.world_cell_size, b.world_cell_start]
             wp.launch(
@@ -202,7 +206,7 @@ class Simulator:
         wp.launch(freeze_failed_worlds, W, inputs=[b.world_fail], outputs=[b.world_status], device=d)
         if self.world_update is not None:
             self.world_update(self)
-        wp.launch(advance_world_time, W, inputs=[b.world_status, b.world_dt], outputs=[b.world_time, b.world_step], device=d)
+        wp.launch(advance_world_time, W, inputs=[b.world_status, b.world_dt], outputs=[b.world_time, b.world_step, b.world_force_rebuild, b.world_rebuild], device=d)
         if b.wall_count:
             wp.launch(
                 integrate_walls,
