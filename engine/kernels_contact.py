@@ -93,15 +93,16 @@ def eval_bridges(
     particle_nbridge_next[i] = cnt
 
 
-def _make_eval_contacts(extensions: bool, cohesion: bool):
+def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | None = None):
     """The contact kernel, compiled with or without the model extensions and cohesion.
 
     Batches that use neither (the common case) run the variant without their code: the
     extra registers of the extended one cost ~40 % of the contact kernel's throughput on
-    an H100, and fewer registers let more threads hide the neighbour gathers.
+    an H100. The kernel is bound by the latency of its neighbour gathers, so it gains from
+    more resident threads: ``max_registers`` caps the registers per thread on CUDA.
     """
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, cuda_max_registers=max_registers)
     def eval_contacts(
         particle_world: wp.array(dtype=int),
         particle_active: wp.array(dtype=int),
@@ -471,7 +472,10 @@ def _make_eval_contacts(extensions: bool, cohesion: bool):
 
 eval_contacts = _make_eval_contacts(True, True)
 eval_contacts_cohesive = _make_eval_contacts(False, True)
-eval_contacts_plain = _make_eval_contacts(False, False)
+# 87 registers uncapped on sm_90: two 256-thread blocks per SM; at 64, four. Measured on an
+# H200 (same batch, one warm machine): 1.78e9 → 2.00e9 particle-steps/s at 256 worlds, 2.11e9 →
+# 2.68e9 at 1024 (80 registers: 1.91e9 and 2.50e9)
+eval_contacts_plain = _make_eval_contacts(False, False, max_registers=64)
 
 
 @wp.kernel
