@@ -1,0 +1,40 @@
+"""Batch construction limits and the neighbour-row rebuild, without a scenario."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine.model import Batch, WorldSpec, critical_timestep
+from engine.params import Material
+
+from dem_helpers import run_free
+
+R = 1e-4
+
+
+def test_row_capacity_beyond_the_local_row_is_rejected_by_name():
+    mat = Material(gravity=0.0)
+    spec = WorldSpec(mat, np.array([[0.0, 0.0]]), np.array([R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=1e-6)
+    for bad in (0, 17):
+        with pytest.raises(ValueError, match="row_capacity"):
+            Batch([spec], row_capacity=bad)
+
+
+def test_a_disc_crossing_many_skins_still_meets_its_target(device):
+    # A disc starts 40 R from a resting one (far beyond the skin of 0.2 R, so the two are not
+    # in each other's rows) and moves at v0 towards it, no gravity, no damping. Its rows must
+    # be rebuilt on the way (about every 0.1 R of travel) or it passes straight through.
+    # Reference, linear contact with e = 0.5 and equal masses: momentum conservation and
+    # v_b - v_a = e·v0 after the impact give v_b = (1 + e)/2 · v0 = 0.75 v0, exact up to the
+    # leapfrog dashpot's O(dt/t_c) lag: dt = 0.02 dt_crit spans ~150 steps of contact, so
+    # 2 % is a loose bound.
+    mat = Material(gravity=0.0, local_damping=0.0, cor=0.5)
+    v0 = 0.1
+    x = np.array([[-40 * R, 0.0], [0.0, 0.0]])
+    dt = 0.02 * critical_timestep(mat, R, R)
+    spec = WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=dt, v=np.array([[v0, 0.0], [0.0, 0.0]]))
+    travel_steps = int(38 * R / v0 / dt)
+    _, xs, vs, _, _, _ = run_free([spec], 2 * travel_steps, travel_steps, device=device)
+    assert vs[-1][1][0] == pytest.approx(0.75 * v0, rel=0.02)
+    assert vs[-1][0][0] == pytest.approx(0.25 * v0, rel=0.06)
