@@ -77,17 +77,20 @@ class EngineSimulator:
 
         sc = scenarios.get(self.scenario)
         cases, where, out = [], [], [None] * len(jobs)
+        self.errors = [None] * len(jobs)  # why each None in the last call's answer is None
         for k, (params, seed) in enumerate(jobs):
             try:
                 cases.append(Case(f"j{k}", sc.validate(params), seed))
                 where.append(k)
-            except (ParamError, ValueError):
-                pass
+            except (ParamError, ValueError) as e:
+                self.errors[k] = str(e)
         if cases:
             for k, r in zip(where, sc.run(cases, device=self.device, progress=progress)):
                 if r.status == "done":
                     ss = r.series["stress_strain"]
                     out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))
+                else:
+                    self.errors[k] = r.error
         return out
 
 
@@ -507,8 +510,17 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     tmp = tempfile.TemporaryDirectory(prefix="gelsweep-packings-")
     packings = None
     ref = {d.name: d.from_unit(0.5) for d in baseline_dims}
+
+    def common_packings(which):
+        try:
+            return sim.make_packings([dict(x.params, **ref) for x in tests], which, tmp.name)
+        except RuntimeError as e:
+            at = ", ".join(f"{k} = {v:.4g}" for k, v in ref.items())
+            raise RuntimeError(f"{e}; the common packings are made at the middle of the calibration box ({at}): "
+                               "narrow the box to values that can carry the specimen's weight") from e
+
     if hasattr(sim, "make_packings"):
-        packings = sim.make_packings([dict(x.params, **ref) for x in tests], seeds, tmp.name)
+        packings = common_packings(seeds)
     base = cals[0]
     for it in range(options.iterations):
         proposals = [c.propose(it) for c in cals]
@@ -550,7 +562,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     # more room to fit the noise); on fresh packings, common to all models, the comparison is
     # fair, and with at least two of them the packing noise is always measured.
     vseeds = [options.seed_offset + options.seeds + q for q in range(max(2, options.seeds))]
-    vpack = sim.make_packings([dict(x.params, **ref) for x in tests], vseeds, tmp.name) if packings else None
+    vpack = common_packings(vseeds) if packings else None
     jobs = []
     owners = []
     for c in cals:

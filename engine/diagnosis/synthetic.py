@@ -37,12 +37,14 @@ def synthesize(fixed: dict, truth: dict, tests: list[dict], max_strain: float = 
             jobs.append((p, s))
         meta.append((str(t["id"]), cond))
     runs = sim(jobs, None)
+    errors = getattr(sim, "errors", [None] * len(jobs))
     out = []
     for k, (tid, cond) in enumerate(meta):
         vals = []
-        for r in runs[k * len(seeds) : (k + 1) * len(seeds)]:
+        for q in range(k * len(seeds), (k + 1) * len(seeds)):
+            r = runs[q]
             if r is None:
-                raise RuntimeError(f"synthetic test {tid}: the simulation failed")
+                raise RuntimeError(f"synthetic test {tid}, seed {jobs[q][1]}: the simulation failed ({errors[q] or 'no reason given'})")
             vals.append(np.interp(strain, r[0], r[1], right=np.nan))
         stress = np.mean(vals, axis=0)
         if not np.all(np.isfinite(stress)):

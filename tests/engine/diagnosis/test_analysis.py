@@ -167,3 +167,20 @@ def test_bad_options_name_the_field():
     with pytest.raises(ParamError) as e:
         run_diagnosis(ms, DiagnosisOptions(holdout=("nope",)), simulate=toy_simulate)
     assert e.value.field == "holdout"
+
+
+class _PackingsFail:
+    """A stand-in whose common packings cannot be made (e.g. too soft to carry their weight)."""
+
+    def __call__(self, jobs, progress=None):
+        return toy_simulate(jobs, progress)
+
+    def make_packings(self, params, seeds, folder):
+        raise RuntimeError("genesis of case p0_1 failed: runaway overlap")
+
+
+def test_failed_common_packings_name_the_modulus_they_were_made_at():
+    # the packings are made at the calibration box's (geometric) middle: sqrt(1e3 · 1e5) = 1e4 Pa
+    ms = synthesize(FIXED, {"modulus": 8e3}, TESTS, simulate=toy_simulate)
+    with pytest.raises(RuntimeError, match=r"runaway overlap; the common packings are made at the middle of the calibration box \(modulus = 1e\+04\)"):
+        run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, calibrate={"modulus": (1e3, 1e5)}, seeds=2, samples=4, iterations=1), simulate=_PackingsFail())
