@@ -130,7 +130,12 @@ def test_engine_grain_size_names_the_stiffness_law(device):
     tests = [{"id": f"r{r * 1e3:.1f}mm", "radius": r, "platen_speed": 1e-2 * HEIGHT} for r in (0.1e-3, 0.2e-3, 0.4e-3)]
     fixed = dict(FIXED, stiffness_law="seed")
     ms = synthesize(dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=0.1, seeds=(1000,), noise=0.03, device=device)
-    opts = DiagnosisOptions(fixed=fixed, calibrate={"modulus": (1e5, 3e7)}, candidates=("stiffness_law", "power_law_stiffness", "platen_friction"), seeds=OPTIONS["seeds"], samples=OPTIONS["samples"], iterations=3)
+    # the seed law matches the measured k_n = E_c t at E_c t / (4R): 12.5, 6.25 and 3.1 MPa for
+    # the three radii. The common packings are made at the box's geometric middle, and must
+    # carry their weight there: (1e5, 3e7) put it at 1.7 MPa, where the 0.1 mm grains' column
+    # overlapped past the failure limit in genesis (H200); at (1e6, 3e7) it is 5.5 MPa, where
+    # a 0.1 mm specimen settles (CPU: porosity 0.17, coordination 4.6)
+    opts = DiagnosisOptions(fixed=fixed, calibrate={"modulus": (1e6, 3e7)}, candidates=("stiffness_law", "power_law_stiffness", "platen_friction"), seeds=OPTIONS["seeds"], samples=OPTIONS["samples"], iterations=3)
     r = run_diagnosis(ms, opts, device=device)
     _keep("grain_size", r)
     print("grain size", r["cause"], _summary(r))
