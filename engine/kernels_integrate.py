@@ -91,7 +91,8 @@ def integrate_particles(
     particle_v[i] = v
     particle_w[i] = om
     particle_radius[i] = r
-    # the next step's rebuild test, made here where x and r are at hand (nothing moves or
-    # grows a particle between this kernel and the next step's neighbour update)
+    # the next step's rebuild test, made here where x and r are at hand (nothing in the
+    # engine moves or grows a particle between this kernel and the next step's neighbour
+    # update; a host that writes positions asks for a rebuild: Simulator.rebuild_neighbors)
     if particle_active[i] != 0 and needs_rebuild(x, r, particle_x_ref[i], particle_r_ref[i], world_skin[w]):
         world_force_rebuild[w] = 1

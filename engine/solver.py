@@ -216,6 +216,15 @@ class Simulator:
                 device=d,
             )
 
+    def rebuild_neighbors(self) -> None:
+        """Rebuild every world's neighbour rows at the next step.
+
+        Call it after writing particle positions, radii or activity from the host: the
+        engine tests for a rebuild where it moves particles (in the integrator), so it does
+        not see a host's writes by itself.
+        """
+        self.b.world_rebuild.fill_(1)
+
     def steps(self, n: int) -> None:
         """Advance ``n`` steps; on CUDA the chunk is captured once as a graph and replayed."""
         if wp.get_device(self.device).is_cuda:

@@ -74,6 +74,7 @@ def force_at_gaps(spec, gaps, device):
     for g in gaps:
         b.particle_x.assign(np.array([[0.0, 0.0], [2 * R + g, 0.0]], dtype=np.float32))
         b.particle_v.zero_()
+        sim.rebuild_neighbors()
         sim.step()
         out.append(b.particle_f.numpy()[0, 0])
     return np.array(out)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from engine.model import Batch, WorldSpec, critical_timestep
+from engine.solver import Simulator
 from engine.params import Material
 
 from dem_helpers import run_free
@@ -38,3 +39,21 @@ def test_a_disc_crossing_many_skins_still_meets_its_target(device):
     _, xs, vs, _, _, _ = run_free([spec], 2 * travel_steps, travel_steps, device=device)
     assert vs[-1][1][0] == pytest.approx(0.75 * v0, rel=0.02)
     assert vs[-1][0][0] == pytest.approx(0.25 * v0, rel=0.06)
+
+
+def test_a_teleported_disc_is_in_its_partners_row_at_the_next_step():
+    # A host write to the positions is not seen by the integrator's rebuild test:
+    # rebuild_neighbors() must make the next step rebuild, so a disc moved from 40 R away to
+    # an overlap of 0.01 R feels the contact at once: F = k_n δ with the deformability law's
+    # k_n = E_c t for equal radii (no damping at rest, no gravity).
+    mat = Material(gravity=0.0, local_damping=0.0, cor=1.0)
+    x = np.array([[-40 * R, 0.0], [0.0, 0.0]])
+    spec = WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=0.02 * critical_timestep(mat, R, R))
+    b = Batch([spec])
+    sim = Simulator(b)
+    sim.step()
+    b.particle_x.assign(np.array([[-1.99 * R, 0.0], [0.0, 0.0]], dtype=np.float32))
+    sim.rebuild_neighbors()
+    sim.step()
+    kn = mat.modulus * mat.thickness
+    assert b.particle_f.numpy()[0, 0] == pytest.approx(-kn * 0.01 * R, rel=1e-3)
