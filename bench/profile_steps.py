@@ -93,7 +93,7 @@ def profile(sim, steps: int, device: str) -> dict:
     t0 = time.perf_counter()
     for _ in range(steps):
         sim.step()
-        rebuilt += int(np.count_nonzero(b.world_rebuild.numpy()))
+        rebuilt += int(np.count_nonzero(b.world_rebuild.numpy()))  # after a step it holds the next step's flag
     wp.synchronize_device(device)
     eager = time.perf_counter() - t0
     if cuda:

@@ -9,8 +9,6 @@ contact, so no explicit rotation of the history is needed.
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
-
 LAW_DEFORMABILITY = wp.constant(0)
 LAW_SEED = wp.constant(1)
 DASHPOT_FULL = wp.constant(0)

@@ -51,7 +51,7 @@ def integrate_particles(
     particle_v: wp.array(dtype=wp.vec2),
     particle_w: wp.array(dtype=float),
     particle_radius: wp.array(dtype=float),
-    world_force_rebuild: wp.array(dtype=int),
+    world_rebuild_next: wp.array(dtype=int),
     world_fail: wp.array(dtype=int),
 ):
     i = wp.tid()
@@ -95,4 +95,4 @@ def integrate_particles(
     # engine moves or grows a particle between this kernel and the next step's neighbour
     # update; a host that writes positions asks for a rebuild: Simulator.rebuild_neighbors)
     if particle_active[i] != 0 and needs_rebuild(x, r, particle_x_ref[i], particle_r_ref[i], world_skin[w]):
-        world_force_rebuild[w] = 1
+        world_rebuild_next[w] = 1

@@ -129,10 +129,10 @@ class Batch:
         self.np_world_wall_count = wcounts
 
         # cell grids, one per world
-        lo, gn, csize, cstart, skins, cells_world = [], [], [], [], [], []
+        lo, gn, csize, cstart, skins = [], [], [], [], []
         total_cells = 0
         cap = 8
-        for k, s in enumerate(worlds):
+        for s in worlds:
             rmin, rmax = float(s.radius.min()), float(s.radius.max())
             skin = s.skin if s.skin is not None else 0.2 * rmin
             skins.append(skin)
@@ -143,12 +143,10 @@ class Batch:
             gn.append((nx, ny))
             csize.append(size)
             cstart.append(total_cells)
-            cells_world.append(np.full(nx * ny, k, dtype=np.int32))
             total_cells += nx * ny
             rsmall = rmin * min(1.0, s.radius_scale)
             cap = max(cap, int(math.ceil(1.2 * size * size / (math.pi * rsmall * rsmall))) + 2)
         self.cell_capacity = cap
-        self.cell_count_total = total_cells
 
         def arr(a, dtype):
             return wp.array(a, dtype=dtype, device=device)
@@ -190,7 +188,6 @@ class Batch:
         self.particle_nbridge = wp.zeros(N, dtype=int, device=device)
         self.particle_nbridge_next = wp.zeros(N, dtype=int, device=device)
 
-        self.cell_world = arr(np.concatenate(cells_world), int)
         self.cell_count = wp.zeros(total_cells, dtype=int, device=device)
         self.cell_items = wp.zeros(total_cells * cap, dtype=int, device=device)
 
@@ -273,6 +270,6 @@ class Batch:
         self.world_status = wp.zeros(W, dtype=int, device=device)
         self.world_fail = wp.zeros(W, dtype=int, device=device)
         self.world_rebuild = arr(np.ones(W, i32), int)  # every world builds its rows at the first step
-        self.world_force_rebuild = wp.zeros(W, dtype=int, device=device)
+        self.world_rebuild_next = wp.zeros(W, dtype=int, device=device)  # raised by the integrator, handed over at the step's end
         self.world_time = wp.zeros(W, dtype=wp.float64, device=device)
         self.world_step = wp.zeros(W, dtype=int, device=device)

@@ -34,13 +34,13 @@ def advance_world_time(
     # outputs
     world_time: wp.array(dtype=wp.float64),
     world_step: wp.array(dtype=int),
-    world_force_rebuild: wp.array(dtype=int),
+    world_rebuild_next: wp.array(dtype=int),
     world_rebuild: wp.array(dtype=int),
 ):
     w = wp.tid()
     # the next step's rebuild flag, raised by this step's integrator (one launch fewer a step)
-    world_rebuild[w] = world_force_rebuild[w]
-    world_force_rebuild[w] = 0
+    world_rebuild[w] = world_rebuild_next[w]
+    world_rebuild_next[w] = 0
     if world_status[w] != 0:
         return
     world_time[w] = world_time[w] + wp.float64(world_dt[w])
@@ -200,13 +200,13 @@ class Simulator:
                     b.world_mass_model, b.world_rotation, b.world_radius_scale, b.world_lo, b.world_hi, b.world_escape_remove,
                     b.particle_x_ref, b.particle_r_ref, b.world_skin,
                 ],
-                outputs=[b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius, b.world_force_rebuild, b.world_fail],
+                outputs=[b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius, b.world_rebuild_next, b.world_fail],
                 device=d,
             )
         wp.launch(freeze_failed_worlds, W, inputs=[b.world_fail], outputs=[b.world_status], device=d)
         if self.world_update is not None:
             self.world_update(self)
-        wp.launch(advance_world_time, W, inputs=[b.world_status, b.world_dt], outputs=[b.world_time, b.world_step, b.world_force_rebuild, b.world_rebuild], device=d)
+        wp.launch(advance_world_time, W, inputs=[b.world_status, b.world_dt], outputs=[b.world_time, b.world_step, b.world_rebuild_next, b.world_rebuild], device=d)
         if b.wall_count:
             wp.launch(
                 integrate_walls,

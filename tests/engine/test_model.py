@@ -28,8 +28,9 @@ def test_a_disc_crossing_many_skins_still_meets_its_target(device):
     # be rebuilt on the way (about every 0.1 R of travel) or it passes straight through.
     # Reference, linear contact with e = 0.5 and equal masses: momentum conservation and
     # v_b - v_a = e·v0 after the impact give v_b = (1 + e)/2 · v0 = 0.75 v0, exact up to the
-    # leapfrog dashpot's O(dt/t_c) lag: dt = 0.02 dt_crit spans ~150 steps of contact, so
-    # 2 % is a loose bound.
+    # leapfrog dashpot's O(dt/t_c) lag: dt = 0.02 dt_crit spans ~110 steps of contact
+    # (t_c = π/sqrt(2k_n/m (1-β²))), so ~1 % and 2 % is a loose bound; v_a = (1 - e)/2 · v0
+    # = 0.25 v0 carries the same absolute error, 0.02 · 0.75 v0 = 6 % of it.
     mat = Material(gravity=0.0, local_damping=0.0, cor=0.5)
     v0 = 0.1
     x = np.array([[-40 * R, 0.0], [0.0, 0.0]])
@@ -45,7 +46,9 @@ def test_a_teleported_disc_is_in_its_partners_row_at_the_next_step():
     # A host write to the positions is not seen by the integrator's rebuild test:
     # rebuild_neighbors() must make the next step rebuild, so a disc moved from 40 R away to
     # an overlap of 0.01 R feels the contact at once: F = k_n δ with the deformability law's
-    # k_n = E_c t for equal radii (no damping at rest, no gravity).
+    # k_n = E_c t for equal radii (no damping at rest, no gravity). The overlap 1e-6 m is the
+    # difference of float32 coordinates of ~2e-4 m (spacing ~3e-11 m): 3e-5 relative, well
+    # inside 1e-3.
     mat = Material(gravity=0.0, local_damping=0.0, cor=1.0)
     x = np.array([[-40 * R, 0.0], [0.0, 0.0]])
     spec = WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=0.02 * critical_timestep(mat, R, R))
