@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from .. import kernels_contact as kc
-from ..kernels_genesis import genesis_phase
+from ..kernels_genesis import genesis_phase, unbalanced_force_ratio
 from ..solver import restart_wall_at_height
 from ..genesis import jittered_positions, particle_count, random_radii, read_packing
 from ..model import WorldSpec, critical_timestep
@@ -128,7 +128,17 @@ def update_compression_worlds(
             state_i[w, 0] = phase + 1
             state_i[w, 1] = 0
     elif phase == 2:
-        if ps % cfg_i[w, 6] == 0:
+        quiet = int(1)
+        if ps % cfg_i[w, 6] == 0 and cfg_i[w, 5] > 0:
+            # a floater round (and the end of genesis) waits for the last round's growth to
+            # settle, for at most one fall time: grown discs push their neighbours apart and,
+            # with stiff contacts, launch some, and a disc in flight must not set the top
+            ratio = unbalanced_force_ratio(start, count, particle_active, particle_radius0, particle_growth, particle_f, rho, th, mm, g)
+            state_f[w, 4] = ratio
+            if ratio >= cfg_f[w, 1] and ps < cfg_i[w, 3]:
+                quiet = 0
+        if ps % cfg_i[w, 6] == 0 and quiet != 0:
+            state_i[w, 1] = 0
             floaters = int(0)
             for k in range(count):
                 i = start + k

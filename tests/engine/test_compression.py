@@ -198,3 +198,24 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     assert settle_end <= steps <= settle_end + 200, (steps, settle_end)
     fresh = _build(case("fresh", modulus=2e5))
     assert fresh.cfg_i[4] == max(20 * fresh.cfg_i[3], 20000)
+
+
+def test_genesis_leaves_no_disc_in_flight():
+    # Every floater round grows the discs with fewer than three contacts by 1 %. With stiff
+    # contacts that overlap launches some: here (61 discs of 0.4 mm, eq 2.8 at 97.5 MPa)
+    # 32 were still in the air at up to 0.054 m/s when genesis ended, so the platen was placed
+    # on a disc in flight. Under gravity a disc at rest needs a support, so a specimen as made
+    # has no disc without a contact, and none moving at more than 1 % of sqrt(2 g r) (the
+    # speed of a fall through one radius, 0.089 m/s): each round waits for the unbalanced
+    # force to settle, for at most one fall time.
+    from engine.scenarios.compression import CompressionBatch, _build
+
+    w = _build(Case("stiff", SC.validate(dict(stiffness_law="seed", modulus=9.75e7, radius=0.4e-3, width=8e-3, height=6e-3, friction=0.3)), 1))
+    w.cfg_i[15] = 1  # stop when the specimen is made
+    cb = CompressionBatch([w], "cpu")
+    cb.run_genesis(cb.max_steps, 500)
+    assert cb.batch.world_status.numpy()[0] == 1
+    active = cb.batch.particle_active.numpy() != 0
+    assert np.all(cb.batch.particle_ncontact.numpy()[active] > 0)
+    speed = np.linalg.norm(cb.batch.particle_v.numpy()[active], axis=1)
+    assert speed.max() < 0.01 * np.sqrt(2 * 9.81 * 0.4e-3), speed.max()
