@@ -280,8 +280,8 @@ def _build(case: Case) -> _World:
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
     seat_steps = int(0.5 * H / (p["platen_speed"] * dt))  # seating may take up to half the box height
-    # each of the floater rounds (10, and the last check) may wait up to one fall time to settle
-    float_steps = (cfg_i[5] + 2) * max(cfg_i[6], min_settle + cfg_i[6])
+    # each floater check (the rounds and the last one) may wait up to one fall time, to the next check
+    float_steps = (cfg_i[5] + 2) * (min_settle + cfg_i[6])
     wd.max_steps = grow + relax + max_settle + float_steps + int(1.3 * load_steps) + seat_steps + 1000
     return wd
 
