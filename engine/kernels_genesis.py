@@ -95,3 +95,31 @@ def genesis_phase(
             if (ps >= min_settle and ratio < tol) or ps >= max_settle:
                 done = 1.0
     return wp.vec2(done, ratio)
+
+
+@wp.func
+def start_test_law(
+    w: int,
+    dt: float,
+    capillary: int,
+    vdw: int,
+    world_mu: wp.array(dtype=float),
+    world_mu_wall: wp.array(dtype=float),
+    world_alpha: wp.array(dtype=float),
+    world_dt: wp.array(dtype=float),
+    world_mu_now: wp.array(dtype=float),
+    world_mu_wall_now: wp.array(dtype=float),
+    world_alpha_now: wp.array(dtype=float),
+    world_capillary: wp.array(dtype=int),
+    world_vdw: wp.array(dtype=int),
+):
+    """Specimen made: the test's friction, local damping, cohesion and time step ``dt`` [s] come on.
+
+    Genesis ran at a longer step: without friction no shear mode bounds it.
+    """
+    world_mu_now[w] = world_mu[w]
+    world_mu_wall_now[w] = world_mu_wall[w]
+    world_alpha_now[w] = world_alpha[w]
+    world_capillary[w] = capillary
+    world_vdw[w] = vdw
+    world_dt[w] = dt

@@ -26,11 +26,30 @@ FAIL_REASONS = {
 }
 
 
-def critical_timestep(mat: Material, r_min: float, r_max: float) -> float:
-    """dt_crit = 2·sqrt(m_min/k_max) [s], with k_max the stiffest contact a particle can have.
+def _damped_limit(omega: float, zeta: float) -> float:
+    """Leapfrog stability limit [s] of a mode of frequency ω [rad/s] and damping ratio ζ [-].
 
-    Rotation adds an effective stiffness k_s·m·R²/I (2 k_s for a disc), so a soft
-    shear spring cannot hide a stiff rotational mode.
+    With the dashpot on the lagged velocity v_(n-1/2), the step's characteristic
+    polynomial λ² - (2 - 2ζh - h²)λ + (1 - 2ζh), h = ω·dt, has a root at -1 when
+    h = 2(sqrt(1+ζ²) - ζ): the undamped 2/ω, cut to 0.41 of it at ζ = 1.
+    """
+    return 2.0 / omega * (math.sqrt(1.0 + zeta * zeta) - zeta)
+
+
+def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: bool = False) -> float:
+    """Explicit stability limit [s] of the stiffest contact a particle can have.
+
+    The smaller of two pair modes, each bounded by the smallest mass m_min and the
+    largest stiffness:
+
+    - normal: k_n on the reduced mass, 1/m = 2/m_min, damping ratio β_n;
+    - shear: k_s on the contact point's tangential mass 1/m_t = (1 + m R²/I)·2/m_min
+      (both translations and both spins; 6/m_min for discs), whose dashpot (η on the
+      reduced mass m_c) gives ζ = β_s sqrt(m_c/m_t) = β_s sqrt(1 + m R²/I).
+
+    Each is :func:`_damped_limit`. The safety factor (``timestep_factor``) covers a
+    particle's several contacts, which add their stiffnesses. ``frictionless`` (genesis,
+    where μ = 0 leaves no shear force) keeps the normal mode only.
     """
     from .contact import LAW_CODES
 
@@ -39,14 +58,14 @@ def critical_timestep(mat: Material, r_min: float, r_max: float) -> float:
     else:
         kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
     ks = kn / mat.stiffness_ratio
-    kn *= mat.stiffness_peak_factor
-    rot = 2.0 if mat.mass_model == "disc" else 2.5
-    k_max = max(kn, ks * rot if mat.rotation else ks)
     if mat.mass_model == "sphere":
         m_min = mat.density * 4.0 / 3.0 * math.pi * r_min**3
     else:
         m_min = mat.density * math.pi * r_min**2 * mat.thickness
-    return 2.0 * math.sqrt(m_min / k_max)
+    spin = (2.0 if mat.mass_model == "disc" else 2.5) if mat.rotation else 0.0  # m R²/I
+    normal = _damped_limit(math.sqrt(kn * mat.stiffness_peak_factor * 2.0 / m_min), mat.beta_n)
+    shear = _damped_limit(math.sqrt(ks * (1.0 + spin) * 2.0 / m_min), mat.beta_s * math.sqrt(1.0 + spin))
+    return normal if frictionless else min(normal, shear)
 
 
 @dataclass

@@ -261,7 +261,7 @@ def material_params() -> tuple[Param, ...]:
         Param("relaxing_ratio", 1.0, "-", "stiffness of the viscoelastic Maxwell arm over k_n", float, low=0.0),
         Param("rolling_friction", 0.0, "-", "rolling resistance μ_r (elastic-plastic, moment cap μ_r R_r F_n); 0 = off", float, low=0.0, high=1.0),
         Param("adhesion", 0.0, "Pa", "contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t (a simple contact bond); 0 = off", float, low=0.0),
-        Param("timestep_factor", 0.2, "-", "time step as a fraction of the critical step 2·sqrt(m_min/k_max)", float, low=0.0, high=10.0, low_open=True),
+        Param("timestep_factor", 0.2, "-", "time step as a fraction of the critical step: the damped leapfrog limit of a contact's normal and shear modes", float, low=0.0, high=10.0, low_open=True),
     )
 
 

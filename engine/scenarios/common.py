@@ -11,6 +11,17 @@ from ..params import ParamError
 from .base import Case, CaseResult, ProgressFn
 
 
+def time_steps(factor: float, mat, r_min: float, r_max: float) -> tuple[float, float]:
+    """(genesis step, test step) [s]: ``factor`` of each phase's critical step.
+
+    Genesis runs dry and frictionless, so only the normal contact mode bounds its step;
+    the test's friction adds the shear mode, the tighter one at strong damping.
+    """
+    from ..model import critical_timestep
+
+    return factor * critical_timestep(mat, r_min, r_max, frictionless=True), factor * critical_timestep(mat, r_min, r_max)
+
+
 def with_overrides(params, **defaults):
     """Copy a parameter table, changing some defaults (same names, units and bounds)."""
     from dataclasses import replace

@@ -14,13 +14,13 @@ import numpy as np
 import warp as wp
 
 from .. import kernels_contact as kc
-from ..kernels_genesis import genesis_phase, unbalanced_force_ratio
+from ..kernels_genesis import genesis_phase, start_test_law, unbalanced_force_ratio
 from ..solver import restart_wall_at_height
 from ..genesis import jittered_positions, particle_count, random_radii, read_packing
-from ..model import WorldSpec, critical_timestep
+from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
-from .common import run_batch
+from .common import run_batch, time_steps
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -76,7 +76,7 @@ def update_compression_worlds(
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
     cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only
-    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction
+    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -97,6 +97,7 @@ def update_compression_worlds(
     world_ext_on: wp.array(dtype=int),
     world_time_scale: wp.array(dtype=float),
     wall_mu: wp.array(dtype=float),
+    world_dt: wp.array(dtype=float),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated
     state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed
     curve: wp.array2d(dtype=wp.vec2),
@@ -183,11 +184,7 @@ def update_compression_worlds(
                 state_f[w, 7] = speed
                 # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
                 world_time_scale[w] = cfg_f[w, 4] / speed
-                world_mu_now[w] = world_mu[w]
-                world_mu_wall_now[w] = world_mu_wall[w]
-                world_alpha_now[w] = world_alpha[w]
-                world_capillary[w] = cfg_i[w, 12]
-                world_vdw[w] = cfg_i[w, 13]
+                start_test_law(w, cfg_f[w, 14], cfg_i[w, 12], cfg_i[w, 13], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
                 world_ext_on[w] = 1
                 if cfg_f[w, 13] >= 0.0:
                     wall_mu[tw] = cfg_f[w, 13]
@@ -248,7 +245,7 @@ def _build(case: Case) -> _World:
         x, s0 = jittered_positions(rng, radii, (0.0, 0.0), (L, H))
         grow, relax = 2000, 1000
     rmin, rmax = float(radii.min()), float(radii.max())
-    dt = p["timestep_factor"] * critical_timestep(mat, rmin, rmax)
+    dt_gen, dt = time_steps(p["timestep_factor"], mat, rmin, rmax)
     ext = 0.5 * L
     walls = np.array(
         [
@@ -264,7 +261,7 @@ def _build(case: Case) -> _World:
     g = max(mat.gravity, 1e-12)
     fall = math.sqrt(2.0 * H / g)
     check = 100
-    min_settle = int(fall / dt) if mat.gravity > 0 else check
+    min_settle = int(fall / dt_gen) if mat.gravity > 0 else check
     # a packing read from CSV is settled already and only re-settles at this run's contact
     # law. At a stiffer E_c than it was made at, frictionless creep keeps the unbalanced force
     # a few 1e-3 of the weight for tens of thousands of steps (measured: 0.006 after 20 000
@@ -276,10 +273,12 @@ def _build(case: Case) -> _World:
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
     cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0]
-    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"]]
-    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
+    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"], dt]
+    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
-    seat_steps = int(0.5 * H / (p["platen_speed"] * dt))  # seating may take up to half the box height
+    # seating may take the platen down the whole box: unconfined and near frictionless, a
+    # specimen spreads to a few grains' height once its side walls go
+    seat_steps = int(H / (p["platen_speed"] * dt))
     # each floater check (the rounds and the last one) may wait up to one fall time, to the next check
     float_steps = (cfg_i[5] + 2) * (min_settle + cfg_i[6])
     wd.max_steps = grow + relax + max_settle + float_steps + int(1.3 * load_steps) + seat_steps + 1000
@@ -332,7 +331,7 @@ class CompressionBatch:
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
                 b.world_radius_scale, b.particle_growth, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v,
                 b.wall_p0, b.wall_p1, b.wall_active, b.world_capillary, b.world_vdw, b.world_ext_on, b.world_time_scale,
-                b.wall_mu, self.state_i, self.state_f, self.curve,
+                b.wall_mu, b.world_dt, self.state_i, self.state_f, self.curve,
             ],
             device=self.device,
         )
@@ -398,7 +397,8 @@ class CompressionBatch:
                     "seating_strain": float(sf[k, 6]),
                     "height_m": h0,
                     "particles": int(w.spec.n),
-                    "dt_s": float(w.spec.dt),
+                    "dt_s": float(w.cfg_f[14]),
+                    "genesis_dt_s": float(w.spec.dt),
                     "steps": int(steps[k]),
                     "particle_steps": int(steps[k]) * int(w.spec.n),
                     "wall_time_s": wall,

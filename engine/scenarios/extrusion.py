@@ -48,12 +48,12 @@ import warp as wp
 from ..contact import particle_mass
 from ..genesis import jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
-from ..kernels_genesis import genesis_phase
+from ..kernels_genesis import genesis_phase, start_test_law
 from ..solver import restart_wall_at_height
-from ..model import WorldSpec, critical_timestep
+from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
-from .common import run_batch
+from .common import run_batch, time_steps
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -122,7 +122,7 @@ def update_extrusion_worlds(
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
     cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw
-    cfg_f: wp.array2d(dtype=float),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max
+    cfg_f: wp.array2d(dtype=float),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -139,6 +139,7 @@ def update_extrusion_worlds(
     wall_active: wp.array(dtype=int),
     world_capillary: wp.array(dtype=int),
     world_vdw: wp.array(dtype=int),
+    world_dt: wp.array(dtype=float),
     world_sample_slot: wp.array(dtype=int),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, samples, bottomed
     state_f: wp.array2d(dtype=float),  # t_open, mass, unbalanced, coordination, material top
@@ -187,11 +188,7 @@ def update_extrusion_worlds(
             yp = top + cfg_f[w, 4]
             restart_wall_at_height(pw, yp, world_time[w], wp.vec2(0.0, -cfg_f[w, 3]), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
             wall_active[cfg_i[w, 8]] = 0
-            world_mu_now[w] = world_mu[w]
-            world_mu_wall_now[w] = world_mu_wall[w]
-            world_alpha_now[w] = world_alpha[w]
-            world_capillary[w] = cfg_i[w, 10]
-            world_vdw[w] = cfg_i[w, 11]
+            start_test_law(w, cfg_f[w, 8], cfg_i[w, 10], cfg_i[w, 11], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
             state_f[w, 0] = float(world_time[w])
             state_f[w, 1] = mass
             state_f[w, 3] = float(nc) / float(wp.max(na, 1))
@@ -272,13 +269,13 @@ def _build(case: Case) -> _World:
     radii = random_radii(rng, n, r, s)
     x, s0 = jittered_positions(rng, radii, lo, hi)
     rmin, rmax = float(radii.min()), float(radii.max())
-    dt = p["timestep_factor"] * critical_timestep(mat, rmin, rmax)
+    dt_gen, dt = time_steps(p["timestep_factor"], mat, rmin, rmax)
     grow, relax, check = 2000, 1000, 100
     g = max(mat.gravity, 1e-12)
     # a falling disc under local damping α accelerates at (1-α)·g: settling lasts at least the
     # time to fall from the fill top to the closed outlet at that rate
     fall = math.sqrt(2.0 * sy.y_fill_top / ((1.0 - GENESIS_DAMPING) * g))
-    min_settle = int(fall / dt) if mat.gravity > 0 else check
+    min_settle = int(fall / dt_gen) if mat.gravity > 0 else check
     max_settle = max(5 * min_settle, 20000)
     extrude_steps = int(math.ceil(p["piston_travel"] / p["piston_speed"] / dt))
     every = max(1, int(round(p["sample_interval"] / dt)))
@@ -286,8 +283,8 @@ def _build(case: Case) -> _World:
     walls = sy.walls()
     coh = cohesion_from(p, p["porosity"])
     cfg_i = [grow, relax, check, min_settle, max_settle, every, samples, sy.wall_index("piston"), sy.wall_index("outlet"), extrude_steps, int(coh.capillary), int(coh.vdw)]
-    cfg_f = [s0, p["settle_tolerance"], GENESIS_DAMPING, p["piston_speed"], PISTON_GAP * r, sy.y_needle_top, sy.y_barrel_bottom, rmax]
-    spec = WorldSpec(mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
+    cfg_f = [s0, p["settle_tolerance"], GENESIS_DAMPING, p["piston_speed"], PISTON_GAP * r, sy.y_needle_top, sy.y_barrel_bottom, rmax, dt]
+    spec = WorldSpec(mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
     (fx0, fy0), (fx1, fy1) = sy.field_box()
     bin_ = FIELD_BIN_DIAMETERS * 2.0 * r
     field = ((fx0, fy0), (fx1, fy1), (min(FIELD_MAX_BINS, max(1, int(round((fx1 - fx0) / bin_)))), min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_))))))
@@ -337,7 +334,7 @@ class ExtrusionBatch:
             outputs=[
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
                 b.world_radius_scale, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v, b.wall_p0, b.wall_p1,
-                b.wall_active, b.world_capillary, b.world_vdw, self.sample_slot, self.state_i, self.state_f, self.series,
+                b.wall_active, b.world_capillary, b.world_vdw, b.world_dt, self.sample_slot, self.state_i, self.state_f, self.series,
             ],
             device=self.device,
         )
@@ -437,7 +434,8 @@ class ExtrusionBatch:
                     "duration_s": float(t[-1]) if n_s else 0.0,
                     "samples": n_s,
                     "particles": int(w.spec.n),
-                    "dt_s": float(w.spec.dt),
+                    "dt_s": float(w.cfg_f[8]),
+                    "genesis_dt_s": float(w.spec.dt),
                     "steps": int(steps[k]),
                     "particle_steps": int(steps[k]) * int(w.spec.n),
                     "wall_time_s": wall,

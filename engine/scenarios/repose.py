@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from ..kernels_genesis import genesis_phase
+from ..kernels_genesis import genesis_phase, start_test_law
 from ..genesis import jittered_positions, particle_count, random_radii
-from ..model import WorldSpec, critical_timestep
+from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
-from .common import run_batch, with_overrides
+from .common import run_batch, time_steps, with_overrides
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -56,7 +56,7 @@ def update_repose_worlds(
     world_mu_wall: wp.array(dtype=float),
     world_alpha: wp.array(dtype=float),
     cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, left wall, right wall, min_collapse, max_collapse, capillary, vdw
-    cfg_f: wp.array2d(dtype=float),  # s0, settle tolerance, still speed [m/s], genesis damping
+    cfg_f: wp.array2d(dtype=float),  # s0, settle tolerance, still speed [m/s], genesis damping, test dt [s]
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -67,6 +67,7 @@ def update_repose_worlds(
     world_capillary: wp.array(dtype=int),
     world_vdw: wp.array(dtype=int),
     wall_active: wp.array(dtype=int),
+    world_dt: wp.array(dtype=float),
     state_i: wp.array2d(dtype=int),  # phase, phase_step
     state_f: wp.array2d(dtype=float),  # mean speed at the end
 ):
@@ -93,11 +94,7 @@ def update_repose_worlds(
             # release: the column walls go, the test's contact law comes on
             wall_active[cfg_i[w, 5]] = 0
             wall_active[cfg_i[w, 6]] = 0
-            world_mu_now[w] = world_mu[w]
-            world_mu_wall_now[w] = world_mu_wall[w]
-            world_alpha_now[w] = world_alpha[w]
-            world_capillary[w] = cfg_i[w, 9]
-            world_vdw[w] = cfg_i[w, 10]
+            start_test_law(w, cfg_f[w, 4], cfg_i[w, 9], cfg_i[w, 10], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
             state_i[w, 0] = 2
             state_i[w, 1] = 0
     else:
@@ -130,20 +127,20 @@ def _build(case: Case) -> _World:
     n = p["particles"] or particle_count(Wc * Hc, p["porosity"], r, s)
     radii = random_radii(rng, n, r, s)
     x, s0 = jittered_positions(rng, radii, (-0.5 * Wc, 0.0), (0.5 * Wc, Hc))
-    dt = p["timestep_factor"] * critical_timestep(mat, float(radii.min()), float(radii.max()))
+    dt_gen, dt = time_steps(p["timestep_factor"], mat, float(radii.min()), float(radii.max()))
     walls = np.array([[-0.5 * F, 0.0, 0.5 * F, 0.0], [-0.5 * Wc, 0.0, -0.5 * Wc, 1.5 * Hc], [0.5 * Wc, 0.0, 0.5 * Wc, 1.5 * Hc]])
     lo, hi = (-0.5 * F - 4 * r, -2.0 * Hc), (0.5 * F + 4 * r, 1.6 * Hc)
     g = max(mat.gravity, 1e-12)
     fall = math.sqrt(2.0 * Hc / g)
     check = 100
-    min_settle = int(fall / dt)
+    min_settle = int(fall / dt_gen)
     max_settle = max(20 * min_settle, 20000)
     min_collapse = int(5 * fall / dt)
     max_collapse = int(p["max_time"] / dt)
     still = p["still_speed"] * math.sqrt(g * r)
     cfg_i = [2000, 1000, check, min_settle, max_settle, 1, 2, min_collapse, max_collapse, int(coh.capillary), int(coh.vdw)]
-    cfg_f = [s0, 1e-3, still, GENESIS_DAMPING]
-    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
+    cfg_f = [s0, 1e-3, still, GENESIS_DAMPING, dt]
+    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
     return _World(spec, cfg_i, cfg_f, p, case, 3000 + max_settle + max_collapse + 2 * check)
 
 
@@ -205,7 +202,7 @@ class ReposeBatch:
             ],
             outputs=[
                 b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
-                b.world_radius_scale, b.world_capillary, b.world_vdw, b.wall_active, self.state_i, self.state_f,
+                b.world_radius_scale, b.world_capillary, b.world_vdw, b.wall_active, b.world_dt, self.state_i, self.state_f,
             ],
             device=self.device,
         )
@@ -251,7 +248,8 @@ class ReposeBatch:
                 "particles_lost": int(n - np.count_nonzero(on)),
                 "still": bool(still),
                 "final_mean_speed_m_per_s": float(speed[k]),
-                "dt_s": float(w.spec.dt),
+                "dt_s": float(w.cfg_f[4]),
+                "genesis_dt_s": float(w.spec.dt),
                 "steps": int(steps[k]),
                 "particle_steps": int(steps[k]) * n,
                 "wall_time_s": wall,

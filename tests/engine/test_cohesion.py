@@ -109,10 +109,10 @@ def test_liquid_is_conserved_over_bridges(device):
     x, s0 = jittered_positions(rng, radii, (R, R), (21 * R, 40 * R))
     walls = np.array([[0, 0, 22 * R, 0], [0, 0, 0, 60 * R], [22 * R, 0, 22 * R, 60 * R]])
     wc = 0.02
-    spec = WorldSpec(mat, x, radii * s0, lo=(-R, -R), hi=(23 * R, 61 * R), dt=0.1 * critical_timestep(mat, 0.4 * R, R), walls=walls, cohesion=Cohesion(capillary=True, water_content=wc))
+    spec = WorldSpec(mat, x, radii * s0, lo=(-R, -R), hi=(23 * R, 61 * R), dt=0.3 * critical_timestep(mat, 0.4 * R, R), walls=walls, cohesion=Cohesion(capillary=True, water_content=wc))
     b = Batch([spec], device=device)
     sim = Simulator(b)
-    sim.steps(8000)  # ~0.2 s: the pile has fallen and bridged
+    sim.steps(int(0.2 / spec.dt))  # 0.2 s: the pile has fallen and bridged
     assert b.world_status.numpy()[0] == 0, b.world_fail.numpy()
     K = b.row_capacity
     state = b.nbr_state.numpy().reshape(K, n).T  # rows are slot-major

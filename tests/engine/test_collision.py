@@ -61,7 +61,9 @@ def test_no_tension_dashpot_matches_ode(device):
     assert res[0].metrics["measured_cor"] > 0.5
 
 
-@pytest.mark.parametrize("factor", [0.0025, 0.02, 0.1])
+# factors of the shear-mode step, at which ω·dt = 0.82·factor for the pair's normal mode:
+# the smallest keeps the contact to ~400 steps, so float32 round-off stays below 1e-6
+@pytest.mark.parametrize("factor", [0.01, 0.04, 0.16])
 def test_elastic_collision_conserves_energy(device, factor):
     # e = 1 → β = 0: leapfrog is symplectic, so the only energy error comes from the
     # force switching on and off between steps: the overlap at the first contact step

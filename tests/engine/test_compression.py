@@ -161,10 +161,11 @@ def test_quasi_static_speed_up_is_bounded_and_reported(device):
 def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
     # make_packings writes each specimen the moment its genesis ends: alone or beside a case
     # that takes longer, the packing is the same (the early one is not loaded by its platen
-    # meanwhile, nor, unconfined, left to spread without its side walls), and it fits the box
+    # meanwhile, nor, unconfined, left to spread without its side walls), and it fits the box.
+    # Frictionless: the shear mode that sets the test's step carries no force, so 0.5 is safe.
     from engine.scenarios.compression import make_packings
 
-    cases = [case(f"u{s}", seed=s, mode="unconfined", friction=0.0) for s in (1, 2)]
+    cases = [case(f"u{s}", seed=s, mode="unconfined", friction=0.0, timestep_factor=0.5) for s in (1, 2)]
     together = make_packings(cases, "cpu", tmp_path)
     for k, c in enumerate(cases):
         (tmp_path / c.id).mkdir()
@@ -173,7 +174,7 @@ def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
         np.testing.assert_array_equal(a, b)
         assert a[:, 0].min() >= 0 and a[:, 0].max() <= TINY["width"]
         assert a[:, 1].min() >= 0 and a[:, 1].max() <= TINY["height"]
-    r = SC.run([case("from_packing", mode="unconfined", packing=together[0])], device="cpu")[0]
+    r = SC.run([case("from_packing", mode="unconfined", packing=together[0], timestep_factor=0.5)], device="cpu")[0]
     assert r.status == "done", r.error
 
 

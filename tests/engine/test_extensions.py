@@ -146,9 +146,10 @@ def test_extension_parameters_are_checked():
 
 def test_stiffer_extensions_shorten_the_time_step():
     # the power law's tangent stiffness m (δ/δ_ref)^(m-1) at δ = 0.25 R, and a Maxwell
-    # arm's extra stiffness, must enter the critical step (stiffness_ratio 2 so that k_n
-    # and not the rotational shear mode sets it)
-    base = Material(stiffness_ratio=2.0)
+    # arm's extra stiffness, must enter the critical step (stiffness_ratio 4 so that the
+    # normal mode, ω² = 2 k_n/m, and not the shear one, 6 k_s/m = 1.5 k_n/m, sets it; cor 1
+    # so that the limit is the undamped 2/ω and scales as 1/sqrt(k))
+    base = Material(stiffness_ratio=4.0, cor=1.0)
     dt0 = critical_timestep(base, R, R)
     assert critical_timestep(replace(base, stiffness_exponent=1.5), R, R) == pytest.approx(dt0 / math.sqrt(1.5 * 5**0.5))
     assert critical_timestep(replace(base, relaxation_time=1.0, relaxing_ratio=1.0), R, R) == pytest.approx(dt0 / math.sqrt(2.0))

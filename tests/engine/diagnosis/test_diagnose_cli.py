@@ -9,11 +9,13 @@ from click.testing import CliRunner
 
 from engine.cli import main
 
-# two lab-style tests: strain in %, stress in kPa, platen speed in mm/min (60 discs, 5 % strain)
+# two lab-style tests: strain in %, stress in kPa, platen speed in mm/min (60 discs, 5 % strain);
+# at a coarse step (0.6 of the critical one; near-frictionless discs barely load the shear
+# mode): this tests the command's plumbing, not the physics
 MEASURED = "test_id,strain [%],stress [kPa],platen_speed [mm/min]\n" + "".join(
     f"{t},{e:.2f},{0.004 * e * (1 + 0.1 * k):.5f},{v}\n" for k, (t, v) in enumerate((("A", 0.06), ("B", 0.6))) for e in (0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4, 4.5, 5)
 )
-TINY = ["--set", "width=4e-3", "--set", "height=3e-3", "--calibrate", "modulus=2e3,2e4",
+TINY = ["--set", "width=4e-3", "--set", "height=3e-3", "--set", "timestep_factor=0.6", "--calibrate", "modulus=2e3,2e4",
         "--candidates", "power_law_stiffness", "--seeds", "1", "--samples", "2", "--iterations", "1", "--quiet"]
 
 

@@ -1,0 +1,100 @@
+"""The critical time step: the engine's leapfrog goes unstable where the damped limit says.
+
+A disc squeezed between two fixed walls is a linear oscillator while its perturbation
+stays far below the preload overlap δ0. Its two modes are the ones
+:func:`engine.model.critical_timestep` bounds for a pair, with wall masses:
+
+- normal (walls at x = ±(R - δ0), kick v_x): m x'' = -2 k_n x - 2 η_n x', η_n = 2 β_n
+  sqrt(m k_n), so ω = sqrt(2 k_n/m) and ζ = sqrt(2) β_n;
+- spin (same walls, kick ω_z, no slip): I θ'' = -2 k_s R² θ - 2 η_s R² θ',
+  I = m R²/2, so ω = 2 sqrt(k_s/m) and ζ = 2 β_s.
+
+The leapfrog step with the dashpot on v_(n-1/2) is stable for ω·dt < 2(sqrt(1+ζ²) - ζ)
+(:func:`engine.model._damped_limit`). At 0.9 of that limit every root has |λ| < 1, so the
+kick's amplitude cannot grow; at 1.1 one root is below -1 and the amplitude grows as
+|λ|ⁿ, |λ| >= 1.27 for the damping ratios tested (the roots are computed in the test).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from engine.model import WorldSpec, _damped_limit, critical_timestep
+from engine.params import Material, cor_to_damping_ratio
+
+from dem_helpers import run_free
+
+R = 2e-4
+DELTA0 = 0.02 * R
+STEPS = 120
+WINDOW = 30
+AMP = 1e-3 * DELTA0  # perturbation amplitude [m]: the contacts stay linear (never open or slip)
+
+
+def _roots(h: float, zeta: float) -> np.ndarray:
+    # characteristic polynomial of x_(n+1) - x_n = (1 - 2ζh)(x_n - x_(n-1)) - h² x_n
+    return np.abs(np.roots([1.0, -(2.0 - 2.0 * zeta * h - h * h), 1.0 - 2.0 * zeta * h]))
+
+
+def _squeezed(mat: Material, dt: float, kick: str) -> WorldSpec:
+    g = R - DELTA0
+    L = 10 * R
+    walls = np.array([[-g, -L, -g, L], [g, L, g, -L]])
+    m = mat.density * math.pi * R * R * mat.thickness
+    kn = mat.modulus * mat.thickness
+    amp = AMP
+    v = np.zeros((1, 2))
+    w = np.zeros(1)
+    if kick == "normal":
+        v[0, 0] = amp * math.sqrt(2 * kn / m)
+    else:
+        w[0] = amp / R * 2 * math.sqrt(kn / mat.stiffness_ratio / m)
+    return WorldSpec(mat, np.zeros((1, 2)), np.array([R]), lo=(-L, -L), hi=(L, L), dt=dt, walls=walls, v=v, w=w)
+
+
+@pytest.mark.parametrize("cor", [0.1, 0.5, 1.0])
+@pytest.mark.parametrize("mode", ["normal", "spin"])
+def test_leapfrog_goes_unstable_at_the_damped_limit(device, cor, mode):
+    beta = cor_to_damping_ratio(cor)
+    # stiffness_ratio picks the mode under test: k_s = 0.25 k_n leaves the spin mode soft
+    # beside the normal one, and k_s = 4 k_n the other way round
+    mat = Material(gravity=0.0, local_damping=0.0, cor=cor, friction=1e3, wall_friction=1e3, stiffness_ratio=4.0 if mode == "normal" else 0.25)
+    m = mat.density * math.pi * R * R * mat.thickness
+    kn = mat.modulus * mat.thickness
+    if mode == "normal":
+        omega, zeta = math.sqrt(2 * kn / m), math.sqrt(2) * beta
+    else:
+        omega, zeta = 2 * math.sqrt(kn / mat.stiffness_ratio / m), 2 * beta
+    limit = _damped_limit(omega, zeta)
+    assert _roots(0.9 * omega * limit, zeta).max() <= 1.0 + 1e-9
+    assert _roots(1.1 * omega * limit, zeta).max() ** (STEPS - WINDOW) > 1e6
+    specs = [_squeezed(mat, s * limit, mode) for s in (0.9, 1.1)]
+    _, x, _, w, _, _ = run_free(specs, STEPS, 1, device=device)
+    signal = np.abs(x[:, :, 0]) if mode == "normal" else np.abs(w)
+    signal = np.nan_to_num(signal, nan=np.inf)
+    kick = AMP if mode == "normal" else abs(specs[1].w[0])
+    # stable (0.9): bounded by the kick's leapfrog amplitude, at most 1/sqrt(1 - h²/4) =
+    # 2.3× the kick undamped (h = 1.8), so 5× bounds it; and no growth between the first
+    # and last windows (1.5 allows for where the samples of a ~3.5-step period fall).
+    # unstable (1.1): linear growth beyond 1e6 over the run, capped near δ0/amplitude = 1e3
+    # once a contact opens, so > 100× the kick is a clear margin
+    assert signal[:, 0].max() <= 5 * kick
+    assert signal[-WINDOW:, 0].max() <= 1.5 * signal[:WINDOW, 0].max()
+    assert signal[:, 1].max() > 100 * kick
+
+
+def test_the_critical_step_is_the_stiffer_pair_mode():
+    # pair of equal discs (m_min, R): normal ω² = 2 k_n/m, ζ = β_n; contact-point shear
+    # ω² = 6 k_s/m (translations and spins), ζ = sqrt(3) β_s
+    mat = Material()
+    m = mat.density * math.pi * R * R * mat.thickness
+    kn = mat.modulus * mat.thickness
+    ks = kn / mat.stiffness_ratio
+    b = cor_to_damping_ratio(mat.cor)
+    expect = min(_damped_limit(math.sqrt(2 * kn / m), b), _damped_limit(math.sqrt(6 * ks / m), math.sqrt(3) * b))
+    assert critical_timestep(mat, R, R) == pytest.approx(expect, rel=1e-12)
+    # the old undamped one-particle estimate 2 sqrt(m/max(k_n, 2 k_s)) is 4.3× too long here
+    assert 2 * math.sqrt(m / max(kn, 2 * ks)) / expect == pytest.approx(4.25, rel=0.01)
