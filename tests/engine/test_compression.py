@@ -147,8 +147,9 @@ def test_packing_from_csv_is_used_exactly(tmp_path, device):
 def test_quasi_static_speed_up_is_bounded_and_reported(device):
     # I = (v/H0)·d·sqrt(ρ/p): the platen is sped up when seated until I at the seating
     # stress p0 equals the target; p is floored at p0, so I never exceeds it (the 0.1 %
-    # allowance covers the float32 speed on the device).
-    slow = {**TINY, "platen_speed": 1e-4, "max_inertial_number": 4e-4}
+    # allowance covers the float32 speed on the device). At a coarse step (0.5): the
+    # near-frictionless discs (μ = 0.001) barely load the shear mode that sets the default.
+    slow = {**TINY, "platen_speed": 1e-4, "max_inertial_number": 4e-4, "timestep_factor": 0.5}
     r = SC.run([case("fast", **slow)], device=device)[0]
     assert r.status == "done", r.error
     m = r.metrics
