@@ -45,6 +45,14 @@ TRUE_MODULUS = 5e3
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
 TESTS = [{"id": "slow", "platen_speed": 1e-3 * HEIGHT}, {"id": "mid", "platen_speed": 3e-3 * HEIGHT}, {"id": "fast", "platen_speed": 1e-2 * HEIGHT}]
 OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iterations=3)
+# Since the time step resolves the frictional contacts (CPU, fast rate, packing 1000 resettled
+# at E_c 5 kPa), the largest overlap, at a top disc wedged under the flat platen, is ~0.09 r at
+# seating and grows about linearly with strain: confined 0.25 r at strain 0.027 and the 0.5 r
+# failure limit at 0.091 (baseline); 0.47 r at 0.1 with τ = 3 s; 0.48 r at 0.1 unconfined with
+# adhesion 200 Pa, rolling 0.3 and platens 0.8. At 0.1 the data themselves sit at the failure
+# limit; at 0.05 the largest is ~0.3-0.36 r. The recoveries below were measured at 0.1 with the
+# old step and have not been rerun at 0.05.
+MAX_STRAIN = 0.05
 
 
 def _keep(name, r):
@@ -105,7 +113,7 @@ PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3
 )
 def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
     fixed = dict(FIXED, **mode)
-    ms = synthesize(fixed, {"modulus": TRUE_MODULUS, param: value}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
+    ms = synthesize(fixed, {"modulus": TRUE_MODULUS, param: value}, TESTS, max_strain=MAX_STRAIN, seeds=(1000, 1001), noise=0.03, device=device)
     r = run_diagnosis(ms, DiagnosisOptions(fixed=fixed, **OPTIONS), device=device)
     _keep(candidate, r)
     print(candidate, r["cause"], r["baseline_error"], r["extended_error"], _summary(r))
@@ -115,7 +123,7 @@ def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
 
 
 def test_engine_baseline_data_select_nothing(device):
-    ms = synthesize(FIXED, {"modulus": TRUE_MODULUS}, TESTS, max_strain=0.1, seeds=(1000, 1001), noise=0.03, device=device)
+    ms = synthesize(FIXED, {"modulus": TRUE_MODULUS}, TESTS, max_strain=MAX_STRAIN, seeds=(1000, 1001), noise=0.03, device=device)
     r = run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, **OPTIONS), device=device)
     _keep("baseline", r)
     print("null", r["cause"], r["baseline"]["parameters"], _summary(r))
@@ -129,7 +137,7 @@ def test_engine_grain_size_names_the_stiffness_law(device):
     # the diagnosis must name the stiffness law
     tests = [{"id": f"r{r * 1e3:.1f}mm", "radius": r, "platen_speed": 1e-2 * HEIGHT} for r in (0.1e-3, 0.2e-3, 0.4e-3)]
     fixed = dict(FIXED, stiffness_law="seed")
-    ms = synthesize(dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=0.1, seeds=(1000,), noise=0.03, device=device)
+    ms = synthesize(dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=MAX_STRAIN, seeds=(1000,), noise=0.03, device=device)
     # the seed law matches the measured k_n = E_c t at E_c t / (4R): 12.5, 6.25 and 3.1 MPa for
     # the three radii. The common packings are made at the box's geometric middle, and must
     # carry their weight there: (1e5, 3e7) put it at 1.7 MPa, where the 0.1 mm grains' column
