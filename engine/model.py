@@ -47,7 +47,8 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
       (both translations and both spins; 6/m_min for discs), whose dashpot (η on the
       reduced mass m_c) gives ζ = β_s sqrt(m_c/m_t) = β_s sqrt(1 + m R²/I).
 
-    Each is :func:`_damped_limit`. The safety factor (``timestep_factor``) covers a
+    With rolling resistance, its undamped rolling spring on a wall is a third mode. Each is
+    :func:`_damped_limit`. The safety factor (``timestep_factor``) covers a
     particle's several contacts, which add their stiffnesses. ``frictionless`` (genesis,
     where μ = 0 leaves no shear force) keeps the normal mode only.
     """
@@ -65,7 +66,14 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
     spin = (2.0 if mat.mass_model == "disc" else 2.5) if mat.rotation else 0.0  # m R²/I
     normal = _damped_limit(math.sqrt(kn * mat.stiffness_peak_factor * 2.0 / m_min), mat.beta_n)
     shear = _damped_limit(math.sqrt(ks * (1.0 + spin) * 2.0 / m_min), mat.beta_s * math.sqrt(1.0 + spin))
-    return normal if frictionless else min(normal, shear)
+    if frictionless:
+        return normal
+    if mat.rolling_friction > 0 and spin > 0:
+        # rolling spring k_r = 2.25 k_n μ_r² R_r², undamped; stiffest on a flat wall (R_r = R)
+        # against one spin: ω² = k_r/I = 2.25 μ_r² k_n (m R²/I)/m
+        roll = _damped_limit(math.sqrt(2.25 * mat.rolling_friction**2 * kn * mat.stiffness_peak_factor * spin / m_min), 0.0)
+        shear = min(shear, roll)
+    return min(normal, shear)
 
 
 @dataclass

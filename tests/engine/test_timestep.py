@@ -98,3 +98,14 @@ def test_the_critical_step_is_the_stiffer_pair_mode():
     assert critical_timestep(mat, R, R) == pytest.approx(expect, rel=1e-12)
     # the old undamped one-particle estimate 2 sqrt(m/max(k_n, 2 k_s)) is 4.3× too long here
     assert 2 * math.sqrt(m / max(kn, 2 * ks)) / expect == pytest.approx(4.25, rel=0.01)
+
+
+def test_rolling_resistance_adds_its_spring_mode():
+    # rolling spring k_r = 2.25 k_n μ_r² R_r², stiffest on a wall (R_r = R): ω² = k_r/I =
+    # 4.5 μ_r² k_n/m for a disc. With k_n/k_s = 4.5 (shear ω² = 6 k_s/m = 1.33 k_n/m), cor 1
+    # (undamped: limits 2/ω) and μ_r = 1 it is the stiffest mode (normal: 2 k_n/m)
+    mat = Material(stiffness_ratio=4.5, cor=1.0, rolling_friction=1.0)
+    m = mat.density * math.pi * R * R * mat.thickness
+    kn = mat.modulus * mat.thickness
+    assert critical_timestep(mat, R, R) == pytest.approx(2 / math.sqrt(4.5 * kn / m), rel=1e-12)
+    assert critical_timestep(Material(stiffness_ratio=4.5, cor=1.0), R, R) == pytest.approx(2 / math.sqrt(2 * kn / m), rel=1e-12)
