@@ -68,12 +68,12 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
     shear = _damped_limit(math.sqrt(ks * (1.0 + spin) * 2.0 / m_min), mat.beta_s * math.sqrt(1.0 + spin))
     if frictionless:
         return normal
+    limits = [normal, shear]
     if mat.rolling_friction > 0 and spin > 0:
         # rolling spring k_r = 2.25 k_n μ_r² R_r², undamped; stiffest on a flat wall (R_r = R)
         # against one spin: ω² = k_r/I = 2.25 μ_r² k_n (m R²/I)/m
-        roll = _damped_limit(math.sqrt(2.25 * mat.rolling_friction**2 * kn * mat.stiffness_peak_factor * spin / m_min), 0.0)
-        shear = min(shear, roll)
-    return min(normal, shear)
+        limits.append(_damped_limit(math.sqrt(2.25 * mat.rolling_friction**2 * kn * mat.stiffness_peak_factor * spin / m_min), 0.0))
+    return min(limits)
 
 
 @dataclass

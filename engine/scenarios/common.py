@@ -7,6 +7,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..model import critical_timestep
 from ..params import ParamError
 from .base import Case, CaseResult, ProgressFn
 
@@ -17,8 +18,6 @@ def time_steps(factor: float, mat, r_min: float, r_max: float) -> tuple[float, f
     Genesis runs dry and frictionless, so only the normal contact mode bounds its step;
     the test's friction adds the shear mode, the tighter one at strong damping.
     """
-    from ..model import critical_timestep
-
     return factor * critical_timestep(mat, r_min, r_max, frictionless=True), factor * critical_timestep(mat, r_min, r_max)
 
 

@@ -45,13 +45,12 @@ def _squeezed(mat: Material, dt: float, kick: str) -> WorldSpec:
     walls = np.array([[-g, -L, -g, L], [g, L, g, -L]])
     m = mat.density * math.pi * R * R * mat.thickness
     kn = mat.modulus * mat.thickness
-    amp = AMP
     v = np.zeros((1, 2))
     w = np.zeros(1)
     if kick == "normal":
-        v[0, 0] = amp * math.sqrt(2 * kn / m)
+        v[0, 0] = AMP * math.sqrt(2 * kn / m)
     else:
-        w[0] = amp / R * 2 * math.sqrt(kn / mat.stiffness_ratio / m)
+        w[0] = AMP / R * 2 * math.sqrt(kn / mat.stiffness_ratio / m)
     return WorldSpec(mat, np.zeros((1, 2)), np.array([R]), lo=(-L, -L), hi=(L, L), dt=dt, walls=walls, v=v, w=w)
 
 
