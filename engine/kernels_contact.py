@@ -476,12 +476,3 @@ eval_contacts_cohesive = _make_eval_contacts(False, True)
 # H200 (same batch, one warm machine): 1.78e9 → 2.00e9 particle-steps/s at 256 worlds, 2.11e9 →
 # 2.68e9 at 1024 (80 registers: 1.91e9 and 2.50e9)
 eval_contacts_plain = _make_eval_contacts(False, False, max_registers=64)
-
-
-@wp.kernel
-def clear_wall_forces(
-    # outputs
-    wall_f: wp.array(dtype=wp.vec2),
-):
-    k = wp.tid()
-    wall_f[k] = wp.vec2(0.0, 0.0)

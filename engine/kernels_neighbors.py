@@ -43,12 +43,20 @@ def bin_particles(
     world_cell_size: wp.array(dtype=float),
     world_cell_start: wp.array(dtype=int),
     cell_capacity: int,
+    particle_count: int,
     # outputs
     cell_count: wp.array(dtype=int),
     cell_items: wp.array(dtype=int),
     world_fail: wp.array(dtype=int),
+    wall_f: wp.array(dtype=wp.vec2),
 ):
     i = wp.tid()
+    # the wall forces are summed afresh each step; zeroing them here, in the step's first
+    # launch (over max(particles, walls) threads), saves a launch of their own
+    if i < wall_f.shape[0]:
+        wall_f[i] = wp.vec2(0.0, 0.0)
+    if i >= particle_count:
+        return
     w = particle_world[i]
     if world_rebuild[w] == 0 or world_status[w] != RUNNING or particle_active[i] == 0:
         return

@@ -27,15 +27,44 @@ if not os.environ.get("GELSWEEP_WARP_VERBOSE"):
     wp.config.log_level = wp.LOG_WARNING
 
 
+@wp.func
+def move_wall(
+    k: int,
+    t: wp.float64,
+    wall_anchor0: wp.array(dtype=wp.vec2),
+    wall_anchor1: wp.array(dtype=wp.vec2),
+    wall_t0: wp.array(dtype=wp.float64),
+    wall_v: wp.array(dtype=wp.vec2),
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
+):
+    """Wall ``k`` at world time ``t`` [s]: its anchor moved on at its velocity."""
+    # positions from the anchor and elapsed time (float64), not by summing tiny
+    # per-step increments in float32
+    el = t - wall_t0[k]
+    v = wall_v[k]
+    d = wp.vec2(float(wp.float64(v[0]) * el), float(wp.float64(v[1]) * el))
+    wall_p0[k] = wall_anchor0[k] + d
+    wall_p1[k] = wall_anchor1[k] + d
+
+
 @wp.kernel
 def advance_world_time(
     world_status: wp.array(dtype=int),
     world_dt: wp.array(dtype=float),
+    world_wall_start: wp.array(dtype=int),
+    world_wall_count: wp.array(dtype=int),
+    wall_anchor0: wp.array(dtype=wp.vec2),
+    wall_anchor1: wp.array(dtype=wp.vec2),
+    wall_t0: wp.array(dtype=wp.float64),
+    wall_v: wp.array(dtype=wp.vec2),
     # outputs
     world_time: wp.array(dtype=wp.float64),
     world_step: wp.array(dtype=int),
     world_rebuild_next: wp.array(dtype=int),
     world_rebuild: wp.array(dtype=int),
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
 ):
     w = wp.tid()
     # the next step's rebuild flag, raised by this step's integrator (one launch fewer a step)
@@ -43,8 +72,14 @@ def advance_world_time(
     world_rebuild_next[w] = 0
     if world_status[w] != 0:
         return
-    world_time[w] = world_time[w] + wp.float64(world_dt[w])
+    t = world_time[w] + wp.float64(world_dt[w])
+    world_time[w] = t
     world_step[w] = world_step[w] + 1
+    # the world's few walls move here, in its own thread, rather than in a launch of their own
+    # (per-wall launches were a tenth of a large batch's step)
+    k0 = world_wall_start[w]
+    for k in range(k0, k0 + world_wall_count[w]):
+        move_wall(k, t, wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
 
 
 @wp.kernel
@@ -83,32 +118,6 @@ def restart_wall_at_height(
     wall_v[k] = v
 
 
-@wp.kernel
-def integrate_walls(
-    wall_world: wp.array(dtype=int),
-    world_status: wp.array(dtype=int),
-    world_time: wp.array(dtype=wp.float64),
-    wall_anchor0: wp.array(dtype=wp.vec2),
-    wall_anchor1: wp.array(dtype=wp.vec2),
-    wall_t0: wp.array(dtype=wp.float64),
-    wall_v: wp.array(dtype=wp.vec2),
-    # outputs
-    wall_p0: wp.array(dtype=wp.vec2),
-    wall_p1: wp.array(dtype=wp.vec2),
-):
-    # positions from the anchor and elapsed time (float64), not by summing tiny
-    # per-step increments in float32
-    k = wp.tid()
-    w = wall_world[k]
-    if world_status[w] != 0:
-        return
-    el = world_time[w] - wall_t0[k]
-    v = wall_v[k]
-    d = wp.vec2(float(wp.float64(v[0]) * el), float(wp.float64(v[1]) * el))
-    wall_p0[k] = wall_anchor0[k] + d
-    wall_p1[k] = wall_anchor1[k] + d
-
-
 class Simulator:
     """Advances a :class:`Batch`; ``world_update(sim)`` launches the scenario's per-world kernel."""
 
@@ -133,9 +142,9 @@ class Simulator:
             grid = [b.world_grid_lo, b.world_grid_n, b.world_cell_size, b.world_cell_start]
             wp.launch(
                 kn.bin_particles,
-                N,
-                inputs=[b.particle_world, b.particle_active, b.particle_x, b.world_status, b.world_rebuild, *grid, b.cell_capacity],
-                outputs=[b.cell_count, b.cell_items, b.world_fail],
+                max(N, b.wall_count),
+                inputs=[b.particle_world, b.particle_active, b.particle_x, b.world_status, b.world_rebuild, *grid, b.cell_capacity, N],
+                outputs=[b.cell_count, b.cell_items, b.world_fail, b.wall_f],
                 device=d,
             )
             wp.launch(
@@ -156,8 +165,6 @@ class Simulator:
                 outputs=[b.nbr_count, b.nbr_index, b.nbr_shear, b.nbr_state, b.nbr_aux, b.particle_x_ref, b.particle_r_ref, b.cell_count],
                 device=d,
             )
-        if b.wall_count:
-            wp.launch(kc.clear_wall_forces, b.wall_count, inputs=[], outputs=[b.wall_f], device=d)
         if N and b.any_capillary:
             wp.launch(
                 kc.eval_bridges,
@@ -206,15 +213,13 @@ class Simulator:
         wp.launch(freeze_failed_worlds, W, inputs=[b.world_fail], outputs=[b.world_status], device=d)
         if self.world_update is not None:
             self.world_update(self)
-        wp.launch(advance_world_time, W, inputs=[b.world_status, b.world_dt], outputs=[b.world_time, b.world_step, b.world_rebuild_next, b.world_rebuild], device=d)
-        if b.wall_count:
-            wp.launch(
-                integrate_walls,
-                b.wall_count,
-                inputs=[b.wall_world, b.world_status, b.world_time, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v],
-                outputs=[b.wall_p0, b.wall_p1],
-                device=d,
-            )
+        wp.launch(
+            advance_world_time,
+            W,
+            inputs=[b.world_status, b.world_dt, b.world_wall_start, b.world_wall_count, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v],
+            outputs=[b.world_time, b.world_step, b.world_rebuild_next, b.world_rebuild, b.wall_p0, b.wall_p1],
+            device=d,
+        )
 
     def rebuild_neighbors(self) -> None:
         """Rebuild every world's neighbour rows at the next step.
