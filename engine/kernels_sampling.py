@@ -17,12 +17,13 @@ import numpy as np
 import warp as wp
 
 from .contact import normal_stiffness, particle_mass, perp
+from .kernels_contact import closest_on_segment
 
 from .kernels_genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
-__all__ = ["eval_contact_stats", "ContactSampler", "force_chain_ratio", "unbalanced_force_ratio"]
+__all__ = ["eval_contact_stats", "track_largest_overlap", "ContactSampler", "force_chain_ratio", "unbalanced_force_ratio"]
 
 
 
@@ -100,6 +101,52 @@ def eval_contact_stats(
             by = int(wp.floor((c[1] - flo[1]) / fb[1]))
             if bx >= 0 and bx < gn[0] and by >= 0 and by < gn[1]:
                 wp.atomic_add(field_stats, w * field_capacity + by * gn[0] + bx, wp.vec2(mag, 1.0))
+
+
+@wp.kernel
+def track_largest_overlap(
+    particle_world: wp.array(dtype=int),
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    world_track: wp.array(dtype=int),
+    nbr_count: wp.array(dtype=int),
+    nbr_index: wp.array(dtype=int),
+    world_wall_start: wp.array(dtype=int),
+    world_wall_count: wp.array(dtype=int),
+    wall_p0: wp.array(dtype=wp.vec2),
+    wall_p1: wp.array(dtype=wp.vec2),
+    wall_active: wp.array(dtype=int),
+    # outputs
+    world_overlap_max: wp.array(dtype=float),
+):
+    """Raise each tracked world's largest overlap over the smaller radius, δ/min(R_a, R_b) [-]
+    (a wall counts as a disc of the particle's radius), to its value in the present state.
+
+    The contact kernel fails a world above ``overlap_limit``; this shows how close a world
+    that did not fail came, where the host calls it (every chunk of steps)."""
+    i = wp.tid()
+    w = particle_world[i]
+    if world_track[w] == 0 or particle_active[i] == 0:
+        return
+    xi = particle_x[i]
+    ri = particle_radius[i]
+    worst = float(0.0)
+    stride = particle_world.shape[0]
+    for s in range(nbr_count[i]):
+        j = nbr_index[i + s * stride]
+        if j <= i or particle_active[j] == 0:
+            continue
+        rj = particle_radius[j]
+        delta = ri + rj - wp.length(particle_x[j] - xi)
+        worst = wp.max(worst, delta / wp.min(ri, rj))
+    ws = world_wall_start[w]
+    for k in range(world_wall_count[w]):
+        if wall_active[ws + k] != 0:
+            d = wp.length(closest_on_segment(xi, wall_p0[ws + k], wall_p1[ws + k]) - xi)
+            worst = wp.max(worst, (ri - d) / ri)
+    if worst > 0.0:
+        wp.atomic_max(world_overlap_max, w, worst)
 
 
 def force_chain_ratio(sum_fx, sum_fy):

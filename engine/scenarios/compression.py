@@ -15,6 +15,7 @@ import warp as wp
 
 from .. import kernels_contact as kc
 from ..kernels_genesis import genesis_phase, start_test_law, unbalanced_force_ratio
+from ..kernels_sampling import track_largest_overlap
 from ..solver import restart_wall_at_height
 from ..genesis import jittered_positions, particle_count, random_radii, read_packing
 from ..model import WorldSpec
@@ -311,6 +312,8 @@ class CompressionBatch:
         self.state_i = wp.array(init_i, dtype=int, device=device)
         self.state_f = wp.zeros((W, 8), dtype=float, device=device)
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
+        self.overlap_max = wp.zeros(W, dtype=float, device=device)
+        self.overlap_track = wp.zeros(W, dtype=int, device=device)
         self.sim = Simulator(batch, self.update)
         if any(w.params["platen_friction"] >= 0 for w in worlds):
             self.sim.contact_kernel = kc.eval_contacts  # the platens' own friction is set on the device, at loading
@@ -353,14 +356,30 @@ class CompressionBatch:
         cfg_i = self.cfg_i
 
         def report(status):
+            st = self.state_i.numpy()
+            self.track_overlap(st[:, 0] == LOAD)
             if progress is None:
                 return
-            st = self.state_i.numpy()
             frac = np.where(status != 0, 1.0, np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD))
             progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
 
         chunk = 200 if self.device == "cpu" else 1000
         return self.sim.run(self.max_steps, chunk=chunk, progress=report)
+
+    def track_overlap(self, worlds: np.ndarray) -> None:
+        """Fold the present state's largest overlap into ``overlap_max`` for the worlds marked."""
+        b = self.batch
+        self.overlap_track.assign(worlds.astype(np.int32))
+        wp.launch(
+            track_largest_overlap,
+            b.particle_count,
+            inputs=[
+                b.particle_world, b.particle_active, b.particle_x, b.particle_radius, self.overlap_track, b.nbr_count, b.nbr_index,
+                b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_active,
+            ],
+            outputs=[self.overlap_max],
+            device=self.device,
+        )
 
     def collect(self, wall: float) -> list[dict]:
         batch, sim, worlds = self.batch, self.sim, self.worlds
@@ -370,6 +389,7 @@ class CompressionBatch:
         sf = self.state_f.numpy()
         si = self.state_i.numpy()
         cv = self.curve.numpy()
+        om = self.overlap_max.numpy()
         outs = []
         for k, w in enumerate(worlds):
             if status[k] != 1:
@@ -408,6 +428,7 @@ class CompressionBatch:
                     "water_content": float(w.spec.cohesion.water_content) if w.spec.cohesion else 0.0,
                     "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
                     "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
+                    "max_overlap": float(om[k]),
                 }
             )
             outs.append({"status": "done", "metrics": m, "series": {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}})

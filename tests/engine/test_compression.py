@@ -221,3 +221,43 @@ def test_genesis_leaves_no_disc_in_flight():
     assert np.all(cb.batch.particle_ncontact.numpy()[active] > 0)
     speed = np.linalg.norm(cb.batch.particle_v.numpy()[active], axis=1)
     assert speed.max() < 0.01 * np.sqrt(2 * 9.81 * 0.4e-3), speed.max()
+
+
+def _overlap_ratio_now(b, world):
+    """max δ/min(R_a, R_b) of one world's present state, brute force in float64: pairs
+    δ = R_a + R_b - |x_b - x_a|; walls δ = R - (distance to the segment)."""
+    s0, n = b.np_world_particle_start[world], b.np_world_particle_count[world]
+    on = b.particle_active.numpy()[s0 : s0 + n] != 0
+    x = b.particle_x.numpy()[s0 : s0 + n][on].astype(float)
+    r = b.particle_radius.numpy()[s0 : s0 + n][on].astype(float)
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+    pair = (r[:, None] + r[None, :] - d) / np.minimum(r[:, None], r[None, :])
+    np.fill_diagonal(pair, 0.0)
+    worst = pair.max()
+    k0, kn = b.np_world_wall_start[world], b.np_world_wall_count[world]
+    p0, p1 = b.wall_p0.numpy().astype(float), b.wall_p1.numpy().astype(float)
+    for k in range(k0, k0 + kn):
+        if b.wall_active.numpy()[k]:
+            seg = p1[k] - p0[k]
+            u = np.clip(((x - p0[k]) @ seg) / (seg @ seg), 0.0, 1.0)
+            dist = np.linalg.norm(p0[k] + u[:, None] * seg - x, axis=1)
+            worst = max(worst, float(((r - dist) / r).max()))
+    return worst
+
+
+def test_max_overlap_is_the_largest_overlap_of_the_test(device):
+    # The tracker folds the state into the maximum after every chunk, the last one included,
+    # so the metric is at least the final state's overlap computed independently, and below
+    # the 0.5 R at which the world would have failed. Both use the same float32 positions;
+    # the kernel's float32 |x_b - x_a| (coordinates ~1e-2 m, a few ulps ≈ 1e-9 m) moves δ/R
+    # (R = 0.2 mm) by ~5e-6: tolerance 1e-4.
+    from engine.scenarios.compression import CompressionBatch, _build
+
+    worlds = [_build(case("soft", modulus=2e3, max_strain=0.04)), _build(case("stiff", seed=2, modulus=2e4))]
+    cb = CompressionBatch(worlds, device)
+    out = cb.collect(cb.run())
+    for k, o in enumerate(out):
+        assert o["status"] == "done", o
+        final = _overlap_ratio_now(cb.batch, k)
+        assert final > 0.0
+        assert final - 1e-4 <= o["metrics"]["max_overlap"] < 0.5, (final, o["metrics"]["max_overlap"])
