@@ -1,5 +1,5 @@
 """One step = neighbours → contact forces (particles and walls) → integrate → scenario
-update → time and walls. The host drives chunks of steps (a CUDA graph on GPU) and
+update → time and walls. The host drives chunks of steps (one captured graph, replayed) and
 looks at the per-world status between chunks only."""
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ wp.set_module_options({"enable_backward": False})  # no gradients are taken: ski
 __all__ = ["Simulator", "RUNNING", "DONE", "FAILED"]
 
 RUNNING, DONE, FAILED = 0, 1, 2
+GRAPH_STEPS = 1000  # steps per captured graph: longer calls replay it
 
 if not os.environ.get("GELSWEEP_WARP_VERBOSE"):
     wp.config.quiet = True  # module-load chatter would drown the progress bar
@@ -125,8 +126,7 @@ class Simulator:
         self.b = batch
         self.device = batch.device
         self.world_update = world_update
-        self._graph = None
-        self._graph_steps = 0
+        self._graphs: dict[int, wp.Graph] = {}
         self.steps_taken = 0
         # compile in the model extensions and cohesion only where a world (or a wall's own friction) uses them
         extensions = batch.any_extension or (batch.wall_count > 0 and bool(np.any(batch.wall_mu.numpy() >= 0)))
@@ -231,22 +231,31 @@ class Simulator:
         self.b.world_rebuild.fill_(1)
 
     def steps(self, n: int) -> None:
-        """Advance ``n`` steps; on CUDA the chunk is captured once as a graph and replayed."""
-        if wp.get_device(self.device).is_cuda:
-            if self._graph is None or self._graph_steps != n:
-                # one eager step loads every module before capture
-                self.step()
-                with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
-                    for _ in range(n):
-                        self.step()
-                self._graph = cap.graph
-                self._graph_steps = n
-                self.steps_taken += 1
-            wp.capture_launch(self._graph)
-        else:
-            for _ in range(n):
-                self.step()
-        self.steps_taken += n
+        """Advance exactly ``n`` steps, replaying captured graphs of at most ``GRAPH_STEPS`` steps.
+
+        On CUDA a CUDA graph; on CPU Warp records the launches and replays them in C++,
+        bit-identical to stepping from Python and much faster for small worlds (a step's
+        launches from Python cost more than their work). A graph is kept per length, so a
+        run of equal chunks captures once.
+        """
+        n = int(n)
+        whole, rest = divmod(n, GRAPH_STEPS)
+        for length in [GRAPH_STEPS] * whole + ([rest] if rest else []):
+            wp.capture_launch(self._graph_of(length))
+        self.steps_taken += max(n, 0)
+
+    def _graph_of(self, length: int):
+        g = self._graphs.get(length)
+        if g is None:
+            if len(self._graphs) >= 4:  # callers use one or two lengths; bound the rest
+                self._graphs.pop(next(iter(self._graphs)))
+            # recording does not run the steps; modules load as they are first launched
+            # (CUDA drivers before 12.3 cannot: Warp then loads them all before capture)
+            with wp.ScopedCapture(device=self.device) as cap:
+                for _ in range(length):
+                    self.step()
+            g = self._graphs[length] = cap.graph
+        return g
 
     def run(self, max_steps: int, chunk: int = 200, progress: Callable[[np.ndarray], None] | None = None) -> float:
         """Run until every world is done or failed, or ``max_steps``; returns wall time [s]."""
