@@ -38,15 +38,22 @@ def test_friction_steepens_the_heap(device):
 
 
 def test_rolling_resistance_raises_the_heap_to_realistic_angles(device):
-    # free-rolling discs make a low heap (~8° here); with elastic-plastic rolling resistance
+    # free-rolling discs make a low heap (~4° here); with elastic-plastic rolling resistance
     # the heap stands at the 20-40° that DEM studies with rolling resistance report for
-    # μ = 0.5 (e.g. Zhou et al. 2002; Ai et al. 2011), steeper for larger μ_r
+    # μ = 0.5 (e.g. Zhou et al. 2002; Ai et al. 2011), steeper for larger μ_r. One heap of
+    # ~100 discs is one sample of a noisy angle: over seeds 1-6 (CPU) 20.4-31.8° at μ_r = 0.1
+    # (mean 25.9°, sd 4.1°) and 30.1-40.1° at 0.3 (mean 34.8°, sd 3.9°), and a CUDA run's
+    # seed 1 gave 17.3° where the CPU's gave 24.7°. So the means of six heaps are tested:
+    # their standard error is 4.1/sqrt(6) ≈ 1.7°, and the 20° bound and the 0.1 → 0.3 rise
+    # (8.9°, error ~2.4°) sit ~3.5 errors from failing.
     base = {**SMALL, "friction": 0.5}
-    cases = [Case(f"mu_r={m}", SC.validate({**base, "rolling_friction": m}), 1) for m in (0.0, 0.1, 0.3)]
-    free, some, much = SC.run(cases, device=device)
-    assert free.status == some.status == much.status == "done", (free.error, some.error, much.error)
-    a0, a1, a3 = (r.metrics["repose_angle_deg"] for r in (free, some, much))
+    seeds = range(1, 7)
+    cases = [Case(f"{m}-{s}", SC.validate({**base, "rolling_friction": m}), s) for m in (0.0, 0.1, 0.3) for s in seeds]
+    res = SC.run(cases, device=device)
+    assert all(r.status == "done" for r in res), [r.error for r in res]
+    by = {m: [r for r in res if r.id.startswith(f"{m}-")] for m in (0.0, 0.1, 0.3)}
+    a0, a1, a3 = (np.mean([r.metrics["repose_angle_deg"] for r in by[m]]) for m in (0.0, 0.1, 0.3))
     assert a0 < 15.0
-    assert 20.0 <= a1 <= 40.0
+    assert 20.0 <= a1 <= 40.0, a1
     assert a3 > a1
-    assert much.metrics["runout_m"] < free.metrics["runout_m"]
+    assert np.mean([r.metrics["runout_m"] for r in by[0.3]]) < np.mean([r.metrics["runout_m"] for r in by[0.0]])
