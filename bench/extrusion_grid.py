@@ -81,7 +81,7 @@ def warm_up(case, device: str) -> dict:
     eb = ExtrusionBatch([_build(case)], device)
     build_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    eb.sim.steps(1)  # CUDA: one eager step loads every module, then a 1-step graph is captured
+    eb.sim.steps(1)  # records a 1-step graph, loading (compiling) every module the step uses, and replays it
     wp.synchronize_device(device)
     first_s = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -108,7 +108,7 @@ def restart_wall_at_height(
     wall_p1: wp.array(dtype=wp.vec2),
 ):
     """Put horizontal wall ``k`` (platen, piston) at height ``y`` [m] at time ``t`` and
-    move it on at ``v`` [m/s] from there (integrate_walls measures from this anchor)."""
+    move it on at ``v`` [m/s] from there (move_wall measures from this anchor)."""
     a0 = wall_anchor0[k]
     a1 = wall_anchor1[k]
     wall_anchor0[k] = wp.vec2(a0[0], y)
@@ -125,12 +125,19 @@ class Simulator:
     def __init__(self, batch: Batch, world_update: Callable[["Simulator"], None] | None = None):
         self.b = batch
         self.device = batch.device
-        self.world_update = world_update
         self._graphs: dict[int, wp.Graph] = {}
+        self.world_update = world_update
         self.steps_taken = 0
         # compile in the model extensions and cohesion only where a world (or a wall's own friction) uses them
         extensions = batch.any_extension or (batch.wall_count > 0 and bool(np.any(batch.wall_mu.numpy() >= 0)))
         self.contact_kernel = kc.eval_contacts if extensions else kc.eval_contacts_cohesive if batch.any_cohesion else kc.eval_contacts_plain
+
+    def __setattr__(self, name, value):
+        # a captured graph holds the kernels and callbacks it was recorded with: changing
+        # one drops the graphs, so the next steps() records the new ones
+        if name in ("contact_kernel", "world_update") and "_graphs" in self.__dict__:
+            self._graphs.clear()
+        super().__setattr__(name, value)
 
     # -- one step -----------------------------------------------------------------
     def step(self) -> None:
@@ -239,10 +246,12 @@ class Simulator:
         run of equal chunks captures once.
         """
         n = int(n)
+        if n <= 0:
+            return
         whole, rest = divmod(n, GRAPH_STEPS)
         for length in [GRAPH_STEPS] * whole + ([rest] if rest else []):
             wp.capture_launch(self._graph_of(length))
-        self.steps_taken += max(n, 0)
+        self.steps_taken += n
 
     def _graph_of(self, length: int):
         g = self._graphs.get(length)

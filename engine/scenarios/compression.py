@@ -26,6 +26,7 @@ from .common import run_batch, time_steps
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
 GROW, SETTLE, FLOAT, LOAD = 0, 1, 2, 3
+OVERLAP_EVERY = 20  # steps between checks of the largest overlap (max_overlap)
 GENESIS_DAMPING = 0.7  # strong local damping while the specimen is made: only its end state matters
 FLOATER_GROWTH_STEP = 1.01  # radius factor per floater round (PFC-style radius expansion)
 MAX_GROWTH = 1.05  # a floater grows at most 5 %, so the size distribution stays as asked
@@ -313,7 +314,8 @@ class CompressionBatch:
         self.state_f = wp.zeros((W, 8), dtype=float, device=device)
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
         self.overlap_max = wp.zeros(W, dtype=float, device=device)
-        self.overlap_track = wp.zeros(W, dtype=int, device=device)
+        self.seated = self.state_i[:, 4]  # a view: 1 once the platen carries the seating stress
+        self._updates = 0
         self.sim = Simulator(batch, self.update)
         if any(w.params["platen_friction"] >= 0 for w in worlds):
             self.sim.contact_kernel = kc.eval_contacts  # the platens' own friction is set on the device, at loading
@@ -338,6 +340,11 @@ class CompressionBatch:
             ],
             device=self.device,
         )
+        # inside the captured step, every OVERLAP_EVERY steps: chunk ends (200 steps on CPU,
+        # 1000 on CUDA) would miss a peak in between, and per step would cost the step
+        self._updates += 1
+        if self._updates % OVERLAP_EVERY == 0:
+            self.track_overlap()
 
     def run_genesis(self, limit: int, chunk: int) -> int:
         """Step until every world is loading (or has stopped), at most ``limit`` steps; returns the steps taken."""
@@ -356,25 +363,25 @@ class CompressionBatch:
         cfg_i = self.cfg_i
 
         def report(status):
-            st = self.state_i.numpy()
-            self.track_overlap(st[:, 0] == LOAD)
             if progress is None:
                 return
+            st = self.state_i.numpy()
             frac = np.where(status != 0, 1.0, np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD))
             progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
 
         chunk = 200 if self.device == "cpu" else 1000
-        return self.sim.run(self.max_steps, chunk=chunk, progress=report)
+        wall = self.sim.run(self.max_steps, chunk=chunk, progress=report)
+        self.track_overlap()  # and the state each world stopped in
+        return wall
 
-    def track_overlap(self, worlds: np.ndarray) -> None:
-        """Fold the present state's largest overlap into ``overlap_max`` for the worlds marked."""
+    def track_overlap(self) -> None:
+        """Fold the present state's largest overlap into ``overlap_max``, for the seated worlds."""
         b = self.batch
-        self.overlap_track.assign(worlds.astype(np.int32))
         wp.launch(
             track_largest_overlap,
             b.particle_count,
             inputs=[
-                b.particle_world, b.particle_active, b.particle_x, b.particle_radius, self.overlap_track, b.nbr_count, b.nbr_index,
+                b.particle_world, b.particle_active, b.particle_x, b.particle_radius, self.seated, b.nbr_count, b.nbr_index,
                 b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_active,
             ],
             outputs=[self.overlap_max],

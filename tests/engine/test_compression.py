@@ -246,18 +246,34 @@ def _overlap_ratio_now(b, world):
 
 
 def test_max_overlap_is_the_largest_overlap_of_the_test(device):
-    # The tracker folds the state into the maximum after every chunk, the last one included,
-    # so the metric is at least the final state's overlap computed independently, and below
-    # the 0.5 R at which the world would have failed. Both use the same float32 positions;
-    # the kernel's float32 |x_b - x_a| (coordinates ~1e-2 m, a few ulps ≈ 1e-9 m) moves δ/R
-    # (R = 0.2 mm) by ~5e-6: tolerance 1e-4.
-    from engine.scenarios.compression import CompressionBatch, _build
+    # The metric is the largest δ/min(R) over checks every OVERLAP_EVERY steps from seating
+    # on, inside the captured step. Reference: the same batch stepped OVERLAP_EVERY steps at a
+    # time (the same trajectory: stepping is bit-identical whatever the chunks), with the
+    # overlap computed by brute force after each chunk for the seated worlds. The check in
+    # the step sees the walls before they move that step, the reference after: the platen
+    # moves v·dt, which shifts δ/R by v·dt/R_min; the float32 |x_b - x_a| (coordinates
+    # ~1e-2 m, a few ulps ≈ 1e-9 m) by ~5e-6 more: tolerance 1e-4 + v·dt/R_min.
+    from engine.scenarios.compression import OVERLAP_EVERY, CompressionBatch, _build
 
-    worlds = [_build(case("soft", modulus=2e3, max_strain=0.04)), _build(case("stiff", seed=2, modulus=2e4))]
-    cb = CompressionBatch(worlds, device)
+    def make():
+        return [_build(case("soft", modulus=2e3, max_strain=0.04)), _build(case("stiff", seed=2, modulus=2e4))]
+
+    cb = CompressionBatch(make(), device)
     out = cb.collect(cb.run())
+    ref = CompressionBatch(make(), device)
+    peak, final = np.zeros(2), np.zeros(2)
+    while np.any(ref.batch.world_status.numpy() == 0) and ref.sim.steps_taken < ref.max_steps:
+        ref.sim.steps(OVERLAP_EVERY)
+        for k in np.flatnonzero(ref.state_i.numpy()[:, 4]):
+            final[k] = _overlap_ratio_now(ref.batch, k)
+            peak[k] = max(peak[k], final[k])
     for k, o in enumerate(out):
         assert o["status"] == "done", o
-        final = _overlap_ratio_now(cb.batch, k)
-        assert final > 0.0
-        assert final - 1e-4 <= o["metrics"]["max_overlap"] < 0.5, (final, o["metrics"]["max_overlap"])
+        m = o["metrics"]
+        tol = 1e-4 + TINY["platen_speed"] * m["dt_s"] / (0.8 * 0.2e-3)
+        assert m["max_overlap"] == pytest.approx(peak[k], abs=tol), (m["max_overlap"], peak[k], final[k])
+        assert m["max_overlap"] < 0.5
+    if device == "cpu":
+        # the soft world's largest overlap is reached mid-test (0.097) and eases to 0.083 by its
+        # end, so a check of the end state alone would fail the comparison above
+        assert peak[0] > final[0] + 0.005, (peak, final)
