@@ -14,8 +14,9 @@ the top quarter of every training test's strain range (extrapolation). A candida
 justified when it improves the information criterion (BIC with the effective number of
 independent points, since neighbouring residuals of a curve are correlated) by at least
 :data:`MIN_DELTA_BIC`, lowers the held-out error by at least :data:`MIN_HELDOUT_GAIN`, and
-lowers it by more than the packing noise (how far one packing's curve strays from the mean of
-the analysis's packings; needs ``seeds`` ≥ 2).
+lowers it by more than the packing noise of the verified errors (how far one packing's curve
+strays from the mean of the packings, over the square root of the number of verification
+packings, since each verified error is that of the mean curve over them).
 The cause named is the justified candidate with the largest held-out gain.
 
 A candidate whose added parameter has an "off" value (exponent 1, no arm, no rolling
@@ -636,9 +637,13 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         s["bic"] = _bic(s["train_error"], n_eff, c.d)
         s["delta_bic"] = bsum["bic"] - s["bic"]
         s["heldout_gain"] = (bsum["heldout_error"] - s["heldout_error"]) / bsum["heldout_error"] if bsum["heldout_error"] > 0 else 0.0
-        # the gain must also beat the packing noise: the measured specimen is one more packing,
-        # and a sample's error moves by about that much with the packing alone
-        noise = bsum["packing_spread"]
+        # the gain must also beat the packing noise. Both errors are of mean curves over the
+        # same nv verification packings, so each moves with the choice of packings by the
+        # spread over sqrt(nv); the measured specimen's own packing (one more packing) is the
+        # same for both and drops out of the difference. (The spread itself, as before, made
+        # a noisy wrong baseline veto any cause: seed law on 8 × 4 mm specimens, spread 0.51,
+        # the true law's gain 0.38 on both verification packings, 0.23 → 0.14 and 0.89 → 0.26.)
+        noise = bsum["packing_spread"] / math.sqrt(nv)
         beats_noise = not math.isfinite(noise) or bsum["heldout_error"] - s["heldout_error"] > noise
         s["beats_packing_noise"] = bool(beats_noise)
         s["justified"] = bool(s["delta_bic"] >= MIN_DELTA_BIC and s["heldout_gain"] >= MIN_HELDOUT_GAIN and beats_noise)
@@ -670,6 +675,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         "tests": [{"id": x.test.id, "conditions": x.test.conditions, "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
                    "held_out_test": x.held_out_test, "train_points": int(x.train.sum()), "heldout_points": int(x.held.sum())} for x in tests],
         "packing_spread": bsum["packing_spread"],
+        "packing_noise": bsum["packing_spread"] / math.sqrt(nv),
         "verification_seeds": vseeds,
         "criteria": {"min_delta_bic": MIN_DELTA_BIC, "min_heldout_gain": MIN_HELDOUT_GAIN, "effective_points": n_eff,
                      "train_strain_fraction": TRAIN_STRAIN_FRACTION, "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests"},
