@@ -444,6 +444,28 @@ def _unloading_patterns(ms: MeasuredSet) -> list[dict]:
     return out
 
 
+def justification(base_error: float, cand_error: float, delta_bic: float, spread: float, n_packings: int) -> dict:
+    """Whether a candidate earns its place: ΔBIC ≥ MIN_DELTA_BIC, relative held-out gain ≥
+    MIN_HELDOUT_GAIN, and an absolute gain above the packing noise of the verified errors.
+
+    Both held-out errors are of mean curves over the same ``n_packings`` verification
+    packings, so each moves with the choice of packings by ``spread``/sqrt(n_packings); the
+    measured specimen's own packing (one more packing) is the same for both and drops out
+    of the difference. (The spread itself let a scattering wrong baseline veto the true
+    cause: seed law on 8 × 4 mm specimens, spread 0.51, the true law's gain 0.38, lower
+    on both verification packings, 0.23 → 0.14 and 0.89 → 0.26.)
+    """
+    gain = (base_error - cand_error) / base_error if base_error > 0 else 0.0
+    noise = spread / math.sqrt(n_packings)
+    beats = not math.isfinite(noise) or base_error - cand_error > noise
+    return {
+        "heldout_gain": gain,
+        "packing_noise": noise,
+        "beats_packing_noise": bool(beats),
+        "justified": bool(delta_bic >= MIN_DELTA_BIC and gain >= MIN_HELDOUT_GAIN and beats),
+    }
+
+
 def _packing_spread(runs, strain: np.ndarray, meas: np.ndarray) -> float:
     """RMS deviation of one packing's curve from the mean over packings, relative to the RMS measured stress [-].
 
@@ -636,17 +658,8 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         s["added"] = list(c.model.added)
         s["bic"] = _bic(s["train_error"], n_eff, c.d)
         s["delta_bic"] = bsum["bic"] - s["bic"]
-        s["heldout_gain"] = (bsum["heldout_error"] - s["heldout_error"]) / bsum["heldout_error"] if bsum["heldout_error"] > 0 else 0.0
-        # the gain must also beat the packing noise. Both errors are of mean curves over the
-        # same nv verification packings, so each moves with the choice of packings by the
-        # spread over sqrt(nv); the measured specimen's own packing (one more packing) is the
-        # same for both and drops out of the difference. (The spread itself, as before, made
-        # a noisy wrong baseline veto any cause: seed law on 8 × 4 mm specimens, spread 0.51,
-        # the true law's gain 0.38 on both verification packings, 0.23 → 0.14 and 0.89 → 0.26.)
-        noise = bsum["packing_spread"] / math.sqrt(nv)
-        beats_noise = not math.isfinite(noise) or bsum["heldout_error"] - s["heldout_error"] > noise
-        s["beats_packing_noise"] = bool(beats_noise)
-        s["justified"] = bool(s["delta_bic"] >= MIN_DELTA_BIC and s["heldout_gain"] >= MIN_HELDOUT_GAIN and beats_noise)
+        verdict = justification(bsum["heldout_error"], s["heldout_error"], s["delta_bic"], bsum["packing_spread"], nv)
+        s["heldout_gain"], s["beats_packing_noise"], s["justified"] = verdict["heldout_gain"], verdict["beats_packing_noise"], verdict["justified"]
         candidates.append(s)
     justified = [c for c in candidates if c["justified"]]
     cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None

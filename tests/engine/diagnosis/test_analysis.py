@@ -184,3 +184,20 @@ def test_failed_common_packings_name_the_modulus_they_were_made_at():
     ms = synthesize(FIXED, {"modulus": 8e3}, TESTS, simulate=toy_simulate)
     with pytest.raises(RuntimeError, match=r"runaway overlap; the common packings are made at the middle of the calibration box \(modulus = 1e\+04\)"):
         run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, calibrate={"modulus": (1e3, 1e5)}, seeds=2, samples=4, iterations=1), simulate=_PackingsFail())
+
+
+def test_a_gain_must_beat_the_packing_noise_of_the_mean_of_the_verification_packings():
+    # The worked example's verified numbers (8 × 4 mm, seed law as baseline, two verification
+    # packings): baseline 0.524 with packing spread 0.512, the size-free law 0.142, ΔBIC 32.
+    # The absolute gain 0.382 is above 0.512/sqrt(2) = 0.362 (the noise of a mean of two
+    # packings), below 0.512 (the old bar, one packing's spread): named now, vetoed before.
+    from engine.diagnosis.analysis import justification
+
+    v = justification(0.524, 0.142, 32.2, 0.512, 2)
+    assert v["packing_noise"] == pytest.approx(0.512 / 2**0.5)
+    assert v["beats_packing_noise"] and v["justified"]
+    # with one packing's worth of averaging the same gain is within the noise
+    assert not justification(0.524, 0.142, 32.2, 0.512, 1)["justified"]
+    # the other two bars still hold on their own: ΔBIC below 6, or a relative gain below 10 %
+    assert not justification(0.524, 0.142, 5.9, 0.0, 2)["justified"]
+    assert not justification(0.524, 0.48, 32.2, 0.0, 2)["justified"]
