@@ -42,7 +42,10 @@ def report_markdown(result: dict, plots: list[str]) -> str:
     if ps is not None and isinstance(ps, float) and math.isfinite(ps):
         lines += [f"Packing noise: one packing's curve deviates from the mean over the verification packings by "
                   f"{_pct(ps)} (RMS, of the measured stress level). The measured specimen is one more packing, so errors "
-                  "near this level are what the specimen size allows; a larger specimen or more `--seeds` lowers it.", ""]
+                  "near this level are what the specimen size allows; a larger specimen or more `--seeds` lowers it."
+                  + (f" A candidate must lower the held-out error by more than {result['packing_noise'] * 100:.1f} percentage points, this spread over the square root of the "
+                     "number of verification packings: every error is that of the mean curve over the same packings."
+                     if isinstance(result.get("packing_noise"), float) and math.isfinite(result["packing_noise"]) else ""), ""]
     lines += ["## Calibrated baseline", "", "| parameter | best | posterior mean | 1σ range |", "|---|---|---|---|"]
     for k, v in b["parameters"].items():
         u = b["uncertainty"].get(k, {})
