@@ -124,7 +124,7 @@ def track_largest_overlap(
     (a wall counts as a disc of the particle's radius), to its value in the present state.
 
     The contact kernel fails a world above ``overlap_limit``; this shows how close a world
-    that did not fail came, where the host calls it (every chunk of steps)."""
+    that did not fail came, at the steps where a scenario launches it."""
     i = wp.tid()
     w = particle_world[i]
     if world_track[w] == 0 or particle_active[i] == 0:

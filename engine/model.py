@@ -222,7 +222,6 @@ class Batch:
         self.wall_count = len(walls)
         wv = _cat([s.wall_v if s.wall_v is not None else np.zeros((len(s.walls), 2)) for s in worlds], f32, (2,))
         self.np_walls = walls
-        self.wall_world = arr(np.repeat(np.arange(W, dtype=i32), wcounts), int)
         self.wall_p0 = arr(walls[:, 0:2], wp.vec2)
         self.wall_p1 = arr(walls[:, 2:4], wp.vec2)
         self.wall_anchor0 = arr(walls[:, 0:2], wp.vec2)

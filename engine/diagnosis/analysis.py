@@ -444,6 +444,12 @@ def _unloading_patterns(ms: MeasuredSet) -> list[dict]:
     return out
 
 
+def packing_noise(spread: float, n_packings: int) -> float:
+    """The packing noise of a verified error [-]: one packing's ``spread`` over sqrt(n_packings),
+    since the error is that of the mean curve over ``n_packings`` packings."""
+    return spread / math.sqrt(n_packings)
+
+
 def justification(base_error: float, cand_error: float, delta_bic: float, spread: float, n_packings: int) -> dict:
     """Whether a candidate earns its place: ΔBIC ≥ MIN_DELTA_BIC, relative held-out gain ≥
     MIN_HELDOUT_GAIN, and an absolute gain above the packing noise of the verified errors.
@@ -456,7 +462,7 @@ def justification(base_error: float, cand_error: float, delta_bic: float, spread
     on both verification packings, 0.23 → 0.14 and 0.89 → 0.26.)
     """
     gain = (base_error - cand_error) / base_error if base_error > 0 else 0.0
-    noise = spread / math.sqrt(n_packings)
+    noise = packing_noise(spread, n_packings)
     beats = not math.isfinite(noise) or base_error - cand_error > noise
     return {
         "heldout_gain": gain,
@@ -688,7 +694,7 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         "tests": [{"id": x.test.id, "conditions": x.test.conditions, "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
                    "held_out_test": x.held_out_test, "train_points": int(x.train.sum()), "heldout_points": int(x.held.sum())} for x in tests],
         "packing_spread": bsum["packing_spread"],
-        "packing_noise": bsum["packing_spread"] / math.sqrt(nv),
+        "packing_noise": packing_noise(bsum["packing_spread"], nv),
         "verification_seeds": vseeds,
         "criteria": {"min_delta_bic": MIN_DELTA_BIC, "min_heldout_gain": MIN_HELDOUT_GAIN, "effective_points": n_eff,
                      "train_strain_fraction": TRAIN_STRAIN_FRACTION, "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests"},

@@ -236,8 +236,9 @@ def _overlap_ratio_now(b, world):
     worst = pair.max()
     k0, kn = b.np_world_wall_start[world], b.np_world_wall_count[world]
     p0, p1 = b.wall_p0.numpy().astype(float), b.wall_p1.numpy().astype(float)
+    active = b.wall_active.numpy()
     for k in range(k0, k0 + kn):
-        if b.wall_active.numpy()[k]:
+        if active[k]:
             seg = p1[k] - p0[k]
             u = np.clip(((x - p0[k]) @ seg) / (seg @ seg), 0.0, 1.0)
             dist = np.linalg.norm(p0[k] + u[:, None] * seg - x, axis=1)
