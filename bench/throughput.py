@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import re
 import sys
 import time
 from pathlib import Path
@@ -31,7 +32,21 @@ def gpu_name(device: str) -> str:
     return wp.get_device(device).name
 
 
-def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict) -> dict:
+def kernel_times(sim, steps: int) -> dict:
+    """Per-kernel GPU time [µs per step] over ``steps`` steps launched one by one (CUDA events)."""
+    import warp as wp
+
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+    for _ in range(steps):
+        sim.step()
+    totals: dict[str, float] = {}
+    for r in wp.timing_end():
+        name = re.sub(r"_[0-9a-f]{6,}$", "", r.name.removeprefix("forward kernel "))  # drop the module hash
+        totals[name] = totals.get(name, 0.0) + r.elapsed * 1e3 / steps
+    return dict(sorted(totals.items(), key=lambda kv: -kv[1]))
+
+
+def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict, profile: int = 0) -> dict:
     import warp as wp
 
     from engine import scenarios
@@ -66,6 +81,7 @@ def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict)
     wp.synchronize_device(device)
     dt = time.perf_counter() - t0
     running_after = int(np.count_nonzero(cb.batch.world_status.numpy() == 0))
+    profiled = kernel_times(sim, profile) if profile and device != "cpu" else None
     return {
         "worlds": n_worlds,
         "particles_per_world": n_particles / n_worlds,
@@ -79,6 +95,7 @@ def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict)
         "warmup_steps": warm,
         "warmup_seconds": warm_s,
         "build_seconds": build_s,
+        **({"kernel_us_per_step": profiled} if profiled else {}),
     }
 
 
@@ -89,6 +106,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per batch size")
     ap.add_argument("--phase", default="load", choices=["load", "genesis"], help="time the loading phase (default) or the start of genesis")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="compression parameter override")
+    ap.add_argument("--profile", type=int, default=0, metavar="STEPS", help="CUDA: after timing, GPU time per kernel over STEPS steps launched one by one")
     ap.add_argument("--json", default=None, help="output file (default bench/results/throughput_<device>.json)")
     args = ap.parse_args(argv)
     import warp as wp
@@ -109,7 +127,7 @@ def main(argv=None) -> int:
     }
     rows = out["results"]
     for w in sizes:
-        r = measure(w, args.device, args.steps, args.phase, overrides)
+        r = measure(w, args.device, args.steps, args.phase, overrides, args.profile)
         rows.append(r)
         base = next((x for x in rows if x["worlds"] == 1), None)
         if base:
@@ -121,6 +139,8 @@ def main(argv=None) -> int:
             + (f", {r['speedup_vs_one_at_a_time']:.1f}× one case at a time" if base else ""),
             flush=True,
         )
+        for name, us in r.get("kernel_us_per_step", {}).items():
+            print(f"      {us:8.2f} µs/step  {name}")
         path.write_text(json.dumps(out, indent=2))  # after every size, so a cut-short run keeps its figures
     print(f"wrote {path}")
     return 0
