@@ -51,9 +51,12 @@ OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iteration
 # failure limit at 0.091 (baseline); 0.47 r at 0.1 with τ = 3 s; 0.48 r at 0.1 unconfined with
 # adhesion 200 Pa, rolling 0.3 and platens 0.8. At 0.1 the data themselves sit at the failure
 # limit; at 0.05 the largest is ~0.3-0.36 r. The recoveries below were measured at 0.1 with the
-# old step; at 0.05 with the new step only the null test has run (H200, alone, 2 min 25 s):
-# nothing selected, E_c 5.62 kPa, verified held-out error 0.134 on fresh packings (0.031 on
-# the calibration's own: two packings differ by ~13 % at this strain).
+# old step; at 0.05 with the new step only the null test has run (H200, alone, 2 min 25 s;
+# again on an H100 under the packing-noise rule, 4 min 28 s beside other runs, the same
+# figures to the digit): nothing selected, E_c 5.62 kPa, verified held-out error 0.134 on
+# fresh packings (0.031 on the calibration's own: two packings differ by ~13 % at this
+# strain); packing noise 0.013; the nearest candidate, the power law (gain 0.027, ΔBIC −0.7),
+# fails the relative-gain and ΔBIC bars.
 MAX_STRAIN = 0.05
 
 
