@@ -46,7 +46,7 @@ def kernel_times(sim, steps: int) -> dict:
     return dict(sorted(totals.items(), key=lambda kv: -kv[1]))
 
 
-def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict, profile: int = 0) -> dict:
+def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict, profile: int = 0, skin: float | None = None) -> dict:
     import warp as wp
 
     from engine import scenarios
@@ -57,6 +57,9 @@ def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict,
     params = sc.validate(overrides)
     t0 = time.perf_counter()
     worlds = [_build(Case(str(k), params, k)) for k in range(n_worlds)]
+    if skin is not None:
+        for w in worlds:
+            w.spec.skin = skin * float(w.spec.radius.min())
     cb = CompressionBatch(worlds, device)
     build_s = time.perf_counter() - t0
     sim = cb.sim
@@ -107,6 +110,7 @@ def main(argv=None) -> int:
     ap.add_argument("--phase", default="load", choices=["load", "genesis"], help="time the loading phase (default) or the start of genesis")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="compression parameter override")
     ap.add_argument("--profile", type=int, default=0, metavar="STEPS", help="CUDA: after timing, GPU time per kernel over STEPS steps launched one by one")
+    ap.add_argument("--skin", type=float, default=None, metavar="FACTOR", help="Verlet skin as a multiple of each world's smallest radius (engine default 0.2)")
     ap.add_argument("--json", default=None, help="output file (default bench/results/throughput_<device>.json)")
     args = ap.parse_args(argv)
     import warp as wp
@@ -123,11 +127,12 @@ def main(argv=None) -> int:
         "warp": wp.__version__,
         "phase": args.phase,
         "overrides": overrides,
+        **({"skin_factor": args.skin} if args.skin is not None else {}),
         "results": [],
     }
     rows = out["results"]
     for w in sizes:
-        r = measure(w, args.device, args.steps, args.phase, overrides, args.profile)
+        r = measure(w, args.device, args.steps, args.phase, overrides, args.profile, args.skin)
         rows.append(r)
         base = next((x for x in rows if x["worlds"] == 1), None)
         if base:
