@@ -46,7 +46,7 @@ def kernel_times(sim, steps: int) -> dict:
     return dict(sorted(totals.items(), key=lambda kv: -kv[1]))
 
 
-def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict, profile: int = 0, skin: float | None = None) -> dict:
+def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict, profile: int = 0, skin: float | None = None, registers: int | None = None) -> dict:
     import warp as wp
 
     from engine import scenarios
@@ -63,6 +63,11 @@ def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict,
     cb = CompressionBatch(worlds, device)
     build_s = time.perf_counter() - t0
     sim = cb.sim
+    if registers:
+        from engine import kernels_contact as kc
+
+        assert sim.contact_kernel is kc.eval_contacts_plain, "--contact-registers applies to the plain contact kernel"
+        sim.contact_kernel = kc._make_eval_contacts(False, False, max_registers=registers)
     chunk = 500 if device != "cpu" else 100
     t0 = time.perf_counter()
     if phase == "load":
@@ -111,6 +116,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="compression parameter override")
     ap.add_argument("--profile", type=int, default=0, metavar="STEPS", help="CUDA: after timing, GPU time per kernel over STEPS steps launched one by one")
     ap.add_argument("--skin", type=float, default=None, metavar="FACTOR", help="Verlet skin as a multiple of each world's smallest radius (engine default 0.2)")
+    ap.add_argument("--contact-registers", type=int, default=None, metavar="N", help="CUDA: cap the plain contact kernel at N registers a thread (engine default 64)")
     ap.add_argument("--json", default=None, help="output file (default bench/results/throughput_<device>.json)")
     args = ap.parse_args(argv)
     import warp as wp
@@ -128,11 +134,12 @@ def main(argv=None) -> int:
         "phase": args.phase,
         "overrides": overrides,
         **({"skin_factor": args.skin} if args.skin is not None else {}),
+        **({"contact_registers": args.contact_registers} if args.contact_registers else {}),
         "results": [],
     }
     rows = out["results"]
     for w in sizes:
-        r = measure(w, args.device, args.steps, args.phase, overrides, args.profile, args.skin)
+        r = measure(w, args.device, args.steps, args.phase, overrides, args.profile, args.skin, args.contact_registers)
         rows.append(r)
         base = next((x for x in rows if x["worlds"] == 1), None)
         if base:
