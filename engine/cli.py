@@ -125,10 +125,11 @@ def params_cmd(scenario: str, as_json: bool) -> None:
 @click.option("--seeds", default=1, show_default=True, type=click.IntRange(1, 10000), help="random packings per parameter set")
 @click.option("--first-seed", default=0, show_default=True, type=int, help="seed of the first packing")
 @click.option("--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batch runs")
+@click.option("--jobs", default=1, show_default=True, type=click.IntRange(1, 1024), help="CPU: split the cases into this many sub-batches run side by side, one process each (same results bit for bit)")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="output folder")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, out, quiet):
-    """Run every case of SCENARIO's sweep as ONE batch; write summary.json, CSVs and plots to OUT."""
+def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet):
+    """Run every case of SCENARIO's sweep as ONE batch (on CPU, --jobs sub-batches side by side); write summary.json, CSVs and plots to OUT."""
     from . import scenarios
 
     try:
@@ -151,7 +152,14 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, out, quiet):
         if not wp.is_cuda_available():
             click.echo("error: parameter device: no CUDA device available", err=True)
             sys.exit(2)
-    click.echo(f"{sc.name}: {len(cases)} case(s) in one batch on {device}", err=True)
+        if jobs > 1:
+            click.echo("error: parameter jobs: sub-batches in several processes are for --device cpu (one GPU runs one batch best)", err=True)
+            sys.exit(2)
+    from .scenarios.parallel import deal, run_on_cpus
+
+    n_groups = len(deal(len(cases), jobs))
+    where = "one batch" if n_groups == 1 else f"{n_groups} sub-batches side by side"
+    click.echo(f"{sc.name}: {len(cases)} case(s) in {where} on {device}", err=True)
     from tqdm import tqdm
 
     bar = tqdm(total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr)
@@ -161,7 +169,7 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, out, quiet):
         bar.set_postfix_str(msg, refresh=False)
         bar.refresh()
 
-    results = sc.run(cases, device=device, progress=progress)
+    results = sc.run(cases, device=device, progress=progress) if device != "cpu" else run_on_cpus(sc.name, cases, jobs, progress)
     progress(1.0, "done")
     bar.close()
     write_outputs(sc, results, out, [n for n, _ in sweep_axes])
