@@ -118,6 +118,18 @@ def params_cmd(scenario: str, as_json: bool) -> None:
         click.echo("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4])
 
 
+jobs_option = click.option(
+    "--jobs", default=1, show_default=True, type=click.IntRange(1, 1024),
+    help="CPU: split each batch into this many sub-batches run side by side, one process each (same results bit for bit)",
+)
+
+
+def _check_jobs(device: str, jobs: int) -> None:
+    if jobs > 1 and device != "cpu":
+        click.echo("error: parameter jobs: sub-batches in several processes are for --device cpu (one GPU runs one batch best)", err=True)
+        sys.exit(2)
+
+
 @main.command("run")
 @click.argument("scenario")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="fix a parameter (repeatable)")
@@ -125,7 +137,7 @@ def params_cmd(scenario: str, as_json: bool) -> None:
 @click.option("--seeds", default=1, show_default=True, type=click.IntRange(1, 10000), help="random packings per parameter set")
 @click.option("--first-seed", default=0, show_default=True, type=int, help="seed of the first packing")
 @click.option("--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batch runs")
-@click.option("--jobs", default=1, show_default=True, type=click.IntRange(1, 1024), help="CPU: split the cases into this many sub-batches run side by side, one process each (same results bit for bit)")
+@jobs_option
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="output folder")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet):
@@ -152,9 +164,7 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
         if not wp.is_cuda_available():
             click.echo("error: parameter device: no CUDA device available", err=True)
             sys.exit(2)
-        if jobs > 1:
-            click.echo("error: parameter jobs: sub-batches in several processes are for --device cpu (one GPU runs one batch best)", err=True)
-            sys.exit(2)
+    _check_jobs(device, jobs)
     from .scenarios.parallel import deal, run_on_cpus
 
     n_groups = len(deal(len(cases), jobs))
@@ -192,15 +202,19 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
 @click.option("--iterations", default=3, show_default=True, type=click.IntRange(1, 50), help="calibration iterations (one engine batch each)")
 @click.option("--first-seed", default=0, show_default=True, type=int, help="first packing seed of the analysis")
 @click.option("--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batches run")
+@jobs_option
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="report folder")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds, samples, iterations, first_seed, device, out, quiet):
+def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds, samples, iterations, first_seed, device, jobs, out, quiet):
     """Calibrate against MEASURED curves (CSV/JSON, units in the header), name what the model misses and why.
 
     Writes OUT/diagnosis.json, OUT/report.md (with plots) and OUT/curves.csv.
     """
     from .diagnosis import DiagnosisOptions, run_diagnosis, write_report
+    from .diagnosis.analysis import EngineSimulator
     from .diagnosis.measured import MeasuredDataError, load_measured
+
+    _check_jobs(device, jobs)
 
     try:
         ms = load_measured(measured)
@@ -234,7 +248,7 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
         bar.refresh()
 
     try:
-        result = run_diagnosis(ms, opts, device=device, progress=progress)
+        result = run_diagnosis(ms, opts, device=device, progress=progress, simulate=EngineSimulator(scenario, device, jobs))
     except ParamError as e:
         bar.close()
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)

@@ -55,11 +55,16 @@ Simulate = Callable[[list[Job], Callable[[float, str], None] | None], list[tuple
 
 
 class EngineSimulator:
-    """Runs a list of jobs as one batch of the scenario; returns (strain, stress [Pa]) or None per job."""
+    """Runs a list of jobs as one batch of the scenario; returns (strain, stress [Pa]) or None per job.
 
-    def __init__(self, scenario: str = "compression", device: str = "cpu"):
+    On CPU, ``jobs`` > 1 splits each batch into that many sub-batches run side by side in
+    processes (same results bit for bit, see ``engine.scenarios.parallel``).
+    """
+
+    def __init__(self, scenario: str = "compression", device: str = "cpu", jobs: int = 1):
         self.scenario = scenario
         self.device = device
+        self.jobs = jobs
 
     def make_packings(self, params: list[dict], seeds: list[int], folder) -> list[list[str]]:
         """One packing per (test parameters, seed), made once: every sample then starts from it."""
@@ -86,7 +91,10 @@ class EngineSimulator:
             except (ParamError, ValueError) as e:
                 self.errors[k] = str(e)
         if cases:
-            for k, r in zip(where, sc.run(cases, device=self.device, progress=progress)):
+            from ..scenarios.parallel import run_on_cpus
+
+            runs = run_on_cpus(self.scenario, cases, self.jobs, progress) if self.device == "cpu" else sc.run(cases, device=self.device, progress=progress)
+            for k, r in zip(where, runs):
                 if r.status == "done":
                     ss = r.series["stress_strain"]
                     out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))

@@ -53,3 +53,18 @@ def test_diagnose_rejects_an_unknown_candidate(tmp_path):
     src.write_text(MEASURED)
     r = CliRunner().invoke(main, ["diagnose", str(src), "--candidates", "telepathy", "--out", str(tmp_path / "r")])
     assert r.exit_code == 2 and "candidates" in r.output
+
+
+def test_diagnose_jobs_gives_the_same_diagnosis(tmp_path):
+    # each batch split over two processes: by batch invariance the same curves, so the same
+    # calibration, choice and errors, down to the last bit (only the wall time differs)
+    src = tmp_path / "measured.csv"
+    src.write_text(MEASURED)
+    runs = []
+    for jobs in ("1", "2"):
+        r = CliRunner().invoke(main, ["diagnose", str(src), *TINY, "--jobs", jobs, "--out", str(tmp_path / jobs)])
+        assert r.exit_code == 0, r.output
+        d = json.loads((tmp_path / jobs / "diagnosis.json").read_text())
+        d.pop("wall_time_s")
+        runs.append(d)
+    assert runs[0] == runs[1]
