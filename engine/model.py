@@ -16,6 +16,7 @@ from .params import Cohesion, Material
 
 __all__ = ["WorldSpec", "Batch", "critical_timestep", "FAIL_REASONS"]
 
+NO_STEP_LIMIT = 2**31 - 1
 FAIL_REASONS = {
     1: "non-finite position or velocity (numerical blow-up; lower timestep_factor)",
     2: "runaway overlap (overlap above the limit: contacts too soft for the load, or time step unstable)",
@@ -107,6 +108,10 @@ class WorldSpec:
     """Overlap, as a fraction of the smaller radius, above which the world fails [-]."""
     escape_remove: bool = False
     """Remove particles that leave the domain instead of failing the world."""
+    max_steps: int | None = None
+    """Step limit [-]: the world fails with "step limit reached" after this many of its own
+    steps (None: none), whatever the length of the batch's run, so a case ends alike alone
+    and in a batch of longer cases."""
     radius_scale: float = 1.0
     """Initial radius scale (genesis grows radii from this to 1) [-]."""
     max_growth: float = 1.0
@@ -286,6 +291,7 @@ class Batch:
         self.world_wall_cohesion = per_world([int(c.walls) for c in coh], int)
         self.world_radius_scale = per_world([s.radius_scale for s in worlds], float)
         self.world_escape_remove = per_world([1 if s.escape_remove else 0 for s in worlds], int)
+        self.world_max_steps = per_world([NO_STEP_LIMIT if s.max_steps is None else min(int(s.max_steps), NO_STEP_LIMIT) for s in worlds], int)
         self.world_lo = arr(np.array([s.lo for s in worlds], f32), wp.vec2)
         self.world_hi = arr(np.array([s.hi for s in worlds], f32), wp.vec2)
         self.world_grid_lo = arr(np.array(lo, f32), wp.vec2)

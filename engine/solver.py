@@ -59,6 +59,7 @@ def advance_world_time(
     wall_anchor1: wp.array(dtype=wp.vec2),
     wall_t0: wp.array(dtype=wp.float64),
     wall_v: wp.array(dtype=wp.vec2),
+    world_max_steps: wp.array(dtype=int),
     # outputs
     world_time: wp.array(dtype=wp.float64),
     world_step: wp.array(dtype=int),
@@ -66,6 +67,7 @@ def advance_world_time(
     world_rebuild: wp.array(dtype=int),
     wall_p0: wp.array(dtype=wp.vec2),
     wall_p1: wp.array(dtype=wp.vec2),
+    world_fail: wp.array(dtype=int),
 ):
     w = wp.tid()
     # the next step's rebuild flag, raised by this step's integrator (one launch fewer a step)
@@ -75,7 +77,13 @@ def advance_world_time(
         return
     t = world_time[w] + wp.float64(world_dt[w])
     world_time[w] = t
-    world_step[w] = world_step[w] + 1
+    n = world_step[w] + 1
+    world_step[w] = n
+    # each world's own step limit, on the device: a case stops at the same step alone and in
+    # a batch that runs longer for its other cases (batch invariance)
+    if n >= world_max_steps[w]:
+        world_fail[w] = 6
+        world_status[w] = 2  # read above, written here
     # the world's few walls move here, in its own thread, rather than in a launch of their own
     # (per-wall launches were a tenth of a large batch's step)
     k0 = world_wall_start[w]
@@ -223,8 +231,8 @@ class Simulator:
         wp.launch(
             advance_world_time,
             W,
-            inputs=[b.world_status, b.world_dt, b.world_wall_start, b.world_wall_count, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v],
-            outputs=[b.world_time, b.world_step, b.world_rebuild_next, b.world_rebuild, b.wall_p0, b.wall_p1],
+            inputs=[b.world_status, b.world_dt, b.world_wall_start, b.world_wall_count, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v, b.world_max_steps],
+            outputs=[b.world_time, b.world_step, b.world_rebuild_next, b.world_rebuild, b.wall_p0, b.wall_p1, b.world_fail],
             device=d,
         )
 

@@ -77,8 +77,10 @@ def _build(case: Case):
     span = 4.0 * (ra + rb)
     dt = p["timestep_factor"] * critical_timestep(mat, min(ra, rb), max(ra, rb))
     # collision verifies restitution: overlap is large for soft fast discs, not a failure
-    spec = WorldSpec(mat, x, np.array([ra, rb]), lo=(-span, -span), hi=(span, span), dt=dt, v=v, overlap_limit=2.0)
-    return spec
+    # the contact lasts ~π·sqrt(m_c/k) and starts after gap/speed: the step limit bounds both
+    approach = float(np.linalg.norm(x[1] - x[0])) - (ra + rb)
+    limit = int(10 * (approach / abs(v[0, 0] - v[1, 0])) / dt + 20 * math.pi / dt * critical_timestep(mat, min(ra, rb), max(ra, rb))) + 1000
+    return WorldSpec(mat, x, np.array([ra, rb]), lo=(-span, -span), hi=(span, span), dt=dt, v=v, overlap_limit=2.0, max_steps=limit)
 
 
 def _simulate(specs, device, progress):
@@ -102,13 +104,7 @@ def _simulate(specs, device, progress):
         )
 
     sim = Simulator(batch, update)
-    # the contact lasts ~π·sqrt(m_c/k) and starts after gap/speed: bound the run by both
-    max_steps = 0
-    for s in specs:
-        v = abs(s.v[0, 0] - s.v[1, 0])
-        gap = np.linalg.norm(s.x[1] - s.x[0]) - s.radius.sum()
-        max_steps = max(max_steps, int(10 * (gap / v) / s.dt + 20 * math.pi / s.dt * critical_timestep(s.material, s.radius.min(), s.radius.max())) + 1000)
-    wall = sim.run(max_steps, chunk=500, progress=(lambda st: progress(float(np.mean(st != 0)), "collision")) if progress else None)
+    wall = sim.run(max(s.max_steps for s in specs), chunk=500, progress=(lambda st: progress(float(np.mean(st != 0)), "collision")) if progress else None)
     status = batch.world_status.numpy()
     reasons = sim.failure_reasons()
     vn_np, tt_np, steps = vn.numpy(), tt.numpy(), batch.world_step.numpy()

@@ -288,7 +288,7 @@ def _build(case: Case) -> _World:
     (fx0, fy0), (fx1, fy1) = sy.field_box()
     bin_ = FIELD_BIN_DIAMETERS * 2.0 * r
     field = ((fx0, fy0), (fx1, fy1), (min(FIELD_MAX_BINS, max(1, int(round((fx1 - fx0) / bin_)))), min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_))))))
-    max_steps = grow + relax + max_settle + extrude_steps + 1000
+    max_steps = spec.max_steps = grow + relax + max_settle + extrude_steps + 1000
     return _World(spec, cfg_i, cfg_f, p, case, sy, max_steps, field)
 
 

@@ -141,7 +141,8 @@ def _build(case: Case) -> _World:
     cfg_i = [2000, 1000, check, min_settle, max_settle, 1, 2, min_collapse, max_collapse, int(coh.capillary), int(coh.vdw)]
     cfg_f = [s0, 1e-3, still, GENESIS_DAMPING, dt]
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
-    return _World(spec, cfg_i, cfg_f, p, case, 3000 + max_settle + max_collapse + 2 * check)
+    spec.max_steps = 3000 + max_settle + max_collapse + 2 * check
+    return _World(spec, cfg_i, cfg_f, p, case, spec.max_steps)
 
 
 def free_surface_angle(x: np.ndarray, y: np.ndarray, r: np.ndarray, bin_width: float) -> dict:
