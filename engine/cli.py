@@ -248,7 +248,7 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
         bar.refresh()
 
     try:
-        result = run_diagnosis(ms, opts, device=device, progress=progress, simulate=EngineSimulator(scenario, device, jobs))
+        result = run_diagnosis(ms, opts, device=device, progress=progress, simulate=EngineSimulator(scenario, device, jobs) if jobs > 1 else None)
     except ParamError as e:
         bar.close()
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)

@@ -31,6 +31,9 @@ class ParamError(ValueError):
         self.reason = reason
         super().__init__(f"{field}: {reason}")
 
+    def __reduce__(self):  # so that it crosses a process boundary (CPU sub-batches) intact
+        return (type(self), (self.field, self.reason))
+
 
 @dataclass(frozen=True)
 class Param:

@@ -57,14 +57,14 @@ Simulate = Callable[[list[Job], Callable[[float, str], None] | None], list[tuple
 class EngineSimulator:
     """Runs a list of jobs as one batch of the scenario; returns (strain, stress [Pa]) or None per job.
 
-    On CPU, ``jobs`` > 1 splits each batch into that many sub-batches run side by side in
-    processes (same results bit for bit, see ``engine.scenarios.parallel``).
+    On CPU, ``processes`` > 1 splits each batch (not the common packings' genesis) into that
+    many sub-batches run side by side (same results bit for bit, see ``engine.scenarios.parallel``).
     """
 
-    def __init__(self, scenario: str = "compression", device: str = "cpu", jobs: int = 1):
+    def __init__(self, scenario: str = "compression", device: str = "cpu", processes: int = 1):
         self.scenario = scenario
         self.device = device
-        self.jobs = jobs
+        self.processes = processes
 
     def make_packings(self, params: list[dict], seeds: list[int], folder) -> list[list[str]]:
         """One packing per (test parameters, seed), made once: every sample then starts from it."""
@@ -93,7 +93,7 @@ class EngineSimulator:
         if cases:
             from ..scenarios.parallel import run_on_cpus
 
-            runs = run_on_cpus(self.scenario, cases, self.jobs, progress) if self.device == "cpu" else sc.run(cases, device=self.device, progress=progress)
+            runs = run_on_cpus(self.scenario, cases, self.processes, progress) if self.device == "cpu" else sc.run(cases, device=self.device, progress=progress)
             for k, r in zip(where, runs):
                 if r.status == "done":
                     ss = r.series["stress_strain"]

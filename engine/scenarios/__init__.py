@@ -15,6 +15,9 @@ class UnknownScenario(KeyError):
     def __str__(self) -> str:
         return self.args[0]
 
+    def __reduce__(self):  # intact across a process boundary (CPU sub-batches)
+        return (type(self), (self.name,))
+
 
 def _registry() -> dict[str, Scenario]:
     from .collision import CollisionScenario

@@ -11,6 +11,7 @@ sub-batches finish at about the same time.
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from .base import Case, CaseResult, ProgressFn
@@ -21,6 +22,7 @@ _share = None  # in a child: the shared array of sub-batch progress fractions
 def _init(share) -> None:
     global _share
     _share = share
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the children
 
 
 def _run_group(scenario: str, k: int, cases: list[Case]) -> list[CaseResult]:  # in a child
@@ -43,7 +45,10 @@ def deal(n_cases: int, jobs: int) -> list[list[int]]:
 def run_on_cpus(scenario: str, cases: list[Case], jobs: int, progress: ProgressFn | None = None, poll_s: float = 0.2) -> list[CaseResult]:
     """Run ``cases`` of ``scenario`` on CPU in ``jobs`` processes; one result per case, in order.
 
-    ``jobs`` = 1 (or a single case) runs them as one batch in this process.
+    ``jobs`` = 1 (or a single case) runs them as one batch in this process. Each call starts
+    its processes afresh (a second or two each: an interpreter, Warp, the cached kernels). If
+    a sub-batch raises, the others are stopped and the error names the sub-batch's cases.
+    A script that calls this needs the ``if __name__ == "__main__":`` guard of spawned processes.
     """
     from . import get
 
@@ -53,14 +58,30 @@ def run_on_cpus(scenario: str, cases: list[Case], jobs: int, progress: ProgressF
     ctx = mp.get_context("spawn")  # a fresh interpreter: no forked Warp runtime
     share = ctx.Array("d", len(groups), lock=False)
     results: list[CaseResult | None] = [None] * len(cases)
-    with ProcessPoolExecutor(len(groups), mp_context=ctx, initializer=_init, initargs=(share,)) as pool:
-        futures = {pool.submit(_run_group, scenario, k, [cases[i] for i in g]): g for k, g in enumerate(groups)}
+    pool = ProcessPoolExecutor(len(groups), mp_context=ctx, initializer=_init, initargs=(share,))
+    try:
+        futures = {pool.submit(_run_group, scenario, k, [cases[i] for i in g]): k for k, g in enumerate(groups)}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
             for f in done:
-                for i, r in zip(futures[f], f.result()):
+                g = groups[futures[f]]
+                try:
+                    out = f.result()
+                except Exception as e:
+                    ids = ", ".join(cases[i].id for i in g)
+                    raise RuntimeError(f"sub-batch {futures[f] + 1}/{len(groups)} (cases {ids}) failed: {type(e).__name__}: {e}") from e
+                assert len(out) == len(g), "a sub-batch returned a result per case"
+                for i, r in zip(g, out):
                     results[i] = r
             if progress is not None:
-                progress(sum(share) / len(groups), f"{len(groups) - len(pending)}/{len(groups)} sub-batches finished")
+                progress(sum(share[k] * len(g) for k, g in enumerate(groups)) / len(cases), f"{len(groups) - len(pending)}/{len(groups)} sub-batches finished")
+    except BaseException:
+        # no waiting for the other sub-batches (they may run for hours): stop them now
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        raise
+    pool.shutdown(wait=True)
     return results  # type: ignore[return-value]

@@ -30,7 +30,9 @@ SMALL = {"width": 4e-3, "height": 3e-3, "platen_speed": 2e-3, "max_strain": 0.03
     "scenario,variants",
     [
         ("collision", [{"speed": 0.1, "cor": 0.5}, {"speed": 0.3, "cor": 0.5}, {"speed": 0.2, "cor": 0.9}, {"speed": 0.4, "cor": 0.1}, {"speed": 0.5, "cor": 0.7}]),
-        ("compression", [dict(SMALL, cor=0.3), dict(SMALL, cor=0.9), dict(SMALL, friction=0.2), dict(SMALL, cor=0.6)]),
+        # dealt into {0, 2} and {1, 3}: the first sub-batch runs the contact kernel without the
+        # model extensions, the second and the whole batch the one with them
+        ("compression", [dict(SMALL, cor=0.3), dict(SMALL, stiffness_exponent=1.5), dict(SMALL, friction=0.2), dict(SMALL, stiffness_exponent=1.2)]),
     ],
 )
 def test_sub_batches_equal_one_batch(scenario, variants):
@@ -58,3 +60,9 @@ def test_cli_jobs_writes_the_same_summary(tmp_path):
     a = json.loads((tmp_path / "one" / "summary.json").read_text())["cases"]
     b = json.loads((tmp_path / "two" / "summary.json").read_text())["cases"]
     assert len(a) == 6 and [_physics(x) for x in a] == [_physics(x) for x in b]
+
+
+def test_a_failing_sub_batch_names_its_cases():
+    cases = [Case(f"c{k}", {}, 0) for k in range(3)]
+    with pytest.raises(RuntimeError, match=r"sub-batch [12]/2 \(cases c[0-2](, c2)?\) failed: UnknownScenario"):
+        run_on_cpus("no-such-scenario", cases, 2)
