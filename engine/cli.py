@@ -165,7 +165,7 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
             click.echo("error: parameter device: no CUDA device available", err=True)
             sys.exit(2)
     _check_jobs(device, jobs)
-    from .scenarios.parallel import deal, run_on_cpus
+    from .scenarios.parallel import deal, run_split
 
     n_groups = len(deal(len(cases), jobs))
     where = "one batch" if n_groups == 1 else f"{n_groups} sub-batches side by side"
@@ -179,7 +179,7 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
         bar.set_postfix_str(msg, refresh=False)
         bar.refresh()
 
-    results = sc.run(cases, device=device, progress=progress) if device != "cpu" else run_on_cpus(sc.name, cases, jobs, progress)
+    results = run_split(sc.name, cases, device, jobs, progress)
     progress(1.0, "done")
     bar.close()
     write_outputs(sc, results, out, [n for n, _ in sweep_axes])

@@ -22,6 +22,8 @@ __all__ = ["Simulator", "RUNNING", "DONE", "FAILED"]
 
 RUNNING, DONE, FAILED = 0, 1, 2
 GRAPH_STEPS = 1000  # steps per captured graph: longer calls replay it
+FAIL_STEP_LIMIT = wp.constant(6)  # FAIL_REASONS[6]
+WORLD_FAILED = wp.constant(FAILED)
 
 if not os.environ.get("GELSWEEP_WARP_VERBOSE"):
     wp.config.quiet = True  # module-load chatter would drown the progress bar
@@ -82,8 +84,8 @@ def advance_world_time(
     # each world's own step limit, on the device: a case stops at the same step alone and in
     # a batch that runs longer for its other cases (batch invariance)
     if n >= world_max_steps[w]:
-        world_fail[w] = 6
-        world_status[w] = 2  # read above, written here
+        world_fail[w] = FAIL_STEP_LIMIT
+        world_status[w] = WORLD_FAILED  # read above, written here
     # the world's few walls move here, in its own thread, rather than in a launch of their own
     # (per-wall launches were a tenth of a large batch's step)
     k0 = world_wall_start[w]

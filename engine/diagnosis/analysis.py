@@ -91,10 +91,9 @@ class EngineSimulator:
             except (ParamError, ValueError) as e:
                 self.errors[k] = str(e)
         if cases:
-            from ..scenarios.parallel import run_on_cpus
+            from ..scenarios.parallel import run_split
 
-            runs = run_on_cpus(self.scenario, cases, self.processes, progress) if self.device == "cpu" else sc.run(cases, device=self.device, progress=progress)
-            for k, r in zip(where, runs):
+            for k, r in zip(where, run_split(self.scenario, cases, self.device, self.processes, progress)):
                 if r.status == "done":
                     ss = r.series["stress_strain"]
                     out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))

@@ -283,7 +283,7 @@ def _build(case: Case) -> _World:
     seat_steps = int(H / (p["platen_speed"] * dt))
     # each floater check (the rounds and the last one) may wait up to one fall time, to the next check
     float_steps = (cfg_i[5] + 2) * (min_settle + cfg_i[6])
-    wd.max_steps = spec.max_steps = grow + relax + max_settle + float_steps + int(1.3 * load_steps) + seat_steps + 1000
+    spec.max_steps = grow + relax + max_settle + float_steps + int(1.3 * load_steps) + seat_steps + 1000
     return wd
 
 
@@ -319,7 +319,7 @@ class CompressionBatch:
         self.sim = Simulator(batch, self.update)
         if any(w.params["platen_friction"] >= 0 for w in worlds):
             self.sim.contact_kernel = kc.eval_contacts  # the platens' own friction is set on the device, at loading
-        self.max_steps = max(w.max_steps for w in worlds)
+        self.max_steps = max(w.spec.max_steps for w in worlds)
 
     def update(self, sim) -> None:
         b = sim.b

@@ -253,9 +253,9 @@ def accumulate_sample_masses(
 class _World:
     """Host-side description of one extrusion world."""
 
-    def __init__(self, spec, cfg_i, cfg_f, params, case, syringe, max_steps, field):
+    def __init__(self, spec, cfg_i, cfg_f, params, case, syringe, field):
         self.spec, self.cfg_i, self.cfg_f, self.params, self.case = spec, cfg_i, cfg_f, params, case
-        self.syringe, self.max_steps, self.field = syringe, max_steps, field
+        self.syringe, self.field = syringe, field
 
 
 def _build(case: Case) -> _World:
@@ -288,8 +288,8 @@ def _build(case: Case) -> _World:
     (fx0, fy0), (fx1, fy1) = sy.field_box()
     bin_ = FIELD_BIN_DIAMETERS * 2.0 * r
     field = ((fx0, fy0), (fx1, fy1), (min(FIELD_MAX_BINS, max(1, int(round((fx1 - fx0) / bin_)))), min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_))))))
-    max_steps = spec.max_steps = grow + relax + max_settle + extrude_steps + 1000
-    return _World(spec, cfg_i, cfg_f, p, case, sy, max_steps, field)
+    spec.max_steps = grow + relax + max_settle + extrude_steps + 1000
+    return _World(spec, cfg_i, cfg_f, p, case, sy, field)
 
 
 class ExtrusionBatch:
@@ -318,7 +318,7 @@ class ExtrusionBatch:
         regions = np.stack([w.syringe.regions() for w in worlds])
         self.sampler = ContactSampler(batch, regions, S, [w.field for w in worlds], self.field_from)
         self.sim = Simulator(batch, self.update)
-        self.max_steps = max(w.max_steps for w in worlds)
+        self.max_steps = max(w.spec.max_steps for w in worlds)
 
     def update(self, sim) -> None:
         b = sim.b

@@ -42,19 +42,20 @@ def deal(n_cases: int, jobs: int) -> list[list[int]]:
     return [list(range(k, n_cases, n)) for k in range(n)]
 
 
-def run_on_cpus(scenario: str, cases: list[Case], jobs: int, progress: ProgressFn | None = None, poll_s: float = 0.2) -> list[CaseResult]:
-    """Run ``cases`` of ``scenario`` on CPU in ``jobs`` processes; one result per case, in order.
+def run_split(scenario: str, cases: list[Case], device: str, jobs: int = 1, progress: ProgressFn | None = None, poll_s: float = 0.2) -> list[CaseResult]:
+    """Run ``cases`` of ``scenario``; on CPU in ``jobs`` processes; one result per case, in order.
 
-    ``jobs`` = 1 (or a single case) runs them as one batch in this process. Each call starts
-    its processes afresh (a second or two each: an interpreter, Warp, the cached kernels). If
-    a sub-batch raises, the others are stopped and the error names the sub-batch's cases.
-    A script that calls this needs the ``if __name__ == "__main__":`` guard of spawned processes.
+    On CUDA, or with ``jobs`` = 1 (or a single case), they run as one batch in this process.
+    Each call starts its processes afresh (a second or two each: an interpreter, Warp, the
+    cached kernels). If a sub-batch raises, the others are stopped and the error names the
+    sub-batch's cases. A script that calls this with ``jobs`` > 1 needs the
+    ``if __name__ == "__main__":`` guard of spawned processes.
     """
     from . import get
 
-    groups = deal(len(cases), jobs)
+    groups = deal(len(cases), jobs if device == "cpu" else 1)
     if len(groups) <= 1:
-        return get(scenario).run(cases, device="cpu", progress=progress)
+        return get(scenario).run(cases, device=device, progress=progress)
     ctx = mp.get_context("spawn")  # a fresh interpreter: no forked Warp runtime
     share = ctx.Array("d", len(groups), lock=False)
     results: list[CaseResult | None] = [None] * len(cases)

@@ -113,8 +113,8 @@ def update_repose_worlds(
 
 
 class _World:
-    def __init__(self, spec, cfg_i, cfg_f, params, case, max_steps):
-        self.spec, self.cfg_i, self.cfg_f, self.params, self.case, self.max_steps = spec, cfg_i, cfg_f, params, case, max_steps
+    def __init__(self, spec, cfg_i, cfg_f, params, case):
+        self.spec, self.cfg_i, self.cfg_f, self.params, self.case = spec, cfg_i, cfg_f, params, case
 
 
 def _build(case: Case) -> _World:
@@ -142,7 +142,7 @@ def _build(case: Case) -> _World:
     cfg_f = [s0, 1e-3, still, GENESIS_DAMPING, dt]
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
     spec.max_steps = 3000 + max_settle + max_collapse + 2 * check
-    return _World(spec, cfg_i, cfg_f, p, case, spec.max_steps)
+    return _World(spec, cfg_i, cfg_f, p, case)
 
 
 def free_surface_angle(x: np.ndarray, y: np.ndarray, r: np.ndarray, bin_width: float) -> dict:
@@ -189,7 +189,7 @@ class ReposeBatch:
         self.state_i = wp.zeros((W, 2), dtype=int, device=device)
         self.state_f = wp.zeros((W, 1), dtype=float, device=device)
         self.sim = Simulator(batch, self.update)
-        self.max_steps = max(w.max_steps for w in worlds)
+        self.max_steps = max(w.spec.max_steps for w in worlds)
 
     def update(self, sim) -> None:
         b = sim.b

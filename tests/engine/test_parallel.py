@@ -9,7 +9,7 @@ from click.testing import CliRunner
 
 from engine.cli import main
 from engine.scenarios import Case, get
-from engine.scenarios.parallel import deal, run_on_cpus
+from engine.scenarios.parallel import deal, run_split
 
 
 def _physics(case: dict) -> dict:
@@ -41,7 +41,7 @@ def test_sub_batches_equal_one_batch(scenario, variants):
     sc = get(scenario)
     cases = [Case(f"c{k}", sc.validate(v), k) for k, v in enumerate(variants)]
     seen = []
-    split = run_on_cpus(scenario, cases, 2, progress=lambda f, m: seen.append(m))
+    split = run_split(scenario, cases, "cpu", 2, progress=lambda f, m: seen.append(m))
     whole = sc.run(cases, device="cpu")
     assert [r.id for r in split] == [c.id for c in cases]
     for a, b in zip(split, whole):
@@ -65,4 +65,4 @@ def test_cli_jobs_writes_the_same_summary(tmp_path):
 def test_a_failing_sub_batch_names_its_cases():
     cases = [Case(f"c{k}", {}, 0) for k in range(3)]
     with pytest.raises(RuntimeError, match=r"sub-batch [12]/2 \(cases c[0-2](, c2)?\) failed: UnknownScenario"):
-        run_on_cpus("no-such-scenario", cases, 2)
+        run_split("no-such-scenario", cases, "cpu", 2)
