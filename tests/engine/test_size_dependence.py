@@ -98,5 +98,6 @@ def test_fixed_box_modulus_against_radius(device):
     # 1 in log-log over a factor 4 in R. One packing's ratio scatters by 24 % at 0.4 mm
     # (measured on CPU; 8 packings: 8 % on the mean), little at 0.1 mm, where the two laws
     # nearly coincide (ratio 1.07, from the radius spread), so the slope's standard error is
-    # about 0.08/ln 4 ≈ 0.06 and ±0.25 is four of them (measured on CPU: 0.90)
+    # about 0.08/ln 4 ≈ 0.06 and ±0.25 is four of them (measured on CPU: 0.90 with the old time
+    # step; 0.97 and 0.98 with the current one, one packing's ratio scattering 21 % at 0.4 mm)
     assert np.polyfit(np.log(RADII), np.log(ratio), 1)[0] == pytest.approx(1.0, abs=0.25), ratio
