@@ -19,6 +19,8 @@ token_option = click.option("--token", envvar="GELSWEEP_API_TOKEN", default=None
                             help="API token, sent as 'Authorization: Bearer' (env GELSWEEP_API_TOKEN)")
 device_option = click.option("--device", default=None, help="Warp device of the worker: cpu or cuda[:N] (env GELSWEEP_DEVICE)")
 db_option = click.option("--database-url", default=None, help="SQLAlchemy URL (env DATABASE_URL; default sqlite:///gelsweep.db)")
+jobs_option = click.option("--jobs", type=int, default=None,
+                           help="CPU: split each batch over N engine processes, one core each (env GELSWEEP_ENGINE_JOBS; default 1)")
 
 
 def _settings(device, database_url, **more):
@@ -30,8 +32,14 @@ def _settings(device, database_url, **more):
     try:
         return Settings(**over)
     except ValidationError as e:
-        bad = "; ".join(f"{'.'.join(map(str, x['loc']))}: {x['msg']}" for x in e.errors())
-        raise click.UsageError(f"bad setting ({bad}); --device takes cpu or cuda[:N]") from None
+        bad = "; ".join(": ".join(filter(None, (".".join(map(str, x["loc"])), x["msg"].removeprefix("Value error, ")))) for x in e.errors())
+        hint = "; --device takes cpu or cuda[:N]" if any(x["loc"][:1] == ("device",) for x in e.errors()) else ""
+        raise click.UsageError(f"bad setting ({bad}){hint}") from None
+
+
+def _engine_desc(settings) -> str:
+    jobs = settings.engine_jobs if settings.device == "cpu" and settings.engine_process else 1
+    return settings.device + (f", {jobs} engine processes" if jobs > 1 else "")
 
 
 @click.command()
@@ -40,31 +48,33 @@ def _settings(device, database_url, **more):
 @device_option
 @db_option
 @click.option("--worker/--no-worker", default=None, help="run the in-process worker (default on; env GELSWEEP_WORKER)")
-def serve(host, port, device, database_url, worker):
+@jobs_option
+def serve(host, port, device, database_url, worker, jobs):
     """Run the API, the pages and an in-process worker (SQLite file by default)."""
     import uvicorn
 
     from .main import create_app
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    settings = _settings(device, database_url, worker=worker)
-    click.echo(f"gelsweep: http://{host}:{port}/  store {settings.database_url}  worker {'on' if settings.worker else 'off'} ({settings.device})", err=True)
+    settings = _settings(device, database_url, worker=worker, engine_jobs=jobs)
+    click.echo(f"gelsweep: http://{host}:{port}/  store {settings.database_url}  worker {'on' if settings.worker else 'off'} ({_engine_desc(settings)})", err=True)
     uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")
 
 
 @click.command()
 @device_option
 @db_option
-def worker(device, database_url):
+@jobs_option
+def worker(device, database_url, jobs):
     """Run a worker alone against the store (scale-out: one per GPU machine)."""
     from db import Database
 
     from .worker import Worker
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    settings = _settings(device, database_url)
+    settings = _settings(device, database_url, engine_jobs=jobs)
     w = Worker(Database(settings.database_url), settings)
-    click.echo(f"gelsweep worker {settings.worker_id} on {settings.device}, store {settings.database_url}", err=True)
+    click.echo(f"gelsweep worker {settings.worker_id} on {_engine_desc(settings)}, store {settings.database_url}", err=True)
     signal.signal(signal.SIGTERM, lambda *_: w.stop(timeout=0))  # a batch in flight goes back to the queue
     try:
         w.loop()

@@ -123,3 +123,68 @@ class EngineProcess:
             self.proc.terminate()
             self.proc.join(5)
         self.proc = None
+
+
+class EnginePool:
+    """Engine child processes that split a CPU batch between them (``engine_jobs``).
+
+    Warp runs a CPU batch on one thread; the cases are dealt round-robin into one sub-batch
+    per child (engine.scenarios.parallel.deal), which batch invariance makes exact: each
+    case's result is what it would be in one batch, but for ``batch_size`` and
+    ``batch_wall_time_s``. The children live across batches, so a batch pays no start-up.
+    A diagnosis runs in the first child. If a sub-batch fails, the other children are
+    stopped at once (they restart with the next batch) and the error names its cases.
+    """
+
+    def __init__(self, jobs: int = 1, nice: int = 5, procs: list | None = None):
+        self.procs = procs if procs is not None else [EngineProcess(nice=nice) for _ in range(max(1, jobs))]
+
+    def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None]) -> list:
+        """One engine batch over the children: one result per case, in order, or RuntimeError with the reason."""
+        import threading
+
+        from engine.scenarios.parallel import deal
+
+        groups = deal(len(cases), len(self.procs) if device == "cpu" else 1)
+        if len(groups) == 1:
+            return self.procs[0].run(scenario, cases, device, progress)
+        done = [0.0] * len(groups)
+        results: list = [None] * len(cases)
+        errors: list[tuple[int, Exception]] = []
+        lock = threading.Lock()
+
+        def one(k: int) -> None:
+            def report(fraction: float, message: str = "") -> None:
+                done[k] = fraction
+                progress(sum(f * len(g) for f, g in zip(done, groups)) / len(cases), f"{len(groups)} sub-batches")
+
+            try:
+                out = self.procs[k].run(scenario, [cases[i] for i in groups[k]], device, report)
+                for i, r in zip(groups[k], out, strict=True):
+                    results[i] = r
+            except Exception as exc:
+                with lock:
+                    first = not errors
+                    errors.append((k, exc))
+                if first:  # the batch has failed: no waiting for the others (they may run for hours)
+                    for j, p in enumerate(self.procs[: len(groups)]):
+                        if j != k:
+                            p.close()
+
+        threads = [threading.Thread(target=one, args=(k,), name=f"gelsweep-sub-batch-{k}") for k in range(len(groups))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        if errors:
+            k, exc = errors[0]
+            ids = ", ".join(cases[i].id for i in groups[k])
+            raise EngineError(f"sub-batch {k + 1}/{len(groups)} (cases {ids}) failed: {exc}") from exc
+        return results
+
+    def run_diagnosis(self, runner: str, job: dict, device: str, progress: Callable[[float, str], None]) -> Any:
+        return self.procs[0].run_diagnosis(runner, job, device, progress)
+
+    def close(self) -> None:
+        for p in self.procs:
+            p.close()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import socket
 
-from pydantic import AliasChoices, Field, SecretStr
+from pydantic import AliasChoices, Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -29,6 +29,8 @@ class Settings(BaseSettings):
     poll_s: float = Field(0.5, gt=0, description="idle worker's polling period [s]")
     max_attempts: int = Field(3, ge=1, description="a case whose lease expired this many times fails")
     engine_process: bool = Field(True, description="run engine batches in a child process (off: in the worker thread)")
+    engine_jobs: int = Field(1, ge=1, le=256, description="CPU: engine child processes a batch is split over (cases dealt "
+                             "round-robin, results as in one batch); needs engine_process")
     worker: bool = Field(True, description="whether `serve` starts an in-process worker")
     worker_diagnoses: bool = Field(True, description="an idle worker (no case to claim) runs a queued diagnosis")
     worker_id: str = Field(default_factory=_default_worker_id)
@@ -36,3 +38,9 @@ class Settings(BaseSettings):
     api_token: SecretStr | None = Field(None, description="when set, writes (every POST) need `Authorization: Bearer <token>`")
     read_requires_token: bool = Field(False, description="reads need the token too (GET /health stays open)")
     max_body_bytes: int = Field(1_000_000, ge=1, description="largest request body accepted [bytes]; larger: 413")
+
+    @model_validator(mode="after")
+    def _jobs_on_cpu(self):
+        if self.engine_jobs > 1 and self.device != "cpu":
+            raise ValueError(f"engine_jobs: {self.engine_jobs} engine processes split a batch on the cpu device only, not {self.device}")
+        return self

@@ -70,9 +70,9 @@ class Worker:
         self._thread: threading.Thread | None = None
         self._engine = None
         if self.settings.engine_process:
-            from .engine_process import EngineProcess
+            from .engine_process import EnginePool
 
-            self._engine = EngineProcess()
+            self._engine = EnginePool(self.settings.engine_jobs if self.settings.device == "cpu" else 1)
 
     def run_once(self) -> bool:
         """One cycle; True if a batch (or, with no case queued, a diagnosis) was claimed."""
