@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import os
+import threading
 import time
 from typing import Any, Callable
 
@@ -73,6 +74,7 @@ class EngineProcess:
         self.ctx = mp.get_context("spawn")
         self.nice, self.poll_s = nice, poll_s
         self.proc = None
+        self._lock = threading.Lock()  # start and close may come from different threads (a pool, Worker.stop)
 
     def _start(self) -> None:
         self.conn, child = self.ctx.Pipe()
@@ -82,21 +84,26 @@ class EngineProcess:
         self.proc.start()
         child.close()
 
-    def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None]) -> list:
-        """One engine batch: the scenario's results, or RuntimeError with the reason."""
-        return self._call(("batch", scenario, cases, device), progress, shared_progress=True)
+    def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None],
+            cancel: threading.Event | None = None) -> list:
+        """One engine batch: the scenario's results, or RuntimeError with the reason (at once if ``cancel`` is set)."""
+        return self._call(("batch", scenario, cases, device), progress, shared_progress=True, cancel=cancel)
 
     def run_diagnosis(self, runner: str, job: dict, device: str, progress: Callable[[float, str], None]) -> Any:
         """One diagnosis: what ``runner`` (``module:function``) returns for ``job``, or RuntimeError with the reason."""
         return self._call(("diagnosis", runner, job, device), progress, shared_progress=False)
 
-    def _call(self, message: tuple, progress: Callable[[float, str], None], shared_progress: bool) -> Any:
-        if self.proc is None or not self.proc.is_alive():
-            self._start()
-        proc, conn, shared = self.proc, self.conn, self.progress  # close() may clear them meanwhile
+    def _call(self, message: tuple, progress: Callable[[float, str], None], shared_progress: bool,
+              cancel: threading.Event | None = None) -> Any:
+        with self._lock:  # a close() after this sees the started child; one before it, the cancel
+            if cancel is not None and cancel.is_set():
+                raise RuntimeError("cancelled: another sub-batch of the batch failed or the worker stopped")
+            if self.proc is None or not self.proc.is_alive():
+                self._start()
+            proc, conn, shared = self.proc, self.conn, self.progress
         shared.value = 0.0
-        conn.send(message)
         try:
+            conn.send(message)
             while True:
                 if not conn.poll(self.poll_s):
                     if not proc.is_alive():
@@ -112,17 +119,20 @@ class EngineProcess:
                 break
         except (EOFError, OSError):
             proc.join(5)
-            self.proc = None
+            with self._lock:
+                if self.proc is proc:
+                    self.proc = None
             raise RuntimeError(f"engine process died (exit code {proc.exitcode})") from None
         if not ok:
             raise EngineError(payload)
         return payload
 
     def close(self) -> None:
-        if self.proc is not None and self.proc.is_alive():
-            self.proc.terminate()
-            self.proc.join(5)
-        self.proc = None
+        with self._lock:
+            proc, self.proc = self.proc, None
+        if proc is not None and proc.is_alive():
+            proc.terminate()
+            proc.join(5)
 
 
 class EnginePool:
@@ -138,16 +148,16 @@ class EnginePool:
 
     def __init__(self, jobs: int = 1, nice: int = 5, procs: list | None = None):
         self.procs = procs if procs is not None else [EngineProcess(nice=nice) for _ in range(max(1, jobs))]
+        self._cancel = threading.Event()  # the running batch's: set by a failing sub-batch or close()
 
     def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None]) -> list:
         """One engine batch over the children: one result per case, in order, or RuntimeError with the reason."""
-        import threading
-
         from engine.scenarios.parallel import deal
 
         groups = deal(len(cases), len(self.procs) if device == "cpu" else 1)
         if len(groups) == 1:
             return self.procs[0].run(scenario, cases, device, progress)
+        cancel = self._cancel = threading.Event()
         done = [0.0] * len(groups)
         results: list = [None] * len(cases)
         errors: list[tuple[int, Exception]] = []
@@ -159,13 +169,14 @@ class EnginePool:
                 progress(sum(f * len(g) for f, g in zip(done, groups)) / len(cases), f"{len(groups)} sub-batches")
 
             try:
-                out = self.procs[k].run(scenario, [cases[i] for i in groups[k]], device, report)
+                out = self.procs[k].run(scenario, [cases[i] for i in groups[k]], device, report, cancel=cancel)
                 for i, r in zip(groups[k], out, strict=True):
                     results[i] = r
             except Exception as exc:
                 with lock:
-                    first = not errors
+                    first = not errors and not cancel.is_set()
                     errors.append((k, exc))
+                    cancel.set()
                 if first:  # the batch has failed: no waiting for the others (they may run for hours)
                     for j, p in enumerate(self.procs[: len(groups)]):
                         if j != k:
@@ -179,12 +190,14 @@ class EnginePool:
         if errors:
             k, exc = errors[0]
             ids = ", ".join(cases[i].id for i in groups[k])
-            raise EngineError(f"sub-batch {k + 1}/{len(groups)} (cases {ids}) failed: {exc}") from exc
+            reason = str(exc) if isinstance(exc, EngineError) else f"{type(exc).__name__}: {exc}"
+            raise EngineError(f"sub-batch {k + 1}/{len(groups)} (cases {ids}) failed: {reason}") from exc
         return results
 
     def run_diagnosis(self, runner: str, job: dict, device: str, progress: Callable[[float, str], None]) -> Any:
         return self.procs[0].run_diagnosis(runner, job, device, progress)
 
     def close(self) -> None:
+        self._cancel.set()  # sub-batches of a running batch that have not started their child yet stay unstarted
         for p in self.procs:
             p.close()

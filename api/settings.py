@@ -43,4 +43,6 @@ class Settings(BaseSettings):
     def _jobs_on_cpu(self):
         if self.engine_jobs > 1 and self.device != "cpu":
             raise ValueError(f"engine_jobs: {self.engine_jobs} engine processes split a batch on the cpu device only, not {self.device}")
+        if self.engine_jobs > 1 and not self.engine_process:
+            raise ValueError("engine_jobs: more than 1 needs engine_process (the split runs in engine child processes)")
         return self

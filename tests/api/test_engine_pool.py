@@ -10,7 +10,7 @@ from click.testing import CliRunner
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from api.engine_process import EngineError, EnginePool
+from api.engine_process import EngineError, EnginePool, EngineProcess
 from api.main import create_app
 from api.registry import Registry
 from api.settings import Settings
@@ -28,7 +28,7 @@ class FakeProc:
         self.seen: list[str] = []
         self.closed = threading.Event()
 
-    def run(self, scenario, cases, device, progress):
+    def run(self, scenario, cases, device, progress, cancel=None):
         self.seen = [c.id for c in cases]
         progress(0.5, "")
         if self.fail:
@@ -72,10 +72,24 @@ def test_a_failing_sub_batch_stops_the_others_and_names_its_cases():
     assert procs[0].closed.is_set() and time.monotonic() - t0 < 5
 
 
+def test_a_cancelled_sub_batch_starts_no_child():
+    # the pool sets the batch's cancel event before it stops the children: a sub-batch that
+    # has not started its child yet must not start one and run (it might run for hours)
+    cancel = threading.Event()
+    cancel.set()
+    p = EngineProcess()
+    with pytest.raises(RuntimeError, match="cancelled"):
+        p.run("collision", cases(2), "cpu", lambda f, m="": None, cancel=cancel)
+    assert p.proc is None
+    p.close()  # nothing to stop: a no-op
+
+
 def test_engine_jobs_is_for_the_cpu_device_only():
     assert Settings(engine_jobs=4).engine_jobs == 4
     with pytest.raises(ValueError, match="engine_jobs: 2 engine processes split a batch on the cpu device only"):
         Settings(engine_jobs=2, device="cuda")
+    with pytest.raises(ValueError, match="engine_jobs: more than 1 needs engine_process"):
+        Settings(engine_jobs=2, engine_process=False)
     from engine.cli import main
 
     r = CliRunner().invoke(main, ["worker", "--jobs", "0"])
