@@ -50,7 +50,7 @@ OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iteration
 # seating and grows about linearly with strain: confined 0.25 r at strain 0.027 and the 0.5 r
 # failure limit at 0.091 (baseline); 0.47 r at 0.1 with τ = 3 s; 0.48 r at 0.1 unconfined with
 # adhesion 200 Pa, rolling 0.3 and platens 0.8. At 0.1 the data themselves sit at the failure
-# limit; at 0.05 the largest is ~0.3-0.36 r. The recoveries below were measured at 0.1 with the
+# limit; at 0.05 the largest is ~0.3-0.38 r. The recoveries below were measured at 0.1 with the
 # old step; at 0.05 with the new step only the null test has run (H200, alone, 2 min 25 s;
 # again on an H100 under the packing-noise rule, 4 min 28 s beside other runs, the same
 # figures to the digit): nothing selected, E_c 5.62 kPa, verified held-out error 0.134 on
@@ -76,7 +76,8 @@ def _summary(r):
 # common packings, E_c = 5 kPa; "shape" = what remains after the best rescaling of the
 # baseline curve, which a modulus change could absorb):
 # - confined: packing noise 4.5 % of the stress, shape noise 2.5 %; power law m = 1.5 changes
-#   the shape by 8.9 %, the Maxwell arm (τ = 3 s) the level by ×1.39 at 1e-2/s (rate-dependent,
+#   the shape by 8.9 % (to strain 0.05, released engine, packings 0 and 1: level 11 % apart,
+#   shape noise 1.4-1.5 %, m = 1.5 changes the shape by 7.8-8.2 % and the stress at 0.05 ×1.4-1.5), the Maxwell arm (τ = 3 s) the level by ×1.39 at 1e-2/s (rate-dependent,
 #   so not absorbable by one modulus); rolling resistance μ_r = 0.3 (shape 2.0 %, level ×0.97)
 #   and adhesion 200 Pa (shape 1.9 %, level ×1.02) change less than the packing noise: a
 #   confined specimen's boundary stress hardly feels them;
