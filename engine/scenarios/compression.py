@@ -46,6 +46,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
     Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
     Param("platen_friction", -1.0, "-", "friction coefficient of the two platens during the test; < 0: same as wall_friction", float, low=-1.0),
+    Param("trim", 0.0, "m", "cut the specimen flat after genesis: discs reaching above its highest point minus this depth are removed, as a gel specimen is cut flat for a test, so the platen meets a level surface; 0 = off", float, low=0.0),
     Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law, for at most 5 fall times or 20 000 steps, whichever is more", str),
 )
 
@@ -78,7 +79,7 @@ def update_compression_worlds(
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
     cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only
-    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt
+    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt, trim depth
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -153,6 +154,19 @@ def update_compression_worlds(
             state_i[w, 3] = state_i[w, 3] + 1
             if floaters == 0 or state_i[w, 3] > cfg_i[w, 5]:
                 # specimen made: place the platen on it, switch to the test's contact law
+                if cfg_f[w, 15] > 0.0:
+                    # cut flat: a random packing's free surface is rough on the scale of a
+                    # diameter, and the few highest discs would carry the platen's first load
+                    cut = float(-1e30)
+                    for k in range(count):
+                        i = start + k
+                        if particle_active[i] != 0:
+                            cut = wp.max(cut, particle_x[i][1] + particle_radius[i])
+                    cut -= cfg_f[w, 15]
+                    for k in range(count):
+                        i = start + k
+                        if particle_active[i] != 0 and particle_x[i][1] + particle_radius[i] > cut:
+                            particle_active[i] = 0
                 top = float(-1e30)
                 area = float(0.0)
                 nc = int(0)
@@ -275,7 +289,7 @@ def _build(case: Case) -> _World:
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
     cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0]
-    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"], dt]
+    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"], dt, p["trim"]]
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
     # seating may take the platen down the whole box: unconfined and near frictionless, a
@@ -397,6 +411,7 @@ class CompressionBatch:
         si = self.state_i.numpy()
         cv = self.curve.numpy()
         om = self.overlap_max.numpy()
+        active = batch.particle_active.numpy()
         outs = []
         for k, w in enumerate(worlds):
             if status[k] != 1:
@@ -414,6 +429,8 @@ class CompressionBatch:
             speed = float(sf[k, 7])
             rate = speed / h0
             inertial = rate * 2 * float(w.cfg_f[12]) * np.sqrt(p["density"] / pressure)
+            s0 = batch.np_world_particle_start[k]
+            kept = int(active[s0 : s0 + batch.np_world_particle_count[k]].sum())
             m.update(
                 {
                     "porosity": float(sf[k, 1]),
@@ -423,7 +440,8 @@ class CompressionBatch:
                     "seating_stress_Pa": float(sf[k, 5]),
                     "seating_strain": float(sf[k, 6]),
                     "height_m": h0,
-                    "particles": int(w.spec.n),
+                    "particles": kept,
+                    "particles_trimmed": int(w.spec.n) - kept,
                     "dt_s": float(w.cfg_f[14]),
                     "genesis_dt_s": float(w.spec.dt),
                     "steps": int(steps[k]),
@@ -518,6 +536,7 @@ class CompressionScenario(Scenario):
     def check(self, p):
         require(p["radius"] * (1 + p["radius_spread"]) * 4 < min(p["width"], p["height"]), "radius", f"particles of radius {p['radius']:g} m do not fit a box of {p['width']:g} m × {p['height']:g} m (need at least 4 diameters)")
         require(p["strain_increment"] < p["max_strain"], "strain_increment", "must be smaller than max_strain")
+        require(p["trim"] < p["height"] / 2, "trim", f"a cut {p['trim']:g} m deep would remove half the {p['height']:g} m box's specimen or more")
 
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)

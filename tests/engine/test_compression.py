@@ -115,6 +115,8 @@ def test_metrics_and_curve_shape(device):
         ({"stiffness_law": "hertz"}, "stiffness_law"),
         ({"nonsense": 1}, "nonsense"),
         ({"cor": "abc"}, "cor"),
+        ({"trim": -1e-4}, "trim"),
+        ({"trim": 2e-3}, "trim"),  # half the 3 mm box or more
     ],
 )
 def test_invalid_parameters_name_the_field(over, field):
@@ -177,6 +179,28 @@ def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
         assert a[:, 1].min() >= 0 and a[:, 1].max() <= TINY["height"]
     r = SC.run([case("from_packing", mode="unconfined", packing=together[0], timestep_factor=0.5)], device="cpu")[0]
     assert r.status == "done", r.error
+
+
+def test_trim_cuts_the_specimen_flat_and_keeps_the_rest_as_made(tmp_path):
+    # genesis is the same up to the cut, so the trimmed specimen is the untrimmed one less
+    # exactly the discs whose top y + r lies above (highest top − trim), to the bit on CPU
+    from engine.scenarios.compression import make_packings
+
+    d = 2 * TINY.get("radius", 2e-4)
+    (tmp_path / "cut").mkdir()
+    (whole,) = make_packings([case("whole", seed=3)], "cpu", tmp_path)
+    (cut,) = make_packings([case("cut", seed=3, trim=d)], "cpu", tmp_path / "cut")
+    a, b = (np.loadtxt(p, delimiter=",", skiprows=1) for p in (whole, cut))
+    top = a[:, 1] + a[:, 2]
+    kept = a[top <= top.max() - d]
+    assert 0 < len(a) - len(b) < len(a) / 4
+    np.testing.assert_array_equal(b, kept)
+    # the test reports what was cut, and starts from the lower, flatter top
+    r0, r1 = SC.run([case("whole", seed=3), case("cut", seed=3, trim=d)], device="cpu")
+    assert r0.status == r1.status == "done", (r0.error, r1.error)
+    assert r0.metrics["particles_trimmed"] == 0 and r1.metrics["particles_trimmed"] == len(a) - len(b)
+    assert r1.metrics["particles"] == len(b)
+    assert r1.metrics["height_m"] <= top.max() - d
 
 
 def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
