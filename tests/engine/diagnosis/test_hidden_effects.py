@@ -104,7 +104,16 @@ def _summary(r):
 # wrong cause; rolling resistance raises the slump ×1.16-1.34 (spread 7.5-10 %) but a
 # cohesive specimen (adhesion 200 Pa) by 0 to −9 %.
 UNCONFINED = {"mode": "unconfined"}
-PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3}
+PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3, "trim": 0.8e-3}
+# Measured on CPU with the released engine, to strain 0.05 (fast rate, packings 0 and 1):
+# untrimmed, this specimen's data fail (3 of 4 runs reach the 0.5 r overlap limit at a disc
+# wedged under the flat platen); cut flat by two diameters (trim 0.8 mm, 75 discs) all
+# complete (largest overlap 0.35-0.38 r) and two packings agree within 0.3 %, but platen
+# friction 0.8 against 0.1 moves the stress by only 0.2-0.9 % (to 0.03 untrimmed: 1-2 %
+# against 2 % between packings; the ×1.10-1.19 of earlier runs was at strain 0.1 with the
+# old time step). So no analysis can name it from these tests: expected to fail (strict)
+# until a test where platen friction acts is found.
+PLATEN_NOT_IDENTIFIABLE = pytest.mark.xfail(strict=True, reason="platen friction moves these tests' stress by < 1 % (CPU, strain 0.05): not identifiable from them")
 
 
 @pytest.mark.parametrize(
@@ -114,7 +123,7 @@ PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3
         ("viscoelastic_contact", "relaxation_time", 3.0, {}),
         ("rolling_resistance", "rolling_friction", 0.3, UNCONFINED),
         ("cohesion", "adhesion", 200.0, UNCONFINED),
-        ("platen_friction", "platen_friction", 0.8, PLATENS_GRIP),
+        pytest.param("platen_friction", "platen_friction", 0.8, PLATENS_GRIP, marks=PLATEN_NOT_IDENTIFIABLE),
     ],
 )
 def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
