@@ -38,8 +38,7 @@ def _settings(device, database_url, **more):
 
 
 def _engine_desc(settings) -> str:
-    jobs = settings.engine_jobs if settings.device == "cpu" and settings.engine_process else 1
-    return settings.device + (f", {jobs} engine processes" if jobs > 1 else "")
+    return settings.device + (f", {settings.engine_jobs} engine processes" if settings.engine_jobs > 1 else "")
 
 
 @click.command()

@@ -72,7 +72,7 @@ class Worker:
         if self.settings.engine_process:
             from .engine_process import EnginePool
 
-            self._engine = EnginePool(self.settings.engine_jobs if self.settings.device == "cpu" else 1)
+            self._engine = EnginePool(self.settings.engine_jobs)  # Settings allow > 1 on the cpu device only
 
     def run_once(self) -> bool:
         """One cycle; True if a batch (or, with no case queued, a diagnosis) was claimed."""

@@ -156,7 +156,9 @@ def update_compression_worlds(
                 # specimen made: place the platen on it, switch to the test's contact law
                 if cfg_f[w, 15] > 0.0:
                     # cut flat: a random packing's free surface is rough on the scale of a
-                    # diameter, and the few highest discs would carry the platen's first load
+                    # diameter, and the few highest discs would carry the platen's first load.
+                    # The coordination below still counts the new surface discs' last-step
+                    # contacts with removed discs (a small overstatement, not corrected)
                     cut = float(-1e30)
                     for k in range(count):
                         i = start + k
