@@ -46,6 +46,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
     Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
     Param("platen_friction", -1.0, "-", "friction coefficient of the two platens during the test; < 0: same as wall_friction", float, low=-1.0),
+    Param("loading", "compression", "-", "compression: the top platen moves down at platen_speed and the curve is axial strain against axial stress; shear: once seated, the top platen holds its height and moves sideways at platen_speed, and the curve is shear strain (platen displacement / H0) against the shear stress on it (so modulus_Pa is a shear modulus, peak_stress_Pa a shear strength), with the platen's normal stress reported as normal_stress_Pa", str, choices=("compression", "shear")),
     Param("trim", 0.0, "m", "cut the specimen flat after genesis: discs reaching above its highest point minus this depth are removed, as a gel specimen is cut flat for a test, so the platen meets a level surface; 0 = off", float, low=0.0),
     Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law, for at most 5 fall times or 20 000 steps, whichever is more", str),
 )
@@ -78,7 +79,7 @@ def update_compression_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only, shear
     cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt, trim depth
     # outputs
     world_status: wp.array(dtype=int),
@@ -102,7 +103,7 @@ def update_compression_worlds(
     wall_mu: wp.array(dtype=float),
     world_dt: wp.array(dtype=float),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated
-    state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed
+    state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed, normal stress in shear
     curve: wp.array2d(dtype=wp.vec2),
 ):
     w = wp.tid()
@@ -224,13 +225,25 @@ def update_compression_worlds(
             state_f[w, 6] = (state_f[w, 0] - h) / state_f[w, 0]
             state_f[w, 0] = h
             # the seated height is the test's H0: the speed-up is set again from it
-            if cfg_f[w, 11] > 0.0 and state_f[w, 5] > 0.0:
+            speed = state_f[w, 7]
+            rescale = cfg_f[w, 11] > 0.0 and state_f[w, 5] > 0.0
+            if rescale:
                 speed = quasi_static_speed(cfg_f[w, 4], cfg_f[w, 11], h, cfg_f[w, 12], rho, state_f[w, 5])
-                restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
                 state_f[w, 7] = speed
                 world_time_scale[w] = cfg_f[w, 4] / speed
+            if cfg_i[w, 16] != 0:
+                # shear: the platen holds the seated height and moves sideways; the shear
+                # strain counts from here (the anchor is the platen's x at this moment)
+                restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(speed, 0.0), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
+            elif rescale:
+                restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
         h0 = state_f[w, 0]
         strain = (h0 - h) / h0
+        if cfg_i[w, 16] != 0:
+            # the particles' force on the platen opposes its motion (+x)
+            state_f[w, 8] = stress
+            strain = (wall_p0[tw][0] - wall_anchor0[tw][0]) / h0
+            stress = -wall_f[tw][0] / (cfg_f[w, 2] * th)
         k = state_i[w, 2]
         if k < cfg_i[w, 11] and strain >= float(k) * cfg_f[w, 6]:
             curve[w, k] = wp.vec2(strain, stress)
@@ -290,7 +303,7 @@ def _build(case: Case) -> _World:
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0]
+    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0, int(p["loading"] == "shear")]
     cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"], dt, p["trim"]]
     spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
@@ -327,7 +340,7 @@ class CompressionBatch:
             if w.params["packing"]:
                 init_i[k, 0] = SETTLE
         self.state_i = wp.array(init_i, dtype=int, device=device)
-        self.state_f = wp.zeros((W, 8), dtype=float, device=device)
+        self.state_f = wp.zeros((W, 9), dtype=float, device=device)
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
         self.overlap_max = wp.zeros(W, dtype=float, device=device)
         self.seated = self.state_i[:, 4]  # a view: 1 once the platen carries the seating stress
@@ -458,6 +471,8 @@ class CompressionBatch:
                     "max_overlap": float(om[k]),
                 }
             )
+            if p["loading"] == "shear":
+                m["normal_stress_Pa"] = float(sf[k, 8])
             outs.append({"status": "done", "metrics": m, "series": {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}})
         return outs
 

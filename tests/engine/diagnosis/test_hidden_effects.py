@@ -39,7 +39,11 @@ HEIGHT = 10e-3
 # size, common packings: with τ = 0 the 1e-3 and 1e-2 /s curves are then identical, and τ = 3 s
 # raises the stress at strain 0.1 by ×1.36 at 1e-2 /s (×1.39 without the speed-up) and ×1.08
 # at 1e-3 /s.
-FIXED = {"width": 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1}
+# Cut flat by two diameters after genesis (trim 0.8 mm, ~75 discs), so the platen meets a level
+# surface: measured on CPU (fast rate, strain 0.05, 4 packings) this halves the level spread
+# between packings, the noise that limits every recovery: confined 4.9 % -> 2.3 %, unconfined
+# with adhesion 200 Pa 5.1 % -> 3.4 % (largest overlap 0.35-0.49 r -> 0.31-0.36 r).
+FIXED = {"width": 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1, "trim": 0.8e-3}
 TRUE_MODULUS = 5e3
 # strain rates 1e-3, 3e-3, 1e-2 /s; with τ = 3 s the Maxwell arm's plateau (ε̇τ = 0.003-0.03)
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
@@ -104,16 +108,16 @@ def _summary(r):
 # wrong cause; rolling resistance raises the slump ×1.16-1.34 (spread 7.5-10 %) but a
 # cohesive specimen (adhesion 200 Pa) by 0 to −9 %.
 UNCONFINED = {"mode": "unconfined"}
-PLATENS_GRIP = {"mode": "unconfined", "adhesion": 200.0, "rolling_friction": 0.3, "trim": 0.8e-3}
-# Measured on CPU with the released engine, to strain 0.05 (fast rate, packings 0 and 1):
-# untrimmed, this specimen's data fail (3 of 4 runs reach the 0.5 r overlap limit at a disc
-# wedged under the flat platen); cut flat by two diameters (trim 0.8 mm, 75 discs) all
-# complete (largest overlap 0.35-0.38 r) and two packings agree within 0.3 %, but platen
-# friction 0.8 against 0.1 moves the stress by only 0.2-0.9 % (to 0.03 untrimmed: 1-2 %
-# against 2 % between packings; the ×1.10-1.19 of earlier runs was at strain 0.1 with the
-# old time step). So no analysis can name it from these tests: expected to fail (strict)
-# until a test where platen friction acts is found.
-PLATEN_NOT_IDENTIFIABLE = pytest.mark.xfail(strict=True, reason="platen friction moves these tests' stress by < 1 % (CPU, strain 0.05): not identifiable from them")
+# Platen friction hardly acts in compression (measured on CPU, released engine, strain 0.05:
+# trimmed, unconfined with adhesion 200 Pa and rolling 0.3, platens 0.8 against 0.1 move the
+# stress by 0.2-0.9 %; untrimmed to 0.03 by 1-2 % against 2 % between packings). It carries
+# the load when the platen shears the specimen (loading=shear: seated at the gravity stress,
+# the top platen holds its height and moves sideways). Measured on CPU at this size (fast
+# rate, speed-up, trim 0.8 mm, packings 0 and 1, to shear strain 0.05): a smooth platen (0.1)
+# slides at τ = 0.1 σ_n (3.07 and 3.12 Pa); 0.3 gives 7.3-7.5 Pa (τ/σ_n 0.23, partly within
+# the specimen); 0.8 shears the specimen within (peak 11.1-11.5 Pa). Largest overlap
+# 0.11-0.22 r.
+PLATENS_SHEAR = {"loading": "shear"}
 
 
 @pytest.mark.parametrize(
@@ -123,7 +127,7 @@ PLATEN_NOT_IDENTIFIABLE = pytest.mark.xfail(strict=True, reason="platen friction
         ("viscoelastic_contact", "relaxation_time", 3.0, {}),
         ("rolling_resistance", "rolling_friction", 0.3, UNCONFINED),
         ("cohesion", "adhesion", 200.0, UNCONFINED),
-        pytest.param("platen_friction", "platen_friction", 0.8, PLATENS_GRIP, marks=PLATEN_NOT_IDENTIFIABLE),
+        ("platen_friction", "platen_friction", 0.4, PLATENS_SHEAR),
     ],
 )
 def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
