@@ -114,9 +114,10 @@ UNCONFINED = {"mode": "unconfined"}
 # the load when the platen shears the specimen (loading=shear: seated at the gravity stress,
 # the top platen holds its height and moves sideways). Measured on CPU at this size (fast
 # rate, speed-up, trim 0.8 mm, packings 0 and 1, to shear strain 0.05): a smooth platen (0.1)
-# slides at τ = 0.1 σ_n (3.07 and 3.12 Pa); 0.3 gives 7.3-7.5 Pa (τ/σ_n 0.23, partly within
-# the specimen); 0.8 shears the specimen within (peak 11.1-11.5 Pa). Largest overlap
-# 0.11-0.22 r.
+# slides at τ = 0.1 σ_n (3.07 and 3.12 Pa); the peak shear stress is 7.5-7.6 Pa at 0.3,
+# 9.4-9.7 at 0.4, 10.6-11.0 at 0.5 and 11.1-11.5 at 0.8, where the specimen shears within:
+# around the hidden 0.4, ±25 % moves the peak by ±12-15 %, against ~3 % between packings.
+# Largest overlap 0.11-0.23 r.
 PLATENS_SHEAR = {"loading": "shear"}
 
 
