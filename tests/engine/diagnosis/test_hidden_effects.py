@@ -107,7 +107,18 @@ def _summary(r):
 # on one pair, 0.33 on another), so E_c is not identifiable and the rolling test can name the
 # wrong cause; rolling resistance raises the slump ×1.16-1.34 (spread 7.5-10 %) but a
 # cohesive specimen (adhesion 200 Pa) by 0 to −9 %.
+# So rolling resistance is hidden in a shear test under rough platens (0.8, known to the
+# baseline), where the specimen shears within and rolling resistance carries load. Measured
+# on CPU at this size (fast rate, trim 0.8 mm, packings 0 and 1, to shear strain 0.05), peak
+# shear stress: seated at the gravity stress (33 Pa) 11.1-11.5 Pa without, 20.4-23.3 Pa
+# with μ_r = 0.3 (×1.9), 13.3-14.9 with adhesion 20 Pa, 14.3-16.2 with 60 Pa; seated at
+# 90 Pa 24.5-26.3 without, 41.7-45.5 with μ_r = 0.3 (×1.7), 27.8-29.3 with adhesion 20 Pa.
+# Rolling resistance scales with the normal stress, adhesion adds about the same stress at
+# both: three tests at seating stresses 30, 60 and 90 Pa tell them apart (60 held out).
+# Largest overlap 0.15-0.27 r.
 UNCONFINED = {"mode": "unconfined"}
+ROUGH_SHEAR = {"loading": "shear", "platen_friction": 0.8}
+NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed": 1e-2 * HEIGHT} for s in (30.0, 60.0, 90.0)]
 # Platen friction hardly acts in compression (measured on CPU, released engine, strain 0.05:
 # trimmed, unconfined with adhesion 200 Pa and rolling 0.3, platens 0.8 against 0.1 move the
 # stress by 0.2-0.9 %; untrimmed to 0.03 by 1-2 % against 2 % between packings). It carries
@@ -122,19 +133,20 @@ PLATENS_SHEAR = {"loading": "shear"}
 
 
 @pytest.mark.parametrize(
-    "candidate,param,value,mode",
+    "candidate,param,value,mode,tests,holdout",
     [
-        ("power_law_stiffness", "stiffness_exponent", 1.5, {}),
-        ("viscoelastic_contact", "relaxation_time", 3.0, {}),
-        ("rolling_resistance", "rolling_friction", 0.3, UNCONFINED),
-        ("cohesion", "adhesion", 200.0, UNCONFINED),
-        ("platen_friction", "platen_friction", 0.4, PLATENS_SHEAR),
+        ("power_law_stiffness", "stiffness_exponent", 1.5, {}, TESTS, ()),
+        ("viscoelastic_contact", "relaxation_time", 3.0, {}, TESTS, ()),
+        ("rolling_resistance", "rolling_friction", 0.3, ROUGH_SHEAR, NORMAL_STRESS_TESTS, ("n60Pa",)),
+        ("cohesion", "adhesion", 200.0, UNCONFINED, TESTS, ()),
+        ("platen_friction", "platen_friction", 0.4, PLATENS_SHEAR, TESTS, ()),
     ],
+    ids=["power_law", "viscoelastic", "rolling", "cohesion", "platen"],
 )
-def test_engine_hidden_effect_is_found(device, candidate, param, value, mode):
+def test_engine_hidden_effect_is_found(device, candidate, param, value, mode, tests, holdout):
     fixed = dict(FIXED, **mode)
-    ms = synthesize(fixed, {"modulus": TRUE_MODULUS, param: value}, TESTS, max_strain=MAX_STRAIN, seeds=(1000, 1001), noise=0.03, device=device)
-    r = run_diagnosis(ms, DiagnosisOptions(fixed=fixed, **OPTIONS), device=device)
+    ms = synthesize(fixed, {"modulus": TRUE_MODULUS, param: value}, tests, max_strain=MAX_STRAIN, seeds=(1000, 1001), noise=0.03, device=device)
+    r = run_diagnosis(ms, DiagnosisOptions(fixed=fixed, holdout=holdout, **OPTIONS), device=device)
     _keep(candidate, r)
     print(candidate, r["cause"], r["baseline_error"], r["extended_error"], _summary(r))
     assert r["cause"] == candidate, _summary(r)
