@@ -28,8 +28,16 @@ def plot_results(scenario, results, out: Path, swept: list[str]) -> list[Path]:
             s = r.series.get("stress_strain")
             if s:
                 ax.plot(s["strain"], [v / 1e3 for v in s["stress_Pa"]], color=cmap(k / max(1, len(done) - 1)), lw=1.2, label=_label(r, swept))
-        ax.set_xlabel("strain ε = Δh/H0 [-]")
-        ax.set_ylabel("nominal stress σ = F/(L t) [kPa]")
+        loadings = {r.params.get("loading", "compression") for r in done}
+        if loadings == {"shear"}:
+            ax.set_xlabel("shear strain γ = Δx/H0 [-]")
+            ax.set_ylabel("shear stress τ = F_x/(L t) [kPa]")
+        elif "shear" in loadings:
+            ax.set_xlabel("strain ε = Δh/H0 (compression) or γ = Δx/H0 (shear) [-]")
+            ax.set_ylabel("stress σ or τ on the top platen [kPa]")
+        else:
+            ax.set_xlabel("strain ε = Δh/H0 [-]")
+            ax.set_ylabel("nominal stress σ = F/(L t) [kPa]")
         ax.set_title(f"{scenario.name}: stress-strain")
         ax.grid(alpha=0.3)
         if len(done) <= 16:
