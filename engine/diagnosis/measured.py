@@ -34,7 +34,13 @@ column                 needed    units accepted (case-insensitive; µ = u)      
 ``temperature_C``      no        degC, C, °C, K                                    °C (name says so)
 ``relative_humidity``,
 ``porosity``           no        ``-``, ``1``, ``%``                               fraction
+``seating_stress``
+(``normal_stress``)    no        as ``stress``                                     error
 =====================  ========  ===============================================  =====================
+
+``seating_stress`` is the platen stress at which a test's strain counts from; for a shear
+test (``loading=shear``) it is the normal stress the specimen is sheared under, hence the
+``normal_stress`` spelling.
 
 Suffix spellings: ``_per_`` stands for ``/`` (``m_per_s``, ``mm_per_min``), a leading
 ``per_`` for ``1/`` (``per_s``), ``percent``/``pct`` for ``%``.
@@ -205,6 +211,7 @@ _CONDITIONS: dict[str, _Quantity] = {
     "temperature_C": _TEMPERATURE,
     "relative_humidity": _FRACTION,
     "porosity": _FRACTION,
+    "seating_stress": _STRESS,
 }
 #: The unit each condition is stored in: ``{"platen_speed": "m/s", "radius": "m", ...}``.
 CONDITION_UNITS: dict[str, str] = {k: q.si for k, q in _CONDITIONS.items()}
@@ -218,6 +225,7 @@ _NAMES: dict[str, tuple[str, str | None]] = {
     **{k.lower(): (k, None) for k in _QUANTITIES},
     "temperature": ("temperature_C", None),
     "temperature_c": ("temperature_C", "degC"),
+    "normal_stress": ("seating_stress", None),
 }
 # prefixes of the ``name_unit`` spelling, longest first (strain_rate before strain)
 _PREFIXES = sorted((n for n, (c, _) in _NAMES.items() if c in _QUANTITIES), key=len, reverse=True)

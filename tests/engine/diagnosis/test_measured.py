@@ -111,6 +111,8 @@ def test_suffix_units_and_single_test():
         ("height_mm", "10", "height", 0.01),  # 10 mm → 0.01 m
         ("temperature [K]", "310.15", "temperature_C", 37.0),  # 310.15 K → 37 °C
         ("relative_humidity [%]", "50", "relative_humidity", 0.5),  # 50 % → 0.5
+        ("normal_stress [kPa]", "0.09", "seating_stress", 90.0),  # a shear test's normal stress
+        ("seating_stress_Pa", "30", "seating_stress", 30.0),
     ],
 )
 def test_unit_table(header, value, key, expected):
