@@ -127,8 +127,13 @@ NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed"
 # rate, speed-up, trim 0.8 mm, packings 0 and 1, to shear strain 0.05): a smooth platen (0.1)
 # slides at τ = 0.1 σ_n (3.07 and 3.12 Pa); the peak shear stress is 7.5-7.6 Pa at 0.3,
 # 9.4-9.7 at 0.4, 10.6-11.0 at 0.5 and 11.1-11.5 at 0.8, where the specimen shears within:
-# around the hidden 0.4, ±25 % moves the peak by ±12-15 %, against ~3 % between packings.
-# Largest overlap 0.11-0.23 r.
+# around the hidden 0.4, ±25 % moves the peak by ±12-15 %. But between packings the shear
+# curves differ more than in compression, less so under more normal stress: at E_c 5 kPa, the
+# "measured" packings (1000, 1001, μ_p 0.4) differ by 33 % RMS seated at 33 Pa, 23 % at 60 Pa
+# and 12 % at 90 Pa; the analysis's packings (0, 1) scanned over μ_p against them are nearest
+# at 0.45-0.5 at 33 Pa (relative error 0.07-0.08, 0.09 at the truth), at the truth at 60 Pa
+# (0.3: 0.17, 0.4: 0.041, 0.5: 0.049) and at 90 Pa (0.12, 0.046, 0.092). So this test, too,
+# shears at seating stresses 30, 60 and 90 Pa. Largest overlap 0.11-0.27 r.
 PLATENS_SHEAR = {"loading": "shear"}
 
 
@@ -139,7 +144,7 @@ PLATENS_SHEAR = {"loading": "shear"}
         ("viscoelastic_contact", "relaxation_time", 3.0, {}, TESTS, ()),
         ("rolling_resistance", "rolling_friction", 0.3, ROUGH_SHEAR, NORMAL_STRESS_TESTS, ("n60Pa",)),
         ("cohesion", "adhesion", 200.0, UNCONFINED, TESTS, ()),
-        ("platen_friction", "platen_friction", 0.4, PLATENS_SHEAR, TESTS, ()),
+        ("platen_friction", "platen_friction", 0.4, PLATENS_SHEAR, NORMAL_STRESS_TESTS, ("n60Pa",)),
     ],
     ids=["power_law", "viscoelastic", "rolling", "cohesion", "platen"],
 )
