@@ -115,7 +115,11 @@ def _summary(r):
 # 90 Pa 24.5-26.3 without, 41.7-45.5 with μ_r = 0.3 (×1.7), 27.8-29.3 with adhesion 20 Pa.
 # Rolling resistance scales with the normal stress, adhesion adds about the same stress at
 # both: three tests at seating stresses 30, 60 and 90 Pa tell them apart (60 held out).
-# Largest overlap 0.15-0.27 r.
+# A scan at E_c 5 kPa of the analysis's packings (0, 1) against the "measured" ones (1000,
+# 1001, μ_r 0.3; they differ by 16 %, 6 % and 3 % RMS at 30, 60, 90 Pa): relative error over
+# the three tests 0.071 at μ_r 0.2 and 0.3, 0.122 at 0.4, while adhesion 20, 60 or 200 Pa
+# (without rolling) stays at 0.25-0.35. Per test the nearest μ_r is 0.4, 0.2 and 0.3. Largest
+# overlap 0.15-0.27 r.
 UNCONFINED = {"mode": "unconfined"}
 ROUGH_SHEAR = {"loading": "shear", "platen_friction": 0.8}
 NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed": 1e-2 * HEIGHT} for s in (30.0, 60.0, 90.0)]
