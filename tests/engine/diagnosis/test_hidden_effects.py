@@ -3,9 +3,10 @@
 For every candidate mechanism: three tests made by the engine with the mechanism on, on
 packings the analysis never uses (seeds 1000+), plus 3 % noise per point: compression at
 strain rates 1e-3, 3e-3 and 1e-2 /s, or, for platen friction and rolling resistance, which
-compression hardly shows, shear between the platens at seating stresses 30, 60 and 90 Pa. The analysis is given the baseline (modulus free in 1-30 kPa)
-and all candidates; it must name the hidden one, recover its parameter within 25 % and gain
-on held-out data (the middle test and the top quarter of the others' strain range).
+compression hardly shows, shear between the platens at seating stresses 30, 60 and 90 Pa.
+The analysis is given the baseline (modulus free in 1-30 kPa) and all candidates; it must
+name the hidden one, recover its parameter within 25 % and gain on held-out data (the
+middle test and the top quarter of the others' strain range).
 Data from the baseline itself must select nothing.
 
     GELSWEEP_TEST_DEVICES=cuda python -m pytest -m slow tests/engine/diagnosis/test_hidden_effects.py
