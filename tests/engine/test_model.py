@@ -62,9 +62,10 @@ def test_a_teleported_disc_is_in_its_partners_row_at_the_next_step():
     assert b.particle_f.numpy()[0, 0] == pytest.approx(-kn * 0.01 * R, rel=1e-3)
 
 
-def test_a_world_stops_at_its_own_step_limit_in_a_longer_batch():
+def test_a_world_stops_at_its_own_step_limit_in_a_longer_batch(device):
     # batch invariance: a world whose step limit is 300 stops there even when its batch runs
     # 2000 steps for a longer world: the same positions, step count and reason as alone
+    # (bit for bit on CUDA too: two free discs, no contact, so no float atomics)
     mat = Material(local_damping=0.0)
     dt = 0.05 * critical_timestep(mat, R, R)
 
@@ -72,10 +73,10 @@ def test_a_world_stops_at_its_own_step_limit_in_a_longer_batch():
         x = np.array([[0.0, 0.0], [4 * R, 0.0]])
         return WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=dt, max_steps=limit)
 
-    alone = Batch([falling(300)])
+    alone = Batch([falling(300)], device=device)
     a = Simulator(alone)
     a.run(300, chunk=128)
-    both = Batch([falling(300), falling(2000)])
+    both = Batch([falling(300), falling(2000)], device=device)
     s = Simulator(both)
     s.run(2000, chunk=128)
     reason = "step limit reached before the scenario finished"
