@@ -501,7 +501,8 @@ def _parse_csv(text: str) -> list[MeasuredTest]:
             r0, v0 = g[k][0]
             for r, v in g[k]:
                 if not math.isclose(v, v0, rel_tol=1e-12, abs_tol=0.0):
-                    raise MeasuredDataError(k, f"not constant within the test ({v0:g} at row {r0}, {v:g} at row {r})", test_id=tid, row=r)
+                    hint = " (the one stress at which the test starts: a shear test's varying normal stress is not this)" if k == "seating_stress" else ""
+                    raise MeasuredDataError(k, f"not constant within the test ({v0:g} at row {r0}, {v:g} at row {r}){hint}", test_id=tid, row=r)
             conditions[k] = float(_to_si(v0, factors[k]))
         tests.append(MeasuredTest(tid, _to_si(strain, factors["strain"]), _to_si(stress, factors["stress"]), np.array(g["path"]), conditions))
     return tests

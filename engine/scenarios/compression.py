@@ -440,7 +440,8 @@ class CompressionBatch:
             h0 = float(sf[k, 0])
             # inertial number I = ε̇ d sqrt(ρ/p), p at least the seating stress (by default
             # the specimen's mean gravity stress)
-            pressure = np.maximum(np.abs(stress), max(float(sf[k, 5]), 1e-12))
+            # (in shear the curve is τ: the pressure is the platen's normal stress instead)
+            pressure = np.maximum(np.abs(stress) if p["loading"] != "shear" else np.full_like(stress, float(sf[k, 8])), max(float(sf[k, 5]), 1e-12))
             speed = float(sf[k, 7])
             rate = speed / h0
             inertial = rate * 2 * float(w.cfg_f[12]) * np.sqrt(p["density"] / pressure)
@@ -554,6 +555,9 @@ class CompressionScenario(Scenario):
         require(p["radius"] * (1 + p["radius_spread"]) * 4 < min(p["width"], p["height"]), "radius", f"particles of radius {p['radius']:g} m do not fit a box of {p['width']:g} m × {p['height']:g} m (need at least 4 diameters)")
         require(p["strain_increment"] < p["max_strain"], "strain_increment", "must be smaller than max_strain")
         require(p["trim"] < p["height"] / 2, "trim", f"a cut {p['trim']:g} m deep would remove half the {p['height']:g} m box's specimen or more")
+        # the top platen overhangs the box by width/2 on each side: in shear it must still cover
+        # the specimen at the end (its displacement is at most max_strain × the box height)
+        require(p["loading"] != "shear" or p["max_strain"] * p["height"] < 0.5 * p["width"], "max_strain", f"in shear the top platen would move {p['max_strain'] * p['height']:g} m, past its {0.5 * p['width']:g} m overhang, and uncover the specimen")
 
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)

@@ -118,6 +118,7 @@ def test_metrics_and_curve_shape(device):
         ({"trim": -1e-4}, "trim"),
         ({"trim": 2e-3}, "trim"),  # half the 3 mm box or more
         ({"loading": "torsion"}, "loading"),
+        ({"loading": "shear", "max_strain": 0.7}, "max_strain"),  # 2.1 mm: past the 2 mm overhang
     ],
 )
 def test_invalid_parameters_name_the_field(over, field):
@@ -210,11 +211,14 @@ def test_shear_platen_slides_at_its_friction_and_a_rough_one_shears_the_specimen
     # platen: each contact's shear force is capped at μ_p max(F_n, 0) (F_n with its dashpot,
     # as the platen's normal force sums it), so |F_x| <= μ_p F_y, with equality once every
     # platen contact slides; a contact its dashpot pulls into tension (F_n < 0, dashpot full)
-    # lowers F_y but not the others' caps, by ~1e-5 of F_y here, hence the 1e-3 margin. A smooth platen (μ_p = 0.1, far below what the disc friction 0.5
-    # gives the assembly) slides over the specimen: at the end τ/σ_n = μ_p, to 2 % (one of
-    # its ~10 contacts at 80 % of its cap). A rough platen (0.8, above the assembly's internal
-    # friction) cannot slide, so the specimen shears within, at a τ/σ_n above the smooth 0.1
-    # (by half at least) and below 0.8.
+    # lowers F_y but not the others' caps, by ~1e-5 of F_y here, hence the 1e-3 margin.
+    # A smooth platen (μ_p = 0.1, far below what the disc friction 0.5 gives the assembly)
+    # slides over the specimen: at the end τ/σ_n = μ_p to 2e-3 (1e-5 measured on CPU, every
+    # contact at its cap; a contact that sticks, or σ_n sampled at another step than τ, shows
+    # as more). Holding its height, it keeps the specimen near the seating stress (a platen
+    # still moving down would press it far above: within a factor 2). A rough platen (0.8,
+    # above the assembly's internal friction) cannot slide, so the specimen shears within, at
+    # a τ/σ_n above the smooth 0.1 (by half at least) and below 0.8.
     over = dict(loading="shear", max_strain=0.1, strain_increment=5e-3, friction=0.5, wall_friction=0.1)
     smooth, rough = SC.run([case("smooth", seed=1, platen_friction=0.1, **over), case("rough", seed=1, platen_friction=0.8, **over)], device=device)
     assert smooth.status == rough.status == "done", (smooth.error, rough.error)
@@ -224,13 +228,14 @@ def test_shear_platen_slides_at_its_friction_and_a_rough_one_shears_the_specimen
         assert g[0] == pytest.approx(0.0, abs=1e-9) and g[-1] >= 0.1 - 5e-3
         assert np.all(np.diff(g) > 0)
         sn = r.metrics["normal_stress_Pa"]
-        assert sn > 0.5 * r.metrics["seating_stress_Pa"]
         assert abs(tau[-1]) <= mu * sn * (1 + 1e-3)
         ratios.append(tau[-1] / sn)
-    assert ratios[0] == pytest.approx(0.1, rel=0.02)
+    assert ratios[0] == pytest.approx(0.1, rel=2e-3)
+    seat = smooth.metrics["seating_stress_Pa"]
+    assert 0.5 * seat < smooth.metrics["normal_stress_Pa"] < 2 * seat
     assert 1.5 * 0.1 < ratios[1] < 0.8
     # a compression run reports no normal stress of its own: its curve is the normal stress
-    assert "normal_stress_Pa" not in SC.run([case("axial", seed=1)], device="cpu")[0].metrics
+    assert "normal_stress_Pa" not in SC.run([case("axial", seed=1)], device=device)[0].metrics
 
 
 def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):

@@ -92,10 +92,9 @@ def _summary(r):
 #   does not set).
 # - platen friction 0.8 against the walls' 0.1 (quasi-static speed-up, 2 packings): the stress
 #   moves by 0-8 %, no more than the packing noise, confined, unconfined, and unconfined with
-#   adhesion 200 Pa; free discs roll along a platen instead of sliding on it. With rolling
-#   resistance 0.3 as well (unconfined, adhesion 200 Pa) it raises the stress ×1.10-1.19 on
-#   both packings: the test where platen friction acts, with both held at their values in the
-#   baseline the analysis is given.
+#   adhesion 200 Pa; free discs roll along a platen instead of sliding on it. (With rolling
+#   resistance 0.3 as well, unconfined with adhesion 200 Pa, it raised the stress ×1.10-1.19
+#   at strain 0.1 with the old time step; 0.2-0.9 % at 0.05 now, see PLATENS_SHEAR below.)
 # First GPU run (H100, 2 + 2 packings, before the platen test moved): baseline data selected
 # nothing (E_c 5.08 kPa); the Maxwell arm and adhesion were named with τ = 14.4 s and 98 Pa;
 # the power law was not named (m = 1.19, its gain below the packing noise); rolling
