@@ -438,10 +438,11 @@ class CompressionBatch:
             m = curve_metrics(strain, stress)
             p = w.params
             h0 = float(sf[k, 0])
-            # inertial number I = ε̇ d sqrt(ρ/p), p at least the seating stress (by default
-            # the specimen's mean gravity stress)
-            # (in shear the curve is τ: the pressure is the platen's normal stress instead)
-            pressure = np.maximum(np.abs(stress) if p["loading"] != "shear" else np.full_like(stress, float(sf[k, 8])), max(float(sf[k, 5]), 1e-12))
+            # inertial number I = ε̇ d sqrt(ρ/p), p the platen's normal stress (in shear the
+            # curve is τ, so its last normal stress) and at least the seating stress (by
+            # default the specimen's mean gravity stress)
+            normal = np.full_like(stress, float(sf[k, 8])) if p["loading"] == "shear" else np.abs(stress)
+            pressure = np.maximum(normal, max(float(sf[k, 5]), 1e-12))
             speed = float(sf[k, 7])
             rate = speed / h0
             inertial = rate * 2 * float(w.cfg_f[12]) * np.sqrt(p["density"] / pressure)
