@@ -220,8 +220,11 @@ def test_shear_platen_slides_at_its_friction_and_a_rough_one_shears_the_specimen
     # above the assembly's internal friction) cannot slide, so the specimen shears within, at
     # a τ/σ_n above the smooth 0.1 (by half at least) and below 0.8.
     over = dict(loading="shear", max_strain=0.1, strain_increment=5e-3, friction=0.5, wall_friction=0.1)
-    smooth, rough = SC.run([case("smooth", seed=1, platen_friction=0.1, **over), case("rough", seed=1, platen_friction=0.8, **over)], device=device)
-    assert smooth.status == rough.status == "done", (smooth.error, rough.error)
+    # one batch with a compression case: each world shears or compresses by its own flag
+    smooth, rough, axial = SC.run([case("smooth", seed=1, platen_friction=0.1, **over), case("rough", seed=1, platen_friction=0.8, **over), case("axial", seed=1)], device=device)
+    assert smooth.status == rough.status == axial.status == "done", (smooth.error, rough.error, axial.error)
+    (alone,) = SC.run([case("smooth", seed=1, platen_friction=0.1, **over)], device=device)
+    assert_same_stress(device, np.array(alone.series["stress_strain"]["stress_Pa"]), np.array(smooth.series["stress_strain"]["stress_Pa"]))
     ratios = []
     for r, mu in ((smooth, 0.1), (rough, 0.8)):
         g, tau = curve(r)
@@ -235,7 +238,7 @@ def test_shear_platen_slides_at_its_friction_and_a_rough_one_shears_the_specimen
     assert 0.5 * seat < smooth.metrics["normal_stress_Pa"] < 2 * seat
     assert 1.5 * 0.1 < ratios[1] < 0.8
     # a compression run reports no normal stress of its own: its curve is the normal stress
-    assert "normal_stress_Pa" not in SC.run([case("axial", seed=1)], device=device)[0].metrics
+    assert "normal_stress_Pa" not in axial.metrics
 
 
 def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
