@@ -11,6 +11,9 @@ Data from the baseline itself must select nothing.
 
     GELSWEEP_TEST_DEVICES=cuda python -m pytest -m slow tests/engine/diagnosis/test_hidden_effects.py
     (one diagnosis is three batches of ~420 worlds; run groups of tests in parallel with -k)
+    (on a CPU core, the platen and rolling tests each ran for more than 2 h 30 min without
+    finishing: a batch of ~420 worlds is ~4e5 discs, ~0.13 s a step at the CPU benchmark's
+    ~3e6 particle-steps/s, and each iteration re-settles the packings before loading them)
 """
 
 from __future__ import annotations
