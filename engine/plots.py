@@ -21,14 +21,19 @@ def plot_results(scenario, results, out: Path, swept: list[str]) -> list[Path]:
 
     done = [r for r in results if r.status == "done"]
     written = []
-    if "stress_strain" in scenario.series_columns and done:
+    # a case that failed while loading keeps its curve up to the failure: drawn dashed, marked failed
+    drawn = [r for r in results if r.series.get("stress_strain", {}).get("strain")]
+    if "stress_strain" in scenario.series_columns and drawn:
         fig, ax = plt.subplots(figsize=(7, 4.5))
         cmap = plt.get_cmap("viridis")
-        for k, r in enumerate(done):
-            s = r.series.get("stress_strain")
-            if s:
-                ax.plot(s["strain"], [v / 1e3 for v in s["stress_Pa"]], color=cmap(k / max(1, len(done) - 1)), lw=1.2, label=_label(r, swept))
-        loadings = {r.params.get("loading", "compression") for r in done}
+        for k, r in enumerate(drawn):
+            s = r.series["stress_strain"]
+            failed = r.status != "done"
+            label = _label(r, swept) + (f", failed at {s['strain'][-1]:.3g}" if failed else "")
+            ax.plot(s["strain"], [v / 1e3 for v in s["stress_Pa"]], color=cmap(k / max(1, len(drawn) - 1)), lw=1.2, ls="--" if failed else "-", label=label)
+            if failed:
+                ax.plot(s["strain"][-1], s["stress_Pa"][-1] / 1e3, "x", color="C3")
+        loadings = {r.params.get("loading", "compression") for r in drawn}
         if loadings == {"shear"}:
             ax.set_xlabel("shear strain γ = Δx/H0 [-]")
             ax.set_ylabel("shear stress τ = F_x/(L t) [kPa]")
@@ -38,9 +43,10 @@ def plot_results(scenario, results, out: Path, swept: list[str]) -> list[Path]:
         else:
             ax.set_xlabel("strain ε = Δh/H0 [-]")
             ax.set_ylabel("nominal stress σ = F/(L t) [kPa]")
-        ax.set_title(f"{scenario.name}: stress-strain")
+        n_failed = len(drawn) - sum(r.status == "done" for r in drawn)
+        ax.set_title(f"{scenario.name}: stress-strain" + (f" ({n_failed} failed, dashed to ×)" if n_failed else ""))
         ax.grid(alpha=0.3)
-        if len(done) <= 16:
+        if len(drawn) <= 16:
             ax.legend(fontsize=7)
         fig.tight_layout()
         p = out / "curves.png"

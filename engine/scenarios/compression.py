@@ -429,12 +429,19 @@ class CompressionBatch:
         active = batch.particle_active.numpy()
         outs = []
         for k, w in enumerate(worlds):
-            if status[k] != 1:
-                outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
-                continue
             n_s = int(si[k, 2])
             strain = cv[k, :n_s, 0].astype(float)
             stress = cv[k, :n_s, 1].astype(float)
+            if status[k] != 1:
+                # a world that failed while loading keeps its curve up to the failure, and the
+                # metrics that curve supports (the modulus fits cover what it reached); only a
+                # blown-up world's last sample may be non-finite
+                finite = np.isfinite(strain) & np.isfinite(stress)
+                n_ok = n_s if finite.all() else int(np.argmin(finite))
+                strain, stress = strain[:n_ok], stress[:n_ok]
+                if n_ok == 0:
+                    outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
+                    continue
             m = curve_metrics(strain, stress)
             p = w.params
             h0 = float(sf[k, 0])
@@ -475,7 +482,12 @@ class CompressionBatch:
             )
             if p["loading"] == "shear":
                 m["normal_stress_Pa"] = float(sf[k, 8])
-            outs.append({"status": "done", "metrics": m, "series": {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}})
+            series = {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}
+            if status[k] != 1:
+                m["failed_at_strain"] = float(strain[-1])
+                outs.append({"status": "failed", "error": reasons[k], "metrics": m, "series": series})
+                continue
+            outs.append({"status": "done", "metrics": m, "series": series})
         return outs
 
 

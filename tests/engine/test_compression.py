@@ -340,3 +340,40 @@ def test_max_overlap_is_the_largest_overlap_of_the_test(device):
         # the soft world's largest overlap is reached mid-test (0.097) and eases to 0.083 by its
         # end, so a check of the end state alone would fail the comparison above
         assert peak[0] > final[0] + 0.005, (peak, final)
+
+
+def test_a_case_failing_mid_load_keeps_its_curve_to_the_failure(tmp_path, device):
+    # Confined and soft, a linear contact must overlap to take the strain: with no room to
+    # rearrange, δ/R ≈ 2ε on average, so a test to ε = 0.6 passes the 0.5 overlap limit
+    # (the runaway failure) part-way. The failed case keeps its curve to the failure: the
+    # same samples, bit for bit on CPU, as a run of the same case stopped earlier (the
+    # trajectory does not depend on where the test ends), and its batch-mate is untouched.
+    from engine.cli import write_outputs
+
+    doomed = case("doomed", modulus=2e3, max_strain=0.6)
+    early = case("early", modulus=2e3, max_strain=0.06)
+    good = case("good", seed=2, cor=0.5)
+    solo = SC.run([good], device=device)[0]
+    out = SC.run([doomed, good, early], device=device)
+    bad = out[0]
+    assert bad.status == "failed" and "overlap" in bad.error, bad.error
+    assert out[1].status == "done" and out[2].status == "done", (out[1].error, out[2].error)
+    assert_same_stress(device, curve(out[1])[1], curve(solo)[1])
+    e, s = curve(bad)
+    m = bad.metrics
+    assert 0.06 < m["failed_at_strain"] == e[-1] < 0.6
+    assert np.all(np.diff(e) > 0) and np.all(np.isfinite(s))
+    e0, s0 = curve(out[2])
+    np.testing.assert_array_equal(e[: len(e0)], e0)
+    assert_same_stress(device, s[: len(s0)], s0)
+    # the metrics that curve supports: fits and peak from the curve as far as it went
+    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "porosity", "max_overlap"):
+        assert np.isfinite(m[key]), key
+    assert m["peak_stress_Pa"] == pytest.approx(s.max())
+    assert m["max_overlap"] > 0.4  # it failed above 0.5: the last check, ≤ 20 steps before, was close
+
+    write_outputs(SC, out, tmp_path, [])
+    rows = (tmp_path / "curves.csv").read_text().splitlines()
+    assert rows[0] == "case_id,strain,stress_Pa"
+    assert sum(r.startswith("doomed,") for r in rows) == len(e)
+    assert (tmp_path / "curves.png").stat().st_size > 0
