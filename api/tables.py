@@ -65,7 +65,10 @@ def case_table(session: Session, study: Study, scenario) -> Table:
 
 
 def series_table(session: Session, study: Study, name: str, columns_hint: list[str] | None = None) -> Table:
-    """One row per point of series ``name`` of every done case: case_id, then the series' columns."""
+    """One row per point of series ``name`` of every case that has it: case_id, then the series' columns.
+
+    A compression case that failed while loading has its curve to the failure too.
+    """
     cases = study_cases(session, study, with_series=True)
     names: list[str] = list(columns_hint or [])
     for c in cases:

@@ -9,7 +9,7 @@ name: COR sweep
 scenario: compression
 base:
   mode: confined
-  max_strain: 0.2          # [-]
+  max_strain: 0.1          # [-], the modulus fit's range (further on, cases reach the overlap limit)
   platen_speed: 1.0e-4     # [m/s], the seed's 0.1 mm/s
 sweep:
   cor: [0.2, 0.4, 0.6, 0.8, 1.0]   # [-], in (0, 1]
