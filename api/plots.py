@@ -38,14 +38,17 @@ def label(name: str, unit: str) -> str:
     return f"{name} [{unit}]"
 
 
-def curves_svg(curves: list[tuple[str, dict[str, list]]], x: str, y: str, x_unit: str, y_unit: str, title: str) -> bytes:
-    """One line per (legend label, series) pair, y against x."""
+def curves_svg(curves: list[tuple], x: str, y: str, x_unit: str, y_unit: str, title: str) -> bytes:
+    """One line per (legend label, series[, failed]) tuple, y against x; a failed case's curve (to its failure) dashed, ending in a ×."""
     with _lock:
         fig = Figure(figsize=(6.4, 4.0))
         ax = fig.add_subplot()
-        for legend, s in curves:
-            if x in s and y in s:
-                ax.plot(s[x], s[y], label=legend, lw=1.4)
+        for legend, s, *flag in curves:
+            if x in s and y in s and len(s[x]):
+                failed = bool(flag and flag[0])
+                line, = ax.plot(s[x], s[y], label=legend, lw=1.4, ls="--" if failed else "-")
+                if failed:
+                    ax.plot(s[x][-1], s[y][-1], "x", color=line.get_color())
         ax.set_xlabel(label(x, x_unit))
         ax.set_ylabel(label(y, y_unit))
         ax.set_title(title, fontsize=10)

@@ -146,12 +146,14 @@ def study_curves(study_id: str, session: SessionDep, registry: RegistryDep, v: i
 
     def render():
         series, x, y = _curve_axes(scenario, study, session)
-        cases = study_cases(session, study, with_series=True, status="done")
+        # failed cases too: a compression case that failed while loading keeps its curve to the failure
+        cases = [c for c in study_cases(session, study, with_series=True) if c.status in ("done", "failed")]
         many = study.spec.get("seeds", 1) > 1
-        curves = [(_legend(c, study.swept, many), c.result.series.get(series, {})) for c in cases if c.result and series]
+        curves = [(_legend(c, study.swept, many) + (" (failed)" if c.status == "failed" else ""), c.result.series.get(series, {}), c.status == "failed")
+                  for c in cases if c.result and series]
         return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series")
 
-    return Response(_cache.get((study.id, "curves", _done(session, study)), render), media_type=SVG)
+    return Response(_cache.get((study.id, "curves", _done(session, study), _done(session, study, "failed")), render), media_type=SVG)
 
 
 @router.get("/ui/studies/{study_id}/metrics.svg", response_class=Response)
@@ -185,10 +187,10 @@ def study_metrics(study_id: str, session: SessionDep, registry: RegistryDep, v: 
     return Response(_cache.get((study.id, "metrics", _done(session, study)), render), media_type=SVG)
 
 
-def _done(session, study) -> int:
+def _done(session, study, status: str = "done") -> int:
     from sqlalchemy import func
 
-    return session.scalar(select(func.count()).where(Case.study_id == study.id, Case.status == "done"))
+    return session.scalar(select(func.count()).where(Case.study_id == study.id, Case.status == status))
 
 
 @router.get("/ui/cases/{case_id}", response_class=HTMLResponse)

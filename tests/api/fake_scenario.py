@@ -36,7 +36,9 @@ class FakeScenario(Scenario):
             if progress:
                 progress((k + 1) / len(cases), "fake")
             if self.fail_cor is not None and c.params["cor"] == self.fail_cor:
-                out.append(CaseResult(c.id, c.params, c.seed, "failed", "blew up (fake)"))
+                # like a compression case failing while loading: its curve to the failure
+                out.append(CaseResult(c.id, c.params, c.seed, "failed", "blew up (fake)", {"failed_at_strain": 0.01},
+                                      {"stress_strain": {"strain": [0.0, 0.01], "stress_Pa": [0.0, 7.0]}}))
                 continue
             e = 1000.0 * c.params["cor"] * (1 + c.seed)
             strain = [0.0, 0.01, 0.02]

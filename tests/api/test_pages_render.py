@@ -72,3 +72,19 @@ def test_metric_plot_draws_one_line_per_value_of_the_other_axis(client, worker):
     worker.run_once()
     svg = client.get(f"/ui/studies/{sid}/metrics.svg").text
     assert "friction=0.1" in svg and "friction=0.3" in svg  # the legend names both groups
+
+
+def test_a_failed_case_curve_is_plotted_dashed_and_exported(client, app, settings):
+    # a compression case that fails while loading keeps its curve to the failure: the study
+    # page draws it (dashed, legend "(failed)") and the curves CSV carries its rows
+    from api.worker import Worker
+    from fake_scenario import FakeScenario
+
+    w = Worker(app.state.db, settings, Registry({"fake": FakeScenario(fail_cor=0.4)}))
+    sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}}).json()["id"]
+    w.run_once()
+    svg = client.get(f"/ui/studies/{sid}/curves.svg").text
+    assert "cor=0.4" in svg and "(failed)" in svg and "cor=0.2" in svg
+    assert "stroke-dasharray" in svg  # the failed curve's line style
+    csv = client.get(f"/studies/{sid}/results?format=csv&table=stress_strain").text.splitlines()
+    assert sum(line.startswith(f"{sid}-0001,") for line in csv) == 2, csv
