@@ -14,6 +14,7 @@ from pathlib import Path
 
 import click
 
+from .jsonsafe import plain
 from .params import ParamError
 
 __all__ = ["main", "expand_cli_cases", "write_outputs"]
@@ -58,7 +59,7 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
             for r in results
         ],
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    (out / "summary.json").write_text(json.dumps(plain(summary), indent=2, allow_nan=False))  # NaN → null: strict JSON
     for name, cols in scenario.series_columns.items():
         fname = "curves.csv" if name == "stress_strain" else f"{name}.csv"
         with (out / fname).open("w", newline="") as f:
@@ -76,17 +77,6 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
     report = getattr(scenario, "write_report", None)
     if report is not None:
         report(results, out, swept)
-
-
-def _json_default(o):
-    try:
-        import numpy as np
-
-        if isinstance(o, np.generic):
-            return o.item()
-    except ImportError:  # pragma: no cover
-        pass
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 @click.group()

@@ -427,24 +427,28 @@ class CompressionBatch:
         cv = self.curve.numpy()
         om = self.overlap_max.numpy()
         active = batch.particle_active.numpy()
+        wall_p0, wall_a0 = batch.wall_p0.numpy(), batch.wall_anchor0.numpy()
         outs = []
         for k, w in enumerate(worlds):
             n_s = int(si[k, 2])
             strain = cv[k, :n_s, 0].astype(float)
             stress = cv[k, :n_s, 1].astype(float)
-            if status[k] != 1:
-                # a world that failed while loading keeps its curve up to the failure, and the
-                # metrics that curve supports (the modulus fits cover what it reached); only a
-                # blown-up world's last sample may be non-finite
-                finite = np.isfinite(strain) & np.isfinite(stress)
-                n_ok = n_s if finite.all() else int(np.argmin(finite))
-                strain, stress = strain[:n_ok], stress[:n_ok]
-                if n_ok == 0:
-                    outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
-                    continue
+            if status[k] != 1 and n_s == 0:
+                outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
+                continue
+            # a world that failed while loading keeps its curve to the failure: the step it
+            # fails in records no sample (the freeze comes before the scenario's update)
             m = curve_metrics(strain, stress)
             p = w.params
             h0 = float(sf[k, 0])
+            if status[k] != 1:
+                m.update(partial_curve_metrics(strain))
+                # its walls froze with it: the platen tells the strain of the failure itself
+                tw = int(self.cfg_i[k, 7])
+                if p["loading"] == "shear":
+                    m["failed_at_strain"] = float(wall_p0[tw, 0] - wall_a0[tw, 0]) / h0
+                else:
+                    m["failed_at_strain"] = (h0 - float(wall_p0[tw, 1] - w.cfg_f[3])) / h0
             # inertial number I = ε̇ d sqrt(ρ/p), p the platen's normal stress (in shear the
             # curve is τ, so its last normal stress) and at least the seating stress (by
             # default the specimen's mean gravity stress)
@@ -484,7 +488,6 @@ class CompressionBatch:
                 m["normal_stress_Pa"] = float(sf[k, 8])
             series = {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}
             if status[k] != 1:
-                m["failed_at_strain"] = float(strain[-1])
                 outs.append({"status": "failed", "error": reasons[k], "metrics": m, "series": series})
                 continue
             outs.append({"status": "done", "metrics": m, "series": series})
@@ -556,6 +559,17 @@ def curve_metrics(strain: np.ndarray, stress: np.ndarray) -> dict:
         "residual_stress_Pa": float(stress[tail].mean()),
         "final_strain": float(strain[-1]),
     }
+
+
+def partial_curve_metrics(strain: np.ndarray) -> dict:
+    """What a curve cut short by a failure does not support: a modulus fit whose range it does
+    not cover (NaN), and the residual strength (NaN; the peak stays: the largest stress reached)."""
+    reached = float(strain[-1]) if len(strain) else 0.0
+    out = {"residual_stress_Pa": float("nan")}
+    for key, upper in (("modulus_Pa", 0.1), ("modulus_1pct_Pa", 0.01)):
+        if reached < upper * (1 - 1e-6):
+            out[key] = float("nan")
+    return out
 
 
 class CompressionScenario(Scenario):

@@ -80,6 +80,8 @@ def test_seed_parameter_set_cannot_carry_its_weight(device):
     r = SC.run([case("seed", stiffness_law="seed")], device=device)[0]
     assert r.status == "failed"
     assert "overlap" in r.error
+    # it fails in genesis, before any sample: no curve, and no metric of one
+    assert not r.series and not any(k.endswith("_Pa") or k == "failed_at_strain" for k in r.metrics), r.metrics
 
 
 def test_metrics_and_curve_shape(device):
@@ -361,19 +363,42 @@ def test_a_case_failing_mid_load_keeps_its_curve_to_the_failure(tmp_path, device
     assert_same_stress(device, curve(out[1])[1], curve(solo)[1])
     e, s = curve(bad)
     m = bad.metrics
-    assert 0.06 < m["failed_at_strain"] == e[-1] < 0.6
+    # the platen froze with the world: the failure came after the last sample, within one increment
+    assert 0.06 < e[-1] <= m["failed_at_strain"] < min(0.6, e[-1] + TINY["strain_increment"])
     assert np.all(np.diff(e) > 0) and np.all(np.isfinite(s))
     e0, s0 = curve(out[2])
     np.testing.assert_array_equal(e[: len(e0)], e0)
     assert_same_stress(device, s[: len(s0)], s0)
-    # the metrics that curve supports: fits and peak from the curve as far as it went
-    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "porosity", "max_overlap"):
+    # the metrics that curve supports: it covers both modulus fits (0-0.01, 0-0.1) and has a peak
+    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "porosity"):
         assert np.isfinite(m[key]), key
     assert m["peak_stress_Pa"] == pytest.approx(s.max())
-    assert m["max_overlap"] > 0.4  # it failed above 0.5: the last check, ≤ 20 steps before, was close
+    assert not np.isfinite(m["residual_stress_Pa"])  # no residual strength before the end of a test
+    # the overlap it failed at (> 0.5 r) counts, from the state it froze in; float32 δ/R, as above
+    assert m["max_overlap"] >= 0.5 - 1e-4
 
     write_outputs(SC, out, tmp_path, [])
     rows = (tmp_path / "curves.csv").read_text().splitlines()
     assert rows[0] == "case_id,strain,stress_Pa"
     assert sum(r.startswith("doomed,") for r in rows) == len(e)
     assert (tmp_path / "curves.png").stat().st_size > 0
+    import json
+
+    def no_nan(token):
+        raise AssertionError(f"summary.json has {token}: not strict JSON")
+
+    summary = json.loads((tmp_path / "summary.json").read_text(), parse_constant=no_nan)
+    failed = next(c for c in summary["cases"] if c["id"] == "doomed")
+    assert failed["status"] == "failed" and failed["metrics"]["residual_stress_Pa"] is None
+
+
+def test_a_curve_cut_short_supports_only_the_fits_it_covers():
+    # modulus_Pa is the fit over 0-0.1, modulus_1pct_Pa over 0-0.01: a failed case's curve
+    # that stops before a window's end has no such modulus (a shorter fit is another number)
+    from engine.scenarios.compression import partial_curve_metrics
+
+    short = partial_curve_metrics(np.arange(0.0, 0.0605, 1e-3))
+    assert np.isnan(short["modulus_Pa"]) and "modulus_1pct_Pa" not in short and np.isnan(short["residual_stress_Pa"])
+    tiny = partial_curve_metrics(np.arange(0.0, 0.0055, 1e-3))
+    assert np.isnan(tiny["modulus_Pa"]) and np.isnan(tiny["modulus_1pct_Pa"])
+    assert set(partial_curve_metrics(np.arange(0.0, 0.1205, 1e-3))) == {"residual_stress_Pa"}
