@@ -153,7 +153,8 @@ class Client:
         return rows
 
     def curves(self, study_id: str, table: str = "stress_strain") -> dict[str, dict[str, list]]:
-        """Case id → {column: [values]} for one series of every done case."""
+        """Case id → {column: [values]} for one series of every case that has it (a compression
+        case that failed while loading has its curve to the failure; ``results`` gives each status)."""
         out: dict[str, dict[str, list]] = {}
         t = self.table(study_id, table)
         cols = [c["name"] for c in t["columns"] if c["name"] != "case_id"]

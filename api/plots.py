@@ -43,19 +43,21 @@ def curves_svg(curves: list[tuple], x: str, y: str, x_unit: str, y_unit: str, ti
     with _lock:
         fig = Figure(figsize=(6.4, 4.0))
         ax = fig.add_subplot()
+        drawn = 0
         for legend, s, *flag in curves:
             if x in s and y in s and len(s[x]):
                 failed = bool(flag and flag[0])
                 line, = ax.plot(s[x], s[y], label=legend, lw=1.4, ls="--" if failed else "-")
                 if failed:
                     ax.plot(s[x][-1], s[y][-1], "x", color=line.get_color())
+                drawn += 1
         ax.set_xlabel(label(x, x_unit))
         ax.set_ylabel(label(y, y_unit))
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3)
-        if curves and len(curves) <= 12:
+        if drawn and drawn <= 12:
             ax.legend(fontsize=8, frameon=False)
-        if not curves:
+        if not drawn:
             ax.text(0.5, 0.5, "no curves yet", ha="center", va="center", transform=ax.transAxes)
         return _svg(fig)
 

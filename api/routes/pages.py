@@ -149,8 +149,8 @@ def study_curves(study_id: str, session: SessionDep, registry: RegistryDep, v: i
         # failed cases too: a compression case that failed while loading keeps its curve to the failure
         cases = [c for c in study_cases(session, study, with_series=True) if c.status in ("done", "failed")]
         many = study.spec.get("seeds", 1) > 1
-        curves = [(_legend(c, study.swept, many) + (" (failed)" if c.status == "failed" else ""), c.result.series.get(series, {}), c.status == "failed")
-                  for c in cases if c.result and series]
+        curves = [(_legend(c, study.swept, many) + (" (failed)" if c.status == "failed" else ""), c.result.series[series], c.status == "failed")
+                  for c in cases if c.result and series and (c.result.series or {}).get(series)]
         return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series")
 
     return Response(_cache.get((study.id, "curves", _done(session, study), _done(session, study, "failed")), render), media_type=SVG)
@@ -215,7 +215,7 @@ def case_plot(case_id: str, series: str, session: SessionDep):
     if not s or len(s) < 2:
         raise HTTPException(404, f"no series {series!r} for case {case_id!r}")
     x, y = list(s)[:2]
-    return Response(plots.curves_svg([(c.id, s)], x, y, unit_of(x), unit_of(y), series), media_type=SVG)
+    return Response(plots.curves_svg([(c.id, s, c.status == "failed")], x, y, unit_of(x), unit_of(y), series), media_type=SVG)
 
 
 @router.get("/ui/diagnoses/{diagnosis_id}", response_class=HTMLResponse)
