@@ -27,7 +27,7 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 BUSY_STUDY = {"scenario": "compression", "name": "latency bench load",
               "base": {"particles": 150, "platen_speed": 1e-2, "strain_increment": 5e-3},
-              "sweep": {"cor": {"start": 0.1, "stop": 1.0, "num": 12}}, "seeds": 2, "tags": ["bench"]}  # 24 cases: ~1 min of engine work
+              "sweep": {"cor": {"start": 0.1, "stop": 1.0, "num": 12}}, "seeds": 2, "tags": ["bench"]}  # 24 cases: ~40 s of engine work (one CPU core)
 DONE_STUDY = {"scenario": "collision", "name": "latency bench done", "sweep": {"cor": [0.2, 0.4, 0.6, 0.8, 1.0]}}
 
 
