@@ -536,8 +536,14 @@ def _simulate(worlds: list[_World], device: str, progress):
 
 
 def fit_slope(strain: np.ndarray, stress: np.ndarray, upper: float) -> float:
-    """Least-squares slope of σ(ε) over 0 <= ε <= upper [Pa] (seed's modulus method)."""
-    sel = (strain >= 0) & (strain <= upper + 1e-12)
+    """Least-squares slope of σ(ε) over 0 <= ε <= upper [Pa] (seed's modulus method).
+
+    A sample is taken at the first step whose strain reaches its target k·Δε, so the one for
+    ``upper`` lies just above it (by a step's platen travel, and float32's 0.1 is 0.1000000015):
+    the window reaches half a sample spacing past ``upper`` to include it.
+    """
+    slack = 0.5 * float(np.min(np.diff(strain))) if len(strain) > 1 else 0.0
+    sel = (strain >= 0) & (strain <= upper + slack)
     if np.count_nonzero(sel) < 3:
         return float("nan")
     A = np.vstack([strain[sel], np.ones(np.count_nonzero(sel))]).T

@@ -402,3 +402,17 @@ def test_a_curve_cut_short_supports_only_the_fits_it_covers():
     tiny = partial_curve_metrics(np.arange(0.0, 0.0055, 1e-3))
     assert np.isnan(tiny["modulus_Pa"]) and np.isnan(tiny["modulus_1pct_Pa"])
     assert set(partial_curve_metrics(np.arange(0.0, 0.1205, 1e-3))) == {"residual_stress_Pa"}
+
+
+def test_the_modulus_fit_includes_its_last_sample():
+    # SPEC §6: the modulus is the least-squares slope over 0 <= ε <= 0.1. The samples sit at
+    # or just past their targets k·Δε (float32, plus a step's platen travel), so the one for
+    # 0.1 lies a hair above 0.1 and must still count: the fit equals polyfit over samples 0-100
+    from engine.scenarios.compression import fit_slope
+
+    rng = np.random.default_rng(3)
+    strain = (np.arange(121, dtype=np.float32) * np.float32(1e-3) + np.float32(2e-7)).astype(float)
+    stress = 2e3 * strain + rng.normal(0.0, 5.0, len(strain))
+    assert strain[100] > 0.1
+    assert fit_slope(strain, stress, 0.1) == pytest.approx(np.polyfit(strain[:101], stress[:101], 1)[0], rel=1e-9)
+    assert fit_slope(strain, stress, 0.01) == pytest.approx(np.polyfit(strain[:11], stress[:11], 1)[0], rel=1e-9)
