@@ -146,14 +146,14 @@ def study_curves(study_id: str, session: SessionDep, registry: RegistryDep, v: i
 
     def render():
         series, x, y = _curve_axes(scenario, study, session)
-        # failed cases too: a compression case that failed while loading keeps its curve to the failure
-        cases = [c for c in study_cases(session, study, with_series=True) if c.status in ("done", "failed")]
+        # every case with a curve: a compression case that failed while loading keeps its curve to the failure
+        cases = study_cases(session, study, with_series=True)
         many = study.spec.get("seeds", 1) > 1
         curves = [(_legend(c, study.swept, many) + (" (failed)" if c.status == "failed" else ""), c.result.series[series], c.status == "failed")
                   for c in cases if c.result and series and (c.result.series or {}).get(series)]
         return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series")
 
-    return Response(_cache.get((study.id, "curves", _done(session, study), _done(session, study, "failed")), render), media_type=SVG)
+    return Response(_cache.get((study.id, "curves", _count(session, study, "done", "failed")), render), media_type=SVG)
 
 
 @router.get("/ui/studies/{study_id}/metrics.svg", response_class=Response)
@@ -184,13 +184,14 @@ def study_metrics(study_id: str, session: SessionDep, registry: RegistryDep, v: 
                     points[m].setdefault(group, []).append((float(xv), float(val)))
         return plots.metrics_svg(points, x or "case index", x_unit, {m: unit_of(m) for m in names})
 
-    return Response(_cache.get((study.id, "metrics", _done(session, study)), render), media_type=SVG)
+    return Response(_cache.get((study.id, "metrics", _count(session, study, "done")), render), media_type=SVG)
 
 
-def _done(session, study, status: str = "done") -> int:
+def _count(session, study, *statuses: str) -> int:
+    """How many of the study's cases have one of ``statuses`` (a plot's cache key: a case finishes once)."""
     from sqlalchemy import func
 
-    return session.scalar(select(func.count()).where(Case.study_id == study.id, Case.status == status))
+    return session.scalar(select(func.count()).where(Case.study_id == study.id, Case.status.in_(statuses)))
 
 
 @router.get("/ui/cases/{case_id}", response_class=HTMLResponse)

@@ -487,10 +487,10 @@ class CompressionBatch:
             if p["loading"] == "shear":
                 m["normal_stress_Pa"] = float(sf[k, 8])
             series = {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}
-            if status[k] != 1:
+            if status[k] == 1:
+                outs.append({"status": "done", "metrics": m, "series": series})
+            else:
                 outs.append({"status": "failed", "error": reasons[k], "metrics": m, "series": series})
-                continue
-            outs.append({"status": "done", "metrics": m, "series": series})
         return outs
 
 
@@ -551,15 +551,18 @@ def fit_slope(strain: np.ndarray, stress: np.ndarray, upper: float) -> float:
     return float(slope)
 
 
+# each modulus metric and the strain its least-squares fit runs to (SPEC §6; 1 % for the convergence study)
+MODULUS_FITS = (("modulus_Pa", 0.1), ("modulus_1pct_Pa", 0.01))
+
+
 def curve_metrics(strain: np.ndarray, stress: np.ndarray) -> dict:
     """Modulus (0-0.1 and 0-0.01), peak and residual strength from a stress-strain curve."""
     if len(strain) == 0:
-        return {"modulus_Pa": float("nan"), "modulus_1pct_Pa": float("nan"), "peak_stress_Pa": float("nan"), "residual_stress_Pa": float("nan")}
+        return {**{key: float("nan") for key, _ in MODULUS_FITS}, "peak_stress_Pa": float("nan"), "residual_stress_Pa": float("nan")}
     peak = int(np.argmax(stress))
     tail = strain >= strain[-1] - 0.05 * max(strain[-1], 1e-12)
     return {
-        "modulus_Pa": fit_slope(strain, stress, 0.1),
-        "modulus_1pct_Pa": fit_slope(strain, stress, 0.01),
+        **{key: fit_slope(strain, stress, upper) for key, upper in MODULUS_FITS},
         "peak_stress_Pa": float(stress[peak]),
         "peak_strain": float(strain[peak]),
         "residual_stress_Pa": float(stress[tail].mean()),
@@ -572,7 +575,7 @@ def partial_curve_metrics(strain: np.ndarray) -> dict:
     not cover (NaN), and the residual strength (NaN; the peak stays: the largest stress reached)."""
     reached = float(strain[-1]) if len(strain) else 0.0
     out = {"residual_stress_Pa": float("nan")}
-    for key, upper in (("modulus_Pa", 0.1), ("modulus_1pct_Pa", 0.01)):
+    for key, upper in MODULUS_FITS:
         if reached < upper * (1 - 1e-6):
             out[key] = float("nan")
     return out
