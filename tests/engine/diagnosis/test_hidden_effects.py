@@ -123,7 +123,16 @@ def _summary(r):
 # 1001, μ_r 0.3; they differ by 16 %, 6 % and 3 % RMS at 30, 60, 90 Pa): relative error over
 # the three tests 0.071 at μ_r 0.2 and 0.3, 0.122 at 0.4, while adhesion 20, 60 or 200 Pa
 # (without rolling) stays at 0.25-0.35. Per test the nearest μ_r is 0.4, 0.2 and 0.3. Largest
-# overlap 0.15-0.27 r.
+# overlap 0.15-0.27 r. Rescanned (fresh geneses, same seeds; 0.2/0.3/0.4 reproduce to the digit):
+# 0.25 gives 0.053 and 0.35 0.094, so the analysis's packings come nearest at ~0.25, inside the
+# ±25 % by 0.025. This recovery is packing-noise limited: over 4 + 4 packings (0-3 against
+# 1000-1003) one packing's curve strays 10-12 % RMS from the mean of the eight, while μ_r
+# 0.225-0.375 moves the mean curve by only ±5-7 % (d ln τ / d ln μ_r ≈ 0.28), and across the
+# 36 picks of 2 + 2 packings the nearest μ_r ranges 0.15-0.45, inside the band in 13 (4 + 4:
+# below 0.2, packing 1003 being low). Hiding 0.1 is no better (same sensitivity; the test's
+# packings nearest at 0.08, picks 0-0.2). Within 25 % every time would take a difference of
+# packing means well under 4 %, i.e. tens of packings per curve or a much larger specimen: on
+# this draw of packings the scan lands inside the band, on another draw it may not.
 UNCONFINED = {"mode": "unconfined"}
 ROUGH_SHEAR = {"loading": "shear", "platen_friction": 0.8}
 NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed": 1e-2 * HEIGHT} for s in (30.0, 60.0, 90.0)]
@@ -141,7 +150,13 @@ NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed"
 # and 12 % at 90 Pa; the analysis's packings (0, 1) scanned over μ_p against them are nearest
 # at 0.45-0.5 at 33 Pa (relative error 0.07-0.08, 0.09 at the truth), at the truth at 60 Pa
 # (0.3: 0.17, 0.4: 0.041, 0.5: 0.049) and at 90 Pa (0.12, 0.046, 0.092). So this test, too,
-# shears at seating stresses 30, 60 and 90 Pa. Largest overlap 0.11-0.27 r.
+# shears at seating stresses 30, 60 and 90 Pa. Largest overlap 0.11-0.27 r. Over the three
+# tests (fresh geneses, same seeds) the analysis's packings come nearest at ~0.42 (relative
+# error 0.188 / 0.112 / 0.060 / 0.061 / 0.069 at 0.3 / 0.35 / 0.4 / 0.45 / 0.5); across the 36
+# picks of 2 + 2 of packings 0-3 and 1000-1003 the nearest lies in the ±25 % band in 31, 11 of
+# them at its lower edge, 0.3 (0.25-0.49 in all): ±25 % moves the mean peak by ±12-15 % against
+# one packing's 15-20 % RMS from the mean of eight, more than rolling resistance's ±5-7 % against
+# 10-12 % (below the rolling test's scan: 13 of its 36 picks inside).
 PLATENS_SHEAR = {"loading": "shear"}
 
 
