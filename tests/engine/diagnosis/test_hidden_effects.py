@@ -127,12 +127,13 @@ def _summary(r):
 # 0.25 gives 0.053 and 0.35 0.094, so the analysis's packings come nearest at ~0.25, inside the
 # ±25 % by 0.025. This recovery is packing-noise limited: over 4 + 4 packings (0-3 against
 # 1000-1003) one packing's curve strays 10-12 % RMS from the mean of the eight, while μ_r
-# 0.225-0.375 moves the mean curve by only ±5-7 % (d ln τ / d ln μ_r ≈ 0.28), and across the
-# 36 picks of 2 + 2 packings the nearest μ_r ranges 0.15-0.45, inside the band in 13 (4 + 4:
-# below 0.2, packing 1003 being low). Hiding 0.1 is no better (same sensitivity; the test's
-# packings nearest at 0.08, picks 0-0.2). Within 25 % every time would take a difference of
-# packing means well under 4 %, i.e. tens of packings per curve or a much larger specimen: on
-# this draw of packings the scan lands inside the band, on another draw it may not.
+# 0.225-0.375 moves the mean peak of packings 0-3 by only −8 % / +5-6 % at 60 and 90 Pa and
+# ~1 % at 30 Pa (d ln τ / d ln μ_r ≈ 0.25-0.30), and across the 36 picks of 2 + 2 packings
+# the nearest μ_r ranges 0.15-0.45, inside the band in 13 (4 + 4: below 0.2, packing 1003
+# being low). Hiding 0.1 is no better (same sensitivity; the test's packings nearest at 0.08,
+# picks 0-0.2). Within 25 % every time would take a difference of packing means well under
+# 4 %, i.e. tens of packings per curve or a much larger specimen: on this draw of packings
+# the scan lands inside the band, on another draw it may not.
 UNCONFINED = {"mode": "unconfined"}
 ROUGH_SHEAR = {"loading": "shear", "platen_friction": 0.8}
 NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed": 1e-2 * HEIGHT} for s in (30.0, 60.0, 90.0)]
@@ -154,9 +155,9 @@ NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed"
 # tests (fresh geneses, same seeds) the analysis's packings come nearest at ~0.42 (relative
 # error 0.188 / 0.112 / 0.060 / 0.061 / 0.069 at 0.3 / 0.35 / 0.4 / 0.45 / 0.5); across the 36
 # picks of 2 + 2 of packings 0-3 and 1000-1003 the nearest lies in the ±25 % band in 31, 11 of
-# them at its lower edge, 0.3 (0.25-0.49 in all): ±25 % moves the mean peak by ±12-15 % against
-# one packing's 15-20 % RMS from the mean of eight, more than rolling resistance's ±5-7 % against
-# 10-12 % (below the rolling test's scan: 13 of its 36 picks inside).
+# them at its lower edge, 0.3 (0.25-0.49 in all): 0.3 and 0.5 move the mean peak of packings
+# 0-3 by −15-26 % and +9-16 % against one packing's 15-20 % RMS from the mean of eight, more
+# than rolling resistance moves it (the rolling test's scan above: 13 of its 36 picks inside).
 PLATENS_SHEAR = {"loading": "shear"}
 
 
