@@ -2,7 +2,7 @@
 # strength in uniaxial confined compression. Expected: peak stress and modulus rise with μ,
 # levelling off once sliding stops being the dominant mechanism.
 # Frictional confined specimens reach the overlap limit earlier (μ 0.5 at 5 kPa near strain
-# 0.09, README "Known limitations"): such cases fail there and keep their curves to it.
+# 0.09, docs/scenarios.md "the overlap limit"): such cases fail there and keep their curves to it.
 # Size: 6 cases × 3 seeds × ~1000 particles (GPU recommended).
 #   gelsweep submit examples/friction_sweep.yaml --wait
 name: friction sweep
