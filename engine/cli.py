@@ -114,10 +114,29 @@ jobs_option = click.option(
 )
 
 
+# exit codes of run and diagnose (docs/results.md): 0 every case done; 1 an unexpected error;
+# 2 bad input (a parameter, option, measured file or device), nothing run; 3 (run) one case
+# or more failed: the outputs are written, the failed cases flagged in summary.json
+EXIT_BAD_INPUT = 2
+EXIT_CASES_FAILED = 3
+
+
 def _check_jobs(device: str, jobs: int) -> None:
     if jobs > 1 and device != "cpu":
         click.echo("error: parameter jobs: sub-batches in several processes are for --device cpu (one GPU runs one batch best)", err=True)
-        sys.exit(2)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def _check_device(device: str) -> None:
+    """Stop before any work when --device cuda has no CUDA device to run on."""
+    if device == "cuda":
+        import warp as wp
+
+        from . import solver  # noqa: F401  (its Warp settings: no start-up banner)
+
+        if not wp.is_cuda_available():
+            click.echo("error: parameter device: no CUDA device available", err=True)
+            sys.exit(EXIT_BAD_INPUT)
 
 
 @main.command("run")
@@ -147,13 +166,8 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
         cases = expand_cli_cases(sc, set_map, sweep_axes, seeds, first_seed)
     except ParamError as e:
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
-        sys.exit(2)
-    if device == "cuda":
-        import warp as wp
-
-        if not wp.is_cuda_available():
-            click.echo("error: parameter device: no CUDA device available", err=True)
-            sys.exit(2)
+        sys.exit(EXIT_BAD_INPUT)
+    _check_device(device)
     _check_jobs(device, jobs)
     from .scenarios.parallel import deal, run_split
 
@@ -178,6 +192,8 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
     for r in results:
         if r.status != "done":
             click.echo(f"  case {r.id} failed: {r.error}", err=True)
+    if n_fail:
+        sys.exit(EXIT_CASES_FAILED)
 
 
 @main.command("diagnose")
@@ -204,13 +220,14 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
     from .diagnosis.analysis import EngineSimulator
     from .diagnosis.measured import MeasuredDataError, load_measured
 
+    _check_device(device)
     _check_jobs(device, jobs)
 
     try:
         ms = load_measured(measured)
     except MeasuredDataError as e:
         click.echo(f"error: measured data: {e}", err=True)
-        sys.exit(2)
+        sys.exit(EXIT_BAD_INPUT)
     cal = {}
     for c in calibrate:
         n, v = _split_assign(c, "--calibrate")
@@ -218,7 +235,7 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
             lo, hi = (float(x) for x in v.split(","))
         except ValueError:
             click.echo(f"error: parameter calibrate: {n}: expected LOW,HIGH numbers, got {v!r}", err=True)
-            sys.exit(2)
+            sys.exit(EXIT_BAD_INPUT)
         cal[n] = (lo, hi)
     try:
         fixed = dict(_split_assign(s, "--set") for s in sets)  # checked and coerced by the options
@@ -227,7 +244,7 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
                                 seeds=seeds, samples=samples, iterations=iterations, holdout=tuple(holdout), seed_offset=first_seed).check()
     except ParamError as e:
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
-        sys.exit(2)
+        sys.exit(EXIT_BAD_INPUT)
     from tqdm import tqdm
 
     bar = tqdm(total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr)
@@ -242,7 +259,7 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
     except ParamError as e:
         bar.close()
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
-        sys.exit(2)
+        sys.exit(EXIT_BAD_INPUT)
     bar.close()
     write_report(result, out)
     cause = result["cause"] or "none (no extension justified)"
