@@ -102,7 +102,7 @@ def run_cases(sc, cases, device: str) -> dict:
     for r in results:
         m = r.metrics
         steps = int(m.get("steps", 0))
-        n = m.get("particles")
+        n = m.get("particle_count")
         if n is None:  # failed worlds report only their steps: rebuild (same seed) for the count
             try:
                 n = _build(next(c for c in cases if c.id == r.id)).spec.n

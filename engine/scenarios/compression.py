@@ -461,14 +461,14 @@ class CompressionBatch:
             kept = int(active[s0 : s0 + batch.np_world_particle_count[k]].sum())
             m.update(
                 {
-                    "porosity": float(sf[k, 1]),
+                    "porosity_reached": float(sf[k, 1]),
                     "coordination": float(sf[k, 2]),
                     "floater_fraction": float(sf[k, 3]),
                     "settle_unbalanced_ratio": float(sf[k, 4]),
                     "seating_stress_Pa": float(sf[k, 5]),
                     "seating_strain": float(sf[k, 6]),
                     "height_m": h0,
-                    "particles": kept,
+                    "particle_count": kept,
                     "particles_trimmed": int(w.spec.n) - kept,
                     "dt_s": float(w.cfg_f[14]),
                     "genesis_dt_s": float(w.spec.dt),
@@ -478,7 +478,7 @@ class CompressionBatch:
                     "strain_rate_per_s": rate,
                     "platen_speed_used_m_per_s": speed,
                     "platen_speedup": speed / p["platen_speed"],
-                    "water_content": float(w.spec.cohesion.water_content) if w.spec.cohesion else 0.0,
+                    "water_content_used": float(w.spec.cohesion.water_content) if w.spec.cohesion else 0.0,
                     "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
                     "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
                     "max_overlap": float(om[k]),

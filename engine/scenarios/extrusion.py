@@ -433,7 +433,7 @@ class ExtrusionBatch:
                     "steady_from_s": float(t[first]) if n_s > first else float("nan"),
                     "duration_s": float(t[-1]) if n_s else 0.0,
                     "samples": n_s,
-                    "particles": int(w.spec.n),
+                    "particle_count": int(w.spec.n),
                     "dt_s": float(w.cfg_f[8]),
                     "genesis_dt_s": float(w.spec.dt),
                     "steps": int(steps[k]),

@@ -245,7 +245,7 @@ class ReposeBatch:
                 "heap_height_m": m["heap_height_m"],
                 "runout_m": float(np.max(np.abs(xs) + rs)) if len(xs) else float("nan"),
                 "column_aspect_ratio": w.params["column_height"] / w.params["column_width"],
-                "particles": n,
+                "particle_count": n,
                 "particles_lost": int(n - np.count_nonzero(on)),
                 "still": bool(still),
                 "final_mean_speed_m_per_s": float(speed[k]),

@@ -88,17 +88,20 @@ def test_metrics_and_curve_shape(device):
     r = SC.run([case("one", cor=0.5)], device=device)[0]
     assert r.status == "done", r.error
     m = r.metrics
-    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "residual_stress_Pa", "porosity", "coordination"):
+    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "residual_stress_Pa", "porosity_reached", "coordination"):
         assert key in m and np.isfinite(m[key]), key
     e, s = curve(r)
     assert e[0] == pytest.approx(0.0, abs=1e-3) and e[-1] >= TINY["max_strain"] - 1e-6
     # strain samples at the fixed increments, each at or just past its target
     assert np.all(np.diff(e) > 0)
     assert np.all(e >= np.arange(len(e)) * TINY["strain_increment"] - 1e-6)
-    assert 0.05 < m["porosity"] < 0.5
+    assert 0.05 < m["porosity_reached"] < 0.5
     assert 3.0 < m["coordination"] < 6.5
     assert m["modulus_Pa"] > 0 and m["peak_stress_Pa"] >= m["residual_stress_Pa"]
-    assert m["particles"] == pytest.approx(61, abs=10)
+    assert m["particle_count"] == pytest.approx(61, abs=10)
+    # measured quantities have their own names: a metric named as a parameter (porosity,
+    # particles, water_content) would replace the input in the results tables
+    assert not {p.name for p in SC.params} & set(m), sorted({p.name for p in SC.params} & set(m))
 
 
 @pytest.mark.parametrize(
@@ -140,7 +143,7 @@ def test_packing_from_csv_is_used_exactly(tmp_path, device):
     f.write_text("x,y,r\n" + "\n".join(f"{a},{b},{c}" for (a, b), c in zip(x, radii)))
     r = SC.run([case("csv", packing=str(f))], device=device)[0]
     assert r.status == "done", r.error
-    assert r.metrics["particles"] == 40
+    assert r.metrics["particle_count"] == 40
     with pytest.raises(ParamError) as e:
         from engine.genesis import read_packing
 
@@ -203,7 +206,7 @@ def test_trim_cuts_the_specimen_flat_and_keeps_the_rest_as_made(tmp_path):
     r0, r1 = SC.run([case("whole", seed=3), case("cut", seed=3, trim=d)], device="cpu")
     assert r0.status == r1.status == "done", (r0.error, r1.error)
     assert r0.metrics["particles_trimmed"] == 0 and r1.metrics["particles_trimmed"] == len(a) - len(b)
-    assert r1.metrics["particles"] == len(b)
+    assert r1.metrics["particle_count"] == len(b)
     assert r1.metrics["height_m"] <= top.max() - d
 
 
@@ -370,7 +373,7 @@ def test_a_case_failing_mid_load_keeps_its_curve_to_the_failure(tmp_path, device
     np.testing.assert_array_equal(e[: len(e0)], e0)
     assert_same_stress(device, s[: len(s0)], s0)
     # the metrics that curve supports: it covers both modulus fits (0-0.01, 0-0.1) and has a peak
-    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "porosity"):
+    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "porosity_reached"):
         assert np.isfinite(m[key]), key
     assert m["peak_stress_Pa"] == pytest.approx(s.max())
     assert not np.isfinite(m["residual_stress_Pa"])  # no residual strength before the end of a test

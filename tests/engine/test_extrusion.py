@@ -125,6 +125,8 @@ def test_region_series_and_metrics_are_filled(tiny_run):
     f = out["series"]["force_field"]
     assert len(f["x_m"]) == m["field_nx"] * m["field_ny"]
     assert np.nanmax(np.array(f["mean_force_N"], float)) > 0.0
+    # a metric named as a parameter would replace the input in the results tables
+    assert m["particle_count"] > 0 and not {p.name for p in SC.params} & set(m), sorted({p.name for p in SC.params} & set(m))
 
 
 def test_validation_names_the_field():

@@ -35,6 +35,8 @@ def test_friction_steepens_the_heap(device):
     assert rough.metrics["heap_height_m"] > smooth.metrics["heap_height_m"]
     assert rough.metrics["repose_angle_deg"] > smooth.metrics["repose_angle_deg"]
     assert rough.metrics["runout_m"] > SMALL["column_width"] / 2
+    # a metric named as a parameter would replace the input in the results tables
+    assert rough.metrics["particle_count"] > 0 and not {p.name for p in SC.params} & set(rough.metrics)
 
 
 def test_rolling_resistance_raises_the_heap_to_realistic_angles(device):
