@@ -13,14 +13,23 @@ from db.models import Case, Result, Study
 
 from .schemas import Column, Table
 
-# a trailing unit in a name such as modulus_Pa, wall_time_s, force_N, flow_m3_s
-_UNIT_SUFFIX = re.compile(r"_(Pa|kPa|MPa|N|N_m|m|mm|um|s|ms|kg|kg_s|J|W|m_s|m2|m3|m3_s|rad|rad_s|deg|Hz|K)$")
+_BASE = r"Pa|kPa|MPa|N|m|mm|um|s|ms|kg|J|W|m2|m3|rad|deg|Hz|K"
+# a trailing unit in a name (engine convention): modulus_Pa, wall_time_s, force_N; a rate as
+# ``_per_``: strain_rate_per_s (1/s), platen_speed_used_m_per_s (m/s), extrusion_rate_kg_per_s;
+# the older compact spellings flow_m3_s, speed_m_s (m3/s, m/s)
+_UNIT_SUFFIX = re.compile(rf"(?:_(?P<num>{_BASE}))?_per_(?P<den>{_BASE})$|_(?P<compact>N_m|kg_s|m_s|m3_s|rad_s)$|_(?P<unit>{_BASE})$")
 
 
 def unit_of(name: str) -> str:
     """Unit carried by a metric or column name (engine convention); names without a suffix are dimensionless."""
     m = _UNIT_SUFFIX.search(name)
-    return m.group(1).replace("_", "/", 1) if m else "-"
+    if m is None:
+        return "-"
+    if m["den"]:
+        return f"{m['num'] or '1'}/{m['den']}"
+    if m["compact"]:
+        return m["compact"].replace("_", "/", 1)
+    return m["unit"]
 
 
 def header(name: str, unit: str, named: bool) -> str:
@@ -51,15 +60,19 @@ def case_table(session: Session, study: Study, scenario) -> Table:
         for m in (c.result.metrics if c.result else {}):
             if m not in metric_names:
                 metric_names.append(m)
+    # a metric named as a parameter or a fixed column (a scenario whose measured value kept the
+    # input's name) must not replace the input in a row nor double a CSV column
+    taken = {c.name for c in columns}
+    column_of = {m: m if m not in taken else f"{m}_metric" for m in metric_names}
     for m in metric_names:
         u = unit_of(m)
-        columns.append(Column(name=m, unit=u, header=header(m, u, u != "-")))
+        columns.append(Column(name=column_of[m], unit=u, header=header(column_of[m], u, u != "-")))
     rows = []
     for c in cases:
         row = {"case_id": c.id, "status": c.status, "cached": c.cached, "seed": c.seed}
         row.update({p: c.params.get(p) for p in param_names})
         metrics = c.result.metrics if c.result else {}
-        row.update({m: metrics.get(m) for m in metric_names})
+        row.update({column_of[m]: metrics.get(m) for m in metric_names})
         rows.append(row)
     return Table(study_id=study.id, table="cases", columns=columns, rows=rows)
 

@@ -100,6 +100,40 @@ def _view(session, registry, study: Study):
     return scenario, table, shown
 
 
+FAILURES_SHOWN = 10  # distinct failure reasons listed on a study page; the CSV and JSON have every case
+
+
+def failures(session, study: Study) -> list[tuple[str, int, list[str]]]:
+    """The study's failed cases grouped by reason, most frequent first: (reason, count, first case ids)."""
+    from sqlalchemy import func
+
+    rows = session.execute(
+        select(Case.error, func.count(), func.min(Case.id)).where(Case.study_id == study.id, Case.status == "failed")
+        .group_by(Case.error).order_by(func.count().desc(), func.min(Case.id)).limit(FAILURES_SHOWN)
+    ).all()
+    return [(error or "no reason recorded", n, first) for error, n, first in rows]
+
+
+def _empty_text(counts: dict[str, int], status: str) -> str:
+    """What a plot says when it has nothing to draw: why, once the study has finished."""
+    if status in ("queued", "running"):
+        return "no curves yet"
+    total = sum(counts.values())
+    if counts.get("failed"):
+        return f"no curves: {counts['failed']} of {total} cases failed (reasons on the page)"
+    if counts.get("cancelled"):
+        return f"no curves: {counts['cancelled']} of {total} cases cancelled"
+    return "no curves in this study's results"
+
+
+def _study_loading(study: Study) -> str | None:
+    """``shear`` when the study's tests are shear tests (curves: γ against τ)."""
+    base = (study.spec or {}).get("base") or {}
+    swept = (study.spec or {}).get("sweep") or {}
+    values = set(swept.get("loading") or [base.get("loading", "compression")])
+    return "shear" if values == {"shear"} else None
+
+
 @router.get("/ui/studies/{study_id}", response_class=HTMLResponse)
 async def study_page(study_id: str, request: Request, session: SessionDep, registry: RegistryDep):
     study = get_study_or_404(session, study_id)
@@ -109,7 +143,7 @@ async def study_page(study_id: str, request: Request, session: SessionDep, regis
     finished = sum(info.counts[s] for s in ("done", "failed", "cancelled"))
     return templates.TemplateResponse(request, "study.html", {
         "s": info, "rows": table.rows[:PAGE_ROWS], "hidden": max(0, len(table.rows) - PAGE_ROWS),
-        "columns": shown, "version": finished, "series": series,
+        "columns": shown, "version": finished, "series": series, "failures": failures(session, study),
         "running": info.status in ("queued", "running")})
 
 
@@ -151,9 +185,12 @@ def study_curves(study_id: str, session: SessionDep, registry: RegistryDep, v: i
         many = study.spec.get("seeds", 1) > 1
         curves = [(_legend(c, study.swept, many) + (" (failed)" if c.status == "failed" else ""), c.result.series[series], c.status == "failed")
                   for c in cases if c.result and series and (c.result.series or {}).get(series)]
-        return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series")
+        counts = {k: sum(c.status == k for c in cases) for k in ("done", "failed", "cancelled", "queued", "running")}
+        return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series",
+                                loading=_study_loading(study), empty=_empty_text(counts, study.status))
 
-    return Response(_cache.get((study.id, "curves", _count(session, study, "done", "failed")), render), media_type=SVG)
+    key = (study.id, "curves", _count(session, study, "done", "failed"), _count(session, study, "cancelled"), study.status)
+    return Response(_cache.get(key, render), media_type=SVG)
 
 
 @router.get("/ui/studies/{study_id}/metrics.svg", response_class=Response)
@@ -182,9 +219,13 @@ def study_metrics(study_id: str, session: SessionDep, registry: RegistryDep, v: 
                 val = (c.result.metrics if c.result else {}).get(m)
                 if isinstance(val, (int, float)) and not isinstance(val, bool):
                     points[m].setdefault(group, []).append((float(xv), float(val)))
-        return plots.metrics_svg(points, x or "case index", x_unit, {m: unit_of(m) for m in names})
+        counts = {k: _count(session, study, k) for k in ("done", "failed", "cancelled")}
+        empty = _empty_text(counts, study.status).replace("no curves", "no results")
+        return plots.metrics_svg(points, x or "case index", x_unit, {m: unit_of(m) for m in names},
+                                 loading=_study_loading(study), empty=empty)
 
-    return Response(_cache.get((study.id, "metrics", _count(session, study, "done")), render), media_type=SVG)
+    key = (study.id, "metrics", _count(session, study, "done"), _count(session, study, "failed", "cancelled"), study.status)
+    return Response(_cache.get(key, render), media_type=SVG)
 
 
 def _count(session, study, *statuses: str) -> int:
@@ -216,7 +257,9 @@ def case_plot(case_id: str, series: str, session: SessionDep):
     if not s or len(s) < 2:
         raise HTTPException(404, f"no series {series!r} for case {case_id!r}")
     x, y = list(s)[:2]
-    return Response(plots.curves_svg([(c.id, s, c.status == "failed")], x, y, unit_of(x), unit_of(y), series), media_type=SVG)
+    loading = "shear" if c.params.get("loading") == "shear" else None
+    return Response(plots.curves_svg([(c.id, s, c.status == "failed")], x, y, unit_of(x), unit_of(y), series, loading=loading),
+                    media_type=SVG)
 
 
 @router.get("/ui/diagnoses/{diagnosis_id}", response_class=HTMLResponse)
