@@ -7,7 +7,7 @@ from sqlalchemy import inspect, text
 from db import Base, Case, Database, Diagnosis, DiagnosisFile, Result, Study, StudyTag
 from db.session import make_engine, migrate
 
-HEAD = "0002"
+HEAD = "0003_metric_names"
 
 
 def test_migrations_create_every_table_and_match_the_models(tmp_path):
@@ -108,4 +108,39 @@ def test_0002_adds_the_diagnoses_to_a_0001_store_and_goes_back(tmp_path):
     assert "diagnoses" not in inspect(engine).get_table_names() and "diagnosis_files" not in inspect(engine).get_table_names()
     with engine.connect() as c:
         assert c.execute(text("select count(*) from studies")).scalar() == 1
+    engine.dispose()
+
+
+def test_0003_renames_measured_metrics_in_stored_results_and_goes_back(tmp_path):
+    """Results stored under the old names (porosity, particles, water_content: the inputs' names)
+    get the measured quantities' own names; other metrics and the inputs are left as they are."""
+    import json
+
+    url = f"sqlite:///{tmp_path / 'a.db'}"
+    engine = make_engine(url)
+    migrate(engine, "0002")
+    old = {"modulus_Pa": 2000.0, "porosity": 0.19, "particles": 204, "water_content": 0.0, "particles_trimmed": 9}
+    with engine.begin() as c:
+        c.execute(text("insert into studies (id, name, scenario, status, spec, swept, case_count, engine_version, created_at)"
+                       " values ('s1', '', 'compression', 'done', '{}', '[]', 3, '0', '2026-01-01 00:00:00')"))
+        for cid, metrics in (("c1", old), ("c2", {"repose_angle_deg": 30.0, "particles": 92}), ("c3", {"measured_cor": 0.5})):
+            c.execute(text("insert into cases (id, study_id, \"index\", scenario, params, seed, batch_key, params_hash,"
+                           " engine_version, status, attempts, progress, cached, created_at) values (:id, 's1', 0, 'x',"
+                           " :params, 0, 'k', 'h', '0', 'done', 0, 1.0, 0, '2026-01-01 00:00:00')"),
+                      {"id": cid, "params": json.dumps({"porosity": 0.35, "particles": 0})})
+            c.execute(text("insert into results (case_id, metrics, series, created_at) values (:id, :m, '{}', '2026-01-01')"),
+                      {"id": cid, "m": json.dumps(metrics)})
+    migrate(engine)  # to head
+    d = Database(url, apply_migrations=False)
+    with d.session() as s:
+        assert s.get(Result, "c1").metrics == {"modulus_Pa": 2000.0, "porosity_reached": 0.19, "particle_count": 204,
+                                               "water_content_used": 0.0, "particles_trimmed": 9}
+        assert list(s.get(Result, "c1").metrics)[:2] == ["modulus_Pa", "porosity_reached"]  # the order stays
+        assert s.get(Result, "c2").metrics == {"repose_angle_deg": 30.0, "particle_count": 92}
+        assert s.get(Result, "c3").metrics == {"measured_cor": 0.5}
+        assert s.get(Case, "c1").params == {"porosity": 0.35, "particles": 0}  # the inputs keep their names
+    d.dispose()
+    _downgrade(engine, "0002")
+    with engine.connect() as c:
+        assert json.loads(c.execute(text("select metrics from results where case_id = 'c1'")).scalar()) == old
     engine.dispose()
