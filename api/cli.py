@@ -23,6 +23,32 @@ jobs_option = click.option("--jobs", type=int, default=None,
                            help="CPU: split each batch over N engine processes, one core each (env GELSWEEP_ENGINE_JOBS; default 1)")
 
 
+def _client_errors(c: Client):
+    """One line, exit 1, for what a client command meets: the service's refusal, no service at
+    the URL, a spec file that is not a YAML/JSON mapping."""
+    from contextlib import contextmanager
+
+    import httpx
+    import yaml
+
+    @contextmanager
+    def guard():
+        try:
+            yield
+        except ServiceError as e:
+            raise click.ClickException(str(e)) from None
+        except httpx.TransportError as e:
+            raise click.ClickException(f"no gelsweep service at {c.url} ({type(e).__name__}: {e}); start one with `gelsweep serve` or give --url") from None
+        except yaml.YAMLError as e:
+            where = getattr(e, "problem_mark", None)
+            at = f" at line {where.line + 1}, column {where.column + 1}" if where is not None else ""
+            raise click.ClickException(f"spec is not valid YAML{at}: {getattr(e, 'problem', None) or e}") from None
+        except ValueError as e:  # a spec that parses but is not a mapping
+            raise click.ClickException(f"spec: {e}") from None
+
+    return guard()
+
+
 def _settings(device, database_url, **more):
     from pydantic import ValidationError
 
@@ -117,13 +143,12 @@ def wait_for_db(database_url, timeout):
 def submit(spec, wait, url, token):
     """Submit SPEC.yaml or SPEC.json; prints the study id."""
     with Client(url, token=token) as c:
-        try:
+        with _client_errors(c):
             sid = c.submit(spec)
-        except ServiceError as e:
-            raise click.ClickException(str(e)) from None
         click.echo(sid)
         if wait:
-            s = c.wait(sid, progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS")))
+            with _client_errors(c):
+                s = c.wait(sid, progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS")))
             click.echo(f"{sid}: {s['status']} ({', '.join(f'{n} {k}' for k, n in s['counts'].items() if n)})", err=True)
             if s["status"] != "done":
                 sys.exit(1)
@@ -136,10 +161,8 @@ def submit(spec, wait, url, token):
 def status(study_id, url, token):
     """Print a study's status, case counts, progress and ETA as JSON."""
     with Client(url, token=token) as c:
-        try:
+        with _client_errors(c):
             s = c.study(study_id)
-        except ServiceError as e:
-            raise click.ClickException(str(e)) from None
     keep = ("id", "name", "scenario", "status", "case_count", "counts", "progress", "eta_s", "created_at", "finished_at")
     click.echo(json.dumps({k: s[k] for k in keep}, indent=1))
 

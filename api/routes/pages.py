@@ -18,7 +18,7 @@ from sqlalchemy import select
 from db.models import Case, Diagnosis, Study
 
 from .. import plots
-from ..demo import DEMO_SPEC
+from ..demo import DEMO_SPEC, DEMO_SUMMARY
 from ..deps import RegistryDep, SessionDep, SettingsDep
 from ..registry import UnknownScenario, engine_version
 from ..spec import SpecError, StudySpec
@@ -69,7 +69,7 @@ async def index(request: Request, session: SessionDep, error: str | None = None)
     diagnoses = session.scalars(select(Diagnosis).order_by(Diagnosis.created_at.desc()).limit(20))
     return templates.TemplateResponse(request, "index.html", {
         "studies": [summary(s) for s in studies], "diagnoses": [diagnosis_summary(d) for d in diagnoses],
-        "demo": DEMO_SPEC, "error": error})
+        "demo": DEMO_SPEC, "demo_summary": DEMO_SUMMARY, "error": error})
 
 
 @router.post("/ui/demo", response_class=RedirectResponse, status_code=303)

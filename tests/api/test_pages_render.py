@@ -55,8 +55,10 @@ def test_demo_button_submits_the_cor_sweep(settings):
         assert r.status_code == 303 and r.headers["location"].startswith("/ui/studies/s")
         sid = r.headers["location"].rsplit("/", 1)[1]
         s = c.get(f"/studies/{sid}").json()
-        assert s["case_count"] == len(DEMO_SPEC["sweep"]["cor"]) == 5 and s["swept"] == ["cor"]
-        assert [x["params"]["cor"] for x in c.get(f"/studies/{sid}/cases").json()["data"]] == [0.2, 0.4, 0.6, 0.8, 1.0]
+        assert s["case_count"] == len(DEMO_SPEC["sweep"]["cor"]) * DEMO_SPEC["seeds"] == 15 and s["swept"] == ["cor"]
+        cases = c.get(f"/studies/{sid}/cases").json()["data"]
+        assert [(x["params"]["cor"], x["seed"]) for x in cases] == [(e, k) for e in (0.2, 0.4, 0.6, 0.8, 1.0) for k in range(3)]
+        assert "19 grains tall" in c.get("/").text
 
 
 def test_cancel_button_cancels_and_returns_to_the_page(client):
