@@ -4,7 +4,7 @@
 >>> c = Client("http://127.0.0.1:8000")            # token=... or env GELSWEEP_API_TOKEN where the server needs one
 >>> sid = c.submit("examples/cor_sweep.yaml")       # a path, a YAML/JSON string or a dict
 >>> c.wait(sid)                                     # progress bar on stderr
->>> rows = c.results(sid)                           # one dict per case: params and metrics
+>>> rows = c.results(sid)                           # one dict per case: params and metrics (porosity: the input, porosity_reached: measured)
 >>> curves = c.curves(sid)                          # case id -> {"strain": [...], "stress_Pa": [...]}
 >>> did = c.submit_diagnosis("gel.csv", {"calibrate": {"modulus": [1e3, 1e5]}})   # measured curves: CSV or JSON
 >>> d = c.wait_diagnosis(did, timeout=3600)          # d["result"]["cause"], d["result"]["parameters"], ...
@@ -144,7 +144,10 @@ class Client:
         return self._get(f"/studies/{study_id}/results", format="csv", table=table).text
 
     def results(self, study_id: str, as_frame: bool = False):
-        """One row per case (params and metrics); a pandas DataFrame with ``as_frame=True``."""
+        """One row per case (params and metrics); a pandas DataFrame with ``as_frame=True``.
+
+        A measured quantity has its own name beside its input (``porosity`` and
+        ``porosity_reached``, ``particles`` and ``particle_count``: docs/results.md)."""
         rows = self.table(study_id)["rows"]
         if as_frame:
             import pandas as pd  # optional dependency
