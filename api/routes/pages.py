@@ -103,8 +103,8 @@ def _view(session, registry, study: Study):
 FAILURES_SHOWN = 10  # distinct failure reasons listed on a study page; the CSV and JSON have every case
 
 
-def failures(session, study: Study) -> list[tuple[str, int, list[str]]]:
-    """The study's failed cases grouped by reason, most frequent first: (reason, count, first case ids)."""
+def failures(session, study: Study) -> list[tuple[str, int, str]]:
+    """The study's failed cases grouped by reason, most frequent first: (reason, count, first case id)."""
     from sqlalchemy import func
 
     rows = session.execute(
@@ -123,7 +123,7 @@ def _empty_text(counts: dict[str, int], status: str) -> str:
         return f"no curves: {counts['failed']} of {total} cases failed (reasons on the page)"
     if counts.get("cancelled"):
         return f"no curves: {counts['cancelled']} of {total} cases cancelled"
-    return "no curves in this study's results"
+    return "no curves: no case has one"
 
 
 def _study_loading(study: Study) -> str | None:
