@@ -52,6 +52,20 @@ PARAMS = material_params() + cohesion_params() + (
 )
 
 
+QUASI_STATIC_INERTIAL = 1e-3  # GDR MiDi (2004): inertial number below 1e-3 is the quasi-static regime
+
+
+def is_quasi_static(inertial_numbers) -> bool:
+    """True when every sampled inertial number is at most 1e-3.
+
+    The bound is inclusive with the 0.1 % allowance of the platen's float32 speed: a platen
+    set to ``max_inertial_number=1e-3`` runs at 1e-3 within round-off and must count as
+    quasi-static.
+    """
+    values = np.asarray(inertial_numbers, dtype=np.float64)
+    return bool(values.size and values.max() <= QUASI_STATIC_INERTIAL * (1.0 + 1e-3))
+
+
 @wp.func
 def quasi_static_speed(nominal: float, target_inertial: float, height: float, mean_radius: float, density: float, pressure: float):
     """Fastest platen speed [m/s] whose inertial number I = (v/H) d sqrt(ρ/p) equals the target (never below nominal)."""
@@ -480,7 +494,7 @@ class CompressionBatch:
                     "platen_speedup": speed / p["platen_speed"],
                     "water_content_used": float(w.spec.cohesion.water_content) if w.spec.cohesion else 0.0,
                     "inertial_number_max": float(inertial.max()) if len(inertial) else float("nan"),
-                    "quasi_static": bool(len(inertial) and inertial.max() < 1e-3),
+                    "quasi_static": is_quasi_static(inertial),
                     "max_overlap": float(om[k]),
                 }
             )

@@ -168,6 +168,16 @@ def test_quasi_static_speed_up_is_bounded_and_reported(device):
     assert m["quasi_static"] is True
 
 
+def test_quasi_static_bound_is_inclusive_within_round_off():
+    # a platen at max_inertial_number=1e-3 (the largest allowed) reads 1e-3 within float32
+    # round-off; it is quasi-static. Clearly above (0.2 %) or no sample at all is not.
+    from engine.scenarios.compression import is_quasi_static
+
+    assert is_quasi_static([5e-4, 1.00000001e-3])
+    assert not is_quasi_static([1.002e-3])
+    assert not is_quasi_static([])
+
+
 def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
     # make_packings writes each specimen the moment its genesis ends: alone or beside a case
     # that takes longer, the packing is the same (the early one is not loaded by its platen
