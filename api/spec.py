@@ -111,7 +111,12 @@ def axis_values(name: str, raw: Any) -> list:
         start, stop, num = _range_axis(name, raw)
         if num == 1:
             return [start]
-        return [start + (stop - start) * i / (num - 1) for i in range(num)]
+        # start + (stop - start)·i/(num - 1) rounds past the end point (0.2 → 1.0 in 4 steps gave
+        # 1.0000000000000002, over the bound of cor): the ends are given exactly and the inner
+        # values are held between them
+        lo, hi = min(start, stop), max(start, stop)
+        inner = [min(hi, max(lo, start + (stop - start) * i / (num - 1))) for i in range(1, num - 1)]
+        return [start, *inner, stop]
     if isinstance(raw, list):
         if not raw:
             raise SpecError.at(loc, "empty axis; give at least one value")
