@@ -7,7 +7,10 @@ import time
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from db import Database
@@ -66,6 +69,7 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app = FastAPI(title="gelsweep", summary="Parametric DEM sweeps of hydrogel bioinks", lifespan=lifespan)
     app.state.settings = settings
     app.state.registry = registry
+    app.add_exception_handler(RequestValidationError, validation_error)
     app.add_middleware(AccessControl, settings=settings)  # 401 without the token, 413 over the size limit
     app.add_middleware(ServerTiming)
     if configured_token(settings):
@@ -74,6 +78,30 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")
     return app
+
+
+def _printable(value):
+    """``value`` with every text made encodable (a lone surrogate becomes the escape ``\\ud800``)."""
+    if isinstance(value, str):
+        return value.encode("utf-8", "backslashreplace").decode("utf-8")
+    if isinstance(value, dict):
+        return {_printable(k): _printable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_printable(v) for v in value]
+    return value
+
+
+async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+    """FastAPI's 422, with the rejected input made encodable: a lone surrogate echoed back was a 500."""
+    from .spec import LoneSurrogate
+
+    errors = []
+    for e in exc.errors():
+        cause = (e.get("ctx") or {}).get("error")
+        if isinstance(cause, LoneSurrogate):  # raised for the whole body: point at the text itself
+            e = {"type": "value_error", "loc": [*e["loc"], *cause.loc], "msg": str(cause)}
+        errors.append(e)
+    return JSONResponse(status_code=422, content={"detail": _printable(jsonable_encoder(errors))})
 
 
 def _document_bearer(app: FastAPI, reads_too: bool) -> None:

@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
 
 Scalar = float | int | str | bool
 
@@ -37,6 +37,48 @@ class SpecError(ValueError):
         return cls([{"loc": list(loc), "msg": msg, "type": "value_error"}])
 
 
+class LoneSurrogate(ValueError):
+    """A text of the body holds a lone surrogate; ``loc`` is its path in the body (``"<key>"``: a key there)."""
+
+    def __init__(self, loc: list):
+        self.loc = loc
+        super().__init__("text holds a lone surrogate (an escape such as \\ud800 with no pair), which is not Unicode")
+
+
+def lone_surrogate(value: Any, loc: tuple = ()) -> list | None:
+    """The path in ``value`` (keys included) of a text holding a lone surrogate, or None.
+
+    JSON may escape one (``"\\ud800"``) but it is no Unicode character: it can neither be
+    stored nor sent back as UTF-8, so such a body is refused before anything reads it.
+    """
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            return list(loc)
+        return None
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for k, v in items:
+        if isinstance(k, str) and lone_surrogate(k) is not None:
+            return [*loc, "<key>"]
+        where = lone_surrogate(v, (*loc, k))
+        if where is not None:
+            return where
+    return None
+
+
+class UnicodeBody(BaseModel):
+    """A request body whose every text (keys too) is valid Unicode."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _valid_unicode(cls, data: Any) -> Any:
+        where = lone_surrogate(data)
+        if where is not None:
+            raise LoneSurrogate(where)
+        return data
+
+
 class RangeAxis(BaseModel):
     """``num`` evenly spaced values from ``start`` to ``stop``, both included (units of the parameter)."""
 
@@ -46,7 +88,7 @@ class RangeAxis(BaseModel):
     num: StrictInt
 
 
-class StudySpec(BaseModel):
+class StudySpec(UnicodeBody):
     """A parametric study; parameter values in SI units (see ``GET /scenarios``)."""
 
     model_config = ConfigDict(extra="forbid")
@@ -200,7 +242,7 @@ class MeasuredUpload(BaseModel):
     source: str = Field("upload", max_length=200, description="a name for messages and the report (the file name)")
 
 
-class DiagnosisRequest(BaseModel):
+class DiagnosisRequest(UnicodeBody):
     """A diagnosis: measured curves and the options of the analysis (see engine.diagnosis.DiagnosisOptions)."""
 
     model_config = ConfigDict(extra="forbid")
