@@ -145,6 +145,9 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
         sweep_axes.append((n, [x.strip() for x in v.split(",") if x.strip()]))
     try:
         cases = expand_cli_cases(sc, set_map, sweep_axes, seeds, first_seed)
+        from .genesis import check_batch_memory, physical_memory
+
+        check_batch_memory([sc.implied_particles(c.params) for c in cases], cases[0].params, physical_memory(), "this machine's memory")
     except ParamError as e:
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
         sys.exit(2)

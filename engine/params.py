@@ -75,11 +75,15 @@ class Param:
             if isinstance(value, bool):
                 raise ParamError(self.name, "expected a number, got a boolean")
             try:
-                v = self.kind(value) if not isinstance(value, str) else self.kind(float(value))
-            except (TypeError, ValueError):
+                x = float(value) if isinstance(value, str) else value
+                # int(1.5) is 1: a whole-number parameter given 1.5 (as text too) is refused, not truncated
+                if self.kind is int and isinstance(x, float) and not (math.isfinite(x) and x == int(x)):
+                    raise ParamError(self.name, f"expected a whole number, got {value!r}")
+                v = self.kind(x)
+            except (TypeError, ValueError, OverflowError) as e:
+                if isinstance(e, ParamError):
+                    raise
                 raise ParamError(self.name, f"expected a number, got {value!r}") from None
-            if self.kind is int and isinstance(value, float) and value != int(value):
-                raise ParamError(self.name, f"expected a whole number, got {value!r}")
             if isinstance(v, float) and not math.isfinite(v):
                 raise ParamError(self.name, f"must be finite, got {value!r}")
         if self.choices is not None and v not in self.choices:

@@ -20,6 +20,9 @@ class Case:
     id: str
     params: dict[str, Any]
     seed: int = 0
+    inputs: dict[str, Any] = field(default_factory=dict)
+    """Data that a parameter names, given with the case instead of read from a path
+    (compression's ``packing``: the packing's CSV text)."""
 
 
 @dataclass
@@ -69,6 +72,10 @@ class Scenario(abc.ABC):
 
     def check(self, p: dict[str, Any]) -> None:
         """Cross-field checks (override); raise ParamError(field, reason)."""
+
+    def implied_particles(self, p: dict[str, Any]) -> int:
+        """Particles one case of these validated parameters simulates, for memory limits (0: not counted)."""
+        return 0
 
     def batch_key(self, p: dict[str, Any]) -> str:
         """Cases with equal keys may share one engine batch."""

@@ -17,7 +17,7 @@ from .. import kernels_contact as kc
 from ..kernels_genesis import genesis_phase, start_test_law, unbalanced_force_ratio
 from ..kernels_sampling import track_largest_overlap
 from ..solver import restart_wall_at_height
-from ..genesis import jittered_positions, particle_count, random_radii, read_packing
+from ..genesis import check_fill, implied_particles, jittered_positions, parse_packing, particle_count, random_radii, read_packing
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
@@ -265,7 +265,8 @@ def _build(case: Case) -> _World:
     L, H = p["width"], p["height"]
     rng = np.random.default_rng(case.seed)
     if p["packing"]:
-        x, radii = read_packing(p["packing"])
+        text = case.inputs.get("packing")  # the content, from a service; else a local file's path
+        x, radii = parse_packing(text) if text is not None else read_packing(p["packing"])
         s0, grow, relax = 1.0, 0, 1
         if x[:, 0].min() < 0 or x[:, 0].max() > L or x[:, 1].min() < 0 or x[:, 1].max() > H:
             raise ValueError(f"packing: particle centres must lie inside the box 0 <= x <= width ({L} m), 0 <= y <= height ({H} m)")
@@ -589,11 +590,16 @@ class CompressionScenario(Scenario):
 
     def check(self, p):
         require(p["radius"] * (1 + p["radius_spread"]) * 4 < min(p["width"], p["height"]), "radius", f"particles of radius {p['radius']:g} m do not fit a box of {p['width']:g} m × {p['height']:g} m (need at least 4 diameters)")
+        if not p["packing"]:  # a packing brings its own particles
+            check_fill(p, p["width"] * p["height"], f"{p['width']:g} m × {p['height']:g} m box (width × height)")
         require(p["strain_increment"] < p["max_strain"], "strain_increment", "must be smaller than max_strain")
         require(p["trim"] < p["height"] / 2, "trim", f"a cut {p['trim']:g} m deep would remove half the {p['height']:g} m box's specimen or more")
         # the top platen overhangs the box by width/2 on each side: in shear it must still cover
         # the specimen at the end (its displacement is at most max_strain × the box height)
         require(p["loading"] != "shear" or p["max_strain"] * p["height"] < 0.5 * p["width"], "max_strain", f"in shear the top platen would move {p['max_strain'] * p['height']:g} m, past its {0.5 * p['width']:g} m overhang, and uncover the specimen")
+
+    def implied_particles(self, p):
+        return implied_particles(p, p["width"] * p["height"])  # a packing's own count is its number of rows
 
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)

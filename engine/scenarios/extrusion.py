@@ -46,7 +46,7 @@ import numpy as np
 import warp as wp
 
 from ..contact import particle_mass
-from ..genesis import jittered_positions, particle_count, random_radii
+from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
 from ..kernels_genesis import genesis_phase, start_test_law
 from ..solver import restart_wall_at_height
@@ -496,6 +496,8 @@ class ExtrusionScenario(Scenario):
         require(p["substrate_width"] > p["nozzle_diameter"], "substrate_width", f"must be wider than the needle ({p['nozzle_diameter']:g} m); got {p['substrate_width']:g} m")
         require(p["piston_travel"] <= 0.6 * p["fill_height"], "piston_travel", f"must be at most 0.6·fill_height ({0.6 * p['fill_height']:g} m): the settled material is lower than the fill box; got {p['piston_travel']:g} m")
         sy = syringe_from(p)
+        (x0, y0), (x1, y1) = sy.fill_box()
+        check_fill(p, (x1 - x0) * (y1 - y0), f"{x1 - x0:g} m × {y1 - y0:g} m fill box (barrel_width × fill_height)")
         # the settled fill must fill needle and cone and reach above the piston's stop
         # (2 r_max over the cone top); packed at most at 2D random-dense φ = 0.82
         n = p["particles"] or particle_count(p["barrel_width"] * p["fill_height"], p["porosity"], r, s)
@@ -509,6 +511,10 @@ class ExtrusionScenario(Scenario):
         cells = math.ceil((hi[0] - lo[0]) / cell) * math.ceil((hi[1] - lo[1]) / cell)
         require(cells <= MAX_CELLS, "radius", f"the domain is {cells} cells of {cell:g} m: too fine for its {hi[0] - lo[0]:g} m × {hi[1] - lo[1]:g} m size")
         require(p["sample_interval"] < p["piston_travel"] / p["piston_speed"], "sample_interval", "must be shorter than the extrusion, piston_travel/piston_speed")
+
+    def implied_particles(self, p):
+        (x0, y0), (x1, y1) = syringe_from(p).fill_box()
+        return implied_particles(p, (x1 - x0) * (y1 - y0))
 
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)

@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels_genesis import genesis_phase, start_test_law
-from ..genesis import jittered_positions, particle_count, random_radii
+from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
@@ -278,6 +278,11 @@ class ReposeScenario(Scenario):
     def check(self, p):
         require(p["radius"] * (1 + p["radius_spread"]) * 4 < p["column_width"], "radius", "a column must be at least 4 diameters wide")
         require(p["floor_width"] > p["column_width"], "floor_width", "must be wider than the column")
+        check_fill(p, p["column_width"] * p["column_height"],
+                   f"{p['column_width']:g} m × {p['column_height']:g} m column (column_width × column_height)")
+
+    def implied_particles(self, p):
+        return implied_particles(p, p["column_width"] * p["column_height"])
 
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)
