@@ -87,6 +87,10 @@ def parse_options(options: dict[str, Any] | None):
     """Checked DiagnosisOptions; UploadError naming the option (ParamError.field), or EngineMissing."""
     from engine.params import ParamError
 
+    fixed = options.get("fixed") if isinstance(options, dict) else None
+    if isinstance(fixed, dict) and fixed.get("packing"):  # the engine would read it as a path on the server
+        raise UploadError(["options", "fixed", "packing"], "a diagnosis makes its own packings; the server reads "
+                                                           "no packing path")
     try:
         from engine.diagnosis import DiagnosisOptions
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import socket
+from pathlib import Path
 
 from pydantic import AliasChoices, Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -38,6 +39,18 @@ class Settings(BaseSettings):
     api_token: SecretStr | None = Field(None, description="when set, writes (every POST) need `Authorization: Bearer <token>`")
     read_requires_token: bool = Field(False, description="reads need the token too (GET /health stays open)")
     max_body_bytes: int = Field(1_000_000, ge=1, description="largest request body accepted [bytes]; larger: 413")
+    # memory: a particle of a batch takes about engine.genesis.BYTES_PER_PARTICLE (2 KiB); the
+    # defaults fit a 24 GiB machine that also runs the API and the store
+    max_case_particles: int = Field(2_000_000, ge=1, description="most particles one case may imply (its "
+                                    "`particles`, or the count from porosity, radius and box) [-]; more: 422")
+    max_study_particles: int = Field(20_000_000, ge=1, description="most particles all cases of a study may imply "
+                                     "together, seeds included [-]; more: 422")
+    worker_memory_bytes: int = Field(12 * 2**30, ge=1, description="memory budget of one engine batch [bytes]: a "
+                                     "worker runs fewer cases together to stay under it, and fails a case alone over it")
+    packing_dir: Path | None = Field(None, description="server folder of packing CSV files that a study may name "
+                                     "(`packing: NAME`); unset: a study gives its packings' content, no server file is read")
+    max_packing_bytes: int = Field(500_000, ge=1, description="largest packing content a study may carry, all its "
+                                   "packings together, and largest file read from packing_dir [bytes]")
 
     @model_validator(mode="after")
     def _jobs_on_cpu(self):

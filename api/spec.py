@@ -100,6 +100,9 @@ class StudySpec(UnicodeBody):
     combine: Literal["grid", "zip"] = "grid"
     seeds: Annotated[StrictInt, Field(ge=1, le=1000)] = 1
     tags: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(default_factory=list)
+    packings: dict[str, str] = Field(default_factory=dict, description="packing name → its CSV text (columns x,y,r "
+                                     "[m]); a case's `packing` parameter names one (or a file of the server's packing "
+                                     "folder, where the operator configured one); stored with the study")
 
 
 @dataclass
@@ -208,7 +211,7 @@ def expand(spec: StudySpec, scenario, max_cases: int) -> list[CaseSpec]:
         except Exception as exc:  # engine.params.ParamError: .field, .reason
             field = getattr(exc, "field", None)
             reason = getattr(exc, "reason", str(exc))
-            loc = _locate(field, origin, spec)
+            loc = locate(field, origin, spec)
             if tuple(loc) not in seen:
                 seen.add(tuple(loc))
                 errors.append({"loc": loc, "msg": reason, "type": "value_error"})
@@ -222,7 +225,7 @@ def expand(spec: StudySpec, scenario, max_cases: int) -> list[CaseSpec]:
     return cases
 
 
-def _locate(field: str | None, origin: dict[str, int], spec: StudySpec) -> list:
+def locate(field: str | None, origin: dict[str, int], spec: StudySpec) -> list:
     if field in origin:
         return ["sweep", field, origin[field]]  # index of the value in its axis (list or range)
     if field in spec.base:

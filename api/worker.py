@@ -17,7 +17,7 @@ import traceback
 from dataclasses import dataclass, field
 
 from db import Database
-from db.models import Case, Diagnosis
+from db.models import Case, Diagnosis, Study
 
 from .claims import (claim_batch, claim_diagnosis, diagnosis_heartbeat, fail_batch, fail_diagnosis, heartbeat, release,
                      release_diagnosis, requeue_expired, requeue_expired_diagnoses, requeue_orphan_diagnoses,
@@ -89,13 +89,66 @@ class Worker:
                 token = cases[0].claim_token
                 todo = serve_from_cache(session, cases, token)
                 self.stats.cases_cached += len(cases) - len(todo)
+                todo, inputs = self._prepare(session, todo, token)
         if not cases:
             self._run_diagnosis(diagnosis)
         elif todo:
-            self._run(todo, token)
+            self._run(todo, token, inputs)
         return True
 
-    def _run(self, cases: list[Case], token: str) -> None:
+    def _prepare(self, session, cases: list[Case], token: str) -> tuple[list[Case], dict[str, dict]]:
+        """The cases to run now and their engine inputs (packing texts stored with their studies).
+
+        A case whose packing is not stored fails (the engine is never given a path from the
+        store); cases beyond the memory budget go back to the queue for the next batch, and a
+        case alone over it fails, naming the budget.
+        """
+        from engine.genesis import BYTES_PER_PARTICLE, memory_bytes, parse_packing
+
+        from .packings import stored_text
+
+        specs, inputs, keep, bad, counts = {}, {}, [], [], []
+        for c in cases:
+            label = c.params.get("packing") if isinstance(c.params.get("packing"), str) else ""
+            if label:
+                if c.study_id not in specs:
+                    specs[c.study_id] = session.get(Study, c.study_id).spec or {}
+                text = stored_text(specs[c.study_id], label)
+                if text is None:
+                    bad.append((c, "packing: its content is not stored with the study (a packing is uploaded with "
+                                   "the study or named from the server's packing folder; paths are not read)"))
+                    continue
+                inputs[c.id] = {"packing": text}
+                n = len(parse_packing(text)[0])
+            else:
+                try:
+                    n = int(self.registry.get(c.scenario).implied_particles(dict(c.params)))
+                except Exception:  # an unknown scenario fails in the engine, with its own reason
+                    n = 0
+            keep.append(c)
+            counts.append(n)
+        budget, run, used = self.settings.worker_memory_bytes, [], 0
+        for c, n in zip(keep, counts):
+            need = memory_bytes(n)
+            if need > budget:
+                bad.append((c, f"needs about {need / 2**30:.1f} GiB ({n} particles at {BYTES_PER_PARTICLE} bytes), over "
+                               f"this worker's memory budget of {budget / 2**30:.1f} GiB (GELSWEEP_WORKER_MEMORY_BYTES)"))
+            elif run and used + need > budget:
+                break
+            else:
+                run.append(c)
+                used += need
+        later = [c for c in keep if c not in run and all(c is not b for b, _ in bad)]
+        if later:
+            release(session, later, token)
+            log.info("memory budget: %d cases back to the queue for a later batch", len(later))
+        for c, why in bad:
+            fail_batch(session, [c], token, why)
+            self.stats.cases_failed += 1
+            self.stats.last_error = why
+        return run, inputs
+
+    def _run(self, cases: list[Case], token: str, inputs: dict[str, dict] | None = None) -> None:
         from engine.scenarios import Case as EngineCase
 
         if self._stop.is_set():  # stopped between the claim and the run: give the batch back unrun
@@ -111,7 +164,8 @@ class Worker:
         self.stats.busy = True
         try:
             name = cases[0].scenario
-            batch = [EngineCase(id=c.id, params=dict(c.params), seed=c.seed) for c in cases]
+            batch = [EngineCase(id=c.id, params=dict(c.params), seed=c.seed, inputs=(inputs or {}).get(c.id, {}))
+                     for c in cases]
             log.info("running %d %s cases on %s", len(batch), name, self.settings.device)
             report = lambda f, msg="": progress.__setitem__("f", float(f))  # noqa: E731
             if self._engine is not None:

@@ -20,6 +20,7 @@ from db.models import Case, Study, StudyTag
 from ..deps import RegistryDep, SessionDep, SettingsDep
 from ..registry import UnknownScenario, engine_version
 from ..schemas import CancelResult, CasesPublic, CaseSummary, StudiesPublic, StudyCreated, StudyPublic, StudySummary, Table
+from ..packings import resolve_and_count
 from ..spec import SpecError, StudySpec, expand
 from ..store import cancel_study, case_counts, create_study, progress_and_eta
 from ..tables import case_table, series_table, to_csv
@@ -38,7 +39,9 @@ def validated_cases(spec: StudySpec, registry, settings):
         scenario = registry.get(spec.scenario)
     except UnknownScenario as exc:
         raise SpecError.at(["scenario"], str(exc)) from None
-    return scenario, expand(spec, scenario, settings.max_cases)
+    cases = expand(spec, scenario, settings.max_cases)
+    resolve_and_count(spec, scenario, cases, settings)  # packings by content or name, particle limits
+    return scenario, cases
 
 
 @router.post("", status_code=202, response_model=StudyCreated,

@@ -91,3 +91,26 @@ def test_gelsweep_run_exits_2_naming_the_parameter_and_writes_nothing(tmp_path, 
     assert r.returncode == 2, r.stderr
     assert f"parameter {field}:" in r.stderr
     assert not out.exists()
+
+
+def test_a_packing_given_as_content_runs_like_the_same_file(tmp_path):
+    # a service passes the packing's text with the case (Case.inputs) and a label as the
+    # parameter; the engine must start from exactly the packing it would read from the file
+    import numpy as np
+
+    from engine.genesis import jittered_positions
+    from engine.scenarios import Case
+
+    sc = scenarios.get("compression")
+    tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.03, strain_increment=2e-3)
+    rng = np.random.default_rng(3)
+    radii = rng.uniform(0.18e-3, 0.22e-3, 40)
+    x, _ = jittered_positions(rng, radii / 0.45, (0.0, 0.0), (4e-3, 2.5e-3))
+    text = "x,y,r\n" + "\n".join(f"{a},{b},{c}" for (a, b), c in zip(x, radii))
+    f = tmp_path / "pack.csv"
+    f.write_text(text)
+    from_file = Case("file", sc.validate({**tiny, "packing": str(f)}), 1)
+    given = Case("given", sc.validate({**tiny, "packing": "pack.csv@sha256:0123"}), 1, inputs={"packing": text})
+    a, b = sc.run([from_file, given], device="cpu")
+    assert a.status == b.status == "done", (a.error, b.error)
+    assert a.series["stress_strain"] == b.series["stress_strain"]
