@@ -1,5 +1,5 @@
 """CLI commands added to the engine's ``gelsweep`` group: serve, worker, wait-for-db, submit, status, results,
-submit-diagnosis, diagnosis-status."""
+submit-diagnosis, diagnosis-status, backup."""
 
 from __future__ import annotations
 
@@ -267,9 +267,64 @@ def diagnosis_status(diagnosis_id, url, token):
     click.echo(json.dumps(out, indent=1))
 
 
+PG_DUMP_HINT = ("the store is PostgreSQL: back it up with its own tool, from a machine that reaches it:\n"
+                "  pg_dump --format=custom --file {out} '{url}'\n"
+                "and restore into an empty database with: pg_restore --dbname '<url>' {out}")
+
+
+@click.command()
+@click.argument("out", type=click.Path(dir_okay=False, path_type=str))
+@db_option
+@click.option("--force", is_flag=True, help="overwrite OUT if it exists")
+def backup(out, database_url, force):
+    """Copy the SQLite store to OUT while the server runs (SQLite's online backup); PostgreSQL: prints the pg_dump command.
+
+    Copying the .db file of a running server is not a backup: it misses what is still in the
+    write-ahead log and may catch a page mid-write. The online backup copies a consistent
+    snapshot, page by page, while readers and writers go on.
+    """
+    import sqlite3
+    from pathlib import Path
+
+    from sqlalchemy.engine import make_url
+
+    url = make_url(_settings(None, database_url).database_url)
+    if url.get_backend_name() == "postgresql":
+        shown = url.set(drivername="postgresql").render_as_string(hide_password=True)
+        click.echo(PG_DUMP_HINT.format(out=out, url=shown), err=True)
+        sys.exit(2)
+    if url.get_backend_name() != "sqlite" or not url.database or url.database == ":memory:":
+        raise click.UsageError(f"backup works on a SQLite file or prints pg_dump's command for PostgreSQL; the store is {url.get_backend_name()}")
+    src_path = Path(url.database)
+    if not src_path.is_file():
+        raise click.ClickException(f"no SQLite store at {src_path}")
+    target = Path(out)
+    if target.exists() and not force:
+        raise click.ClickException(f"{target} exists (--force overwrites it)")
+    part = target.with_name(target.name + ".part")
+    part.unlink(missing_ok=True)
+    src = sqlite3.connect(src_path, timeout=30)
+    dst = sqlite3.connect(part)
+    try:
+        with dst:
+            # one step: a single read transaction, so the copy is one consistent snapshot; in WAL mode
+            # (the store's) the server's writers go on meanwhile (copied in steps, a write by another
+            # connection would restart the copy, and a busy server might never let it finish)
+            src.backup(dst)
+        ok = dst.execute("PRAGMA integrity_check").fetchone()[0]
+    finally:
+        dst.close()
+        src.close()
+    if ok != "ok":
+        part.unlink(missing_ok=True)
+        raise click.ClickException(f"the copy failed its integrity check: {ok}")
+    part.replace(target)  # OUT is a whole copy or absent, never half written
+    click.echo(f"backed up {src_path} to {target} ({target.stat().st_size} bytes)", err=True)
+
+
 def register(group: click.Group) -> None:
     """Add the service commands to the ``gelsweep`` group."""
-    for cmd in (serve, worker, wait_for_db, submit, status, results, submit_diagnosis, diagnosis_status):
+    for cmd in (serve, worker, wait_for_db, submit, status, results, submit_diagnosis, diagnosis_status, backup):
         group.add_command(cmd)
 
 
