@@ -15,6 +15,7 @@ from fastapi.staticfiles import StaticFiles
 
 from db import Database
 
+from .outage import OUTAGES, store_outage
 from .registry import Registry
 from .security import READ_METHODS, AccessControl, configured_token
 from .settings import Settings
@@ -70,6 +71,8 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.state.settings = settings
     app.state.registry = registry
     app.add_exception_handler(RequestValidationError, validation_error)
+    for error in OUTAGES:
+        app.add_exception_handler(error, store_outage)
     app.add_middleware(AccessControl, settings=settings)  # 401 without the token, 413 over the size limit
     app.add_middleware(ServerTiming)
     if configured_token(settings):

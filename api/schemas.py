@@ -124,10 +124,19 @@ class ScenarioPublic(BaseModel):
     series_columns: dict[str, list[str]]
 
 
+class StoreState(BaseModel):
+    state: str
+    """ok, busy (a writer holds the lock: up), read-only or unavailable."""
+    cause: str | None = None
+    """Why it is not ok."""
+
+
 class Health(BaseModel):
     status: str
+    """ok, or unavailable (with a 503) when the store cannot be read or written."""
     engine_version: str
     database: str
+    store: StoreState
     worker: dict[str, Any] | None
 
 

@@ -72,6 +72,16 @@ class Cluster:
         self._run(_bin("pg_ctl"), "-D", str(self.data), "-w", "-l", str(self.root / "pg.log"), "-o",
                   f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off", "start")
 
+    def down(self) -> None:
+        """Stop the server at once (clients lose their connections) until :meth:`up`."""
+        if os.environ.get("GELSWEEP_TEST_POSTGRES_URL"):
+            raise RuntimeError("cannot stop an external server (GELSWEEP_TEST_POSTGRES_URL)")
+        self._run(_bin("pg_ctl"), "-D", str(self.data), "-m", "immediate", "-w", "stop")
+
+    def up(self) -> None:
+        self._run(_bin("pg_ctl"), "-D", str(self.data), "-w", "-l", str(self.root / "pg.log"), "-o",
+                  f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off", "start")
+
     def stop(self) -> None:
         if self.data.exists():
             self._run(_bin("pg_ctl"), "-D", str(self.data), "-m", "immediate", "stop")
