@@ -191,6 +191,22 @@ def release(session: Session, cases: list[Case], token: str) -> None:
     session.commit()
 
 
+def retry_or_fail(session: Session, cases: list[Case], token: str, error: str, max_attempts: int) -> tuple[int, int]:
+    """Cases whose engine process died: queued again, as after an expired lease, or failed once they
+    have had ``max_attempts`` (their attempt is counted: a case that kills its engine fails in the end).
+    Returns (re-queued, failed)."""
+    ids = [c.id for c in cases]
+    mine = and_(Case.id.in_(ids), Case.claim_token == token)
+    failed = session.execute(update(Case).where(mine, Case.attempts >= max_attempts).values(
+        status=CaseStatus.failed.value, error=f"{error}; {max_attempts} attempts", finished_at=utcnow(),
+        lease_owner=None, claim_token=None)).rowcount
+    n = session.execute(update(Case).where(mine).values(
+        status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)).rowcount
+    refresh_study_status(session, {c.study_id for c in cases})
+    session.commit()
+    return n, failed
+
+
 def fail_batch(session: Session, cases: list[Case], token: str, error: str) -> None:
     session.execute(update(Case).where(Case.id.in_([c.id for c in cases]), Case.claim_token == token).values(
         status=CaseStatus.failed.value, error=error, finished_at=utcnow(), lease_owner=None))

@@ -3,7 +3,9 @@
 The child is started once (spawn), imports the engine, and then runs one batch per
 request over a pipe; it reports progress through a shared double. It runs at a lower
 priority (nice +5) so that, on a small machine, HTTP requests are served first. A crash
-in the child (a segfault in a kernel) fails that batch and the next batch starts a new child.
+in the child (a segfault in a kernel, a kill) gives that batch back to the worker, which runs its
+cases again under the attempt limit (:class:`EngineDied`), and the next batch starts a new child.
+The child ends with its parent (it is killed when the worker dies, even mid-batch).
 
 A diagnosis (one long job of many batches) runs in the same child: the parent names the
 runner (``api.diagnosis:execute``) and the job; the child sends its progress, fraction and
@@ -26,6 +28,41 @@ class EngineError(RuntimeError):
     """The child ran the job and it raised; the message is the child's ``"Type: reason"``."""
 
 
+class EngineDied(RuntimeError):
+    """The child died (killed, out of memory, a crash in a kernel) before it answered: not the cases'
+    verdict, so the worker runs them again, under the attempt limit of an expired lease."""
+
+
+def _die_with_parent(parent: int, every_s: float = 1.0) -> None:
+    """In the child: end when the parent (the worker) ends, even in the middle of a batch.
+
+    On Linux the kernel sends SIGKILL when the parent thread dies (prctl PR_SET_PDEATHSIG);
+    a watchdog thread that polls the parent's pid covers other systems and the moment before
+    the prctl (the parent may have died already).
+    """
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+    def watch():
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(every_s)
+
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="gelsweep-parent-watch").start()
+
+
 class _PipeProgress:
     """In the child: progress reports as ``("progress", fraction, message)`` messages, at most every ``every_s``."""
 
@@ -39,7 +76,9 @@ class _PipeProgress:
             self.conn.send(("progress", float(fraction), str(message)[:500]))
 
 
-def _serve(conn, progress, nice: int) -> None:  # in the child
+def _serve(conn, progress, nice: int, parent: int | None = None) -> None:  # in the child
+    if parent is not None:
+        _die_with_parent(parent)
     try:
         os.nice(nice)
     except OSError:
@@ -79,7 +118,7 @@ class EngineProcess:
     def _start(self) -> None:
         self.conn, child = self.ctx.Pipe()
         self.progress = self.ctx.Value("d", 0.0)
-        self.proc = self.ctx.Process(target=_serve, args=(child, self.progress, self.nice), daemon=True,
+        self.proc = self.ctx.Process(target=_serve, args=(child, self.progress, self.nice, os.getpid()), daemon=True,
                                      name="gelsweep-engine")
         self.proc.start()
         child.close()
@@ -122,7 +161,7 @@ class EngineProcess:
             with self._lock:
                 if self.proc is proc:
                     self.proc = None
-            raise RuntimeError(f"engine process died (exit code {proc.exitcode})") from None
+            raise EngineDied(f"engine process died (exit code {proc.exitcode})") from None
         if not ok:
             raise EngineError(payload)
         return payload
@@ -190,8 +229,9 @@ class EnginePool:
         if errors:
             k, exc = errors[0]
             ids = ", ".join(cases[i].id for i in groups[k])
-            reason = str(exc) if isinstance(exc, EngineError) else f"{type(exc).__name__}: {exc}"
-            raise EngineError(f"sub-batch {k + 1}/{len(groups)} (cases {ids}) failed: {reason}") from exc
+            reason = str(exc) if isinstance(exc, (EngineError, EngineDied)) else f"{type(exc).__name__}: {exc}"
+            kind = EngineDied if isinstance(exc, EngineDied) else EngineError  # a death is retried, a verdict is not
+            raise kind(f"sub-batch {k + 1}/{len(groups)} (cases {ids}) failed: {reason}") from exc
         return results
 
     def run_diagnosis(self, runner: str, job: dict, device: str, progress: Callable[[float, str], None]) -> Any:

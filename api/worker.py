@@ -20,9 +20,9 @@ from db import Database
 from db.models import Case, Diagnosis, Study
 
 from .claims import (claim_batch, claim_diagnosis, diagnosis_heartbeat, fail_batch, fail_diagnosis, heartbeat, release,
-                     release_diagnosis, requeue_expired, requeue_expired_diagnoses, requeue_orphan_diagnoses,
+                     release_diagnosis, requeue_expired, retry_or_fail, requeue_expired_diagnoses, requeue_orphan_diagnoses,
                      requeue_orphans, serve_from_cache, write_diagnosis, write_results)
-from .engine_process import EngineError
+from .engine_process import EngineDied, EngineError
 from .registry import Registry
 from .settings import Settings
 
@@ -33,7 +33,7 @@ log = logging.getLogger("gelsweep.worker")
 
 def _reason(exc: Exception) -> str:
     """``"Type: message"``; an error from the engine child already reads so (not "RuntimeError: Type: ...")."""
-    return str(exc) if isinstance(exc, EngineError) else f"{type(exc).__name__}: {exc}"
+    return str(exc) if isinstance(exc, (EngineError, EngineDied)) else f"{type(exc).__name__}: {exc}"
 
 
 @dataclass
@@ -174,9 +174,11 @@ class Worker:
                 results = self.registry.get(name).run(batch, device=self.settings.device, progress=report)
             error = None
         except Exception as exc:
-            results, error = None, _reason(exc)
+            results, error, died = None, _reason(exc), isinstance(exc, EngineDied)
             if not self._stop.is_set():
                 log.error("batch failed: %s\n%s", error, traceback.format_exc())
+        else:
+            died = False
         finally:
             done.set()
             beat.join()
@@ -187,6 +189,13 @@ class Worker:
             if results is None and self._stop.is_set():  # shut down mid-batch: not the cases' fault
                 release(session, cases, token)
                 log.info("released %d cases back to the queue on shutdown", len(cases))
+            elif results is None and died:  # not the cases' verdict: they run again, as after a lost lease
+                again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)
+                self.stats.requeued += again
+                self.stats.cases_failed += failed
+                self.stats.last_error = error
+                log.warning("engine process died: %d cases queued again, %d failed after %d attempts", again, failed,
+                            self.settings.max_attempts)
             elif results is None:
                 fail_batch(session, cases, token, error)
                 self.stats.cases_failed += len(cases)
