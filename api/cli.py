@@ -57,7 +57,9 @@ def serve(host, port, device, database_url, worker, jobs):
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings = _settings(device, database_url, worker=worker, engine_jobs=jobs)
     click.echo(f"gelsweep: http://{host}:{port}/  store {settings.database_url}  worker {'on' if settings.worker else 'off'} ({_engine_desc(settings)})", err=True)
-    uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")
+    from .server import config
+
+    uvicorn.Server(config(create_app(settings), settings, host, port, log_level="warning")).run()
 
 
 @click.command()

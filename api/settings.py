@@ -39,6 +39,10 @@ class Settings(BaseSettings):
     api_token: SecretStr | None = Field(None, description="when set, writes (every POST) need `Authorization: Bearer <token>`")
     read_requires_token: bool = Field(False, description="reads need the token too (GET /health stays open)")
     max_body_bytes: int = Field(1_000_000, ge=1, description="largest request body accepted [bytes]; larger: 413")
+    header_timeout_s: float = Field(10.0, gt=0, description="a connection whose request headers are not all in "
+                                    "this long after it opened (or after the next request's first byte) is closed [s]")
+    keep_alive_s: int = Field(5, ge=1, description="an idle keep-alive connection is closed after this long [s]; "
+                              "behind a proxy, make it longer than the proxy's idle timeout to its upstream")
     # memory: a particle of a batch takes about engine.genesis.BYTES_PER_PARTICLE (2 KiB); the
     # defaults fit a 24 GiB machine that also runs the API and the store
     max_case_particles: int = Field(2_000_000, ge=1, description="most particles one case may imply (its "
