@@ -10,7 +10,10 @@ from pathlib import Path
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 from fastapi.staticfiles import StaticFiles
 
 from db import Database
@@ -73,10 +76,11 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.add_exception_handler(RequestValidationError, validation_error)
     for error in OUTAGES:
         app.add_exception_handler(error, store_outage)
-    app.add_middleware(AccessControl, settings=settings)  # 401 without the token, 413 over the size limit
+    app.add_exception_handler(StarletteHTTPException, http_error)
+    # 401 without the token (for a method the path serves: others get their 405), 413 over the size limit
+    app.add_middleware(AccessControl, settings=settings, methods=lambda scope: allowed_methods(app, scope))
     app.add_middleware(ServerTiming)
-    if configured_token(settings):
-        _document_bearer(app, settings.read_requires_token)
+    _document(app, registry, bearer=bool(configured_token(settings)), reads_too=settings.read_requires_token)
     for module in (studies, cases, diagnoses, scenarios, health, pages):
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")
@@ -107,20 +111,76 @@ async def validation_error(request: Request, exc: RequestValidationError) -> JSO
     return JSONResponse(status_code=422, content={"detail": _printable(jsonable_encoder(errors))})
 
 
-def _document_bearer(app: FastAPI, reads_too: bool) -> None:
-    """Declare the bearer token in /openapi.json (the docs page's "Authorize" button)."""
+def allowed_methods(app: FastAPI, scope) -> set[str]:
+    """Every method some route serves at this path (empty: no route has the path)."""
+    methods: set[str] = set()
+    probe = {**scope, "type": "http"}
+    for route in _flat(app.router.routes):
+        match, _ = route.matches(probe)
+        if match == Match.NONE:
+            continue
+        route_methods = getattr(route, "methods", None)
+        methods |= set(route_methods) if route_methods else {"GET", "HEAD"}  # a mount: static files
+    return methods
+
+
+def _flat(routes):
+    """The routes, with those of included routers (FastAPI wraps each ``include_router`` in one
+    object; our routers carry their prefix in their routes' paths)."""
+    for route in routes:
+        inner = getattr(route, "original_router", None)
+        if inner is not None:
+            yield from _flat(inner.routes)
+        else:
+            yield route
+
+
+async def http_error(request: Request, exc: StarletteHTTPException):
+    """Starlette's 405 names the methods of the first route of the path only (GET /studies has a POST
+    sibling): the ``Allow`` of a 405 lists every method the path serves."""
+    if exc.status_code == 405:
+        allow = ", ".join(sorted(allowed_methods(request.app, request.scope)))
+        exc = StarletteHTTPException(405, exc.detail, headers={**(exc.headers or {}), "Allow": allow})
+    return await http_exception_handler(request, exc)
+
+
+ERROR = {"type": "object", "properties": {"detail": {"type": "string"}}, "required": ["detail"], "title": "Error"}
+
+
+def _document(app: FastAPI, registry: Registry, bearer: bool, reads_too: bool) -> None:
+    """Make /openapi.json describe what the server answers besides each route's own responses:
+    400 (a bad Content-Length), 404 (an unknown id), 413 (a body over the limit), 503 (the store
+    is unavailable, with Retry-After) and, with a token, 401 and the bearer scheme (the docs
+    page's "Authorize" button); and the scenarios a spec may name."""
     default = app.openapi
 
     def openapi():
         if app.openapi_schema:
             return app.openapi_schema
         schema = default()
-        schema.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {
-            "type": "http", "scheme": "bearer", "description": "GELSWEEP_API_TOKEN"}
+        components = schema.setdefault("components", {})
+        components.setdefault("schemas", {})["Error"] = ERROR
+        ref = {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}
+        retry = {"Retry-After": {"description": "seconds to wait before trying again", "schema": {"type": "integer"}}}
+        if bearer:
+            components.setdefault("securitySchemes", {})["bearer"] = {
+                "type": "http", "scheme": "bearer", "description": "GELSWEEP_API_TOKEN"}
         for path, ops in schema.get("paths", {}).items():
             for method, op in ops.items():
-                if method.upper() not in READ_METHODS or (reads_too and path != "/health"):
+                responses = op.setdefault("responses", {})
+                responses.setdefault("400", {"description": "malformed request (an invalid Content-Length)", "content": ref})
+                if "{" in path:
+                    responses.setdefault("404", {"description": "no such resource", "content": ref})
+                if "requestBody" in op:
+                    responses.setdefault("413", {"description": "request body over GELSWEEP_MAX_BODY_BYTES", "content": ref})
+                responses.setdefault("503", {"description": "the store is unavailable: detail says why", "headers": retry,
+                                             "content": ref})
+                if bearer and (method.upper() not in READ_METHODS or (reads_too and path != "/health")):
                     op["security"] = [{"bearer": []}]
+                    responses.setdefault("401", {"description": "no or a wrong API token", "content": ref})
+        spec = components["schemas"].get("StudySpec", {}).get("properties", {}).get("scenario")
+        if spec is not None:  # a spec's scenario is one of this server's, as the route checks
+            spec["enum"] = registry.names()
         app.openapi_schema = schema
         return schema
 

@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
-from datetime import datetime
-from typing import Any
+from datetime import datetime, timezone
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import AfterValidator, BaseModel, ConfigDict
+
+
+def _utc(t: datetime) -> datetime:
+    return t if t.tzinfo is not None else t.replace(tzinfo=timezone.utc)
+
+
+Timestamp = Annotated[datetime, AfterValidator(_utc)]
+"""A time in UTC, with its zone (RFC 3339 ``date-time``): the store keeps naive UTC times."""
 
 
 class StudyCreated(BaseModel):
@@ -24,8 +32,8 @@ class StudySummary(BaseModel):
     status: str
     case_count: int
     tags: list[str]
-    created_at: datetime
-    finished_at: datetime | None
+    created_at: Timestamp
+    finished_at: Timestamp | None
 
 
 class StudiesPublic(BaseModel):
@@ -75,11 +83,11 @@ class CasePublic(CaseSummary):
     engine_version: str
     cached_from: str | None
     lease_owner: str | None
-    heartbeat_at: datetime | None
+    heartbeat_at: Timestamp | None
     progress: float
-    created_at: datetime
-    started_at: datetime | None
-    finished_at: datetime | None
+    created_at: Timestamp
+    started_at: Timestamp | None
+    finished_at: Timestamp | None
     metrics: dict[str, Any]
     series: dict[str, dict[str, list]]
 
@@ -158,8 +166,8 @@ class DiagnosisSummary(BaseModel):
     source: str
     device: str | None
     attempts: int
-    created_at: datetime
-    finished_at: datetime | None
+    created_at: Timestamp
+    finished_at: Timestamp | None
 
 
 class DiagnosesPublic(BaseModel):
@@ -178,9 +186,9 @@ class DiagnosisPublic(DiagnosisSummary):
     report_error: str | None
     report_files: list[str]
     lease_owner: str | None
-    heartbeat_at: datetime | None
-    started_at: datetime | None
-    updated_at: datetime
+    heartbeat_at: Timestamp | None
+    started_at: Timestamp | None
+    updated_at: Timestamp
     wall_time_s: float | None
     """Wall time of the analysis [s]."""
     links: dict[str, str]

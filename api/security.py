@@ -45,8 +45,9 @@ async def _send_json(send, status: int, detail: str, extra: list[tuple[bytes, by
 
 
 class AccessControl:
-    def __init__(self, app, settings: Settings):
+    def __init__(self, app, settings: Settings, methods=None):
         self.app = app
+        self.methods = methods  # scope → the methods its path serves; others go on to the router's 405/404
         self.token = configured_token(settings)
         self.token_bytes = self.token.encode() if self.token else b""
         self.reads_closed = settings.read_requires_token
@@ -59,6 +60,8 @@ class AccessControl:
         method = scope.get("method", "GET").upper()
         if method in READ_METHODS and (not self.reads_closed or scope.get("path") in OPEN_PATHS):
             return None
+        if self.methods is not None and method not in self.methods(scope):
+            return None  # nothing is served there for this method: the answer is a 405 (or 404), token or not
         given = bearer_token(scope.get("headers", []))
         what = "writes" if method not in READ_METHODS else "this server's reads"
         if given is None:

@@ -93,7 +93,7 @@ class StudySpec(UnicodeBody):
 
     model_config = ConfigDict(extra="forbid")
 
-    scenario: str = Field(description="scenario name, from GET /scenarios")
+    scenario: str = Field(min_length=1, max_length=100, description="scenario name, from GET /scenarios")
     name: str = Field("", max_length=200)
     base: dict[str, Any] = Field(default_factory=dict, description="parameters shared by every case")
     sweep: dict[str, Any] = Field(default_factory=dict, description="axis name → list of values or {start, stop, num}")

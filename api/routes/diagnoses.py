@@ -22,7 +22,7 @@ from sqlalchemy.orm import undefer
 from db.models import Diagnosis, DiagnosisFile, DiagnosisStatus
 
 from ..deps import SessionDep, SettingsDep
-from ..diagnosis import EngineMissing, UploadError, measured_json, parse_options, parse_upload
+from ..diagnosis import MEDIA_TYPES, EngineMissing, UploadError, measured_json, parse_options, parse_upload
 from engine.jsonsafe import plain
 from ..registry import engine_version
 from ..reports import render_markdown
@@ -177,7 +177,7 @@ async def report(diagnosis_id: str, request: Request, session: SessionDep):
 
 
 @router.get("/{diagnosis_id}/files/{name:path}", response_class=Response,
-            responses={200: {"content": {"image/png": {}, "text/markdown": {}, "application/json": {}},
+            responses={200: {"content": {t.split(";")[0]: {} for t in (*MEDIA_TYPES.values(), "application/octet-stream")},
                              "description": "one file of the report, as write_report wrote it"}})
 async def report_file(diagnosis_id: str, name: str, session: SessionDep):
     f = session.scalars(select(DiagnosisFile).where(DiagnosisFile.diagnosis_id == diagnosis_id,

@@ -5,7 +5,9 @@ scenarios plus the fake one, no worker. Three passes, counted:
 
 1. schemathesis, every operation of /openapi.json, schema-valid (positive) and schema-invalid
    (negative) requests; path ids are swapped for ids that exist about half the time, so the
-   routes behind the 404 are fuzzed too;
+   routes behind the 404 are fuzzed too; every response must conform to the schema: its status
+   code is one the operation documents, its body validates against the documented schema (dates
+   as RFC 3339 ``date-time``), and its headers and content type are those documented;
 2. hypothesis, study specs aimed at the real scenarios: real parameter names, hostile values;
 3. hypothesis, the pages (not in the schema) with existing and random ids and series names;
 4. hypothesis, diagnosis uploads aimed at the engine's measured-data parser: real column names
@@ -142,6 +144,11 @@ def _diagnoses(app) -> tuple[str, str]:
 def test_fuzz_every_operation_of_the_openapi_schema(live):
     import requests
     from schemathesis.generation.modes import GenerationMode
+    from schemathesis.specs.openapi.checks import (content_type_conformance, response_headers_conformance,
+                                                   response_schema_conformance, status_code_conformance)
+
+    checks = [status_code_conformance, response_schema_conformance, content_type_conformance,
+              response_headers_conformance]
 
     url, app, ids = live
     schema = schemathesis.openapi.from_dict(httpx.get(url + "/openapi.json").json())
@@ -164,6 +171,11 @@ def test_fuzz_every_operation_of_the_openapi_schema(live):
                 if r.status_code >= 500:
                     failures.append(f"{op.method.upper()} {op.path} -> {r.status_code}: {case.as_curl_command()}")
                 assert r.status_code < 500, failures[-1]
+                try:
+                    case.validate_response(r, checks=checks)
+                except AssertionError as e:  # the schema does not describe what the server answered
+                    failures.append(f"{op.method.upper()} {op.path} -> {r.status_code}: {str(e)[:600]}")
+                    raise
 
             try:
                 one()
