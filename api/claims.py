@@ -291,6 +291,22 @@ def fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, 
     session.commit()
 
 
+def retry_or_fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, max_attempts: int,
+                            wall_s: float | None = None) -> bool:
+    """A diagnosis whose engine process died: queued again (True) or, after ``max_attempts``, failed."""
+    now = utcnow()
+    mine = and_(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,
+                Diagnosis.status == DiagnosisStatus.running.value)
+    failed = session.execute(update(Diagnosis).where(mine, Diagnosis.attempts >= max_attempts).values(
+        status=DiagnosisStatus.failed.value, error=f"{error}; {max_attempts} attempts", finished_at=now,
+        updated_at=now, lease_owner=None, claim_token=None, wall_time_s=wall_s)).rowcount
+    again = session.execute(update(Diagnosis).where(mine).values(
+        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
+        progress_message="engine process died: queued again", updated_at=now)).rowcount
+    session.commit()
+    return bool(again) and not failed
+
+
 def release_diagnosis(session: Session, diagnosis_id: str, token: str) -> None:
     """Give a claimed diagnosis back to the queue (a worker shutting down), its attempt not counted."""
     session.execute(update(Diagnosis).where(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,

@@ -20,7 +20,7 @@ from db import Database
 from db.models import Case, Diagnosis, Study
 
 from .claims import (claim_batch, claim_diagnosis, diagnosis_heartbeat, fail_batch, fail_diagnosis, heartbeat, release,
-                     release_diagnosis, requeue_expired, retry_or_fail, requeue_expired_diagnoses, requeue_orphan_diagnoses,
+                     release_diagnosis, requeue_expired, retry_or_fail, retry_or_fail_diagnosis, requeue_expired_diagnoses, requeue_orphan_diagnoses,
                      requeue_orphans, serve_from_cache, write_diagnosis, write_results)
 from .engine_process import EngineDied, EngineError
 from .registry import Registry
@@ -236,9 +236,11 @@ class Worker:
             result, files, report_error = out
             error = None
         except Exception as exc:
-            result, error = None, _reason(exc)
+            result, error, died = None, _reason(exc), isinstance(exc, EngineDied)
             if not self._stop.is_set():
                 log.error("diagnosis %s failed: %s\n%s", d.id, error, traceback.format_exc())
+        else:
+            died = False
         finally:
             done.set()
             beat.join()
@@ -248,6 +250,12 @@ class Worker:
             if result is None and self._stop.is_set():  # shut down mid-run: not the diagnosis' fault
                 release_diagnosis(session, d.id, token)
                 log.info("released diagnosis %s back to the queue on shutdown", d.id)
+            elif result is None and died:  # as for cases: run again under the attempt limit
+                if retry_or_fail_diagnosis(session, d.id, token, error, self.settings.max_attempts, wall):
+                    self.stats.requeued += 1
+                else:
+                    self.stats.diagnoses_failed += 1
+                self.stats.last_error = error
             elif result is None:
                 fail_diagnosis(session, d.id, token, error, wall)
                 self.stats.diagnoses_failed += 1

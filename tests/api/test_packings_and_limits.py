@@ -193,3 +193,16 @@ def test_a_diagnosis_may_not_name_a_packing_path(client, tmp_path):
                                         "options": {"fixed": {"packing": str(tmp_path / "secret.csv")}}})
     assert r.status_code == 422 and SECRET not in r.text, r.text
     assert ["body", "options", "fixed", "packing"] in [e["loc"] for e in r.json()["detail"]]
+
+
+@pytest.mark.parametrize("base,loc,words", [
+    ({"particles": 1.5}, ["body", "base", "particles"], "whole number"),
+    ({"particles": 2400}, ["body", "base", "particles"], "153 % of the"),  # discs covering 153 % of the box
+])
+def test_nonsense_counts_are_a_422_naming_the_parameter(settings, base, loc, words):
+    with make_client(settings) as c:
+        r = post(c, {"scenario": "compression", "base": base})
+        assert r.status_code == 422, r.text
+        (err,) = r.json()["detail"]
+        assert err["loc"] == loc and words in err["msg"], err
+        assert stored(c) == 0
