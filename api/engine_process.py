@@ -5,7 +5,7 @@ request over a pipe; it reports progress through a shared double. It runs at a l
 priority (nice +5) so that, on a small machine, HTTP requests are served first. A crash
 in the child (a segfault in a kernel, a kill) gives that batch back to the worker, which runs its
 cases again under the attempt limit (:class:`EngineDied`), and the next batch starts a new child.
-The child ends with its parent (it is killed when the worker dies, even mid-batch).
+The child ends with its parent (within a second of the worker's death, even mid-batch).
 
 A diagnosis (one long job of many batches) runs in the same child: the parent names the
 runner (``api.diagnosis:execute``) and the job; the child sends its progress, fraction and
@@ -33,32 +33,20 @@ class EngineDied(RuntimeError):
     verdict, so the worker runs them again, under the attempt limit of an expired lease."""
 
 
-def _die_with_parent(parent: int, every_s: float = 1.0) -> None:
+def _die_with_parent(parent: int, every_s: float = 0.5) -> None:
     """In the child: end when the parent (the worker) ends, even in the middle of a batch.
 
-    On Linux the kernel sends SIGKILL when the parent thread dies (prctl PR_SET_PDEATHSIG);
-    a watchdog thread that polls the parent's pid covers other systems and the moment before
-    the prctl (the parent may have died already).
+    A watchdog thread polls the parent's pid (an orphan is handed to another parent). Not
+    prctl(PR_SET_PDEATHSIG): its signal comes when the parent *thread* that started the child
+    ends, and the children of sub-batches are started from short-lived threads.
     """
-    import signal
-    import sys
-
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-
     def watch():
         while True:
             if os.getppid() != parent:
                 os._exit(1)
             time.sleep(every_s)
 
-    if os.getppid() != parent:
+    if os.getppid() != parent:  # gone before this child got here
         os._exit(1)
     threading.Thread(target=watch, daemon=True, name="gelsweep-parent-watch").start()
 

@@ -123,9 +123,30 @@ def test_the_engine_process_ends_with_its_parent_mid_batch(engine_runs):
         t0 = time.monotonic()
         while alive(child) and time.monotonic() - t0 < 10:
             time.sleep(0.05)
-        gone = not alive(child)
+        gone, took = not alive(child), time.monotonic() - t0
+        print(f"engine process gone {took:.2f} s after its parent")
     finally:
         parent.kill()
         if "child" in locals() and alive(child):
             os.kill(child, signal.SIGKILL)
     assert gone, "the engine process outlived its parent"
+    assert took < 3, took  # the watchdog polls twice a second
+
+
+def test_a_child_started_from_a_thread_that_ended_lives_on(engine_runs):
+    # a sub-batch's child is started from a short-lived thread: the child must follow the
+    # worker process, not that thread (prctl's PR_SET_PDEATHSIG would kill it with the thread)
+    from api.engine_process import EngineProcess
+    from engine import scenarios
+
+    p = EngineProcess(poll_s=0.05)
+    try:
+        t = threading.Thread(target=p._start)
+        t.start()
+        t.join()
+        time.sleep(1.0)
+        sc = scenarios.get("collision")
+        (r,) = p.run("collision", [scenarios.Case("c", sc.validate({}), 0)], "cpu", lambda f, m="": None)
+        assert r.status == "done"
+    finally:
+        p.close()
