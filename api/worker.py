@@ -104,6 +104,7 @@ class Worker:
         case alone over it fails, naming the budget.
         """
         from engine.genesis import BYTES_PER_PARTICLE, memory_bytes, parse_packing
+        from engine.params import ParamError
 
         from .packings import stored_text
 
@@ -118,8 +119,12 @@ class Worker:
                     bad.append((c, "packing: its content is not stored with the study (a packing is uploaded with "
                                    "the study or named from the server's packing folder; paths are not read)"))
                     continue
+                try:
+                    n = len(parse_packing(text)[0])
+                except ParamError as e:  # checked at submission; a store edited by hand may still hold one
+                    bad.append((c, str(e)))
+                    continue
                 inputs[c.id] = {"packing": text}
-                n = len(parse_packing(text)[0])
             else:
                 try:
                     n = int(self.registry.get(c.scenario).implied_particles(dict(c.params)))
