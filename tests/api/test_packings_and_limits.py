@@ -3,8 +3,6 @@ per case, per study and per worker batch. Everything is refused before anything 
 
 from __future__ import annotations
 
-import os
-
 import pytest
 from fastapi.testclient import TestClient
 
