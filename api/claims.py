@@ -191,6 +191,22 @@ def release(session: Session, cases: list[Case], token: str) -> None:
     session.commit()
 
 
+def retry_or_fail(session: Session, cases: list[Case], token: str, error: str, max_attempts: int) -> tuple[int, int]:
+    """Cases whose engine process died: queued again, as after an expired lease, or failed once they
+    have had ``max_attempts`` (their attempt is counted: a case that kills its engine fails in the end).
+    Returns (re-queued, failed)."""
+    ids = [c.id for c in cases]
+    mine = and_(Case.id.in_(ids), Case.claim_token == token)
+    failed = session.execute(update(Case).where(mine, Case.attempts >= max_attempts).values(
+        status=CaseStatus.failed.value, error=f"{error}; {max_attempts} attempts", finished_at=utcnow(),
+        lease_owner=None, claim_token=None)).rowcount
+    n = session.execute(update(Case).where(mine).values(
+        status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)).rowcount
+    refresh_study_status(session, {c.study_id for c in cases})
+    session.commit()
+    return n, failed
+
+
 def fail_batch(session: Session, cases: list[Case], token: str, error: str) -> None:
     session.execute(update(Case).where(Case.id.in_([c.id for c in cases]), Case.claim_token == token).values(
         status=CaseStatus.failed.value, error=error, finished_at=utcnow(), lease_owner=None))
@@ -273,6 +289,22 @@ def fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, 
         status=DiagnosisStatus.failed.value, error=error, finished_at=now, updated_at=now, lease_owner=None,
         wall_time_s=wall_s))
     session.commit()
+
+
+def retry_or_fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, max_attempts: int,
+                            wall_s: float | None = None) -> bool:
+    """A diagnosis whose engine process died: queued again (True) or, after ``max_attempts``, failed."""
+    now = utcnow()
+    mine = and_(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,
+                Diagnosis.status == DiagnosisStatus.running.value)
+    failed = session.execute(update(Diagnosis).where(mine, Diagnosis.attempts >= max_attempts).values(
+        status=DiagnosisStatus.failed.value, error=f"{error}; {max_attempts} attempts", finished_at=now,
+        updated_at=now, lease_owner=None, claim_token=None, wall_time_s=wall_s)).rowcount
+    again = session.execute(update(Diagnosis).where(mine).values(
+        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
+        progress_message="engine process died: queued again", updated_at=now)).rowcount
+    session.commit()
+    return bool(again) and not failed
 
 
 def release_diagnosis(session: Session, diagnosis_id: str, token: str) -> None:

@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
 
 Scalar = float | int | str | bool
 
@@ -37,6 +37,48 @@ class SpecError(ValueError):
         return cls([{"loc": list(loc), "msg": msg, "type": "value_error"}])
 
 
+class LoneSurrogate(ValueError):
+    """A text of the body holds a lone surrogate; ``loc`` is its path in the body (``"<key>"``: a key there)."""
+
+    def __init__(self, loc: list):
+        self.loc = loc
+        super().__init__("text holds a lone surrogate (an escape such as \\ud800 with no pair), which is not Unicode")
+
+
+def lone_surrogate(value: Any, loc: tuple = ()) -> list | None:
+    """The path in ``value`` (keys included) of a text holding a lone surrogate, or None.
+
+    JSON may escape one (``"\\ud800"``) but it is no Unicode character: it can neither be
+    stored nor sent back as UTF-8, so such a body is refused before anything reads it.
+    """
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            return list(loc)
+        return None
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for k, v in items:
+        if isinstance(k, str) and lone_surrogate(k) is not None:
+            return [*loc, "<key>"]
+        where = lone_surrogate(v, (*loc, k))
+        if where is not None:
+            return where
+    return None
+
+
+class UnicodeBody(BaseModel):
+    """A request body whose every text (keys too) is valid Unicode."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _valid_unicode(cls, data: Any) -> Any:
+        where = lone_surrogate(data)
+        if where is not None:
+            raise LoneSurrogate(where)
+        return data
+
+
 class RangeAxis(BaseModel):
     """``num`` evenly spaced values from ``start`` to ``stop``, both included (units of the parameter)."""
 
@@ -46,18 +88,21 @@ class RangeAxis(BaseModel):
     num: StrictInt
 
 
-class StudySpec(BaseModel):
+class StudySpec(UnicodeBody):
     """A parametric study; parameter values in SI units (see ``GET /scenarios``)."""
 
     model_config = ConfigDict(extra="forbid")
 
-    scenario: str = Field(description="scenario name, from GET /scenarios")
+    scenario: str = Field(min_length=1, max_length=100, description="scenario name, from GET /scenarios")
     name: str = Field("", max_length=200)
     base: dict[str, Any] = Field(default_factory=dict, description="parameters shared by every case")
     sweep: dict[str, Any] = Field(default_factory=dict, description="axis name → list of values or {start, stop, num}")
     combine: Literal["grid", "zip"] = "grid"
     seeds: Annotated[StrictInt, Field(ge=1, le=1000)] = 1
     tags: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(default_factory=list)
+    packings: dict[str, str] = Field(default_factory=dict, description="packing name → its CSV text (columns x,y,r "
+                                     "[m]); a case's `packing` parameter names one (or a file of the server's packing "
+                                     "folder, where the operator configured one); stored with the study")
 
 
 @dataclass
@@ -111,7 +156,12 @@ def axis_values(name: str, raw: Any) -> list:
         start, stop, num = _range_axis(name, raw)
         if num == 1:
             return [start]
-        return [start + (stop - start) * i / (num - 1) for i in range(num)]
+        # start + (stop - start)·i/(num - 1) rounds past the end point (0.2 → 1.0 in 4 steps gave
+        # 1.0000000000000002, over the bound of cor): the ends are given exactly and the inner
+        # values are held between them
+        lo, hi = min(start, stop), max(start, stop)
+        inner = [min(hi, max(lo, start + (stop - start) * i / (num - 1))) for i in range(1, num - 1)]
+        return [start, *inner, stop]
     if isinstance(raw, list):
         if not raw:
             raise SpecError.at(loc, "empty axis; give at least one value")
@@ -161,7 +211,7 @@ def expand(spec: StudySpec, scenario, max_cases: int) -> list[CaseSpec]:
         except Exception as exc:  # engine.params.ParamError: .field, .reason
             field = getattr(exc, "field", None)
             reason = getattr(exc, "reason", str(exc))
-            loc = _locate(field, origin, spec)
+            loc = locate(field, origin, spec)
             if tuple(loc) not in seen:
                 seen.add(tuple(loc))
                 errors.append({"loc": loc, "msg": reason, "type": "value_error"})
@@ -175,7 +225,7 @@ def expand(spec: StudySpec, scenario, max_cases: int) -> list[CaseSpec]:
     return cases
 
 
-def _locate(field: str | None, origin: dict[str, int], spec: StudySpec) -> list:
+def locate(field: str | None, origin: dict[str, int], spec: StudySpec) -> list:
     if field in origin:
         return ["sweep", field, origin[field]]  # index of the value in its axis (list or range)
     if field in spec.base:
@@ -195,7 +245,7 @@ class MeasuredUpload(BaseModel):
     source: str = Field("upload", max_length=200, description="a name for messages and the report (the file name)")
 
 
-class DiagnosisRequest(BaseModel):
+class DiagnosisRequest(UnicodeBody):
     """A diagnosis: measured curves and the options of the analysis (see engine.diagnosis.DiagnosisOptions)."""
 
     model_config = ConfigDict(extra="forbid")

@@ -17,12 +17,12 @@ import traceback
 from dataclasses import dataclass, field
 
 from db import Database
-from db.models import Case, Diagnosis
+from db.models import Case, Diagnosis, Study
 
 from .claims import (claim_batch, claim_diagnosis, diagnosis_heartbeat, fail_batch, fail_diagnosis, heartbeat, release,
-                     release_diagnosis, requeue_expired, requeue_expired_diagnoses, requeue_orphan_diagnoses,
+                     release_diagnosis, requeue_expired, retry_or_fail, retry_or_fail_diagnosis, requeue_expired_diagnoses, requeue_orphan_diagnoses,
                      requeue_orphans, serve_from_cache, write_diagnosis, write_results)
-from .engine_process import EngineError
+from .engine_process import EngineDied, EngineError
 from .registry import Registry
 from .settings import Settings
 
@@ -33,7 +33,7 @@ log = logging.getLogger("gelsweep.worker")
 
 def _reason(exc: Exception) -> str:
     """``"Type: message"``; an error from the engine child already reads so (not "RuntimeError: Type: ...")."""
-    return str(exc) if isinstance(exc, EngineError) else f"{type(exc).__name__}: {exc}"
+    return str(exc) if isinstance(exc, (EngineError, EngineDied)) else f"{type(exc).__name__}: {exc}"
 
 
 @dataclass
@@ -89,13 +89,71 @@ class Worker:
                 token = cases[0].claim_token
                 todo = serve_from_cache(session, cases, token)
                 self.stats.cases_cached += len(cases) - len(todo)
+                todo, inputs = self._prepare(session, todo, token)
         if not cases:
             self._run_diagnosis(diagnosis)
         elif todo:
-            self._run(todo, token)
+            self._run(todo, token, inputs)
         return True
 
-    def _run(self, cases: list[Case], token: str) -> None:
+    def _prepare(self, session, cases: list[Case], token: str) -> tuple[list[Case], dict[str, dict]]:
+        """The cases to run now and their engine inputs (packing texts stored with their studies).
+
+        A case whose packing is not stored fails (the engine is never given a path from the
+        store); cases beyond the memory budget go back to the queue for the next batch, and a
+        case alone over it fails, naming the budget.
+        """
+        from engine.genesis import BYTES_PER_PARTICLE, memory_bytes, parse_packing
+        from engine.params import ParamError
+
+        from .packings import stored_text
+
+        specs, inputs, keep, bad, counts = {}, {}, [], [], []
+        for c in cases:
+            label = c.params.get("packing") if isinstance(c.params.get("packing"), str) else ""
+            if label:
+                if c.study_id not in specs:
+                    specs[c.study_id] = session.get(Study, c.study_id).spec or {}
+                text = stored_text(specs[c.study_id], label)
+                if text is None:
+                    bad.append((c, "packing: its content is not stored with the study (a packing is uploaded with "
+                                   "the study or named from the server's packing folder; paths are not read)"))
+                    continue
+                try:
+                    n = len(parse_packing(text)[0])
+                except ParamError as e:  # checked at submission; a store edited by hand may still hold one
+                    bad.append((c, str(e)))
+                    continue
+                inputs[c.id] = {"packing": text}
+            else:
+                try:
+                    n = int(self.registry.get(c.scenario).implied_particles(dict(c.params)))
+                except Exception:  # an unknown scenario fails in the engine, with its own reason
+                    n = 0
+            keep.append(c)
+            counts.append(n)
+        budget, run, used = self.settings.worker_memory_bytes, [], 0
+        for c, n in zip(keep, counts):
+            need = memory_bytes(n)
+            if need > budget:
+                bad.append((c, f"needs about {need / 2**30:.1f} GiB ({n} particles at {BYTES_PER_PARTICLE} bytes), over "
+                               f"this worker's memory budget of {budget / 2**30:.1f} GiB (GELSWEEP_WORKER_MEMORY_BYTES)"))
+            elif run and used + need > budget:
+                break
+            else:
+                run.append(c)
+                used += need
+        later = [c for c in keep if c not in run and all(c is not b for b, _ in bad)]
+        if later:
+            release(session, later, token)
+            log.info("memory budget: %d cases back to the queue for a later batch", len(later))
+        for c, why in bad:
+            fail_batch(session, [c], token, why)
+            self.stats.cases_failed += 1
+            self.stats.last_error = why
+        return run, inputs
+
+    def _run(self, cases: list[Case], token: str, inputs: dict[str, dict] | None = None) -> None:
         from engine.scenarios import Case as EngineCase
 
         if self._stop.is_set():  # stopped between the claim and the run: give the batch back unrun
@@ -111,7 +169,8 @@ class Worker:
         self.stats.busy = True
         try:
             name = cases[0].scenario
-            batch = [EngineCase(id=c.id, params=dict(c.params), seed=c.seed) for c in cases]
+            batch = [EngineCase(id=c.id, params=dict(c.params), seed=c.seed, inputs=(inputs or {}).get(c.id, {}))
+                     for c in cases]
             log.info("running %d %s cases on %s", len(batch), name, self.settings.device)
             report = lambda f, msg="": progress.__setitem__("f", float(f))  # noqa: E731
             if self._engine is not None:
@@ -120,9 +179,11 @@ class Worker:
                 results = self.registry.get(name).run(batch, device=self.settings.device, progress=report)
             error = None
         except Exception as exc:
-            results, error = None, _reason(exc)
+            results, error, died = None, _reason(exc), isinstance(exc, EngineDied)
             if not self._stop.is_set():
                 log.error("batch failed: %s\n%s", error, traceback.format_exc())
+        else:
+            died = False
         finally:
             done.set()
             beat.join()
@@ -133,6 +194,13 @@ class Worker:
             if results is None and self._stop.is_set():  # shut down mid-batch: not the cases' fault
                 release(session, cases, token)
                 log.info("released %d cases back to the queue on shutdown", len(cases))
+            elif results is None and died:  # not the cases' verdict: they run again, as after a lost lease
+                again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)
+                self.stats.requeued += again
+                self.stats.cases_failed += failed
+                self.stats.last_error = error
+                log.warning("engine process died: %d cases queued again, %d failed after %d attempts", again, failed,
+                            self.settings.max_attempts)
             elif results is None:
                 fail_batch(session, cases, token, error)
                 self.stats.cases_failed += len(cases)
@@ -173,9 +241,11 @@ class Worker:
             result, files, report_error = out
             error = None
         except Exception as exc:
-            result, error = None, _reason(exc)
+            result, error, died = None, _reason(exc), isinstance(exc, EngineDied)
             if not self._stop.is_set():
                 log.error("diagnosis %s failed: %s\n%s", d.id, error, traceback.format_exc())
+        else:
+            died = False
         finally:
             done.set()
             beat.join()
@@ -185,6 +255,12 @@ class Worker:
             if result is None and self._stop.is_set():  # shut down mid-run: not the diagnosis' fault
                 release_diagnosis(session, d.id, token)
                 log.info("released diagnosis %s back to the queue on shutdown", d.id)
+            elif result is None and died:  # as for cases: run again under the attempt limit
+                if retry_or_fail_diagnosis(session, d.id, token, error, self.settings.max_attempts, wall):
+                    self.stats.requeued += 1
+                else:
+                    self.stats.diagnoses_failed += 1
+                self.stats.last_error = error
             elif result is None:
                 fail_diagnosis(session, d.id, token, error, wall)
                 self.stats.diagnoses_failed += 1
