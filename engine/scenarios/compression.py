@@ -14,6 +14,7 @@ import numpy as np
 import warp as wp
 
 from .. import kernels_contact as kc
+from .. import snapshots
 from ..kernels_genesis import genesis_phase, start_test_law, unbalanced_force_ratio
 from ..kernels_sampling import track_largest_overlap
 from ..solver import restart_wall_at_height
@@ -405,7 +406,12 @@ class CompressionBatch:
         W = len(self.worlds)
         cfg_i = self.cfg_i
 
+        # snapshots (when asked) at the curve's sample points: their count is state_i[:, 2]
+        snap = snapshots.recorder_for(self.batch, [w.case.id for w in self.worlds], lambda: self.state_i.numpy()[:, 2])
+
         def report(status):
+            if snap is not None:
+                snap.poll()
             if progress is None:
                 return
             st = self.state_i.numpy()
@@ -413,8 +419,10 @@ class CompressionBatch:
             progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
 
         chunk = 200 if self.device == "cpu" else 1000
-        wall = self.sim.run(self.max_steps, chunk=chunk, progress=report)
+        wall = self.sim.run(self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None)
         self.track_overlap()  # and the state each world stopped in
+        if snap is not None:
+            snap.finish()
         return wall
 
     def track_overlap(self) -> None:

@@ -45,6 +45,7 @@ import math
 import numpy as np
 import warp as wp
 
+from .. import snapshots
 from ..contact import particle_mass
 from ..genesis import jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
@@ -355,7 +356,12 @@ class ExtrusionBatch:
         W = len(self.worlds)
         cfg_i = self.cfg_i
 
+        # snapshots (when asked) at the force samples: their count is state_i[:, 2]
+        snap = snapshots.recorder_for(self.batch, [w.case.id for w in self.worlds], lambda: self.state_i.numpy()[:, 2])
+
         def report(status):
+            if snap is not None:
+                snap.poll()
             if progress is None:
                 return
             st = self.state_i.numpy()
@@ -363,7 +369,10 @@ class ExtrusionBatch:
             progress(float(frac.mean()), f"extrusion: {int(np.count_nonzero(status))}/{W} worlds finished")
 
         chunk = 200 if self.device == "cpu" else 1000
-        return self.sim.run(self.max_steps, chunk=chunk, progress=report)
+        wall = self.sim.run(self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None)
+        if snap is not None:
+            snap.finish()
+        return wall
 
     def collect(self, wall: float) -> list[dict]:
         from ..kernels_sampling import force_chain_ratio

@@ -25,13 +25,15 @@ def _init(share) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the children
 
 
-def _run_group(scenario: str, k: int, cases: list[Case]) -> list[CaseResult]:  # in a child
+def _run_group(scenario: str, k: int, cases: list[Case], snaps=None) -> list[CaseResult]:  # in a child
+    from .. import snapshots
     from . import get
 
     def report(frac: float, msg: str = "") -> None:
         _share[k] = float(frac)
 
-    out = get(scenario).run(cases, device="cpu", progress=report)
+    with snapshots.recording(snaps):  # the parent's request, if any: a spawned child starts without it
+        out = get(scenario).run(cases, device="cpu", progress=report)
     _share[k] = 1.0
     return out
 
@@ -51,6 +53,7 @@ def run_split(scenario: str, cases: list[Case], device: str, jobs: int = 1, prog
     sub-batch's cases. A script that calls this with ``jobs`` > 1 needs the
     ``if __name__ == "__main__":`` guard of spawned processes.
     """
+    from .. import snapshots
     from . import get
 
     groups = deal(len(cases), jobs if device == "cpu" else 1)
@@ -61,7 +64,7 @@ def run_split(scenario: str, cases: list[Case], device: str, jobs: int = 1, prog
     results: list[CaseResult | None] = [None] * len(cases)
     pool = ProcessPoolExecutor(len(groups), mp_context=ctx, initializer=_init, initargs=(share,))
     try:
-        futures = {pool.submit(_run_group, scenario, k, [cases[i] for i in g]): k for k, g in enumerate(groups)}
+        futures = {pool.submit(_run_group, scenario, k, [cases[i] for i in g], snapshots.active()): k for k, g in enumerate(groups)}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
