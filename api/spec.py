@@ -1,189 +1,26 @@
-"""Study specs: what a client submits, and its expansion into validated cases.
-
-A spec names a scenario, ``base`` parameters, ``sweep`` axes and how they combine::
-
-    scenario: compression
-    base: {particles: 150}
-    sweep:
-      cor: [0.2, 0.4, 0.6, 0.8, 1.0]          # a list of values
-      friction: {start: 0.0, stop: 0.5, num: 3}  # or a linear range (num points, ends included)
-    combine: grid        # grid (every combination) | zip (axes side by side, equal lengths)
-    seeds: 2             # random packings per parameter set: seeds 0..seeds-1
+"""Study specs: their model and expansion live in ``engine.spec`` (the CLI runs the same specs);
+here the service's own request bodies beside them.
 
 Errors are :class:`SpecError` with the field's path (``["sweep", "cor", 2]``) and reason.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
-from dataclasses import dataclass
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt
+from pydantic import BaseModel, ConfigDict, Field
 
-Scalar = float | int | str | bool
-
-
-class SpecError(ValueError):
-    """A rejected spec: ``errors`` is a list of ``{"loc": [...], "msg": ...}`` (paths into the body)."""
-
-    def __init__(self, errors: list[dict]):
-        self.errors = errors
-        super().__init__("; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in errors))
-
-    @classmethod
-    def at(cls, loc: list, msg: str) -> "SpecError":
-        return cls([{"loc": list(loc), "msg": msg, "type": "value_error"}])
-
-
-class RangeAxis(BaseModel):
-    """``num`` evenly spaced values from ``start`` to ``stop``, both included (units of the parameter)."""
-
-    model_config = ConfigDict(extra="forbid")
-    start: float
-    stop: float
-    num: StrictInt
-
-
-class StudySpec(BaseModel):
-    """A parametric study; parameter values in SI units (see ``GET /scenarios``)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    scenario: str = Field(description="scenario name, from GET /scenarios")
-    name: str = Field("", max_length=200)
-    base: dict[str, Any] = Field(default_factory=dict, description="parameters shared by every case")
-    sweep: dict[str, Any] = Field(default_factory=dict, description="axis name → list of values or {start, stop, num}")
-    combine: Literal["grid", "zip"] = "grid"
-    seeds: Annotated[StrictInt, Field(ge=1, le=1000)] = 1
-    tags: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(default_factory=list)
-
-
-@dataclass
-class CaseSpec:
-    """One expanded case: full validated parameters, its seed and where each swept value came from."""
-
-    params: dict[str, Any]
-    seed: int
-    origin: dict[str, int]  # axis name → index of its value in that axis
-
-
-def _finite(v: float | int) -> bool:
-    try:
-        return math.isfinite(v)  # an int too large for a float raises OverflowError
-    except OverflowError:
-        return False
-
-
-def _range_axis(name: str, raw: dict) -> tuple[float, float, int]:
-    """A validated ``{start, stop, num}`` axis as (start, stop, num)."""
-    loc = ["sweep", name]
-    unknown = sorted(set(raw) - {"start", "stop", "num"})
-    if unknown:
-        raise SpecError.at(loc + [unknown[0]], "unknown key; a range is {start, stop, num}")
-    for key in ("start", "stop", "num"):
-        if key not in raw:
-            raise SpecError.at(loc + [key], "missing; a range is {start, stop, num}")
-    for key in ("start", "stop"):
-        v = raw[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
-            raise SpecError.at(loc + [key], f"expected a finite number, got {v!r}")
-    num = raw["num"]
-    if isinstance(num, bool) or not isinstance(num, int):
-        raise SpecError.at(loc + ["num"], f"expected a whole number, got {num!r}")
-    if num < 1:
-        raise SpecError.at(loc + ["num"], f"must be >= 1 (an axis needs at least one value); got {num}")
-    return float(raw["start"]), float(raw["stop"]), num
-
-
-def axis_length(name: str, raw: Any) -> int:
-    """Number of values of one sweep axis, without listing a range's values."""
-    if isinstance(raw, dict):
-        return _range_axis(name, raw)[2]
-    return len(axis_values(name, raw))
-
-
-def axis_values(name: str, raw: Any) -> list:
-    """The values of one sweep axis; SpecError with the path on a bad axis."""
-    loc = ["sweep", name]
-    if isinstance(raw, dict):
-        start, stop, num = _range_axis(name, raw)
-        if num == 1:
-            return [start]
-        return [start + (stop - start) * i / (num - 1) for i in range(num)]
-    if isinstance(raw, list):
-        if not raw:
-            raise SpecError.at(loc, "empty axis; give at least one value")
-        for i, v in enumerate(raw):
-            if not isinstance(v, (int, float, str, bool)):
-                raise SpecError.at(loc + [i], f"expected a number, text or boolean, got {type(v).__name__}")
-        return list(raw)
-    raise SpecError.at(loc, f"expected a list of values or {{start, stop, num}}, got {type(raw).__name__}")
-
-
-def count_cases(spec: StudySpec) -> int:
-    """Number of cases the spec expands to (seeds included), without expanding it."""
-    lengths = [axis_length(n, a) for n, a in spec.sweep.items()]  # a range's num is not listed: {num: 1e12} is cheap
-    if spec.combine == "zip" and len(set(lengths)) > 1:
-        desc = ", ".join(f"{n}: {k}" for n, k in zip(spec.sweep, lengths))
-        raise SpecError.at(["sweep"], f"zip needs axes of equal length; got {desc}")
-    if not lengths:
-        combos = 1
-    elif spec.combine == "zip":
-        combos = lengths[0]
-    else:
-        combos = math.prod(lengths)
-    return combos * spec.seeds
-
-
-def expand(spec: StudySpec, scenario, max_cases: int) -> list[CaseSpec]:
-    """Validate ``spec`` against ``scenario`` and list its cases (grid order: last axis fastest)."""
-    overlap = sorted(set(spec.base) & set(spec.sweep))
-    if overlap:
-        raise SpecError.at(["sweep", overlap[0]], "also given in base; a parameter is either fixed or swept")
-    n = count_cases(spec)
-    if n > max_cases:
-        raise SpecError.at(["sweep"], f"study has {n} cases (seeds included); the limit is {max_cases} (GELSWEEP_MAX_CASES)")
-    axes = {name: axis_values(name, raw) for name, raw in spec.sweep.items()}
-    names = list(axes)
-    if spec.combine == "zip" and names:
-        index_sets = [tuple([i] * len(names)) for i in range(len(axes[names[0]]))]
-    else:
-        index_sets = list(itertools.product(*(range(len(axes[a])) for a in names)))
-    cases, errors, seen = [], [], set()
-    for idx in index_sets:
-        origin = dict(zip(names, idx))
-        values = dict(spec.base)
-        values.update({a: axes[a][i] for a, i in origin.items()})
-        try:
-            params = scenario.validate(values)
-        except Exception as exc:  # engine.params.ParamError: .field, .reason
-            field = getattr(exc, "field", None)
-            reason = getattr(exc, "reason", str(exc))
-            loc = _locate(field, origin, spec)
-            if tuple(loc) not in seen:
-                seen.add(tuple(loc))
-                errors.append({"loc": loc, "msg": reason, "type": "value_error"})
-            if len(errors) >= 20:
-                break
-            continue
-        for seed in range(spec.seeds):
-            cases.append(CaseSpec(params=params, seed=seed, origin=origin))
-    if errors:
-        raise SpecError(errors)
-    return cases
-
-
-def _locate(field: str | None, origin: dict[str, int], spec: StudySpec) -> list:
-    if field in origin:
-        return ["sweep", field, origin[field]]  # index of the value in its axis (list or range)
-    if field in spec.base:
-        return ["base", field]
-    if field is None:
-        return ["base"]
-    # a cross-field check on a default value, or an unknown name: point at base.<field>
-    return ["base", field]
+from engine.spec import (  # noqa: F401  (the service's names for them)
+    CaseSpec,
+    RangeAxis,
+    Scalar,
+    SpecError,
+    StudySpec,
+    axis_length,
+    axis_values,
+    count_cases,
+    expand,
+)
 
 
 class MeasuredUpload(BaseModel):

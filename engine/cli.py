@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -139,6 +140,67 @@ def _check_device(device: str) -> None:
             sys.exit(EXIT_BAD_INPUT)
 
 
+# measured throughput [particle-steps/s] (docs/performance.md): one CPU core, and an H100 by the
+# batch's particles (log-log between the measured sizes); a dry run's time is their quotient
+CPU_RATE = 6.0e6
+CUDA_RATES = ((1021, 2.33e7), (16336, 3.50e8), (261376, 2.22e9), (1045504, 2.89e9))
+
+
+def _cuda_rate(particles: int) -> float:
+    import numpy as np
+
+    n, r = np.log([p for p, _ in CUDA_RATES]), np.log([q for _, q in CUDA_RATES])
+    return float(np.exp(np.interp(np.log(max(particles, 1)), n, r)))
+
+
+def _spec_cases(path: Path):
+    """(scenario, cases, swept axes) of a spec file, as the service expands it."""
+    from . import scenarios
+    from .spec import expand, load_spec_file
+
+    spec = load_spec_file(path)
+    try:
+        sc = scenarios.get(spec.scenario)
+    except scenarios.UnknownScenario as e:
+        from .spec import SpecError
+
+        raise SpecError.at(["scenario"], str(e)) from None
+    from .scenarios import Case
+
+    expanded = expand(spec, sc, max_cases=1_000_000)
+    return sc, [Case(f"{k:04d}", c.params, c.seed) for k, c in enumerate(expanded)], list(spec.sweep)
+
+
+JOURNAL = "cases.jsonl"
+
+
+def _journal_line(r) -> str:
+    # Python's JSON: NaN stays NaN (summary.json, the strict one, writes null), floats round-trip exactly
+    return json.dumps(r.to_dict(), default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)) + "\n"
+
+
+def _read_journal(out: Path, cases) -> dict:
+    """Finished results in ``out``'s journal by case id; exits 2 if one was run with other inputs."""
+    from .scenarios import CaseResult
+
+    path = out / JOURNAL
+    if not path.exists():
+        return {}
+    by_id = {c.id: c for c in cases}
+    kept = {}
+    for line in path.read_text().splitlines():
+        try:
+            d = json.loads(line)
+        except ValueError:
+            continue  # the line a kill cut short: that case runs again
+        c = by_id.get(d.get("id"))
+        if c is None or json.dumps(plain(c.params), sort_keys=True) != json.dumps(plain(d["params"]), sort_keys=True) or c.seed != d["seed"]:
+            click.echo(f"error: parameter resume: case {d.get('id')} in {path} was run with other inputs than this sweep's; use another --out", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        kept[c.id] = CaseResult(**d)
+    return kept
+
+
 @main.command("run")
 @click.argument("scenario")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="fix a parameter (repeatable)")
@@ -147,46 +209,115 @@ def _check_device(device: str) -> None:
 @click.option("--first-seed", default=0, show_default=True, type=int, help="seed of the first packing")
 @click.option("--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batch runs")
 @jobs_option
-@click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="output folder")
+@click.option("--chunk", default=0, type=click.IntRange(0, None), metavar="N",
+              help="cases per batch; each batch's results are written to OUT as it finishes (default: --jobs on cpu, every case in one batch on cuda)")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), help="output folder (required unless --dry-run)")
+@click.option("--resume", is_flag=True, help="keep the cases OUT already holds (an interrupted run's) and run only the rest")
+@click.option("--snapshots", default=0, type=click.IntRange(0, None), metavar="N",
+              help="write each case's particles as VTK (OUT/snapshots/case_ID/particles.pvd) every N curve samples, and an animation of the first case; 0: none")
+@click.option("--dry-run", is_flag=True, help="print the cases, their particle counts and an estimate of steps and time; run nothing")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet):
-    """Run every case of SCENARIO's sweep as ONE batch (on CPU, --jobs sub-batches side by side); write summary.json, CSVs and plots to OUT."""
+def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out, resume, snapshots, dry_run, quiet):
+    """Run SCENARIO's sweep (or the study spec SCENARIO.yaml, as `gelsweep submit` sends it) in batches
+    (on CPU, --jobs sub-batches side by side); write summary.json, CSVs and plots to OUT."""
     from . import scenarios
 
-    try:
-        sc = scenarios.get(scenario)
-    except scenarios.UnknownScenario as e:
-        raise click.UsageError(str(e)) from None
-    set_map = dict(_split_assign(s, "--set") for s in sets)
-    sweep_axes = []
-    for s in sweeps:
-        n, v = _split_assign(s, "--sweep")
-        sweep_axes.append((n, [x.strip() for x in v.split(",") if x.strip()]))
-    try:
-        cases = expand_cli_cases(sc, set_map, sweep_axes, seeds, first_seed)
-    except ParamError as e:
-        click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
+    ctx = click.get_current_context()
+    as_spec = scenario.endswith((".yaml", ".yml", ".json")) or Path(scenario).is_file()
+    if as_spec:
+        given = [n for n in ("sets", "sweeps", "seeds", "first_seed") if ctx.get_parameter_source(n) == click.core.ParameterSource.COMMANDLINE]
+        if given:
+            opt = {"sets": "set", "sweeps": "sweep", "seeds": "seeds", "first_seed": "first-seed"}[given[0]]
+            click.echo(f"error: parameter {opt}: a spec file gives the cases (base, sweep, seeds); change them in {scenario}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        from .spec import SpecError
+
+        try:
+            sc, cases, swept = _spec_cases(Path(scenario))
+        except FileNotFoundError:
+            click.echo(f"error: spec: no file {scenario}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        except SpecError as e:
+            first = e.errors[0]
+            where = ".".join(map(str, first["loc"])) or "file"
+            click.echo(f"error: spec {where}: {first['msg']}" + (f" (and {len(e.errors) - 1} more)" if len(e.errors) > 1 else ""), err=True)
+            sys.exit(EXIT_BAD_INPUT)
+    else:
+        try:
+            sc = scenarios.get(scenario)
+        except scenarios.UnknownScenario as e:
+            raise click.UsageError(str(e)) from None
+        set_map = dict(_split_assign(s, "--set") for s in sets)
+        sweep_axes = []
+        for s in sweeps:
+            n, v = _split_assign(s, "--sweep")
+            sweep_axes.append((n, [x.strip() for x in v.split(",") if x.strip()]))
+        try:
+            cases = expand_cli_cases(sc, set_map, sweep_axes, seeds, first_seed)
+        except ParamError as e:
+            click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        swept = [n for n, _ in sweep_axes]
+    if out is None and not dry_run:
+        click.echo("error: parameter out: an output folder is required (--out DIR), except with --dry-run", err=True)
         sys.exit(EXIT_BAD_INPUT)
-    _check_device(device)
+    if resume and out is None:
+        click.echo("error: parameter resume: needs --out, the folder of the run to resume", err=True)
+        sys.exit(EXIT_BAD_INPUT)
     _check_jobs(device, jobs)
+    size = chunk or (jobs if device == "cpu" else len(cases))
+    if dry_run:
+        _dry_run(sc, cases, swept, device, jobs, size)
+        return
+    _check_device(device)
+    kept = _read_journal(out, cases) if resume else {}
+    todo = [c for c in cases if c.id not in kept]
+    out.mkdir(parents=True, exist_ok=True)
+    journal = (out / JOURNAL).open("a" if resume else "w")
+    from . import snapshots as snap
     from .scenarios.parallel import deal, run_split
 
-    n_groups = len(deal(len(cases), jobs))
-    where = "one batch" if n_groups == 1 else f"{n_groups} sub-batches side by side"
-    click.echo(f"{sc.name}: {len(cases)} case(s) in {where} on {device}", err=True)
+    chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+    n_groups = max((len(deal(len(ch), jobs)) for ch in chunks), default=1)
+    where = "batches" if len(chunks) > 1 else "one batch"
+    if n_groups > 1:
+        where += f" of {n_groups} sub-batches side by side"
+    resumed = f" ({len(kept)} kept from {out})" if resume else ""
+    click.echo(f"{sc.name}: {len(todo)} case(s){resumed} in {where} on {device}", err=True)
     from tqdm import tqdm
 
     bar = tqdm(total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr)
 
-    def progress(frac: float, msg: str) -> None:
-        bar.n = int(1000 * min(max(frac, 0.0), 1.0))
-        bar.set_postfix_str(msg, refresh=False)
-        bar.refresh()
+    def progress_of(k: int):
+        def progress(frac: float, msg: str) -> None:
+            bar.n = int(1000 * (k + min(max(frac, 0.0), 1.0)) / max(len(chunks), 1))
+            bar.set_postfix_str(msg, refresh=False)
+            bar.refresh()
 
-    results = run_split(sc.name, cases, device, jobs, progress)
-    progress(1.0, "done")
+        return progress
+
+    request = snap.SnapshotRequest(snapshots, out / "snapshots") if snapshots else None
+    try:
+        with snap.recording(request):
+            for k, ch in enumerate(chunks):
+                # batch invariance: a case's result is the same in whichever chunk it runs
+                for r in run_split(sc.name, ch, device, jobs, progress_of(k)):
+                    kept[r.id] = r
+                    journal.write(_journal_line(r))
+                journal.flush()
+                os.fsync(journal.fileno())
+    except KeyboardInterrupt:
+        bar.close()
+        journal.close()
+        click.echo(f"interrupted: {len(kept)} of {len(cases)} case(s) kept in {out / JOURNAL}; run again with --resume for the rest", err=True)
+        sys.exit(130)
+    journal.close()
+    progress_of(len(chunks))(0.0, "done")
     bar.close()
-    write_outputs(sc, results, out, [n for n, _ in sweep_axes])
+    results = [kept[c.id] for c in cases]
+    write_outputs(sc, results, out, swept)
+    if request is not None:
+        _animate_first(request, results)
     n_fail = sum(r.status != "done" for r in results)
     click.echo(f"wrote {out}/summary.json ({len(results) - n_fail} done, {n_fail} failed)", err=True)
     for r in results:
@@ -194,6 +325,52 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, out, quiet)
             click.echo(f"  case {r.id} failed: {r.error}", err=True)
     if n_fail:
         sys.exit(EXIT_CASES_FAILED)
+
+
+def _animate_first(request, results) -> None:
+    """An animation of the first case that has snapshots (GIF, or MP4 where ffmpeg is)."""
+    from . import snapshots as snap
+
+    for r in results:
+        pvd = snap.case_folder(request.folder, r.id) / "particles.pvd"
+        if pvd.exists():
+            path = snap.animate(pvd, pvd.parent / "animation")
+            click.echo(f"snapshots in {request.folder}; animation of case {r.id}: {path}", err=True)
+            return
+
+
+def _dry_run(sc, cases, swept, device, jobs, size) -> None:
+    """The cases with their particles and step limits, and the time those would take at most."""
+    rows, total_ps, chunk_ps, chunk_n = [], 0, [], []
+    for k, c in enumerate(cases):
+        try:
+            n, steps = sc.plan(c)
+        except NotImplementedError:
+            n, steps = None, None
+        except (ParamError, ValueError) as e:
+            rows.append((c, None, None, f"fails: {e}"))
+            continue
+        rows.append((c, n, steps, ""))
+        if n is not None:
+            if k % size == 0:
+                chunk_ps.append(0)
+                chunk_n.append(0)
+            total_ps += n * steps
+            chunk_ps[-1] += n * steps
+            chunk_n[-1] += n
+    click.echo(f"{sc.name}: {len(cases)} case(s), swept: {', '.join(swept) or 'nothing'}")
+    click.echo("case  seed  particles  steps (at most)  " + "  ".join(swept))
+    for c, n, steps, note in rows:
+        vals = "  ".join(f"{c.params[a]}" for a in swept)
+        click.echo(f"{c.id}  {c.seed:4d}  {n if n is not None else '?':>9}  {steps if steps is not None else '?':>15}  {vals}  {note}".rstrip())
+    if device == "cpu":
+        seconds = total_ps / (CPU_RATE * min(jobs, max(size, 1)))
+        how = f"{CPU_RATE:.1e} particle-steps/s per core, {min(jobs, size)} core(s)"
+    else:
+        seconds = sum(ps / _cuda_rate(n) for ps, n in zip(chunk_ps, chunk_n))
+        how = "an H100's measured rate at each batch's size"
+    click.echo(f"at most {total_ps:.3g} particle-steps: about {seconds:.3g} s on {device} at {how} "
+               "(docs/performance.md; a case usually ends well before its step limit)")
 
 
 @main.command("diagnose")

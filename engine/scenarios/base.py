@@ -78,6 +78,17 @@ class Scenario(abc.ABC):
     def run(self, cases: list[Case], device: str = "cpu", progress: ProgressFn | None = None) -> list[CaseResult]:
         """Run ``cases`` as one batch on ``device``; one result per case, in order."""
 
+    def plan(self, case: Case) -> tuple[int, int]:
+        """(particles, step limit) of ``case``'s world from its host-side build, before any
+        device work (``gelsweep run --dry-run``); ParamError/ValueError as ``run`` would fail it."""
+        world = self.build(case)
+        spec = getattr(world, "spec", world)
+        return int(spec.n), int(spec.max_steps or 0)
+
+    def build(self, case: Case):
+        """The host-side world of ``case`` (a WorldSpec, or an object with ``.spec``)."""
+        raise NotImplementedError(f"scenario {self.name} does not describe its worlds before running")
+
     def describe(self) -> dict:
         return {"name": self.name, "description": self.description, "params": [p.describe() for p in self.params]}
 

@@ -157,5 +157,8 @@ class CollisionScenario(Scenario):
     def check(self, p):
         require(p["speed"] > 0, "speed", "must be > 0 m/s")
 
+    def build(self, case):
+        return _build(case)
+
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)

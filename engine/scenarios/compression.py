@@ -617,5 +617,8 @@ class CompressionScenario(Scenario):
         # the specimen at the end (its displacement is at most max_strain × the box height)
         require(p["loading"] != "shear" or p["max_strain"] * p["height"] < 0.5 * p["width"], "max_strain", f"in shear the top platen would move {p['max_strain'] * p['height']:g} m, past its {0.5 * p['width']:g} m overhang, and uncover the specimen")
 
+    def build(self, case):
+        return _build(case)
+
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)

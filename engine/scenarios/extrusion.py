@@ -519,6 +519,9 @@ class ExtrusionScenario(Scenario):
         require(cells <= MAX_CELLS, "radius", f"the domain is {cells} cells of {cell:g} m: too fine for its {hi[0] - lo[0]:g} m × {hi[1] - lo[1]:g} m size")
         require(p["sample_interval"] < p["piston_travel"] / p["piston_speed"], "sample_interval", "must be shorter than the extrusion, piston_travel/piston_speed")
 
+    def build(self, case):
+        return _build(case)
+
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)
 

@@ -279,6 +279,9 @@ class ReposeScenario(Scenario):
         require(p["radius"] * (1 + p["radius_spread"]) * 4 < p["column_width"], "radius", "a column must be at least 4 diameters wide")
         require(p["floor_width"] > p["column_width"], "floor_width", "must be wider than the column")
 
+    def build(self, case):
+        return _build(case)
+
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)
 
