@@ -273,7 +273,9 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
     kept = _read_journal(out, cases) if resume else {}
     todo = [c for c in cases if c.id not in kept]
     out.mkdir(parents=True, exist_ok=True)
-    journal = (out / JOURNAL).open("a" if resume else "w")
+    # written afresh with the kept cases: a line a kill cut short would swallow the next one
+    journal = (out / JOURNAL).open("w")
+    journal.writelines(_journal_line(kept[c.id]) for c in cases if c.id in kept)
     from . import snapshots as snap
     from .scenarios.parallel import deal, run_split
 
