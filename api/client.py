@@ -5,7 +5,9 @@
 >>> sid = c.submit("examples/cor_sweep.yaml")       # a path, a YAML/JSON string or a dict
 >>> c.wait(sid)                                     # progress bar on stderr
 >>> rows = c.results(sid)                           # one dict per case: params and metrics (porosity: the input, porosity_reached: measured)
+>>> df = c.results(sid, as_frame=True)              # pandas, one row per case, units in the column names
 >>> curves = c.curves(sid)                          # case id -> {"strain": [...], "stress_Pa": [...]}
+>>> pts = c.curves(sid, as_frame=True)              # one row per curve point: case_id, strain [-], stress_Pa
 >>> did = c.submit_diagnosis("gel.csv", {"calibrate": {"modulus": [1e3, 1e5]}})   # measured curves: CSV or JSON
 >>> d = c.wait_diagnosis(did, timeout=3600)          # d["result"]["cause"], d["result"]["parameters"], ...
 >>> text = c.diagnosis_curves(did)                  # CSV: test_id, strain [-], measured_Pa, baseline_Pa, extended_Pa
@@ -144,28 +146,41 @@ class Client:
         return self._get(f"/studies/{study_id}/results", format="csv", table=table).text
 
     def results(self, study_id: str, as_frame: bool = False):
-        """One row per case (params and metrics); a pandas DataFrame with ``as_frame=True``.
+        """One row per case (params and metrics); with ``as_frame=True`` a pandas DataFrame, its
+        columns named with their units as in the CSV (``cor [-]``, ``modulus_Pa``; the
+        ``frames`` extra).
 
         A measured quantity has its own name beside its input (``porosity`` and
         ``porosity_reached``, ``particles`` and ``particle_count``: docs/results.md)."""
-        rows = self.table(study_id)["rows"]
+        t = self.table(study_id)
         if as_frame:
-            import pandas as pd  # optional dependency
+            from .frames import table_frame
 
-            return pd.DataFrame(rows)
-        return rows
+            return table_frame(t)
+        return t["rows"]
 
-    def curves(self, study_id: str, table: str = "stress_strain") -> dict[str, dict[str, list]]:
+    def curves(self, study_id: str, table: str = "stress_strain", as_frame: bool = False):
         """Case id → {column: [values]} for one series of every case that has it (a compression
-        case that failed while loading has its curve to the failure; ``results`` gives each status)."""
-        out: dict[str, dict[str, list]] = {}
+        case that failed while loading has its curve to the failure; ``results`` gives each status).
+
+        With ``as_frame=True`` a tidy DataFrame instead: one row per curve point, ``case_id``
+        then the series' columns with their units (``strain [-]``, ``stress_Pa``)."""
         t = self.table(study_id, table)
+        if as_frame:
+            from .frames import table_frame
+
+            return table_frame(t)
+        out: dict[str, dict[str, list]] = {}
         cols = [c["name"] for c in t["columns"] if c["name"] != "case_id"]
         for row in t["rows"]:
             d = out.setdefault(row["case_id"], {c: [] for c in cols})
             for c in cols:
                 d[c].append(row[c])
         return out
+
+    def parquet(self, study_id: str, table: str | None = None) -> bytes:
+        """The results (or a series) table as Parquet bytes (``?format=parquet``)."""
+        return self._get(f"/studies/{study_id}/results", format="parquet", table=table).content
 
     def submit_diagnosis(self, measured: str | Path, options: dict | None = None, format: str | None = None,
                          device: str | None = None) -> str:

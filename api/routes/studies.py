@@ -113,9 +113,10 @@ async def list_cases(study_id: str, session: SessionDep, settings: SettingsDep, 
 
 
 @router.get("/{study_id}/results", response_model=Table,
-            responses={200: {"content": {"text/csv": {}}, "description": "JSON table, or CSV with format=csv"}})
+            responses={200: {"content": {"text/csv": {}, "application/vnd.apache.parquet": {}},
+                             "description": "JSON table, or CSV with format=csv, Parquet with format=parquet"}})
 async def results(study_id: str, session: SessionDep, registry: RegistryDep,
-            format: Literal["json", "csv"] = "json", table: str | None = None):
+            format: Literal["json", "csv", "parquet"] = "json", table: str | None = None):
     study = get_study_or_404(session, study_id)
     try:
         scenario = registry.get(study.scenario)
@@ -133,4 +134,14 @@ async def results(study_id: str, session: SessionDep, registry: RegistryDep,
         name = re.sub(r"[^A-Za-z0-9._-]", "_", f"{study.id}-{out.table}.csv")
         return PlainTextResponse(to_csv(out), media_type="text/csv",
                                  headers={"Content-Disposition": f'attachment; filename="{name}"'})
+    if format == "parquet":
+        from ..frames import to_parquet
+
+        try:
+            body = to_parquet(out)
+        except ImportError as e:
+            raise HTTPException(501, str(e)) from None
+        name = re.sub(r"[^A-Za-z0-9._-]", "_", f"{study.id}-{out.table}.parquet")
+        return Response(body, media_type="application/vnd.apache.parquet",
+                        headers={"Content-Disposition": f'attachment; filename="{name}"'})
     return out
