@@ -89,20 +89,26 @@ def test_spec_with_a_bad_value_names_its_path(tmp_path):
     assert r.exit_code == EXIT_BAD_INPUT and "parameter sweep" in r.output, r.output
 
 
-def test_resume_after_a_kill_has_every_case_exactly_once(tmp_path):
-    spec, out, ref = _spec(tmp_path), tmp_path / "out", tmp_path / "ref"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "engine.cli", "run", str(spec), "--chunk", "1", "--quiet", "--out", str(out)]
+def _start_and_stop(cmd, env, journal: Path, sig) -> subprocess.Popen:
+    """Start ``cmd``, send ``sig`` once its first case is in the journal; returns the ended process."""
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    journal = out / "cases.jsonl"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
         if journal.exists() and journal.read_text().count("\n") >= 1:
             break
         time.sleep(0.05)
-    assert proc.poll() is None, "the run ended before it could be killed: " + proc.stderr.read().decode()
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    assert proc.poll() is None, "the run ended before it could be stopped: " + proc.stderr.read().decode()
+    proc.send_signal(sig)
+    proc.wait(timeout=120)
+    return proc
+
+
+def test_resume_after_a_kill_has_every_case_exactly_once(tmp_path):
+    spec, out, ref = _spec(tmp_path), tmp_path / "out", tmp_path / "ref"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "engine.cli", "run", str(spec), "--chunk", "1", "--quiet", "--out", str(out)]
+    journal = out / "cases.jsonl"
+    _start_and_stop(cmd, env, journal, signal.SIGKILL)
     done_before = [json.loads(ln)["id"] for ln in journal.read_text().splitlines()]
     assert 1 <= len(done_before) < 6 and not (out / "summary.json").exists()
     r = subprocess.run(cmd + ["--resume"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
@@ -139,3 +145,14 @@ def test_resume_past_a_line_cut_short(tmp_path):
     assert r.exit_code == 0 and "(1 kept from" in r.output, r.output
     ids = [json.loads(ln)["id"] for ln in (out / "cases.jsonl").read_text().splitlines()]
     assert sorted(ids) == ["0000", "0001", "0002"]
+
+
+def test_ctrl_c_keeps_the_finished_cases_and_says_how_to_resume(tmp_path):
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "engine.cli", "run", str(_spec(tmp_path)), "--chunk", "1", "--quiet", "--out", str(out)]
+    proc = _start_and_stop(cmd, env, out / "cases.jsonl", signal.SIGINT)
+    err = proc.stderr.read().decode()
+    assert proc.returncode == 130, err
+    kept = (out / "cases.jsonl").read_text().splitlines()
+    assert 1 <= len(kept) < 6 and f"interrupted: {len(kept)} of 6 case(s) kept" in err and "--resume" in err
