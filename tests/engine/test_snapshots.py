@@ -76,3 +76,22 @@ def test_every_must_be_positive():
 
     with pytest.raises(ParamError, match="snapshots"):
         snapshots.SnapshotRequest(every=0, folder=".")
+
+
+def test_extrusion_snapshots_leave_results_unchanged(tmp_path):
+    # the capture is generic: any world's particles are in the batch state; extrusion's
+    # sample points are its force samples (a CPU-sized syringe, as in test_extrusion.py)
+    ex = scenarios.get("extrusion")
+    tiny = dict(barrel_width=0.3e-3, nozzle_diameter=0.1e-3, needle_length=0.1e-3, fill_height=0.3e-3, standoff=0.1e-3,
+                substrate_width=0.6e-3, piston_speed=5e-3, piston_travel=0.15e-3, sample_interval=2e-4, steady_fraction=0.4)
+    c = Case("x", ex.validate(tiny), 1)
+    plain = ex.run([c])[0]
+    with snapshots.recording(snapshots.SnapshotRequest(every=10, folder=tmp_path)):
+        snapped = ex.run([c])[0]
+    assert plain.status == snapped.status == "done", (plain.error, snapped.error)
+    for name, table in plain.series.items():
+        for col, values in table.items():
+            np.testing.assert_array_equal(values, snapped.series[name][col], err_msg=f"{name}.{col}")
+    series = snapshots.read_series(tmp_path / "case_x" / "particles.pvd")
+    assert len(series) >= 2
+    assert all(len(m.points) == len(m.point_data["radius_m"]) > 0 for _, m in series)
