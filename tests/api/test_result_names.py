@@ -59,7 +59,8 @@ def test_client_frame_keeps_the_input(compression_study):
     client, sid = compression_study
     frame = _api(client).results(sid, as_frame=True)
     assert isinstance(frame, pd.DataFrame) and not frame.columns.duplicated().any()
-    assert frame.loc[0, "porosity"] == 0.3 and frame.loc[0, "porosity_reached"] != 0.3
+    # units in the column names, as in the CSV header (docs/outputs.md)
+    assert frame.loc[0, "porosity [-]"] == 0.3 and frame.loc[0, "porosity_reached [-]"] != 0.3
 
 
 def test_a_metric_named_as_a_parameter_gets_its_own_column(client, app, settings):
