@@ -270,6 +270,12 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
         _dry_run(sc, cases, swept, device, jobs, size)
         return
     _check_device(device)
+    if snapshots:
+        try:
+            import meshio  # noqa: F401
+        except ImportError:
+            click.echo("error: parameter snapshots: VTK files need meshio: pip install 'gelsweep[vtk]'", err=True)
+            sys.exit(EXIT_BAD_INPUT)
     kept = _read_journal(out, cases) if resume else {}
     todo = [c for c in cases if c.id not in kept]
     out.mkdir(parents=True, exist_ok=True)

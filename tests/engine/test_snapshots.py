@@ -95,3 +95,31 @@ def test_extrusion_snapshots_leave_results_unchanged(tmp_path):
     series = snapshots.read_series(tmp_path / "case_x" / "particles.pvd")
     assert len(series) >= 2
     assert all(len(m.points) == len(m.point_data["radius_m"]) > 0 for _, m in series)
+
+
+def test_run_command_writes_snapshots_and_an_animation(tmp_path):
+    from click.testing import CliRunner
+
+    from engine.cli import main
+
+    sets = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
+    r = CliRunner().invoke(main, ["run", "compression", *sets, "--sweep", "cor=0.3,0.8", "--snapshots", "3", "--quiet", "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    for cid in ("0000", "0001"):
+        series = snapshots.read_series(tmp_path / "snapshots" / f"case_{cid}" / "particles.pvd")
+        assert len(series) >= 5 and len(series[-1][1].points) > 0
+    anim = list((tmp_path / "snapshots" / "case_0000").glob("animation.*"))
+    assert len(anim) == 1 and "animation of case 0000" in r.output
+
+
+def test_run_command_without_meshio_stops_before_running(tmp_path, monkeypatch):
+    import sys
+
+    from click.testing import CliRunner
+
+    from engine.cli import EXIT_BAD_INPUT, main
+
+    monkeypatch.setitem(sys.modules, "meshio", None)  # import meshio raises ImportError
+    r = CliRunner().invoke(main, ["run", "compression", "--snapshots", "3", "--quiet", "--out", str(tmp_path / "o")])
+    assert r.exit_code == EXIT_BAD_INPUT and "parameter snapshots" in r.output and "gelsweep[vtk]" in r.output
+    assert not (tmp_path / "o").exists()
