@@ -349,7 +349,9 @@ def _animate_first(request, results) -> None:
 
 def _dry_run(sc, cases, swept, device, jobs, size) -> None:
     """The cases with their particles and step limits, and the time those would take at most."""
-    rows, total_ps, chunk_ps, chunk_n = [], 0, [], []
+    rows, total_ps = [], 0
+    chunk_ps: dict[int, int] = {}  # particle-steps and particles per batch of ``size`` cases
+    chunk_n: dict[int, int] = {}
     for k, c in enumerate(cases):
         try:
             n, steps = sc.plan(c)
@@ -360,22 +362,19 @@ def _dry_run(sc, cases, swept, device, jobs, size) -> None:
             continue
         rows.append((c, n, steps, ""))
         if n is not None:
-            if k % size == 0:
-                chunk_ps.append(0)
-                chunk_n.append(0)
             total_ps += n * steps
-            chunk_ps[-1] += n * steps
-            chunk_n[-1] += n
+            chunk_ps[k // size] = chunk_ps.get(k // size, 0) + n * steps
+            chunk_n[k // size] = chunk_n.get(k // size, 0) + n
     click.echo(f"{sc.name}: {len(cases)} case(s), swept: {', '.join(swept) or 'nothing'}")
     click.echo("case  seed  particles  steps (at most)  " + "  ".join(swept))
     for c, n, steps, note in rows:
-        vals = "  ".join(f"{c.params[a]}" for a in swept)
+        vals = "  ".join(f"{c.params[a]}" if c.params[a] != "" else '""' for a in swept)
         click.echo(f"{c.id}  {c.seed:4d}  {n if n is not None else '?':>9}  {steps if steps is not None else '?':>15}  {vals}  {note}".rstrip())
     if device == "cpu":
         seconds = total_ps / (CPU_RATE * min(jobs, max(size, 1)))
         how = f"{CPU_RATE:.1e} particle-steps/s per core, {min(jobs, size)} core(s)"
     else:
-        seconds = sum(ps / _cuda_rate(n) for ps, n in zip(chunk_ps, chunk_n))
+        seconds = sum(ps / _cuda_rate(chunk_n[g]) for g, ps in chunk_ps.items())
         how = "an H100's measured rate at each batch's size"
     click.echo(f"at most {total_ps:.3g} particle-steps: about {seconds:.3g} s on {device} at {how} "
                "(docs/performance.md; a case usually ends well before its step limit)")

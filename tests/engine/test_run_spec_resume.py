@@ -156,3 +156,14 @@ def test_ctrl_c_keeps_the_finished_cases_and_says_how_to_resume(tmp_path):
     assert proc.returncode == 130, err
     kept = (out / "cases.jsonl").read_text().splitlines()
     assert 1 <= len(kept) < 6 and f"interrupted: {len(kept)} of 6 case(s) kept" in err and "--resume" in err
+
+
+def test_dry_run_shows_a_case_that_cannot_be_built(tmp_path):
+    # the first case of a two-case batch (--jobs 2) fails on the host: it is listed with its
+    # reason, and the estimate counts the other
+    p = tmp_path / "s.yaml"
+    p.write_text("scenario: compression\nbase: {width: 4.0e-3, height: 3.0e-3}\nsweep:\n  packing: [nope.csv, '']\n")
+    r = CliRunner().invoke(main, ["run", str(p), "--dry-run", "--jobs", "2"])
+    assert r.exit_code == 0, r.output
+    assert "fails: packing: no such file: nope.csv" in r.output
+    assert '0001     0         61' in r.output and r.output.rstrip().endswith("before its step limit)")
