@@ -160,5 +160,8 @@ class CollisionScenario(Scenario):
     def implied_particles(self, p):
         return 2
 
+    def build(self, case):
+        return _build(case)
+
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)

@@ -284,6 +284,9 @@ class ReposeScenario(Scenario):
     def implied_particles(self, p):
         return implied_particles(p, p["column_width"] * p["column_height"])
 
+    def build(self, case):
+        return _build(case)
+
     def run(self, cases, device="cpu", progress=None):
         return run_batch(cases, _build, _simulate, device, progress)
 
