@@ -141,10 +141,11 @@ def serve_from_cache(session: Session, cases: list[Case], token: str) -> list[Ca
             rest.append(c)
             continue
         donor, result = hit
-        session.add(Result(case_id=c.id, metrics=dict(result.metrics), series=dict(result.series)))
-        session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
+        owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
             status=CaseStatus.done.value, cached=True, cached_from=donor.cached_from or donor.id,
-            wall_time_s=0.0, particle_steps=0.0, progress=1.0, finished_at=utcnow(), lease_owner=None))
+            wall_time_s=0.0, particle_steps=0.0, progress=1.0, finished_at=utcnow(), lease_owner=None)).rowcount
+        if owned:  # a case cancelled (or its study deleted) since the claim gets no result
+            session.add(Result(case_id=c.id, metrics=dict(result.metrics), series=dict(result.series)))
     if len(rest) < len(cases):
         refresh_study_status(session, {c.study_id for c in cases})
     session.commit()

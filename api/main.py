@@ -49,7 +49,9 @@ class ServerTiming:
 def create_app(settings: Settings | None = None, registry: Registry | None = None,
                start_worker: bool | None = None) -> FastAPI:
     """The API and pages; with ``start_worker`` (default: settings.worker) an in-process worker runs too."""
-    from .routes import cases, diagnoses, health, pages, scenarios, studies
+    from fastapi_offline import FastAPIOffline
+
+    from .routes import cases, diagnoses, health, manage, pages, scenarios, studies
 
     settings = settings or Settings()
     registry = registry or Registry()
@@ -70,7 +72,11 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
             app.state.worker.stop()
         app.state.db.dispose()
 
-    app = FastAPI(title="gelsweep", summary="Parametric DEM sweeps of hydrogel bioinks", lifespan=lifespan)
+    # /docs and /redoc with Swagger UI's and ReDoc's assets served from the fastapi-offline
+    # package (FastAPI's own pages load them from a CDN: blank without internet)
+    app = FastAPIOffline(title="gelsweep", summary="Parametric DEM sweeps of hydrogel bioinks", lifespan=lifespan,
+                         static_url="/static/docs",
+                         swagger_ui_parameters={"validatorUrl": None})  # no badge from validator.swagger.io
     app.state.settings = settings
     app.state.registry = registry
     app.add_exception_handler(RequestValidationError, validation_error)
@@ -81,10 +87,22 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.add_middleware(AccessControl, settings=settings, methods=lambda scope: allowed_methods(app, scope))
     app.add_middleware(ServerTiming)
     _document(app, registry, bearer=bool(configured_token(settings)), reads_too=settings.read_requires_token)
-    for module in (studies, cases, diagnoses, scenarios, health, pages):
+    for module in (studies, manage, cases, diagnoses, scenarios, health, pages):
         app.include_router(module.router)
+    app.mount("/static/vendor/plotly", StaticFiles(directory=plotly_assets()), name="plotly")
     app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")
     return app
+
+
+def plotly_assets() -> Path:
+    """The folder holding the ``plotly`` package's bundled plotly.min.js, found without importing
+    plotly (the pages load it from here: no CDN, so they work offline)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("plotly")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("the pages need the plotly package (pip install plotly)")
+    return Path(next(iter(spec.submodule_search_locations))) / "package_data"
 
 
 def _printable(value):

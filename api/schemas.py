@@ -113,6 +113,18 @@ class CancelResult(BaseModel):
     cancelled: int
 
 
+class RerunResult(BaseModel):
+    id: str
+    status: str
+    requeued: int
+    """Failed cases queued again."""
+
+
+class DeleteResult(BaseModel):
+    id: str
+    deleted_cases: int
+
+
 class ParamPublic(BaseModel):
     name: str
     default: Any

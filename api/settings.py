@@ -56,6 +56,11 @@ class Settings(BaseSettings):
     max_packing_bytes: int = Field(500_000, ge=1, description="largest packing content a study may carry, all its "
                                    "packings together, and largest file read from packing_dir [bytes]")
 
+    events_poll_s: float = Field(1.0, gt=0, le=60, description="how often a study page's live-progress stream "
+                                 "(server-sent events) reads the study [s]")
+    events_max_s: float = Field(600.0, gt=0, description="longest one live-progress stream stays open [s]; the "
+                                "browser then reconnects, so an open tab holds no connection for good")
+
     @model_validator(mode="after")
     def _jobs_on_cpu(self):
         if self.engine_jobs > 1 and self.device != "cpu":

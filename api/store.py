@@ -5,7 +5,7 @@ from __future__ import annotations
 import uuid
 from datetime import datetime
 
-from sqlalchemy import func, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
 from db.models import FINISHED, Case, CaseStatus, Diagnosis, DiagnosisStatus, Study, StudyStatus, StudyTag, utcnow
@@ -116,14 +116,63 @@ def progress_and_eta(session: Session, study: Study, counts: dict[str, int]) -> 
     return fraction, elapsed * (1 - fraction) / fraction
 
 
+CANCELLED_QUEUED = "cancelled by request"
+CANCELLED_RUNNING = "cancelled by request while running (its result is dropped)"
+
+
 def cancel_study(session: Session, study: Study) -> int:
-    """Cancel the study's queued cases (running batches finish); returns how many were cancelled."""
-    n = session.execute(
-        update(Case)
-        .where(Case.study_id == study.id, Case.status == CaseStatus.queued.value)
-        .values(status=CaseStatus.cancelled.value, error="cancelled by request", finished_at=utcnow())
-    ).rowcount
+    """Cancel the study's queued and running cases; returns how many were cancelled.
+
+    A running case is dropped, not waited for: its lease (``claim_token``) is cleared, so the
+    worker's heartbeat, result write, release and re-queue, which all match on the lease,
+    leave it alone and its result is discarded when the batch ends. The batch itself runs
+    on (it may hold other studies' cases); the study is ``cancelled`` at once.
+    """
+    now = utcnow()
+    n = 0
+    for status, why in ((CaseStatus.queued.value, CANCELLED_QUEUED), (CaseStatus.running.value, CANCELLED_RUNNING)):
+        n += session.execute(
+            update(Case).where(Case.study_id == study.id, Case.status == status).values(
+                status=CaseStatus.cancelled.value, error=why, finished_at=now, lease_owner=None, claim_token=None)
+        ).rowcount
     refresh_study_status(session, [study.id])
+    session.commit()
+    return n
+
+
+def rerun_failed(session: Session, study: Study) -> int:
+    """Queue the study's failed cases again (attempts reset, their partial results deleted); returns how many."""
+    from db.models import Result
+
+    ids = session.scalars(select(Case.id).where(Case.study_id == study.id, Case.status == CaseStatus.failed.value)).all()
+    if not ids:
+        return 0
+    session.execute(delete(Result).where(Result.case_id.in_(ids)))
+    session.execute(update(Case).where(Case.id.in_(ids), Case.status == CaseStatus.failed.value).values(
+        status=CaseStatus.queued.value, error=None, attempts=0, progress=0.0, started_at=None, finished_at=None,
+        lease_owner=None, claim_token=None, heartbeat_at=None, cached=False, cached_from=None, wall_time_s=None,
+        particle_steps=None))
+    session.execute(update(Study).where(Study.id == study.id).values(finished_at=None))
+    refresh_study_status(session, [study.id])
+    session.commit()
+    return len(ids)
+
+
+def delete_study(session: Session, study: Study) -> int:
+    """Delete the study, its tags, cases and results in one transaction; returns the number of cases.
+
+    Explicit deletes rather than the ORM cascade: SQLite does not enforce the foreign keys'
+    ON DELETE unless asked, and loading every case to delete it costs a query each. A case
+    of it still running on a worker is simply gone: the worker's writes match no row.
+    """
+    from db.models import Result
+
+    cases = select(Case.id).where(Case.study_id == study.id)
+    n = session.scalar(select(func.count()).select_from(cases.subquery()))
+    session.execute(delete(Result).where(Result.case_id.in_(cases)))
+    session.execute(delete(Case).where(Case.study_id == study.id))
+    session.execute(delete(StudyTag).where(StudyTag.study_id == study.id))
+    session.execute(delete(Study).where(Study.id == study.id))
     session.commit()
     return n
 

@@ -1,4 +1,7 @@
-"""Server-rendered pages (Jinja2) and their SVG plots; no JavaScript build step.
+"""Server-rendered pages (Jinja2), their plots and the study page's live progress; no JavaScript build step.
+
+Curves are SVG (matplotlib); metric plots are drawn in the browser by plotly.js (zoom, hover,
+seed bands), loaded from the ``plotly`` package through /static/vendor/plotly (no CDN).
 
 Pages are ``async def`` (fast reads, see routes/studies.py); plots render with matplotlib
 for tens of milliseconds, so they stay ``def`` and run in the threadpool.
@@ -6,23 +9,26 @@ for tens of milliseconds, so they stay ``def`` and run in the threadpool.
 
 from __future__ import annotations
 
+import asyncio
+import json
 import threading
+import time
 from collections import OrderedDict
 from pathlib import Path
 
-from fastapi import APIRouter, HTTPException, Request
-from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response, StreamingResponse
 from fastapi.templating import Jinja2Templates
 from sqlalchemy import select
 
 from db.models import Case, Diagnosis, Study
 
-from .. import plots
+from .. import compare, plots
 from ..demo import DEMO_SPEC, DEMO_SUMMARY
 from ..deps import RegistryDep, SessionDep, SettingsDep
 from ..registry import UnknownScenario, engine_version
 from ..spec import SpecError, StudySpec
-from ..store import cancel_study, create_study
+from ..store import cancel_study, create_study, delete_study, rerun_failed
 from ..tables import case_table, study_cases, unit_of
 from .diagnoses import diagnosis_public, finished_result, get_diagnosis_or_404
 from .diagnoses import summary as diagnosis_summary
@@ -89,6 +95,146 @@ def cancel_from_page(study_id: str, session: SessionDep):
     return RedirectResponse(f"/ui/studies/{study_id}", status_code=303)
 
 
+@router.post("/ui/studies/{study_id}/rerun", response_class=RedirectResponse, status_code=303)
+def rerun_from_page(study_id: str, session: SessionDep):
+    rerun_failed(session, get_study_or_404(session, study_id))
+    return RedirectResponse(f"/ui/studies/{study_id}", status_code=303)
+
+
+@router.post("/ui/studies/{study_id}/delete", response_class=RedirectResponse, status_code=303)
+def delete_from_page(study_id: str, session: SessionDep):
+    delete_study(session, get_study_or_404(session, study_id))
+    return RedirectResponse("/", status_code=303)
+
+
+RUNNING = ("queued", "running")
+
+
+def _progress_event(session, study_id: str) -> dict:
+    """What the study page updates live: status, counts, progress [-], ETA [s] and finished cases."""
+    study = session.get(Study, study_id)
+    if study is None:
+        return {"id": study_id, "status": "deleted"}
+    info = study_public(session, study)
+    return {"id": study.id, "status": info.status, "counts": info.counts, "progress": info.progress, "eta_s": info.eta_s,
+            "finished": sum(info.counts[k] for k in ("done", "failed", "cancelled"))}
+
+
+@router.get("/ui/studies/{study_id}/events")
+async def study_events(study_id: str, request: Request, session: SessionDep, settings: SettingsDep):
+    """Server-sent events: the study's progress each time it changes, read every ``events_poll_s``;
+    an ``end`` event once the study is no longer queued or running (or was deleted), after which
+    the stream closes. A stream lives at most ``events_max_s``; the browser's EventSource then
+    reconnects by itself (after ``retry`` ms), so one connection is never held for good."""
+    get_study_or_404(session, study_id)
+    session.close()  # each poll below takes a fresh session: a long-lived one would see a stale snapshot
+    db, poll, lifetime = request.app.state.db, settings.events_poll_s, settings.events_max_s
+
+    async def stream():
+        t0, last = time.monotonic(), None
+        yield f"retry: {int(1000 * max(poll, 1.0))}\n\n"
+        while True:
+            with db.session() as s:
+                event = _progress_event(s, study_id)
+            data = json.dumps(event, separators=(",", ":"))
+            if event["status"] not in RUNNING:
+                yield f"event: end\ndata: {data}\n\n"
+                return
+            yield f"data: {data}\n\n" if data != last else ": unchanged\n\n"  # a comment keeps proxies from timing out
+            last = data
+            if time.monotonic() - t0 + poll > lifetime or await request.is_disconnected():
+                return
+            await asyncio.sleep(poll)
+
+    return StreamingResponse(stream(), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+
+def _units(registry, scenario_name: str) -> dict[str, str]:
+    scenario = _scenario(registry, scenario_name)
+    return {p.name: p.unit for p in scenario.params} if scenario else {}
+
+
+@router.get("/ui/studies/{study_id}/metrics.json")
+async def study_metrics_data(study_id: str, session: SessionDep, registry: RegistryDep):
+    """Every plotted metric of the study against its first swept parameter, with the seed spread (api/compare.py)."""
+    study = get_study_or_404(session, study_id)
+    cases = study_cases(session, study, status="done")
+    x = study.swept[0] if study.swept else None
+    names = plots.plot_metrics(study.scenario, compare.numeric_metrics(cases))
+    return {"x": x or "case index", "x_unit": _units(registry, study.scenario).get(x, "-") if x else "-",
+            "seeds": study.spec.get("seeds", 1),
+            "metrics": [{"name": m, "unit": unit_of(m), "lines": compare.metric_lines(study, cases, m, x)} for m in names]}
+
+
+COMPARE_STUDIES = 200  # studies offered on the comparison page (newest first)
+
+
+def _compare_choices(session, chosen: list[Study]) -> tuple[list[str], list[str]]:
+    """Metrics and parameters to offer for the chosen studies: numeric metrics of their done cases,
+    and their swept parameters (then every numeric parameter of their cases)."""
+    metrics: list[str] = []
+    params: list[str] = []
+    for st in chosen:
+        cases = study_cases(session, st, status="done")
+        metrics += [m for m in compare.numeric_metrics(cases) if m not in metrics and m not in plots.SKIP_METRICS]
+        params += [p for p in st.swept if p not in params]
+    for st in chosen:
+        first = session.scalars(select(Case).where(Case.study_id == st.id).limit(1)).first()
+        for p, v in (first.params if first else {}).items():
+            if p not in params and isinstance(v, (int, float)) and not isinstance(v, bool):
+                params.append(p)
+    return metrics, params
+
+
+def _chosen(session, ids: list[str]) -> list[Study]:
+    out = []
+    for sid in dict.fromkeys(ids):
+        st = session.get(Study, sid)
+        if st is not None:
+            out.append(st)
+    return out
+
+
+@router.get("/ui/compare", response_class=HTMLResponse)
+async def compare_page(request: Request, session: SessionDep, registry: RegistryDep,
+                       study: list[str] = Query(default=[]), metric: str | None = None, param: str | None = None):
+    """Several studies' metric against a parameter on one plot, each with its seed band, and their cases' table."""
+    chosen = _chosen(session, study)
+    metrics, params = _compare_choices(session, chosen)
+    metric = metric if metric in metrics else next(
+        (m for st in chosen for m in plots.plot_metrics(st.scenario, metrics)), metrics[0] if metrics else None)
+    param = param if param in params else (params[0] if params else None)
+    rows = []
+    for st in chosen:
+        for c in study_cases(session, st):
+            value = (c.result.metrics or {}).get(metric) if c.result and metric else None
+            rows.append({"study": st, "case": c, "x": c.params.get(param) if param else c.index, "y": value})
+    offered = session.scalars(select(Study).order_by(Study.created_at.desc()).limit(COMPARE_STUDIES)).all()
+    units = {}
+    for st in chosen:
+        units.update(_units(registry, st.scenario))
+    return templates.TemplateResponse(request, "compare.html", {
+        "offered": [summary(s) for s in offered], "chosen": [s.id for s in chosen], "metrics": metrics,
+        "params": params, "metric": metric, "param": param, "rows": rows[:PAGE_ROWS * 4],
+        "hidden": max(0, len(rows) - PAGE_ROWS * 4), "param_unit": units.get(param, "-") if param else "-",
+        "metric_unit": unit_of(metric or ""), "running": False})
+
+
+@router.get("/ui/compare/data.json")
+async def compare_data(session: SessionDep, registry: RegistryDep, study: list[str] = Query(default=[]),
+                       metric: str = Query(..., min_length=1), param: str | None = None):
+    """The comparison plot's data: per study, its lines of ``metric`` against ``param`` with the seed spread."""
+    chosen = _chosen(session, study)
+    units = {}
+    for st in chosen:
+        units.update(_units(registry, st.scenario))
+    out = [{"id": st.id, "name": st.name or st.id, "seeds": st.spec.get("seeds", 1),
+            "lines": compare.metric_lines(st, study_cases(session, st, status="done"), metric, param)} for st in chosen]
+    return JSONResponse({"metric": metric, "unit": unit_of(metric), "param": param or "case index",
+                         "param_unit": units.get(param, "-") if param else "-", "studies": out})
+
+
 def _view(session, registry, study: Study):
     scenario = _scenario(registry, study.scenario)
     table = case_table(session, study, scenario)
@@ -144,7 +290,7 @@ async def study_page(study_id: str, request: Request, session: SessionDep, regis
     return templates.TemplateResponse(request, "study.html", {
         "s": info, "rows": table.rows[:PAGE_ROWS], "hidden": max(0, len(table.rows) - PAGE_ROWS),
         "columns": shown, "version": finished, "series": series, "failures": failures(session, study),
-        "running": info.status in ("queued", "running")})
+        "running": info.status in ("queued", "running"), "live": True})
 
 
 def _curve_axes(scenario, study: Study, session):
