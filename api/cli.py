@@ -1,4 +1,5 @@
 """CLI commands added to the engine's ``gelsweep`` group: serve, worker, wait-for-db, submit, status, results,
+cancel, rerun, delete,
 submit-diagnosis, diagnosis-status, backup."""
 
 from __future__ import annotations
@@ -347,9 +348,33 @@ def backup(out, database_url, force):
     click.echo(f"backed up {src_path} to {target} ({target.stat().st_size} bytes)", err=True)
 
 
+def _manage(name: str, doc: str, call, say):
+    @click.command(name, help=doc)
+    @click.argument("study_id")
+    @url_option
+    @token_option
+    def command(study_id, url, token):
+        with Client(url, token=token) as c:
+            with _client_errors(c):
+                out = call(c, study_id)
+        click.echo(json.dumps(out, indent=1))
+        click.echo(say(out), err=True)
+
+    return command
+
+
+cancel = _manage("cancel", "Cancel a study: its queued cases are not run, its running ones are dropped (results discarded).",
+                 Client.cancel, lambda o: f"study {o['id']}: {o['cancelled']} cases cancelled; status {o['status']}")
+rerun = _manage("rerun", "Queue a study's failed cases again.",
+                Client.rerun, lambda o: f"study {o['id']}: {o['requeued']} failed cases queued again; status {o['status']}")
+delete = _manage("delete", "Delete a study, its cases and their results.",
+                 Client.delete, lambda o: f"study {o['id']} deleted with its {o['deleted_cases']} cases")
+
+
 def register(group: click.Group) -> None:
     """Add the service commands to the ``gelsweep`` group."""
-    for cmd in (serve, worker, wait_for_db, submit, status, results, submit_diagnosis, diagnosis_status, backup):
+    for cmd in (serve, worker, wait_for_db, submit, status, results, cancel, rerun, delete, submit_diagnosis,
+                diagnosis_status, backup):
         group.add_command(cmd)
 
 

@@ -219,6 +219,14 @@ class Client:
         """One file of the report (report.md, diagnosis.json, a plot) as written by the worker."""
         return self._get(f"/diagnoses/{diagnosis_id}/files/{name}").content
 
+    def delete(self, study_id: str) -> dict:
+        """Delete a study, its cases and their results: ``{id, deleted_cases}``."""
+        return self._check(self.http.delete(f"/studies/{study_id}")).json()
+
+    def rerun(self, study_id: str) -> dict:
+        """Queue a study's failed cases again: ``{id, status, requeued}``."""
+        return self._check(self.http.post(f"/studies/{study_id}/rerun")).json()
+
 
 def dump_json(obj, path: str | Path) -> None:
     Path(path).write_text(json.dumps(obj, indent=1))

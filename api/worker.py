@@ -180,7 +180,7 @@ class Worker:
             error = None
         except Exception as exc:
             results, error, died = None, _reason(exc), isinstance(exc, EngineDied)
-            if not self._stop.is_set():
+            if not self._stop.is_set() and not progress.get("abandoned"):
                 log.error("batch failed: %s\n%s", error, traceback.format_exc())
         else:
             died = False
@@ -194,6 +194,8 @@ class Worker:
             if results is None and self._stop.is_set():  # shut down mid-batch: not the cases' fault
                 release(session, cases, token)
                 log.info("released %d cases back to the queue on shutdown", len(cases))
+            elif results is None and progress.get("abandoned"):  # stopped by _abandon: nothing of it is ours to write
+                log.info("batch %s stopped: its cases were cancelled, deleted or re-leased", token)
             elif results is None and died:  # not the cases' verdict: they run again, as after a lost lease
                 again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)
                 self.stats.requeued += again
@@ -275,11 +277,22 @@ class Worker:
             try:
                 with self.db.session() as session:
                     if write is None:
-                        heartbeat(session, token, progress["f"])
+                        if heartbeat(session, token, progress["f"]) == 0:
+                            self._abandon(token, progress)
                     else:
                         write(session, token, progress["f"], progress["msg"])
             except Exception:  # a busy store must not kill the batch; the next beat retries
                 log.exception("heartbeat failed")
+
+    def _abandon(self, token: str, progress: dict) -> None:
+        """No case of the running batch is this worker's any more (its study was cancelled or deleted,
+        or its lease went to another worker): stop the engine processes rather than finish a batch
+        whose results would be dropped. They start again with the next batch. An in-thread engine
+        (engine_process off) cannot be stopped; its results are dropped when it ends."""
+        if self._engine is not None and not progress.get("abandoned"):
+            progress["abandoned"] = True
+            log.info("batch %s: none of its cases is ours any more (cancelled, deleted or re-leased): stopping it", token)
+            self._engine.close()
 
     def loop(self) -> None:
         if self._thread is None:  # run in the foreground (`gelsweep worker`)
