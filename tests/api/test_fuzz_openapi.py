@@ -43,6 +43,7 @@ EXAMPLES = int(os.environ.get("GELSWEEP_FUZZ_EXAMPLES", "80"))
 MIN_REQUESTS = 1000
 FUZZ = hsettings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
                  suppress_health_check=list(HealthCheck))
+THROWAWAY = {"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}, "seeds": 2}
 SENT = {"n": 0, "by_status": {}, "engine_missing": 0}
 
 
@@ -164,6 +165,8 @@ def test_fuzz_every_operation_of_the_openapi_schema(live):
                 for name, known in ids.items():  # about half the time, an id that exists
                     if case.path_parameters and name in case.path_parameters and pick < 4:
                         case.path_parameters[name] = known[pick % len(known)]
+                        if op.method.upper() == "DELETE":  # a throwaway study: the others' ids stay valid
+                            case.path_parameters[name] = httpx.post(url + "/studies", json=THROWAWAY).json()["id"]
                 r = case.call(base_url=url, session=session, timeout=30)
                 if engine_missing_503(op.method, op.path, r):
                     return

@@ -1,4 +1,5 @@
-"""The study page of a finished study in headless Chromium: its plots load and its table is there.
+"""The pages in headless Chromium: a finished study's plots and table, the comparison page's seed
+bands, the API docs with no network beyond the server, a cancelled study.
 
 Needs Debian's `chromium`; skipped only outside CI (CI=true makes a missing browser an error).
 """
@@ -8,7 +9,10 @@ import re
 import shutil
 import subprocess
 
+import httpx
+
 import pytest
+from e2e_support import TINY_COMPRESSION, Server
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 if CHROMIUM is None and not os.environ.get("CI"):
@@ -32,11 +36,14 @@ def test_study_page_renders_plots_and_table(server, compression_study, tmp_path)
     dom = chromium(tmp_path, "--virtual-time-budget=5000", "--dump-dom", url)
     assert dom.returncode == 0, dom.stderr[-2000:]
     html = dom.stdout
-    for plot in ("curves", "metrics"):  # onload stamps data-loaded with the decoded image's width
-        tag = re.search(rf'<img[^>]*id="{plot}"[^>]*>', html)
-        assert tag, f"no {plot} image"
-        width = re.search(r'data-loaded="(\d+)"', tag.group(0))
-        assert width and int(width.group(1)) > 100, f"{plot} image did not load: {tag.group(0)}"
+    tag = re.search(r'<img[^>]*id="curves"[^>]*>', html)  # onload stamps data-loaded with the decoded width
+    assert tag, "no curves image"
+    width = re.search(r'data-loaded="(\d+)"', tag.group(0))
+    assert width and int(width.group(1)) > 100, f"curves image did not load: {tag.group(0)}"
+    # plotly.js (from /static/vendor/plotly) drew one plot per metric, each with its seed band
+    metrics = re.search(r'<div[^>]*id="metrics"[^>]*>', html)
+    assert metrics and 'data-loaded="2"' in metrics.group(0), metrics and metrics.group(0)
+    assert html.count('class="main-svg"') >= 2
     table = html.split('id="results"', 1)[1].split("</table>", 1)[0]
     assert len(re.findall(r"<tr>", table)) == 1 + 2  # header + two cases
     assert "modulus_Pa" in table and "cor [-]" in table and 'class="status done"' in table
@@ -53,3 +60,79 @@ def test_front_page_shows_the_demo_button_and_the_study(server, compression_stud
     dom = chromium(tmp_path, "--dump-dom", server.url + "/")
     assert dom.returncode == 0
     assert 'id="start-demo"' in dom.stdout and compression_study in dom.stdout
+
+
+# every host but the server's is unresolvable: a page that needs the internet cannot load it
+OFFLINE = "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1"
+ASSET = re.compile(r'(?:src|href)\s*=\s*["\']([^"\']+)["\']|url\(\s*["\']?(https?:[^)"\']+)')
+
+
+def external_assets(html: str) -> list[str]:
+    """src/href values (and CSS url()s) that leave the server: absolute or protocol-relative URLs."""
+    found = [a or b for a, b in ASSET.findall(html)]
+    return [u for u in found if re.match(r"(https?:)?//", u)]
+
+
+@pytest.fixture(scope="module")
+def seeded_study(api):
+    """Two seeds per cor value: the seed spread is a band of non-zero width."""
+    spec = {**TINY_COMPRESSION, "name": "e2e seeded compression", "seeds": 2}
+    sid = api.submit(spec)
+    assert api.wait(sid, progress=False, poll_s=0.2, timeout_s=180)["status"] == "done"
+    return sid
+
+
+def band_paths(html: str) -> list[str]:
+    """The d attributes of plotly's filled areas (fill: tonexty traces are drawn as path.js-fill)."""
+    return re.findall(r'<path[^>]*class="js-fill"[^>]*d="([^"]+)"', html) + re.findall(
+        r'<path[^>]*d="([^"]+)"[^>]*class="js-fill"', html)
+
+
+def test_comparison_page_draws_seed_bands(server, compression_study, seeded_study, tmp_path):
+    url = f"{server.url}/ui/compare?study={seeded_study}&study={compression_study}&metric=modulus_Pa&param=cor"
+    raw = httpx.get(url).text
+    assert not external_assets(raw), external_assets(raw)
+    assert '<script src="/static/vendor/plotly/plotly.min.js">' in raw
+    dom = chromium(tmp_path, OFFLINE, "--virtual-time-budget=15000", "--dump-dom", url)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    html = dom.stdout
+    plot = re.search(r'<div[^>]*id="compare-plot"[^>]*>', html)
+    assert plot and 'data-loaded="2"' in plot.group(0), plot and plot.group(0)
+    bands = band_paths(html)
+    assert len(bands) >= 2, "no band per study"
+    # the seeded study's band encloses an area: its path has both edges (two x values each, closed)
+    assert any(d.count("L") >= 3 and d.endswith("Z") for d in bands), bands
+    table = html.split('id="compare-cases"', 1)[1].split("</table>", 1)[0]
+    assert table.count("<tr") == 1 + 4 + 2  # header, four seeded cases, two of the other study
+    assert "modulus_Pa [Pa]" in table and 'class="sortable"' in html
+
+    page = chromium(tmp_path, OFFLINE, "--virtual-time-budget=15000", "--dump-dom", f"{server.url}/ui/studies/{seeded_study}")
+    metrics = re.search(r'<div[^>]*id="metrics"[^>]*>', page.stdout)
+    assert metrics and 'data-loaded="2"' in metrics.group(0) and len(band_paths(page.stdout)) >= 2
+
+
+@pytest.mark.parametrize("path, rendered", [("/docs", 'class="opblock'), ("/redoc", "api-content")])
+def test_api_docs_render_without_internet(server, tmp_path, path, rendered):
+    raw = httpx.get(server.url + path).text
+    assert not external_assets(raw), external_assets(raw)
+    for asset in re.findall(r'(?:src|href)="(/static/[^"]+)"', raw):
+        assert httpx.get(server.url + asset).status_code == 200, asset
+    dom = chromium(tmp_path, OFFLINE, "--virtual-time-budget=15000", "--dump-dom", server.url + path)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    # the operations are there only if the JavaScript loaded and read /openapi.json
+    assert rendered in dom.stdout and "/studies/{study_id}/rerun" in dom.stdout, dom.stdout[-3000:]
+
+
+def test_a_cancelled_study_shows_as_cancelled(tmp_path):
+    quiet = Server(tmp_path / "quiet.db", tmp_path / "quiet.log", worker=False).start()  # nothing runs its cases
+    try:
+        sid = httpx.post(quiet.url + "/studies", json={**TINY_COMPRESSION, "seeds": 2}).json()["id"]
+        r = httpx.post(f"{quiet.url}/studies/{sid}/cancel").json()
+        assert (r["status"], r["cancelled"]) == ("cancelled", 4)
+        dom = chromium(tmp_path, "--virtual-time-budget=3000", "--dump-dom", f"{quiet.url}/ui/studies/{sid}")
+        assert dom.returncode == 0, dom.stderr[-2000:]
+        assert re.search(r'class="status cancelled" id="study-status">cancelled<', dom.stdout)
+        assert 'id="cancelled-note"' in dom.stdout and 'id="cancel"' not in dom.stdout  # no cancel button left
+        assert "4 cancelled" in dom.stdout
+    finally:
+        quiet.stop()
