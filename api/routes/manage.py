@@ -16,14 +16,14 @@ from .studies import get_study_or_404
 router = APIRouter(prefix="/studies", tags=["studies"])
 
 
-@router.delete("/{study_id}", response_model=DeleteResult,
+@router.delete("/{study_id}", response_model=DeleteResult, summary="Delete Study",
                responses={200: {"description": "the study, its cases and their results are deleted"}})
 def delete(study_id: str, session: SessionDep):
     study = get_study_or_404(session, study_id)
     return DeleteResult(id=study_id, deleted_cases=delete_study(session, study))
 
 
-@router.post("/{study_id}/rerun", response_model=RerunResult,
+@router.post("/{study_id}/rerun", response_model=RerunResult, summary="Rerun Failed Cases",
              responses={200: {"description": "the study's failed cases are queued again (none: requeued 0)"}})
 def rerun(study_id: str, session: SessionDep):
     study = get_study_or_404(session, study_id)

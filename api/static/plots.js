@@ -42,7 +42,8 @@
         traces.push(...lineTraces(line, name, COLORS[k++ % COLORS.length]));
       }
     }
-    const layout = {title: {text: yName, font: {size: 13}}, margin: {t: 36, r: 12, b: 48, l: 64}, height: 340,
+    const layout = {title: {text: yName, font: {size: 13}, x: 0.01, xanchor: "left", y: 0.98, yanchor: "top"},
+                    margin: {t: 48, r: 12, b: 48, l: 64}, height: 340,
                     xaxis: {title: {text: label(xName, xUnit)}}, yaxis: {title: {text: label(yName, yUnit)}},
                     hovermode: "closest", legend: {font: {size: 10}}, showlegend: traces.length > 4};
     if (!traces.length) {
