@@ -144,3 +144,36 @@ def test_the_event_stream_of_a_running_study_lasts_at_most_events_max_s(settings
         lines = events(c, sid)
         assert lines[-2] == "event: end" and '"status":"cancelled"' in lines[-1]
         assert c.get("/ui/studies/nope/events").status_code == 404
+
+
+class HeldEngine:
+    """Stands in for the engine processes: a batch runs until close() stops it, as terminating the children does."""
+
+    def __init__(self):
+        self.started, self.stopped = threading.Event(), threading.Event()
+
+    def run(self, scenario, cases, device, progress):
+        from api.engine_process import EngineDied
+
+        self.started.set()
+        if not self.stopped.wait(20):
+            raise AssertionError("the batch was never stopped")
+        raise EngineDied("engine process died (exit code -15)")
+
+    def close(self):
+        self.stopped.set()
+
+
+def test_the_worker_stops_a_batch_whose_study_was_cancelled(client, app, settings, fake):
+    sid = client.post("/studies", json=SPEC).json()["id"]
+    w = Worker(app.state.db, settings, Registry({"fake": fake}))
+    w._engine = engine = HeldEngine()
+    t = threading.Thread(target=w.run_once)
+    t.start()
+    assert engine.started.wait(10)
+    client.post(f"/studies/{sid}/cancel")
+    t.join(10)  # the next heartbeat (heartbeat_s = 0.05 s) finds none of the batch's cases its own
+    assert not t.is_alive() and engine.stopped.is_set()
+    s = client.get(f"/studies/{sid}").json()
+    assert s["status"] == "cancelled" and s["counts"]["cancelled"] == 6 and rows(app, Result) == 0
+    assert w.stats.requeued == 0 and w.stats.last_error is None  # not counted as an engine death
