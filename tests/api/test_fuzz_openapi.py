@@ -85,7 +85,7 @@ def live(tmp_path_factory):
 
     d = tmp_path_factory.mktemp("fuzz")
     settings = Settings(database_url=f"sqlite:///{d / 'fuzz.db'}", worker=False, engine_process=False, max_cases=200,
-                        max_body_bytes=100_000)
+                        max_body_bytes=100_000, events_poll_s=0.05, events_max_s=0.2)  # a progress stream ends soon
     registry = Registry({**dict(scenarios.registry()), "fake": FakeScenario()})
     app = create_app(settings, registry)
     port = _free_port()
@@ -249,13 +249,20 @@ def test_fuzz_pages(live):
                   st.one_of(st.sampled_from(["report.md", "plots/fit.png", "../report.md", "plots/../report.md"]),
                             st.text(min_size=1, max_size=20).map(lambda t: quote(t, safe="/")))),
         st.builds(lambda e: "/?" + httpx.QueryParams({"error": e}).__str__(), st.text(max_size=40)),
+        st.builds(lambda s: f"/ui/studies/{s}/metrics.json", seg), st.builds(lambda s: f"/ui/studies/{s}/events", seg),
+        st.builds(lambda where, a, m, x: f"/ui/compare{where}?" + str(httpx.QueryParams({"study": a, "metric": m, "param": x})),
+                  st.sampled_from(["", "/data.json"]), st.lists(st.one_of(st.sampled_from(ids["study_id"]), st.text(max_size=8)), max_size=3),
+                  st.one_of(st.sampled_from(["modulus_Pa", "measured_cor", "seed"]), st.text(max_size=8)),
+                  st.one_of(st.sampled_from(["cor", "friction", "nope"]), st.text(max_size=8))),
     )
     failures = []
     with httpx.Client(base_url=url, timeout=30) as c:
         @hsettings(FUZZ, max_examples=EXAMPLES * 2)
         @given(path=page, post=st.booleans())
         def one(path, post):
-            r = c.post(path.replace(".svg", "/cancel").split("?")[0]) if post and "/ui/studies/" in path else c.get(path)
+            action = ("/cancel", "/rerun")[len(path) % 2] if "/ui/studies/" in path else ""  # no delete: the ids stay
+            target = path.replace(".svg", action).replace(".json", action).replace("/events", action).split("?")[0]
+            r = c.post(target) if post and action and target.endswith(action) else c.get(path)
             count(r.status_code)
             if r.status_code >= 500:
                 failures.append(f"{path} -> {r.status_code}")

@@ -53,7 +53,7 @@ def test_the_schema_names_the_scenarios_and_an_empty_one_is_refused_as_it_says(c
 
 @pytest.mark.parametrize("token", [None, "t0ken"])
 @pytest.mark.parametrize("method,path,allow", [
-    ("PUT", "/studies", "GET, POST"), ("TRACE", "/studies", "GET, POST"), ("DELETE", "/studies/x", "GET"),
+    ("PUT", "/studies", "GET, POST"), ("TRACE", "/studies", "GET, POST"), ("PATCH", "/studies/x", "DELETE, GET"),  # DELETE is served since studies can be deleted
     ("PUT", "/health", "GET"), ("GET", "/studies/x/cancel", "POST"),
 ])
 def test_a_method_the_path_does_not_serve_is_a_405_listing_the_ones_it_does(settings, fake, token, method, path, allow):
