@@ -8,6 +8,7 @@ import os
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import httpx
 
@@ -136,3 +137,60 @@ def test_a_cancelled_study_shows_as_cancelled(tmp_path):
         assert "4 cancelled" in dom.stdout
     finally:
         quiet.stop()
+
+
+def test_a_running_study_page_is_updated_by_server_sent_events(tmp_path):
+    """The page is served once; a case finishing after it opened its event stream shows up in place."""
+    import sys
+    import threading
+    import time
+
+    import uvicorn
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "api"))
+    from fake_scenario import FakeScenario
+
+    from api.main import create_app
+    from api.registry import Registry
+    from api.settings import Settings
+    from api.worker import Worker
+    from e2e_support import free_port
+
+    settings = Settings(database_url=f"sqlite:///{tmp_path / 'live.db'}", worker=False, engine_process=False,
+                        worker_id="live", events_poll_s=0.1, batch_size=1,
+                        events_max_s=1.0)  # a stream open at the end would hold headless Chromium's virtual time
+    registry = Registry({"fake": FakeScenario()})
+    app = create_app(settings, registry)
+    served, connected = [], threading.Event()
+
+    async def watched(scope, receive, send):  # notes page loads and the stream's opening
+        if scope["type"] == "http":
+            served.append(scope["path"])
+            if scope["path"].endswith("/events"):
+                connected.set()
+        await app(scope, receive, send)
+
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(watched, host="127.0.0.1", port=port, log_level="error"))
+    threading.Thread(target=server.run, daemon=True).start()
+    while not server.started:
+        time.sleep(0.05)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        sid = httpx.post(url + "/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0]}}).json()["id"]
+
+        def one_case_once_connected():
+            assert connected.wait(60)
+            assert Worker(app.state.db, settings, registry).run_once()  # one case (batch_size 1) finishes
+
+        t = threading.Thread(target=one_case_once_connected)
+        t.start()
+        dom = chromium(tmp_path, "--virtual-time-budget=8000", "--dump-dom", f"{url}/ui/studies/{sid}")
+        t.join(10)
+        assert dom.returncode == 0, dom.stderr[-2000:]
+        assert re.search(r'id="counts">1 done, 2 queued<|id="counts">2 queued, 1 done<', dom.stdout), \
+            re.findall(r'id="counts">[^<]*<', dom.stdout)
+        assert re.search(r'id="study-status">running<', dom.stdout)
+        assert served.count(f"/ui/studies/{sid}") == 1  # updated in place, not reloaded
+    finally:
+        server.should_exit = True
