@@ -177,3 +177,31 @@ def test_the_worker_stops_a_batch_whose_study_was_cancelled(client, app, setting
     s = client.get(f"/studies/{sid}").json()
     assert s["status"] == "cancelled" and s["counts"]["cancelled"] == 6 and rows(app, Result) == 0
     assert w.stats.requeued == 0 and w.stats.last_error is None  # not counted as an engine death
+
+
+def test_cli_cancel_rerun_delete(client, monkeypatch):
+    import json
+
+    from click.testing import CliRunner
+
+    import api.cli as cli
+
+    real = cli.Client
+
+    def in_process(url, token=None):
+        c = real(url, token=token)
+        c.http = TestClient(client.app)  # a fresh one each time: the command closes its client
+        return c
+
+    monkeypatch.setattr(cli, "Client", in_process)
+    sid = client.post("/studies", json=SPEC).json()["id"]
+    runner = CliRunner()
+    r = runner.invoke(cli.main, ["cancel", sid])
+    assert r.exit_code == 0 and json.loads(r.stdout)["cancelled"] == 6, r.output
+    assert "6 cases cancelled; status cancelled" in r.stderr
+    r = runner.invoke(cli.main, ["rerun", sid])
+    assert r.exit_code == 0 and json.loads(r.stdout)["requeued"] == 0
+    r = runner.invoke(cli.main, ["delete", sid])
+    assert r.exit_code == 0 and json.loads(r.stdout) == {"id": sid, "deleted_cases": 6}
+    r = runner.invoke(cli.main, ["delete", sid])
+    assert r.exit_code == 1 and "404" in r.output and f"no study '{sid}'" in r.output
