@@ -43,6 +43,7 @@ EXAMPLES = int(os.environ.get("GELSWEEP_FUZZ_EXAMPLES", "80"))
 MIN_REQUESTS = 1000
 FUZZ = hsettings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
                  suppress_health_check=list(HealthCheck))
+THROWAWAY = {"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}, "seeds": 2}
 SENT = {"n": 0, "by_status": {}, "engine_missing": 0}
 
 
@@ -84,7 +85,7 @@ def live(tmp_path_factory):
 
     d = tmp_path_factory.mktemp("fuzz")
     settings = Settings(database_url=f"sqlite:///{d / 'fuzz.db'}", worker=False, engine_process=False, max_cases=200,
-                        max_body_bytes=100_000)
+                        max_body_bytes=100_000, events_poll_s=0.05, events_max_s=0.2)  # a progress stream ends soon
     registry = Registry({**dict(scenarios.registry()), "fake": FakeScenario()})
     app = create_app(settings, registry)
     port = _free_port()
@@ -164,6 +165,8 @@ def test_fuzz_every_operation_of_the_openapi_schema(live):
                 for name, known in ids.items():  # about half the time, an id that exists
                     if case.path_parameters and name in case.path_parameters and pick < 4:
                         case.path_parameters[name] = known[pick % len(known)]
+                        if op.method.upper() == "DELETE":  # a throwaway study: the others' ids stay valid
+                            case.path_parameters[name] = httpx.post(url + "/studies", json=THROWAWAY).json()["id"]
                 r = case.call(base_url=url, session=session, timeout=30)
                 if engine_missing_503(op.method, op.path, r):
                     return
@@ -246,13 +249,20 @@ def test_fuzz_pages(live):
                   st.one_of(st.sampled_from(["report.md", "plots/fit.png", "../report.md", "plots/../report.md"]),
                             st.text(min_size=1, max_size=20).map(lambda t: quote(t, safe="/")))),
         st.builds(lambda e: "/?" + httpx.QueryParams({"error": e}).__str__(), st.text(max_size=40)),
+        st.builds(lambda s: f"/ui/studies/{s}/metrics.json", seg), st.builds(lambda s: f"/ui/studies/{s}/events", seg),
+        st.builds(lambda where, a, m, x: f"/ui/compare{where}?" + str(httpx.QueryParams({"study": a, "metric": m, "param": x})),
+                  st.sampled_from(["", "/data.json"]), st.lists(st.one_of(st.sampled_from(ids["study_id"]), st.text(max_size=8)), max_size=3),
+                  st.one_of(st.sampled_from(["modulus_Pa", "measured_cor", "seed"]), st.text(max_size=8)),
+                  st.one_of(st.sampled_from(["cor", "friction", "nope"]), st.text(max_size=8))),
     )
     failures = []
     with httpx.Client(base_url=url, timeout=30) as c:
         @hsettings(FUZZ, max_examples=EXAMPLES * 2)
         @given(path=page, post=st.booleans())
         def one(path, post):
-            r = c.post(path.replace(".svg", "/cancel").split("?")[0]) if post and "/ui/studies/" in path else c.get(path)
+            action = ("/cancel", "/rerun")[len(path) % 2] if "/ui/studies/" in path else ""  # no delete: the ids stay
+            target = path.replace(".svg", action).replace(".json", action).replace("/events", action).split("?")[0]
+            r = c.post(target) if post and action and target.endswith(action) else c.get(path)
             count(r.status_code)
             if r.status_code >= 500:
                 failures.append(f"{path} -> {r.status_code}")
