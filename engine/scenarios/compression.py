@@ -48,7 +48,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("platen_friction", -1.0, "-", "friction coefficient of the two platens during the test; < 0: same as wall_friction", float, low=-1.0),
     Param("loading", "compression", "-", "compression: the top platen moves down at platen_speed and the curve is axial strain against axial stress; shear: once seated, the top platen holds its height and moves sideways at platen_speed, and the curve is shear strain (platen displacement / H0) against the shear stress on it (so modulus_Pa is a shear modulus, peak_stress_Pa a shear strength), with the platen's normal stress reported as normal_stress_Pa", str, choices=("compression", "shear")),
     Param("trim", 0.0, "m", "cut the specimen flat after genesis: discs reaching above its highest point minus this depth are removed, as a gel specimen is cut flat for a test, so the platen meets a level surface; 0 = off", float, low=0.0),
-    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law, for at most 5 fall times or 20 000 steps, whichever is more", str),
+    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law (its friction, local damping and cohesion) and time step, for at most 5 fall times or 20 000 steps, whichever is more; resettle_unbalanced, resettle_capped and resettle_steps report how far it got", str),
 )
 
 
@@ -79,7 +79,7 @@ def update_compression_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only, shear
+    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only, shear, re-settle at the test's law
     cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt, trim depth
     # outputs
     world_status: wp.array(dtype=int),
@@ -102,7 +102,7 @@ def update_compression_worlds(
     world_time_scale: wp.array(dtype=float),
     wall_mu: wp.array(dtype=float),
     world_dt: wp.array(dtype=float),
-    state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated
+    state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated, settle steps
     state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed, normal stress in shear
     curve: wp.array2d(dtype=wp.vec2),
 ):
@@ -127,9 +127,16 @@ def update_compression_worlds(
             particle_active, particle_radius0, particle_growth, particle_f,
             world_radius_scale, world_gravity_now, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw,
         )
+        if cfg_i[w, 17] != 0:
+            # a packing read from CSV re-settles at the test's friction, damping, cohesion and
+            # step: a frictional packing, settled frictionless, would collapse into a denser one
+            start_test_law(w, cfg_f[w, 14], cfg_i[w, 12], cfg_i[w, 13], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
+            world_ext_on[w] = 1
         if gen[1] >= 0.0:
             state_f[w, 4] = gen[1]
         if gen[0] > 0.0:
+            if phase == 1:
+                state_i[w, 5] = ps
             state_i[w, 0] = phase + 1
             state_i[w, 1] = 0
     elif phase == 2:
@@ -292,20 +299,23 @@ def _build(case: Case) -> _World:
     g = max(mat.gravity, 1e-12)
     fall = math.sqrt(2.0 * H / g)
     check = 100
-    min_settle = int(fall / dt_gen) if mat.gravity > 0 else check
+    # a packing read from CSV re-settles at the test's contact law (friction and damping
+    # included), hence at the test's step
+    dt_settle = dt if p["packing"] else dt_gen
+    min_settle = int(fall / dt_settle) if mat.gravity > 0 else check
     # a packing read from CSV is settled already and only re-settles at this run's contact
-    # law. At a stiffer E_c than it was made at, frictionless creep keeps the unbalanced force
-    # a few 1e-3 of the weight for tens of thousands of steps (measured: 0.006 after 20 000
+    # law. At a stiffer E_c than it was made at, creep keeps the unbalanced force a few 1e-3
+    # of the weight for tens of thousands of steps (measured, frictionless: 0.006 after 20 000
     # steps at 30 kPa from a 5.5 kPa packing, 0.002 after 82 000), and in a batch the slowest
     # world sets everyone's pace; so its re-settle ends after 5 fall times (or the 20 000-step
-    # floor) at the latest
+    # floor) at the latest, and the metrics say how far it got (resettle_unbalanced)
     max_settle = max((5 if p["packing"] else 20) * min_settle, 20000)
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0, int(p["loading"] == "shear")]
+    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0, int(p["loading"] == "shear"), int(bool(p["packing"]))]
     cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"], dt, p["trim"]]
-    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
+    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_settle, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
     wd = _World(spec, cfg_i, cfg_f, p, case)
     # seating may take the platen down the whole box: unconfined and near frictionless, a
     # specimen spreads to a few grains' height once its side walls go
@@ -335,7 +345,7 @@ class CompressionBatch:
         self.cfg_i = cfg_i
         self.cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
         self.cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
-        init_i = np.zeros((W, 5), np.int32)
+        init_i = np.zeros((W, 6), np.int32)
         for k, w in enumerate(worlds):
             if w.params["packing"]:
                 init_i[k, 0] = SETTLE
@@ -486,6 +496,12 @@ class CompressionBatch:
             )
             if p["loading"] == "shear":
                 m["normal_stress_Pa"] = float(sf[k, 8])
+            if p["packing"]:
+                # how far the re-settle of a packing from CSV got: the unbalanced force over the
+                # weight at its end, and whether its step cap ended it before settle_tolerance
+                m["resettle_unbalanced"] = float(sf[k, 4])
+                m["resettle_capped"] = bool(sf[k, 4] >= p["settle_tolerance"])
+                m["resettle_steps"] = int(si[k, 5])
             series = {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}
             if status[k] == 1:
                 outs.append({"status": "done", "metrics": m, "series": series})

@@ -262,8 +262,54 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     steps = int(cb.batch.world_step.numpy()[0])
     settle_end = -(-max_settle // 100) * 100
     assert settle_end <= steps <= settle_end + 200, (steps, settle_end)
+    # the metrics say that the cap, not the tolerance, ended it
+    (r,) = SC.run([case("stiff", packing=path, modulus=2e5, settle_tolerance=1e-12)], device="cpu")
+    assert r.metrics["resettle_capped"] is True and r.metrics["resettle_steps"] == settle_end
+    assert r.metrics["resettle_unbalanced"] > 1e-12
     fresh = _build(case("fresh", modulus=2e5))
     assert fresh.cfg_i[4] == max(20 * fresh.cfg_i[3], 20000)
+
+
+def _porosity_of(path, width):
+    """1 - Σπr²/(L·h), h the highest disc top: the porosity compression reports at seating."""
+    a = np.loadtxt(path, delimiter=",", skiprows=1)
+    return 1.0 - np.pi * np.sum(a[:, 2] ** 2) / (width * np.max(a[:, 1] + a[:, 2]))
+
+
+def test_a_frictional_packing_from_csv_keeps_its_porosity(tmp_path):
+    # A packing from CSV re-settles at the run's own contact law, friction and damping
+    # included: settled without friction, a frictional packing slides into a denser one
+    # before the test starts. 80 discs rain from a loose lattice (porosity 0.57) into the box
+    # and settle at μ = 0.5 (measured 0.305) or μ = 0 (0.239): friction keeps them looser,
+    # by far more than the 0.03 asked. Re-read at μ = 0.5, the frictional packing must keep
+    # its porosity. Reference: n = 1 - Σπr²/(L h) of the file. What the file cannot carry is
+    # each contact's shear spring, which friction must build again by slipping up to
+    # μ (k_n/k_s) δ_n per contact; δ_n/2R is at most ρg(1-n)h/E_c ≈ 7e-3 at the bottom (the
+    # gravity strain), so the height may change by ~0.5·0.5·7e-3/2 ≈ 1e-3 of itself and the
+    # porosity by (1-n) of that, 7e-4: the tolerance is 2e-3 (measured: 7e-5), far below the
+    # 0.066 the frictionless re-settle lost.
+    from engine.genesis import jittered_positions
+    from engine.scenarios.compression import make_packings
+
+    box = dict(width=4e-3, height=6e-3)
+    rng = np.random.default_rng(3)
+    radii = rng.uniform(0.16e-3, 0.24e-3, 80)
+    x, _ = jittered_positions(rng, radii / 0.45, (0.0, 0.0), (box["width"], box["height"]))
+    rain = tmp_path / "rain.csv"
+    rain.write_text("x,y,r\n" + "\n".join(f"{a},{b},{c}" for (a, b), c in zip(x, radii)))
+    settled = {}
+    for mu in (0.5, 0.0):
+        (tmp_path / f"mu{mu}").mkdir()
+        (path,) = make_packings([case(f"mu{mu}", packing=str(rain), friction=mu, wall_friction=mu, **box)], "cpu", tmp_path / f"mu{mu}")
+        settled[mu] = path
+    frictional = _porosity_of(settled[0.5], box["width"])
+    assert frictional > _porosity_of(settled[0.0], box["width"]) + 0.03, (frictional, _porosity_of(settled[0.0], box["width"]))
+    r = SC.run([case("again", packing=settled[0.5], friction=0.5, wall_friction=0.5, **box)], device="cpu")[0]
+    assert r.status == "done", r.error
+    assert r.metrics["porosity"] == pytest.approx(frictional, abs=2e-3)
+    # settled already, its re-settle converges to the tolerance before the step cap
+    assert r.metrics["resettle_capped"] is False and r.metrics["resettle_unbalanced"] < 1e-3
+    assert 0 < r.metrics["resettle_steps"]
 
 
 def test_genesis_leaves_no_disc_in_flight():
