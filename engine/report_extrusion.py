@@ -199,13 +199,36 @@ def write_tables(groups, out: Path) -> list[Path]:
     return [p_csv, p_pct, p_md]
 
 
+def _values(groups, name, fmt) -> str:
+    """The distinct values of one parameter over the groups, formatted, in first-seen order."""
+    seen = []
+    for g in groups:
+        v = fmt(g["params"][name])
+        if v not in seen:
+            seen.append(v)
+    return ", ".join(seen) or "–"
+
+
+def _model_text(groups) -> str:
+    """The runs' own particle radius, stiffness law and cohesion, as they were set."""
+
+    def cohesion(p):
+        on = [n for n in ("capillary", "vdw") if p.get(n)]
+        return " + ".join(on) if on else "none"
+
+    radius = _values(groups, "radius", lambda r: f"{r * 1e6:.3g}")
+    coh = ", ".join(dict.fromkeys(cohesion(g["params"]) for g in groups)) or "–"
+    return f"{_values(groups, 'stiffness_law', str)} stiffness law, r = {radius} µm, cohesion: {coh}"
+
+
 def write_seed_comparison(groups, out: Path) -> Path:
     md = [
         "# Comparison with the seed (SPEC §8 reference table, PFC2D, one run each)",
         "",
         "Ours: mean ± std over packing seeds, steady window. Ratio = ours / seed. The seed's",
-        "values are single runs; several are not monotonic in L. Our model differs where SPEC",
-        "says so (2D deformability stiffness law by default, r = 10 µm, no cohesion unless set).",
+        "values are single runs; several are not monotonic in L. These runs: "
+        + _model_text(groups)
+        + " (the seed: PFC2D, r = 10 µm, its own contact law).",
         "",
         "| d (µm) | L (mm) | region | seed (N) | ours (N) | ratio | ours % vs entry(L_min) | seed % vs entry(L_min) |",
         "|---|---|---|---|---|---|---|---|",

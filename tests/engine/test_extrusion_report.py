@@ -93,3 +93,14 @@ def test_report_on_a_real_tiny_run(tmp_path):
     assert (tmp_path / "force_table.md").exists() and any(p.name.startswith("contour_") for p in written)
     f = np.array(res[0].series["force_field"]["mean_force_N"], float)
     assert np.isfinite(f).any()
+
+
+def test_seed_comparison_names_the_runs_own_radius_law_and_cohesion(tmp_path):
+    # the page said "r = 10 µm" whatever radius the run used: it prints the runs' own values
+    res = [CaseResult(r.id, {**r.params, "radius": 25e-6, "stiffness_law": "seed", "vdw": True}, r.seed, r.status, r.error, r.metrics, r.series) for r in fake_results()]
+    write_report(SC, res, tmp_path, SWEPT)
+    cmp = (tmp_path / "seed_comparison.md").read_text()
+    assert "seed stiffness law, r = 25 µm, cohesion: vdw" in cmp
+    assert "r = 10 µm" not in cmp.split("(the seed:")[0]
+    write_report(SC, fake_results(), tmp_path, SWEPT)
+    assert "deformability stiffness law, r = 10 µm, cohesion: none" in (tmp_path / "seed_comparison.md").read_text()
