@@ -48,6 +48,7 @@ def integrate_particles(
     # outputs
     particle_active: wp.array(dtype=int),
     particle_x: wp.array(dtype=wp.vec2),
+    particle_x_lo: wp.array(dtype=wp.vec2),
     particle_v: wp.array(dtype=wp.vec2),
     particle_w: wp.array(dtype=float),
     particle_radius: wp.array(dtype=float),
@@ -69,7 +70,14 @@ def integrate_particles(
     fx = local_damping(f[0], v[0], alpha)
     fy = local_damping(f[1], v[1], alpha)
     v = v + wp.vec2(fx, fy) * (dt / m)
-    x = particle_x[i] + v * dt
+    # compensated (Kahan) position update: a step's displacement v·dt can be a few ulps of
+    # a float32 coordinate (a 0.1 mm disc 0.35 mm from the origin moves 13 ulps a step at the
+    # collision's default step), and rounding it the same way step after step biases the
+    # overlap's rate by a few per cent. particle_x_lo carries what the last addition lost.
+    x0 = particle_x[i]
+    inc = v * dt - particle_x_lo[i]
+    x = x0 + inc
+    lost = (x - x0) - inc
     om = particle_w[i]
     if world_rotation[w] != 0:
         tq = local_damping(particle_t[i], om, alpha)
@@ -88,6 +96,7 @@ def integrate_particles(
             wp.atomic_max(world_fail, w, FAIL_ESCAPED)
     r = particle_radius0[i] * particle_growth[i] * world_radius_scale[w]
     particle_x[i] = x
+    particle_x_lo[i] = lost
     particle_v[i] = v
     particle_w[i] = om
     particle_radius[i] = r

@@ -191,6 +191,8 @@ class Batch:
         self.particle_growth = arr(np.ones(N, f32), float)
         self.particle_active = arr(np.ones(N, i32), int)
         self.particle_x = arr(_cat([s.x for s in worlds], f32, (2,)), wp.vec2)
+        # what float32 rounding took from particle_x [m], given back at the next step (Kahan)
+        self.particle_x_lo = wp.zeros(N, dtype=wp.vec2, device=device)
         self.particle_v = arr(_cat([s.v if s.v is not None else np.zeros((s.n, 2)) for s in worlds], f32, (2,)), wp.vec2)
         self.particle_w = arr(_cat([s.w if s.w is not None else np.zeros(s.n) for s in worlds], f32), float)
         self.particle_f = wp.zeros(N, dtype=wp.vec2, device=device)

@@ -224,7 +224,7 @@ class Simulator:
                     b.world_mass_model, b.world_rotation, b.world_radius_scale, b.world_lo, b.world_hi, b.world_escape_remove,
                     b.particle_x_ref, b.particle_r_ref, b.world_skin,
                 ],
-                outputs=[b.particle_active, b.particle_x, b.particle_v, b.particle_w, b.particle_radius, b.world_rebuild_next, b.world_fail],
+                outputs=[b.particle_active, b.particle_x, b.particle_x_lo, b.particle_v, b.particle_w, b.particle_radius, b.world_rebuild_next, b.world_fail],
                 device=d,
             )
         wp.launch(freeze_failed_worlds, W, inputs=[b.world_fail], outputs=[b.world_status], device=d)

@@ -61,24 +61,47 @@ def test_no_tension_dashpot_matches_ode(device):
     assert res[0].metrics["measured_cor"] > 0.5
 
 
-# factors of the shear-mode step, at which ω·dt = 0.82·factor for the pair's normal mode:
-# the smallest keeps the contact to ~400 steps, so float32 round-off stays below 1e-6
-@pytest.mark.parametrize("factor", [0.01, 0.04, 0.16])
-def test_elastic_collision_conserves_energy(device, factor):
+UNEQUAL = [(1e-4, 2.5e-4), (2.5e-4, 1e-4)]  # both orders: the pair is computed lower index first
+
+
+# factors of the shear-mode step, at which ω·dt = 0.82·factor for the pair's normal mode
+# (equal radii); None is the scenario's default (0.0025), the contact then spans ~2700 steps
+@pytest.mark.parametrize("radii", [(0.2e-3, 0.2e-3)] + UNEQUAL)
+@pytest.mark.parametrize("factor", [None, 0.01, 0.04, 0.16])
+def test_elastic_collision_conserves_energy(device, factor, radii):
     # e = 1 → β = 0: leapfrog is symplectic, so the only energy error comes from the
     # force switching on and off between steps: the overlap at the first contact step
     # is at most v·dt, an energy error ≤ k (v dt)² / (½ m_c v²) = 2 (ω dt)² per
-    # contact edge, ω = sqrt(k/m_c). Bound: 2·2 (ω dt)² for entry plus exit.
-    res = run(device, cases=[{"cor": 1.0, "timestep_factor": factor}])
-    r = res[0]
+    # contact edge, ω = sqrt(k/m_c). Bound: 2·2 (ω dt)² for entry plus exit, and 1e-6 for
+    # float32 round-off (velocities: a relative ulp of 6e-8 per step, summed at random over
+    # the contact's steps; positions are summed with compensation, see the next test).
+    over = {"cor": 1.0, "radius_a": radii[0], "radius_b": radii[1]}
+    if factor is not None:
+        over["timestep_factor"] = factor
+    r = run(device, cases=[over])[0]
     assert r.status == "done", r.error
     p = r.params
-    m = p["density"] * math.pi * p["radius_a"] ** 2 * p["thickness"]
-    k = p["modulus"] * p["thickness"]  # deformability law, equal radii
-    omega = math.sqrt(k / (m / 2))
+    m = [p["density"] * math.pi * p[f"radius_{c}"] ** 2 * p["thickness"] for c in "ab"]
+    k = p["modulus"] * 2 * min(radii) * p["thickness"] / sum(radii)  # deformability law
+    omega = math.sqrt(k * (m[0] + m[1]) / (m[0] * m[1]))
     bound = 4.0 * (omega * r.metrics["dt_s"]) ** 2
-    assert abs(r.metrics["kinetic_energy_ratio"] - 1.0) <= bound + 1e-6  # float32 round-off
+    assert abs(r.metrics["kinetic_energy_ratio"] - 1.0) <= bound + 1e-6, (r.metrics["kinetic_energy_ratio"], bound)
     assert r.metrics["measured_cor"] == pytest.approx(1.0, abs=2 * bound + 1e-3)
+
+
+@pytest.mark.parametrize("radii", UNEQUAL)
+def test_unequal_discs_restitution_at_the_default_step(device, radii):
+    # Full dashpot: the measured restitution is e up to the scheme's O(dt/t_c) error, t_c the
+    # contact's duration: at the default step (0.0025 of the critical one) a 0.1 mm disc
+    # meeting a 0.25 mm one stays in contact for 2 700-5 100 steps, so 1/N < 4e-4 and the
+    # tolerance is 0.1 % (a float64 copy of the scheme: 0.300003 for e = 0.3). Stored in
+    # float32 without compensation, the 0.35 mm coordinate moved 13 ulps a step, rounded alike
+    # step after step, and the restitution came out 0.3025 (+0.84 %).
+    res = run(device, cases=[{"cor": e, "radius_a": radii[0], "radius_b": radii[1]} for e in (0.1, 0.3, 0.9)])
+    for e, r in zip((0.1, 0.3, 0.9), res):
+        assert r.status == "done", r.error
+        assert r.metrics["contact_duration_s"] / r.metrics["dt_s"] > 2500
+        assert r.metrics["measured_cor"] == pytest.approx(e, rel=1e-3), (e, r.metrics["measured_cor"])
 
 
 def test_two_worlds_at_the_same_place_do_not_interact(device):
