@@ -19,6 +19,9 @@ MASS_SPHERE = wp.constant(1)
 LAW_CODES = {"deformability": 0, "seed": 1}
 DASHPOT_CODES = {"full": 0, "no_tension": 1}
 MASS_CODES = {"disc": 0, "sphere": 1}
+VDW_SEED = wp.constant(0)
+VDW_CUTOFF = wp.constant(1)
+VDW_LAW_CODES = {"seed": 0, "cutoff": 1}
 
 
 @wp.func
@@ -130,16 +133,22 @@ def bridge_volume(ra: float, rb: float, na: int, nb: int, water_content: float):
 
 
 @wp.func
-def vdw_force(gap: float, ra: float, rb: float, hamaker: float, z0: float):
-    """Van der Waals attraction [N] (seed eq 2.28, SPEC §4).
+def vdw_force(gap: float, ra: float, rb: float, hamaker: float, z0: float, law: int):
+    """Van der Waals attraction [N] (seed eq 2.28, SPEC §4), R_eq = R_a R_b/(R_a + R_b).
 
-    z0 <= z <= R_eq/4: A R_eq/(6 z²); 0 < z < z0: linear from 0 to A R_eq/(6 z0²);
-    zero in overlap (the spring takes over) and beyond R_eq/4.
+    z0 <= z <= R_eq/4: A R_eq/(6 z²); zero beyond R_eq/4. Below z0, by ``law``:
+    ``VDW_SEED`` (the thesis's): linear from 0 at z = 0 to A R_eq/(6 z0²) at z0, zero in
+    overlap (the spring takes over); ``VDW_CUTOFF`` (the literature's): held at
+    A R_eq/(6 z0²) for every z < z0, in overlap too.
     """
     req = ra * rb / (ra + rb)
-    if gap <= 0.0 or gap > 0.25 * req:
+    if gap > 0.25 * req:
         return 0.0
     if gap < z0:
+        if law == VDW_CUTOFF:
+            return hamaker * req / (6.0 * z0 * z0)
+        if gap <= 0.0:
+            return 0.0
         return hamaker * req * gap / (6.0 * z0 * z0 * z0)
     return hamaker * req / (6.0 * gap * gap)
 

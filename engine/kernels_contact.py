@@ -133,6 +133,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
         world_vdw: wp.array(dtype=int),
         world_hamaker: wp.array(dtype=float),
         world_z0: wp.array(dtype=float),
+        world_vdw_law: wp.array(dtype=int),
         world_wall_cohesion: wp.array(dtype=int),
         world_exponent: wp.array(dtype=float),
         world_tau: wp.array(dtype=float),
@@ -192,6 +193,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
         theta = float(0.0)
         hamaker = float(0.0)
         z0 = float(0.0)
+        vdw_law = int(0)
         if wp.static(cohesion):
             cap = world_capillary[w]
             vdw = world_vdw[w]
@@ -201,6 +203,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
             theta = world_theta[w]
             hamaker = world_hamaker[w]
             z0 = world_z0[w]
+            vdw_law = world_vdw_law[w]
         # model extensions, held off (ext_on = 0) while a scenario makes its specimen
         expo = float(1.0)
         tau = float(0.0)
@@ -336,7 +339,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 vb = bridge_volume(ra, rb, nba, nbb, wc)
                 fa += capillary_force(-delta, ra, rb, vb, gamma, theta) * n
             if vdw != 0:
-                fa += vdw_force(-delta, ra, rb, hamaker, z0) * n
+                fa += vdw_force(-delta, ra, rb, hamaker, z0, vdw_law) * n
             if i < j:
                 f += fa
             else:
@@ -381,7 +384,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                         bridge = 1
             fv = float(0.0)
             if vdw != 0 and coh_walls != 0:
-                fv = vdw_force(-delta, ri, ri, hamaker, z0)
+                fv = vdw_force(-delta, ri, ri, hamaker, z0, vdw_law)
             if delta <= 0.0 and bridge == 0 and fv == 0.0:
                 continue
             old = float(0.0)

@@ -48,10 +48,14 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
       (both translations and both spins; 6/m_min for discs), whose dashpot (η on the
       reduced mass m_c) gives ζ = β_s sqrt(m_c/m_t) = β_s sqrt(1 + m R²/I).
 
-    With rolling resistance, its undamped rolling spring on a wall is a third mode. Each is
-    :func:`_damped_limit`. The safety factor (``timestep_factor``) covers a
-    particle's several contacts, which add their stiffnesses. ``frictionless`` (genesis,
-    where μ = 0 leaves no shear force) keeps the normal mode only.
+    With rolling resistance, its undamped rolling spring on a wall is a third mode. Under the
+    `seed` van der Waals law the ramp below z0 is a spring of A R_eq/(6 z0³) on the gap, with
+    no dashpot (the pair does not touch): an undamped pair mode at R_eq = r_max/2 (1.3e4 N/m
+    at r = 0.2 mm, A = 1e-19 J, z0 = 0.5 nm, 1.7e3 N/m at 1 nm, against Table 1's
+    k_n = 3.9e3 N/m). Each is :func:`_damped_limit`. The safety factor
+    (``timestep_factor``) covers a particle's several contacts, which add their stiffnesses.
+    ``frictionless`` (genesis, dry and with μ = 0, so no shear force and no cohesion) keeps
+    the normal mode only.
     """
     from .contact import LAW_CODES
 
@@ -70,6 +74,8 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
     if frictionless:
         return normal
     limits = [normal, shear]
+    if mat.vdw_ramp > 0:
+        limits.append(_damped_limit(math.sqrt(mat.vdw_ramp * 0.5 * r_max * 2.0 / m_min), 0.0))
     if mat.rolling_friction > 0 and spin > 0:
         # rolling spring k_r = 2.25 k_n μ_r² R_r², undamped; stiffest on a flat wall (R_r = R)
         # against one spin: ω² = k_r/I = 2.25 μ_r² k_n (m R²/I)/m
@@ -141,7 +147,7 @@ class Batch:
     def __init__(self, worlds: list[WorldSpec], device: str = "cpu", row_capacity: int = 16):
         import warp as wp
 
-        from .contact import DASHPOT_CODES, LAW_CODES, MASS_CODES
+        from .contact import DASHPOT_CODES, LAW_CODES, MASS_CODES, VDW_LAW_CODES
         from .kernels_neighbors import ROW_MAX
 
         if not 1 <= row_capacity <= int(ROW_MAX):
@@ -290,6 +296,7 @@ class Batch:
         self.world_vdw = per_world([int(c.vdw) for c in coh], int)
         self.world_hamaker = per_world([c.hamaker for c in coh], float)
         self.world_z0 = per_world([c.z0 for c in coh], float)
+        self.world_vdw_law = per_world([VDW_LAW_CODES[c.vdw_law] for c in coh], int)
         self.world_wall_cohesion = per_world([int(c.walls) for c in coh], int)
         self.world_radius_scale = per_world([s.radius_scale for s in worlds], float)
         self.world_escape_remove = per_world([1 if s.escape_remove else 0 for s in worlds], int)

@@ -144,6 +144,7 @@ STIFFNESS_LAWS = ("deformability", "seed")
 EXTENSION_NAMES = ("stiffness_exponent", "relaxation_time", "relaxing_ratio", "rolling_friction", "adhesion")
 DASHPOTS = ("full", "no_tension")
 MASS_MODELS = ("disc", "sphere")
+VDW_LAWS = ("seed", "cutoff")
 
 
 @dataclass
@@ -188,6 +189,10 @@ class Material:
     """Rolling resistance coefficient μ_r (moment cap μ_r R_r F_n, R_r = R_aR_b/(R_a+R_b)); 0 = off [-]."""
     adhesion: float = 0.0
     """Contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t; 0 = off [Pa]."""
+    vdw_ramp: float = 0.0
+    """Stiffness per metre of R_eq of the van der Waals ramp below z0, A/(6 z0³), for the time
+    step: the `seed` law's linear ramp is a spring of A R_eq/(6 z0³) on a gap in (0, z0); 0
+    when vdW is off or its law has no ramp (`cutoff` is constant below z0) [N/m²]."""
     extra: dict = field(default_factory=dict)
     """Cohesion and model extensions, by name (see their own parameter tables)."""
 
@@ -285,6 +290,8 @@ def material_from(values: dict[str, Any]) -> Material:
         gravity=values["gravity"],
         **{k: values[k] for k in EXTENSION_NAMES if k in values},
     )
+    if values.get("vdw") and values.get("vdw_law", "seed") == "seed":
+        m.vdw_ramp = values["hamaker"] / (6.0 * values["z0"] ** 3)
     m.check()
     return m
 
@@ -325,6 +332,8 @@ class Cohesion:
     """Hamaker constant A [J]."""
     z0: float = 0.5e-9
     """Van der Waals cut-off distance z0 [m]."""
+    vdw_law: str = "seed"
+    """Van der Waals law below z0: `seed` (linear ramp from 0 at contact, 0 in overlap) or `cutoff` (held at A R_eq/(6 z0²), in overlap too) [-]."""
     walls: bool = True
     """Whether wall contacts get the same cohesion [-]."""
 
@@ -351,6 +360,7 @@ def cohesion_params() -> tuple[Param, ...]:
         Param("vdw", False, "-", "van der Waals attraction on|off", bool),
         Param("hamaker", 1e-19, "J", "Hamaker constant A (1e-20..1e-19 J)", float, low=0.0, low_open=True),
         Param("z0", 0.5e-9, "m", "van der Waals cut-off distance z0", float, low=0.0, low_open=True),
+        Param("vdw_law", "seed", "-", "van der Waals force below z0 (SPEC §4): seed (the thesis's, linear from 0 at contact to A R_eq/(6 z0²) at z0, 0 in overlap, so resting contacts feel none) or cutoff (the literature's, held at A R_eq/(6 z0²) for every gap below z0, overlap included)", str, choices=VDW_LAWS),
         Param("wall_cohesion", True, "-", "walls get the same cohesion on|off", bool),
     )
 
@@ -373,5 +383,6 @@ def cohesion_from(values: dict[str, Any], porosity: float) -> Cohesion:
         vdw=values["vdw"],
         hamaker=values["hamaker"],
         z0=values["z0"],
+        vdw_law=values["vdw_law"],
         walls=values["wall_cohesion"],
     )

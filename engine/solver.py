@@ -203,7 +203,7 @@ class Simulator:
                     b.world_beta_n, b.world_beta_s, b.world_mu_now, b.world_mu_wall_now, b.world_density,
                     b.world_thickness, b.world_mass_model, b.world_dashpot, b.world_dt, b.world_overlap_limit,
                     b.world_capillary, b.world_water_content, b.world_gamma, b.world_theta, b.world_vdw, b.world_hamaker,
-                    b.world_z0, b.world_wall_cohesion,
+                    b.world_z0, b.world_vdw_law, b.world_wall_cohesion,
                     b.world_exponent, b.world_tau, b.world_relax_ratio, b.world_mu_roll, b.world_adhesion,
                     b.world_ext_on, b.world_time_scale,
                     b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_v, b.wall_active, b.wall_mu, K,

@@ -145,6 +145,26 @@ def _build(case: Case) -> _World:
     return _World(spec, cfg_i, cfg_f, p, case)
 
 
+def bond_number(p: dict) -> float:
+    """Granular Bond number Bo = F_vdw(z0)/(m g) of two discs of the mean radius (SPEC §4) [-].
+
+    F_vdw(z0) = A R_eq/(6 z0²), R_eq = r/2, is the largest van der Waals pull of the pair
+    under either law (under `cutoff` also the pull in every contact); m is the mass of one
+    disc (``mass_model``, ``thickness``). Bo of order 1 or more: cohesion rivals weight.
+    0 with vdW off; infinite without gravity.
+    """
+    if not p["vdw"]:
+        return 0.0
+    r = p["radius"]
+    force = p["hamaker"] * (0.5 * r) / (6.0 * p["z0"] ** 2)
+    if p["mass_model"] == "sphere":
+        m = p["density"] * 4.0 / 3.0 * math.pi * r**3
+    else:
+        m = p["density"] * math.pi * r * r * p["thickness"]
+    weight = m * p["gravity"]
+    return force / weight if weight > 0 else math.inf
+
+
 def free_surface_angle(x: np.ndarray, y: np.ndarray, r: np.ndarray, bin_width: float) -> dict:
     """Repose angle [deg] from a line fitted to each flank of the heap's free surface.
 
@@ -245,6 +265,7 @@ class ReposeBatch:
                 "heap_height_m": m["heap_height_m"],
                 "runout_m": float(np.max(np.abs(xs) + rs)) if len(xs) else float("nan"),
                 "column_aspect_ratio": w.params["column_height"] / w.params["column_width"],
+                "bond_number": bond_number(w.params),
                 "particles": n,
                 "particles_lost": int(n - np.count_nonzero(on)),
                 "still": bool(still),
@@ -305,7 +326,13 @@ class ReposeScenario(Scenario):
             ax.set_aspect("equal")
             ax.autoscale_view()
             label = ", ".join(f"{n}={r.params[n]}" for n in swept) or f"case {r.id}"
-            ax.set_title(f"{label}: repose angle {r.metrics['repose_angle_deg']:.1f}°", fontsize=9)
+            title = f"{label}: repose angle {r.metrics['repose_angle_deg']:.1f}°"
+            if r.params["vdw"]:
+                # under the seed law resting contacts overlap, where it gives no attraction: z0
+                # hardly acts whatever the Bond number (SPEC §4, erratum 12)
+                note = "no vdW in overlap, z0 hardly acts" if r.params["vdw_law"] == "seed" else "vdW held in contact"
+                title += f", Bo = {r.metrics['bond_number']:.3g} ({r.params['vdw_law']} law: {note})"
+            ax.set_title(title, fontsize=9)
             ax.set_xlabel("x [mm]")
             ax.set_ylabel("y [mm]")
             fig.colorbar(col, ax=ax, label="contact force sum [N]")

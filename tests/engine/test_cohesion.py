@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from engine.contact import capillary_force, rupture_distance, vdw_force
+from engine.contact import VDW_CUTOFF, VDW_SEED, capillary_force, rupture_distance, vdw_force
 from engine.genesis import jittered_positions
 from engine.model import Batch, WorldSpec, critical_timestep
 from engine.params import Cohesion, Material, water_content_from_humidity
@@ -41,16 +41,22 @@ def test_soulie_force_hand_values():
     assert rupture_distance(VB, 0.5) == pytest.approx(1.25 * 4.3089e-5, rel=1e-4)
 
 
-def test_vdw_hand_values():
+@pytest.mark.parametrize("law", [VDW_SEED, VDW_CUTOFF])
+def test_vdw_hand_values(law):
     # A = 1e-19 J, z0 = 0.5 nm, R_a = R_b = 0.2 mm → R_eq = 0.1 mm, z_max = R_eq/4 = 25 µm
     A, z0, req = 1e-19, 0.5e-9, 1e-4
-    assert vdw_force(0.5 * z0, R, R, A, z0) == pytest.approx(3.3333e-6, rel=1e-4)  # A R_eq z/(6 z0³)
-    assert vdw_force(z0, R, R, A, z0) == pytest.approx(6.6667e-6, rel=1e-4)  # A R_eq/(6 z0²)
-    assert vdw_force(10 * z0, R, R, A, z0) == pytest.approx(6.6667e-8, rel=1e-4)  # A R_eq/(6·(10 z0)²)
-    assert vdw_force(0.999 * req / 4, R, R, A, z0) == pytest.approx(A * req / (6 * (0.999 * req / 4) ** 2), rel=1e-4)
-    assert vdw_force(1.001 * req / 4, R, R, A, z0) == 0.0
-    assert vdw_force(0.0, R, R, A, z0) == 0.0
-    assert vdw_force(-1e-7, R, R, A, z0) == 0.0
+    # from z0 to z_max both laws are A R_eq/(6 z²), zero beyond
+    assert vdw_force(z0, R, R, A, z0, law) == pytest.approx(6.6667e-6, rel=1e-4)  # A R_eq/(6 z0²)
+    assert vdw_force(10 * z0, R, R, A, z0, law) == pytest.approx(6.6667e-8, rel=1e-4)  # A R_eq/(6·(10 z0)²)
+    assert vdw_force(0.999 * req / 4, R, R, A, z0, law) == pytest.approx(A * req / (6 * (0.999 * req / 4) ** 2), rel=1e-4)
+    assert vdw_force(1.001 * req / 4, R, R, A, z0, law) == 0.0
+    below = [vdw_force(z, R, R, A, z0, law) for z in (0.5 * z0, 0.0, -1e-7)]
+    if law == VDW_SEED:
+        # linear A R_eq z/(6 z0³) from 0 at contact; nothing in overlap
+        assert below == [pytest.approx(3.3333e-6, rel=1e-4), 0.0, 0.0]
+    else:
+        # held at A R_eq/(6 z0²) below z0, at contact and in overlap alike
+        assert below == [pytest.approx(6.6667e-6, rel=1e-4)] * 3
 
 
 def test_water_content_from_relative_humidity():
@@ -78,6 +84,35 @@ def force_at_gaps(spec, gaps, device):
         sim.step()
         out.append(b.particle_f.numpy()[0, 0])
     return np.array(out)
+
+
+@pytest.mark.parametrize("law", ["seed", "cutoff"])
+def test_vdw_laws_between_discs_and_on_walls(device, law):
+    # The contact kernel applies the law chosen, between discs (R_eq = R/2) and on a wall (a
+    # mirror disc of the same radius: R_eq = R/2 too). z0 = 50 nm keeps the gaps tested far
+    # above float32's resolution of the coordinates (~3e-11 m); A sets F0 = A R_eq/(6 z0²).
+    # Overlapping by δ at rest, the spring pushes with k_n δ and the dashpot is idle, so the
+    # force on a (along the line towards b) is -k_n δ + F_vdw: F_vdw = F0 under cutoff, 0
+    # under seed. At z0/2, F0/2 (seed ramp) or F0 (cutoff). float32: 1e-4 relative.
+    A, z0 = 1e-15, 50e-9
+    f0 = A * (R / 2) / (6 * z0**2)
+    mat = Material(gravity=0.0, local_damping=0.0, cor=0.5)
+    kn = mat.modulus * mat.thickness
+    coh = Cohesion(vdw=True, hamaker=A, z0=z0, vdw_law=law)
+    delta = 1e-7
+    pair = WorldSpec(mat, np.array([[0.0, 0.0], [3 * R, 0.0]]), np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=1e-6, cohesion=coh)
+    f = force_at_gaps(pair, [0.5 * z0, -delta, 2 * z0], device)
+    ramp = 0.5 * f0 if law == "seed" else f0
+    in_overlap = f0 if law == "cutoff" else 0.0
+    assert f[0] == pytest.approx(ramp, rel=1e-3)
+    assert f[1] == pytest.approx(-kn * delta + in_overlap, rel=1e-3)
+    assert f[2] == pytest.approx(f0 / 4, rel=1e-3)  # A R_eq/(6 (2 z0)²), either law
+    # a wall at x = 0: the disc at x = R + gap feels the pull towards it (-x)
+    for gap, expect in ((0.5 * z0, ramp), (-delta, in_overlap - kn * delta)):
+        spec = WorldSpec(mat, np.array([[R + gap, 0.0]]), np.array([R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=1e-6, walls=np.array([[0.0, -0.005, 0.0, 0.005]]), cohesion=coh)
+        b = Batch([spec], device=device)
+        Simulator(b).step()
+        assert -b.particle_f.numpy()[0, 0] == pytest.approx(expect, rel=1e-3), (gap, expect)
 
 
 def test_bridge_hysteresis(device):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from engine import scenarios
 from engine.scenarios import Case
@@ -57,3 +58,55 @@ def test_rolling_resistance_raises_the_heap_to_realistic_angles(device):
     assert 20.0 <= a1 <= 40.0, a1
     assert a3 > a1
     assert np.mean([r.metrics["runout_m"] for r in by[0.3]]) < np.mean([r.metrics["runout_m"] for r in by[0.0]])
+
+
+def _example(name: str) -> dict:
+    """The base parameters of a study spec in examples/."""
+    from pathlib import Path
+
+    import yaml
+
+    spec = yaml.safe_load((Path(__file__).resolve().parents[2] / "examples" / f"{name}.yaml").read_text())
+    assert spec["scenario"] == "repose" and set(spec["sweep"]) == {"vdw_law", "z0"}
+    return spec["base"]
+
+
+def test_the_z0_finding_holds_under_the_cutoff_law_only(device, tmp_path):
+    # The seed's figure 12 (SPEC §4, §7), from examples/vdw_z0.yaml: ~92 grains of r = 0.2 mm
+    # (sphere masses, A = 1e-19 J), Bond number Bo = A (r/2)/(6 z0²)/(m g) = 17.8 at 0.5 nm
+    # and 4.45 at 1.0 nm. Under `cutoff` every contact holds Bo·mg of pull: at 0.5 nm the column
+    # stands (measured over seeds 1-4: runout 1.73-1.81 mm, half the column's 3 mm width plus
+    # ~r; asked: within one largest diameter, 0.48 mm, of it), at 1.0 nm it flows into a heap
+    # (runout 3.6-4.9 mm, repose angle 20-32°; asked: past the column's full width, 15-40°).
+    # Under `seed` a contact feels no vdW in overlap, and a pair crossing the gap band
+    # (0, z0) gains an impulse of ~1.5 F(z0) z0/v ≈ 1e-6 of its momentum at the collapse's
+    # v ~ 0.3 m/s: z0 hardly acts, and the column collapses as a dry one. Its ramp sets a step
+    # of 3e-7 s (15× shorter than the cut-off's), so those runs stop at 0.04 s, mid-collapse,
+    # beside a dry column (no vdW) of the same packing (genesis runs dry): heights and runouts
+    # agree within a grain (0.4 mm; measured ≤ 0.3 mm over seeds 1-2), where the 0.5 nm
+    # cut-off column has not moved (runout 1.3 mm less).
+    base = _example("vdw_z0")
+    cases = [Case(f"cutoff-{z}", SC.validate({**base, "vdw_law": "cutoff", "z0": z}), 1) for z in (0.5e-9, 1e-9)]
+    early = {**base, "max_time": 0.04}
+    cases += [Case(f"seed-{z}", SC.validate({**early, "vdw_law": "seed", "z0": z}), 1) for z in (0.5e-9, 1e-9)]
+    cases += [Case("dry", SC.validate({**early, "vdw": False}), 1)]
+    res = {r.id: r for r in SC.run(cases, device=device)}
+    assert all(r.status == "done" for r in res.values()), {k: r.error for k, r in res.items()}
+    m = {k: r.metrics for k, r in res.items()}
+    assert m["cutoff-5e-10"]["bond_number"] == pytest.approx(17.8, rel=0.01)
+    assert m["cutoff-1e-09"]["bond_number"] == pytest.approx(4.45, rel=0.01)
+    assert m["dry"]["bond_number"] == 0.0
+    half, d_max = base["column_width"] / 2, 2 * base["radius"] * 1.2
+    clump, heap = m["cutoff-5e-10"], m["cutoff-1e-09"]
+    assert clump["still"] and clump["runout_m"] <= half + d_max, clump
+    assert heap["still"] and heap["runout_m"] >= base["column_width"], heap
+    assert 15.0 <= heap["repose_angle_deg"] <= 40.0, heap
+    grain = 2 * base["radius"]
+    for z in ("5e-10", "1e-09"):
+        s = m[f"seed-{z}"]
+        assert abs(s["runout_m"] - m["dry"]["runout_m"]) <= grain, (z, s, m["dry"])
+        assert abs(s["heap_height_m"] - m["dry"]["heap_height_m"]) <= grain, (z, s, m["dry"])
+        assert s["runout_m"] > clump["runout_m"] + 2 * grain, (z, s, clump)
+    # the report's heaps carry each run's Bond number and law
+    SC.write_report(list(res.values()), tmp_path, ["vdw_law", "z0"])
+    assert (tmp_path / "heaps.png").stat().st_size > 0

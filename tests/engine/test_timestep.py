@@ -108,3 +108,52 @@ def test_rolling_resistance_adds_its_spring_mode():
     kn = mat.modulus * mat.thickness
     assert critical_timestep(mat, R, R) == pytest.approx(2 / math.sqrt(4.5 * kn / m), rel=1e-12)
     assert critical_timestep(Material(stiffness_ratio=4.5, cor=1.0), R, R) == pytest.approx(2 / math.sqrt(2 * kn / m), rel=1e-12)
+
+
+def _hanging(A: float, z0: float, dt: float, amp: float) -> WorldSpec:
+    """A disc held under a ceiling wall (y = 0) by van der Waals against gravity, kicked."""
+    from engine.params import Cohesion
+
+    mat = Material(local_damping=0.0)
+    m = mat.density * math.pi * R * R * mat.thickness
+    k_ramp = A * (R / 2) / (6 * z0**3)  # the wall is a mirror disc: R_eq = R/2
+    gap = m * mat.gravity / k_ramp  # the ramp's pull k_ramp·z balances the weight
+    assert 0 < gap < z0
+    L = 10 * R
+    return WorldSpec(mat, np.array([[0.0, -(R + gap)]]), np.array([R]), lo=(-L, -L), hi=(L, L), dt=dt, walls=np.array([[L, 0.0, -L, 0.0]]), v=np.array([[0.0, amp * math.sqrt(k_ramp / m)]]), cohesion=Cohesion(vdw=True, hamaker=A, z0=z0))
+
+
+def test_the_seed_vdw_ramp_is_a_spring_the_step_must_resolve(device):
+    # Under the seed law the force below z0 is linear in the gap, A R_eq z/(6 z0³): a spring
+    # of stiffness k_v = A R_eq/(6 z0³) (the cut-off law is constant there: no stiffness). A
+    # disc hanging from a ceiling by it, below its weight's gap z* = m g/k_v, oscillates
+    # undamped (no contact, no local damping) at ω² = k_v/m: the leapfrog is stable for
+    # ω dt < 2 (the damped limit at ζ = 0), as for the contact modes above: bounded at 0.9
+    # of it, growing as |λ|ⁿ at 1.1. z0 = 1 µm keeps the 1 % kick (5e-9 m) far above the
+    # coordinates' float32 resolution (1.5e-11 m); A then puts z* at z0/2.
+    mat = Material(local_damping=0.0)
+    m = mat.density * math.pi * R * R * mat.thickness
+    z0 = 1e-6
+    A = 6 * z0**3 * m * mat.gravity / (0.5 * z0 * (R / 2))
+    omega = math.sqrt(A * (R / 2) / (6 * z0**3) / m)
+    amp = 0.01 * 0.5 * z0
+    specs = [_hanging(A, z0, s * 2 / omega, amp) for s in (0.9, 1.1)]
+    _, x, _, _, _, _ = run_free(specs, STEPS, 1, device=device)
+    y = np.nan_to_num(np.abs(x[:, :, 1] - x[0, :, 1]), nan=np.inf)
+    assert y[:, 0].max() <= 5 * amp
+    assert y[:, 1].max() > 100 * amp
+    # critical_timestep takes the ramp as a pair mode: R_eq = r_max/2 on the reduced mass
+    # m_min/2, so ω² = 2 k_v/m. At A = 1e-19 J, z0 = 0.5 nm, r_max = 0.4 mm, k_v = 6.8 k_n:
+    # the stiffest mode, undamped (its limit 2/ω), with cor 1 and k_n/k_s = 4.5 as above
+    from engine.params import material_from, validate_params
+    from engine.scenarios.repose import PARAMS
+
+    values = validate_params(PARAMS, {"vdw": True, "hamaker": 1e-19, "z0": 0.5e-9, "cor": 1.0, "stiffness_ratio": 4.5})
+    ramp_mat = material_from(values)
+    k_v = 1e-19 / (6 * 0.5e-9**3) * (2 * R / 2)
+    assert ramp_mat.vdw_ramp * (2 * R / 2) == pytest.approx(k_v)
+    assert critical_timestep(ramp_mat, R, 2 * R) == pytest.approx(2 / math.sqrt(2 * k_v / m), rel=1e-12)
+    assert critical_timestep(ramp_mat, R, 2 * R, frictionless=True) == critical_timestep(material_from({**values, "vdw": False}), R, 2 * R, frictionless=True)
+    # the cut-off law has no ramp, vdW off none either
+    assert material_from({**values, "vdw_law": "cutoff"}).vdw_ramp == 0.0
+    assert material_from({**values, "vdw": False}).vdw_ramp == 0.0
