@@ -7,7 +7,8 @@
 # Expected: vdw_law cutoff (the attraction held at A R_eq/(6 z0²) in contact too): 0.5 nm
 # clumps (the column stands: runout_m about half the column width, no repose angle) and
 # 1.0 nm flows into a heap of about 20-30°. vdw_law seed (the thesis's law, no attraction
-# in overlap): resting contacts overlap, so z0 hardly acts and both flow like dry grains.
+# in overlap): resting contacts overlap, so neither z0 clumps; both collapse like dry grains
+# (their flowing heaps stand a little higher than dry ones: docs/van-der-waals.md).
 # Size: 8 cases × 92 grains. The seed law's ramp below z0 sets its time step (3e-7 s at
 # 0.5 nm against 5e-6 s for cutoff): a GPU minute; on a CPU the cutoff cases take seconds,
 # the seed-law ones a few minutes each.

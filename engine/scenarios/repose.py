@@ -328,9 +328,9 @@ class ReposeScenario(Scenario):
             label = ", ".join(f"{n}={r.params[n]}" for n in swept) or f"case {r.id}"
             title = f"{label}: repose angle {r.metrics['repose_angle_deg']:.1f}°"
             if r.params["vdw"]:
-                # under the seed law resting contacts overlap, where it gives no attraction: z0
-                # hardly acts whatever the Bond number (SPEC §4, erratum 12)
-                note = "no vdW in overlap, z0 hardly acts" if r.params["vdw_law"] == "seed" else "vdW held in contact"
+                # under the seed law resting contacts overlap, where it gives no attraction: no
+                # cohesive clump at any z0, whatever the Bond number (SPEC §4, erratum 12)
+                note = "no vdW in overlap, no clump at any z0" if r.params["vdw_law"] == "seed" else "vdW held in contact"
                 title += f", Bo = {r.metrics['bond_number']:.3g} ({r.params['vdw_law']} law: {note})"
             ax.set_title(title, fontsize=9)
             ax.set_xlabel("x [mm]")

@@ -80,7 +80,7 @@ def test_the_z0_finding_holds_under_the_cutoff_law_only(device, tmp_path):
     # (runout 3.6-4.9 mm, repose angle 20-32°; asked: past the column's full width, 15-40°).
     # Under `seed` a contact feels no vdW in overlap, and a pair crossing the gap band
     # (0, z0) gains an impulse of ~1.5 F(z0) z0/v ≈ 1e-6 of its momentum at the collapse's
-    # v ~ 0.3 m/s: z0 hardly acts, and the column collapses as a dry one. Its ramp sets a step
+    # v ~ 0.3 m/s: the column collapses as a dry one, at either z0. Its ramp sets a step
     # of 3e-7 s (15× shorter than the cut-off's), so those runs stop at 0.04 s, mid-collapse,
     # beside a dry column (no vdW) of the same packing (genesis runs dry): heights and runouts
     # agree within a grain (0.4 mm; measured ≤ 0.3 mm over seeds 1-2), where the 0.5 nm
