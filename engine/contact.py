@@ -11,12 +11,13 @@ import warp as wp
 
 LAW_DEFORMABILITY = wp.constant(0)
 LAW_SEED = wp.constant(1)
+LAW_HARMONIC = wp.constant(2)
 DASHPOT_FULL = wp.constant(0)
 DASHPOT_NO_TENSION = wp.constant(1)
 MASS_DISC = wp.constant(0)
 MASS_SPHERE = wp.constant(1)
 
-LAW_CODES = {"deformability": 0, "seed": 1}
+LAW_CODES = {"deformability": 0, "seed": 1, "harmonic": 2}
 DASHPOT_CODES = {"full": 0, "no_tension": 1}
 MASS_CODES = {"disc": 0, "sphere": 1}
 
@@ -44,9 +45,13 @@ def particle_inertia(m: float, r: float, model: int):
 
 @wp.func
 def normal_stiffness(law: int, modulus: float, ra: float, rb: float, thickness: float):
-    """k_n [N/m]: seed eq 2.8 (3D form) or the size-free 2D deformability law."""
+    """k_n [N/m]: seed eq 2.8 (3D form), harmonic (YADE's FrictMat) or the size-free 2D deformability law."""
     if law == LAW_SEED:
         return 2.0 * modulus * (ra + rb)
+    if law == LAW_HARMONIC:
+        # YADE's Ip2_FrictMat_FrictMat_FrictPhys for one material: the two spheres' E·2R
+        # springs in series, 2E R_a R_b/(R_a+R_b); E R against a wall (a mirror of radius R)
+        return 2.0 * modulus * ra * rb / (ra + rb)
     return modulus * 2.0 * wp.min(ra, rb) * thickness / (ra + rb)
 
 

@@ -57,6 +57,8 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
 
     if LAW_CODES[mat.stiffness_law] == 1:
         kn = 2.0 * mat.modulus * 2.0 * r_max
+    elif LAW_CODES[mat.stiffness_law] == 2:
+        kn = mat.modulus * r_max  # 2E R_a R_b/(R_a+R_b) grows with both radii
     else:
         kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
     ks = kn / mat.stiffness_ratio

@@ -140,7 +140,7 @@ def cor_to_damping_ratio(cor: float) -> float:
     return -le / math.sqrt(le * le + math.pi * math.pi)
 
 
-STIFFNESS_LAWS = ("deformability", "seed")
+STIFFNESS_LAWS = ("deformability", "seed", "harmonic")
 EXTENSION_NAMES = ("stiffness_exponent", "relaxation_time", "relaxing_ratio", "rolling_friction", "adhesion")
 DASHPOTS = ("full", "no_tension")
 MASS_MODELS = ("disc", "sphere")
@@ -153,7 +153,8 @@ class Material:
     modulus: float = 3.9e3
     """Contact modulus E_c [Pa]."""
     stiffness_law: str = "deformability"
-    """`deformability`: k_n = E_c·2·min(R_a,R_b)·t/(R_a+R_b); `seed`: k_n = 2·E_c·(R_a+R_b) [-]."""
+    """`deformability`: k_n = E_c·2·min(R_a,R_b)·t/(R_a+R_b); `seed`: k_n = 2·E_c·(R_a+R_b);
+    `harmonic`: k_n = 2·E_c·R_a·R_b/(R_a+R_b), YADE's FrictMat law [-]."""
     stiffness_ratio: float = 0.5
     """k_n/k_s [-], > 0."""
     cor: float = 0.1
@@ -252,7 +253,7 @@ def material_params() -> tuple[Param, ...]:
         Param("wall_friction", 0.001, "-", "particle-wall Coulomb friction coefficient", float, low=0.0),
         Param("stiffness_ratio", 0.5, "-", "normal-to-shear stiffness ratio k_n/k_s", float, low=0.0, low_open=True),
         Param("modulus", 3.9e3, "Pa", "contact modulus E_c", float, low=0.0, low_open=True),
-        Param("stiffness_law", "deformability", "-", "k_n law: deformability (size-free in 2D, default) or seed (eq 2.8, k_n = 2E_c(R_a+R_b))", str, choices=STIFFNESS_LAWS),
+        Param("stiffness_law", "deformability", "-", "k_n law: deformability (size-free in 2D, default), seed (eq 2.8, k_n = 2E_c(R_a+R_b)) or harmonic (k_n = 2E_c R_aR_b/(R_a+R_b), YADE FrictMat's law with E_c as its Young's modulus: for comparison with YADE)", str, choices=STIFFNESS_LAWS),
         Param("density", 1140.0, "kg/m^3", "particle density ρ", float, low=0.0, low_open=True),
         Param("local_damping", 0.5, "-", "Cundall local damping ratio α", float, low=0.0, high=1.0, high_open=True),
         Param("thickness", 1.0, "m", "disc thickness t (PFC2D unit thickness)", float, low=0.0, low_open=True),

@@ -65,10 +65,11 @@ CANDIDATES: dict[str, tuple[str, str | None]] = {
 
 
 def _law_factor(law_from: str, law_to: str, radius: float, thickness: float) -> float:
-    """E_c(law_to)/E_c(law_from) that gives the same k_n for equal radii R (k_n = E t or 4 E R)."""
+    """E_c(law_to)/E_c(law_from) that gives the same k_n for equal radii R (k_n = E t, 4 E R or E R)."""
     k_def = thickness  # deformability: k_n = E_c t for equal radii
     k_seed = 4.0 * radius  # seed: k_n = 2 E_c (R + R)
-    k = {"deformability": k_def, "seed": k_seed}
+    k_harm = radius  # harmonic: k_n = 2 E_c R R/(R + R)
+    k = {"deformability": k_def, "seed": k_seed, "harmonic": k_harm}
     return k[law_from] / k[law_to]
 
 
