@@ -1,0 +1,336 @@
+"""gelsweep beside YADE (and LAMMPS) on the same 2D packing and the same compression test, one CPU core each.
+
+    python bench/peers.py                      # 1500 spheres; writes bench/results/peers_cpu.json
+    python bench/peers.py --particles 400 --codes gelsweep,yade --json /tmp/p.json
+
+Steps:
+
+1. gelsweep makes one packing (its genesis; ``engine.scenarios.compression.make_packings``) of
+   ``--particles`` spheres in a box of width L, and writes it as the ``x,y,r`` CSV that
+   ``packing=`` reads;
+2. each code loads that CSV, re-settles it under gravity with the test's friction and damping,
+   puts the top platen on the highest sphere, moves it down at the same speed, counts strain
+   from the same seating stress and records σ = F_platen/(L t) against ε = Δh/H0 to
+   ``--max-strain``;
+3. the script prints each code's rate (particle-steps per second over the whole run, re-settle
+   included, one core: Warp's CPU path is single-threaded; YADE runs with ``-j1`` and
+   OMP_NUM_THREADS=1; LAMMPS as one serial process), the ratios, and the agreement of the
+   curves: the relative difference of the modulus (least squares over 0 ≤ ε ≤ 0.1, gelsweep's
+   own fit) and of the stress at a few strains (each the mean of the samples within ±0.005 of
+   it, since a single sample carries the platen force's step-to-step noise); JSON to
+   bench/results/.
+
+The same test in each code (the mapping; docs/yade-comparison.md explains it):
+
+- spheres in a monolayer: gelsweep ``mass_model=sphere`` (m = 4/3 ρπr³, I = 2/5 m r²);
+  YADE spheres with ``blockedDOFs='zXY'``; LAMMPS ``dimension 2`` with ``atom_style sphere``,
+  whose 2D mass is the sphere's (LAMMPS sets the density of a 2D sphere per area: set here so
+  that m = 4/3 ρπr³);
+- normal stiffness: YADE's FrictMat with one Young's modulus E gives every pair
+  k_n = 2E R_a R_b/(R_a+R_b), and E R against a wall; gelsweep ``stiffness_law=harmonic`` with
+  ``modulus`` = E is that law, walls included (a wall is a mirror sphere of the particle's
+  radius). Shear: YADE's k_s = ν k_n with ``poisson`` ν = 1/``stiffness_ratio``;
+- friction μ between grains, μ_w at walls (YADE takes the smaller friction angle of the two
+  materials, so μ_w ≤ μ); no viscous dashpot (gelsweep ``cor=1``; YADE's CundallStrack law
+  has none); Cundall local damping α (gelsweep ``local_damping``, YADE NewtonIntegrator
+  ``damping``, both on the whole force, gravity included);
+- the same time step (gelsweep's: ``timestep_factor`` of its critical step) in every code;
+- walls: bottom, left and right fixed, the top platen moving; stress over L·t with t the mean
+  sphere diameter (gelsweep ``thickness``; YADE's force over L × the monolayer's thickness).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+# the test, in SI units: a 2D granular specimen (r = 0.2 mm, ±20 %) of frictional grains
+BASE = {
+    "radius": 0.2e-3,  # m
+    "radius_spread": 0.2,  # -
+    "density": 1140.0,  # kg/m^3
+    "modulus": 1.0e5,  # Pa: YADE's Young's modulus E; k_n = E R ≈ 20 N/m for equal radii
+    "stiffness_ratio": 2.0,  # k_n/k_s (YADE poisson 0.5)
+    "friction": 0.5,  # -
+    "wall_friction": 0.0,  # -
+    "local_damping": 0.5,  # -
+    "gravity": 9.81,  # m/s^2
+    "timestep_factor": 0.2,  # -
+    "strain_increment": 1e-3,  # -
+    "settle_tolerance": 1e-3,  # -
+}
+STRAINS = (0.02, 0.05, 0.08, 0.1)  # where the stresses are compared
+WINDOW = 0.005  # ± strain window of each stress comparison
+TOLERANCE = 0.10  # agreement asked of the curves (issue: 10 %)
+CHECK_STEPS = 100  # gelsweep's settle check period [steps]
+RECORD_STEPS = 10  # YADE/LAMMPS record period [steps] (gelsweep samples every step)
+
+
+def geometry(n: int, porosity: float = 0.18, aspect: float = 0.6) -> tuple[float, float]:
+    """Box width and genesis height [m] for n discs settling to about ``porosity``, H/L ≈ aspect."""
+    r, s = BASE["radius"], BASE["radius_spread"]
+    area = n * math.pi * r * r * (1 + s * s / 3) / (1 - porosity)
+    width = math.sqrt(area / aspect)
+    return width, 1.35 * area / width
+
+
+def make_packing(n: int, folder: Path) -> tuple[Path, dict]:
+    """One packing by gelsweep's genesis, as x,y,r CSV [m]; returns it and the box."""
+    from engine import scenarios
+    from engine.scenarios import Case
+    from engine.scenarios.compression import make_packings
+
+    width, height = geometry(n)
+    params = scenarios.get("compression").validate({**gelsweep_law(), "particles": n, "width": width, "height": height, "radius": BASE["radius"], "radius_spread": BASE["radius_spread"]})
+    (path,) = make_packings([Case("packing", params, 0)], "cpu", folder)
+    return Path(path), {"width": width, "height": height}
+
+
+def gelsweep_law() -> dict:
+    return {
+        "stiffness_law": "harmonic",
+        "modulus": BASE["modulus"],
+        "mass_model": "sphere",
+        "thickness": 2 * BASE["radius"],
+        "cor": 1.0,  # no dashpot: YADE's FrictPhys has none
+        "friction": BASE["friction"],
+        "wall_friction": BASE["wall_friction"],
+        "stiffness_ratio": BASE["stiffness_ratio"],
+        "local_damping": BASE["local_damping"],
+        "density": BASE["density"],
+        "gravity": BASE["gravity"],
+        "timestep_factor": BASE["timestep_factor"],
+        "settle_tolerance": BASE["settle_tolerance"],
+    }
+
+
+def test_setup(packing: Path, box: dict, inertial: float, max_strain: float) -> dict:
+    """The test every code runs: time step, settle bounds, platen speed and seating stress [SI]."""
+    from engine import scenarios
+    from engine.genesis import read_packing
+    from engine.params import material_from
+    from engine.scenarios.common import time_steps
+
+    x, r = read_packing(str(packing))
+    mat = material_from(scenarios.get("compression").validate(gelsweep_law()))
+    dt_gen, dt = time_steps(BASE["timestep_factor"], mat, float(r.min()), float(r.max()))
+    top = float((x[:, 1] + r).max())
+    porosity = 1 - float(np.sum(np.pi * r * r)) / (box["width"] * top)
+    rho, g = BASE["density"], BASE["gravity"]
+    # gelsweep's default seating stress, the mean gravity stress ρg(1-n)H0/2, from the packing
+    # as written, given explicitly to every code
+    seat = 0.5 * rho * g * (1 - porosity) * top
+    # the platen speed whose inertial number I = (v/H0) d sqrt(ρ/p) is ``inertial`` at p = seat
+    speed = inertial * top / (2 * float(r.mean()) * math.sqrt(rho / seat))
+    fall = math.sqrt(2 * box["height"] / g)
+    return {
+        "dt": dt,
+        "genesis_dt": dt_gen,
+        "platen_speed": speed,
+        "seating_stress": seat,
+        "max_strain": max_strain,
+        "particles": len(r),
+        "mean_radius": float(r.mean()),
+        "packing_porosity": porosity,
+        "packing_top_m": top,
+        # gelsweep re-settles a packing for at least a fall time (at its settle step) and at
+        # most 5 fall times or 20 000 steps; the peers get the same bounds in time
+        "min_settle_time_s": int(fall / dt_gen) * dt_gen,
+        "max_settle_time_s": max(5 * int(fall / dt_gen), 20000) * dt_gen,
+    }
+
+
+def run_gelsweep(packing: Path, box: dict, test: dict) -> dict:
+    import warp as wp
+
+    from engine import scenarios
+    from engine.scenarios import Case
+
+    wp.config.quiet = True
+    wp.force_load(device="cpu")  # load every compiled module before the clock starts
+    sc = scenarios.get("compression")
+    params = sc.validate(
+        {
+            **gelsweep_law(),
+            "packing": str(packing),
+            "width": box["width"],
+            "height": box["height"],
+            "radius": test["mean_radius"],
+            "platen_speed": test["platen_speed"],
+            "seating_stress": test["seating_stress"],
+            "max_strain": test["max_strain"],
+            "strain_increment": BASE["strain_increment"],
+        }
+    )
+    (res,) = sc.run([Case("gelsweep", params, 0)], device="cpu")
+    if res.status != "done":
+        raise RuntimeError(f"gelsweep case failed: {res.error}")
+    m = res.metrics
+    curve = res.series["stress_strain"]
+    return {
+        "particles": m["particles"],
+        "steps": m["steps"],
+        "wall_s": m["wall_time_s"],
+        "particle_steps_per_s": m["particle_steps"] / m["wall_time_s"],
+        "porosity": m["porosity"],
+        "height_m": m["height_m"],
+        "dt_s": m["dt_s"],
+        "settle_unbalanced": m.get("resettle_unbalanced", m.get("settle_unbalanced_ratio")),
+        "strain": curve["strain"],
+        "stress_Pa": curve["stress_Pa"],
+    }
+
+
+def yade_command() -> list[str]:
+    for name in ("yade", "yadedaily"):
+        if shutil.which(name):
+            return [name, "-j1", "-n", "-x"]
+    raise RuntimeError("YADE not found: apt-get install -y yade")
+
+
+def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
+    cfg = {
+        "packing": str(packing),
+        "width": box["width"],
+        "stress_thickness": 2 * BASE["radius"],
+        "modulus": BASE["modulus"],
+        "shear_over_normal": 1.0 / BASE["stiffness_ratio"],
+        "friction": BASE["friction"],
+        "wall_friction": BASE["wall_friction"],
+        "density": BASE["density"],
+        "gravity": BASE["gravity"],
+        "local_damping": BASE["local_damping"],
+        "dt": test["dt"],
+        "check_steps": CHECK_STEPS,
+        "min_settle_steps": int(test["min_settle_time_s"] / test["dt"]),
+        "max_settle_steps": int(test["max_settle_time_s"] / test["dt"]),
+        "settle_tolerance": BASE["settle_tolerance"],
+        "platen_speed": test["platen_speed"],
+        "seating_stress": test["seating_stress"],
+        "max_strain": test["max_strain"],
+        "record_steps": RECORD_STEPS,
+    }
+    cfg_path, out_path = folder / "yade_cfg.json", folder / "yade_out.json"
+    cfg_path.write_text(json.dumps(cfg))
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(yade_command() + [str(ROOT / "bench" / "peers_yade.py"), str(cfg_path), str(out_path)], env=env, cwd=folder, capture_output=True, text=True, timeout=3600)
+    if proc.returncode != 0 or not out_path.exists():
+        raise RuntimeError(f"YADE failed ({proc.returncode}): {proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+    out = json.loads(out_path.read_text())
+    out["particle_steps_per_s"] = out["particles"] * out["steps"] / out["wall_s"]
+    out["version"] = next((ln.split()[-1] for ln in proc.stdout.splitlines() if ln.startswith("Welcome to Yade")), "?")
+    return out
+
+
+def window_mean(strain: np.ndarray, stress: np.ndarray, at: float) -> float:
+    sel = np.abs(strain - at) <= WINDOW
+    return float(stress[sel].mean()) if np.any(sel) else float("nan")
+
+
+def compare(ref: dict, other: dict) -> dict:
+    """Relative differences of ``other``'s curve from ``ref``'s (gelsweep): modulus and stresses."""
+    from engine.scenarios.compression import fit_slope
+
+    out = {}
+    ea, sa = np.asarray(ref["strain"]), np.asarray(ref["stress_Pa"])
+    eb, sb = np.asarray(other["strain"]), np.asarray(other["stress_Pa"])
+    ma, mb = fit_slope(ea, sa, 0.1), fit_slope(eb, sb, 0.1)
+    out["modulus_Pa"] = [ma, mb]
+    out["modulus_rel_diff"] = (mb - ma) / ma
+    for e in STRAINS:
+        a, b = window_mean(ea, sa, e), window_mean(eb, sb, e)
+        out[f"stress_at_{e:g}_Pa"] = [a, b]
+        out[f"stress_at_{e:g}_rel_diff"] = (b - a) / a
+    rel = [abs(v) for k, v in out.items() if k.endswith("rel_diff") and np.isfinite(v)]
+    out["max_abs_rel_diff"] = max(rel) if rel else float("nan")
+    out["agrees"] = bool(rel) and len(rel) == 1 + len(STRAINS) and max(rel) <= TOLERANCE
+    return out
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--particles", type=int, default=1500, help="spheres in the packing")
+    ap.add_argument("--codes", default="gelsweep,yade", help="comma list of gelsweep, yade, lammps")
+    ap.add_argument("--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the seating stress [-]")
+    ap.add_argument("--max-strain", type=float, default=0.1, help="strain at which the test stops [-]")
+    ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "peers_cpu.json"), help="output file")
+    ap.add_argument("--keep", default=None, help="folder to keep the packing and the peers' files in")
+    args = ap.parse_args(argv)
+    codes = [c.strip() for c in args.codes.split(",") if c.strip()]
+    folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="peers_"))
+    folder.mkdir(parents=True, exist_ok=True)
+
+    t0 = time.perf_counter()
+    packing, box = make_packing(args.particles, folder)
+    test = test_setup(packing, box, args.inertial, args.max_strain)
+    print(f"packing: {test['particles']} spheres, {box['width'] * 1e3:.2f} mm wide, top {test['packing_top_m'] * 1e3:.2f} mm, porosity {test['packing_porosity']:.4f} ({time.perf_counter() - t0:.0f} s)")
+    print(f"test: dt {test['dt']:.3e} s, platen {test['platen_speed'] * 1e3:.3f} mm/s, seating stress {test['seating_stress']:.1f} Pa, to strain {args.max_strain:g}")
+    runs = {}
+    runners = {"gelsweep": lambda: run_gelsweep(packing, box, test), "yade": lambda: run_yade(packing, box, test, folder)}
+    if "lammps" in codes:
+        from peers_lammps import run_lammps
+
+        runners["lammps"] = lambda: run_lammps(packing, box, test, BASE, folder)
+    for code in ["gelsweep"] + [c for c in codes if c != "gelsweep"]:
+        t = time.perf_counter()
+        runs[code] = runners[code]()
+        r = runs[code]
+        print(f"{code}: {r['steps']} steps in {r['wall_s']:.1f} s, {r['particle_steps_per_s']:.3e} particle-steps/s; H0 {r['height_m'] * 1e3:.3f} mm ({time.perf_counter() - t:.0f} s with start-up)")
+    result = {
+        "benchmark": "peers",
+        "machine": {"cpu": cpu_name(), "cores": os.cpu_count(), "one_core_each": True},
+        "base": BASE,
+        "test": test,
+        "box": box,
+        "tolerance": TOLERANCE,
+        "runs": runs,
+        "comparisons": {},
+    }
+    ok = True
+    g = runs["gelsweep"]
+    for code in runs:
+        if code == "gelsweep":
+            continue
+        c = compare(g, runs[code])
+        c["rate_ratio_gelsweep_over_peer"] = g["particle_steps_per_s"] / runs[code]["particle_steps_per_s"]
+        result["comparisons"][code] = c
+        ok &= c["agrees"]
+        print(f"gelsweep / {code}: rate ratio {c['rate_ratio_gelsweep_over_peer']:.2f}; modulus {c['modulus_Pa'][0]:.4g} vs {c['modulus_Pa'][1]:.4g} Pa ({100 * c['modulus_rel_diff']:+.1f} %)")
+        for e in STRAINS:
+            a, b = c[f"stress_at_{e:g}_Pa"]
+            print(f"    stress at {e:g}: {a:.4g} vs {b:.4g} Pa ({100 * c[f'stress_at_{e:g}_rel_diff']:+.1f} %)")
+        print(f"    largest difference {100 * c['max_abs_rel_diff']:.1f} % ({'within' if c['agrees'] else 'OUTSIDE'} {100 * TOLERANCE:.0f} %)")
+    result["all_agree"] = bool(ok)
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1))
+    print(f"wrote {path}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
