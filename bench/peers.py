@@ -236,6 +236,158 @@ def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
     return out
 
 
+LAMMPS_TYPES = 16  # radius classes: LAMMPS takes its pair and wall coefficients per atom type
+
+
+def load_lammps():
+    """The PyPI ``lammps`` package; its library links MPICH's libmpi.so.12 (PyPI ``mpich``)."""
+    import ctypes
+
+    for lib in (Path(sys.prefix) / "lib" / "libmpi.so.12",):
+        if lib.exists():
+            ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
+    import lammps
+
+    return lammps
+
+
+def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
+    """The same test in LAMMPS: dimension 2, atom_style sphere, pair granular hooke + linear_history.
+
+    LAMMPS's ``hooke`` spring is one k_n per pair of atom types, so the spheres are put in
+    ``LAMMPS_TYPES`` radius classes and each pair of classes gets 2E R_i R_j/(R_i+R_j) at the
+    classes' mean radii (each wall, one fix per class, E R_i): within ±1.3 % of every pair's
+    own value for 16 classes over r ± 20 %. Cundall damping is ``fix damping/cundall`` (on the
+    whole force, gravity included, as in gelsweep and YADE); the platen is a moving plane region
+    (``fix wall/gran/region``), its force the sum of its contact forces (``contacts``).
+    """
+    from engine.genesis import read_packing
+
+    lammps = load_lammps()
+    x, r = read_packing(str(packing))
+    n = len(r)
+    E, kr, mu, mu_w = BASE["modulus"], BASE["stiffness_ratio"], BASE["friction"], BASE["wall_friction"]
+    rho, g, L, dt = BASE["density"], BASE["gravity"], box["width"], test["dt"]
+    edges = np.linspace(r.min(), r.max(), LAMMPS_TYPES + 1)
+    kind = np.clip(np.searchsorted(edges, r, side="right") - 1, 0, LAMMPS_TYPES - 1)
+    rk = np.array([r[kind == k].mean() if np.any(kind == k) else 0.5 * (edges[k] + edges[k + 1]) for k in range(LAMMPS_TYPES)])
+    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    cmd = lmp.command
+    H, d = box["height"], 2 * float(r.max())
+    for c in (
+        "units si",
+        "dimension 2",
+        "atom_style sphere",
+        "atom_modify map array",
+        "boundary f f p",
+        "newton off",
+        "comm_modify vel yes",
+        f"region box block {-4 * d} {L + 4 * d} {-4 * d} {1.6 * H} {-d} {d} units box",
+        f"create_box {LAMMPS_TYPES} box",
+    ):
+        cmd(c)
+    for i in range(n):
+        cmd(f"create_atoms {kind[i] + 1} single {float(x[i, 0])!r} {float(x[i, 1])!r} 0 units box")
+        # LAMMPS gives a 2D sphere the sphere's mass, 4/3 πr³ρ (checked: set density)
+        cmd(f"set atom {i + 1} diameter {float(2 * r[i])!r} density {float(rho)!r}")
+    cmd("pair_style granular")
+    for a in range(LAMMPS_TYPES):
+        for b in range(a, LAMMPS_TYPES):
+            kn = 2 * E * rk[a] * rk[b] / (rk[a] + rk[b])
+            cmd(f"pair_coeff {a + 1} {b + 1} hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu)!r}")
+    for k in range(LAMMPS_TYPES):
+        kn = E * rk[k]
+        law = f"granular hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu_w)!r}"
+        cmd(f"group c{k} type {k + 1}")
+        cmd(f"fix side{k} c{k} wall/gran {law} xplane 0.0 {float(L)!r}")
+        cmd(f"fix floor{k} c{k} wall/gran {law} yplane 0.0 NULL")
+    cmd(f"neighbor {float(0.2 * float(r.min()))!r} bin")
+    cmd("neigh_modify delay 0 every 1 check yes")
+    cmd(f"fix grav all gravity {float(g)!r} vector 0 -1 0")
+    cmd(f"fix damp all damping/cundall {float(BASE['local_damping'])!r} {float(BASE['local_damping'])!r}")
+    cmd("fix move all nve/sphere")
+    cmd("fix plane all enforce2d")
+    cmd(f"timestep {float(dt)!r}")
+    cmd("thermo 0")
+    mass = rho * 4.0 / 3.0 * np.pi * r**3
+    weight = float(mass.sum()) * g
+
+    def unbalanced() -> float:
+        # LAMMPS's f holds gravity and the damping too: |F + m g| to within (1 ± α), the same
+        # bound near rest as the others' criterion
+        f = lmp.numpy.extract_atom("f")[:n, :2]
+        return float(np.hypot(f[:, 0], f[:, 1]).sum()) / weight
+
+    t0 = time.perf_counter()
+    min_settle = int(test["min_settle_time_s"] / dt)
+    max_settle = int(test["max_settle_time_s"] / dt)
+    cmd(f"run {min_settle - min_settle % CHECK_STEPS}")
+    steps = min_settle - min_settle % CHECK_STEPS
+    unbal = unbalanced()
+    while unbal >= BASE["settle_tolerance"] and steps < max_settle:
+        cmd(f"run {CHECK_STEPS} pre no post no")
+        steps += CHECK_STEPS
+        unbal = unbalanced()
+    t_settle = time.perf_counter() - t0
+    pos = lmp.numpy.extract_atom("x")[:n, :2]
+    top = float((pos[:, 1] + r).max())
+    porosity = 1 - float(np.sum(np.pi * r * r)) / (L * top)
+    v = test["platen_speed"]
+    cmd(f"variable ptop equal {float(-v)!r}*(step-{steps})*{float(dt)!r}")
+    cmd(f"region platen plane 0.0 {float(top)!r} 0.0 0.0 -1.0 0.0 move NULL v_ptop NULL units box")
+    for k in range(LAMMPS_TYPES):
+        kn = E * rk[k]
+        cmd(f"fix top{k} c{k} wall/gran/region granular hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu_w)!r} region platen contacts")
+    terms = " ".join(f"f_top{k}[3]" for k in range(LAMMPS_TYPES))
+    cmd(f"compute ptop all reduce sum {terms}")
+    cmd("variable fplaten equal " + "+".join(f"c_ptop[{k + 1}]" for k in range(LAMMPS_TYPES)))
+    record = Path(folder) / "lammps_platen.txt"
+    # the platen force every RECORD_STEPS steps, written by LAMMPS itself: the test runs in
+    # long chunks, so the Python between them costs nothing measurable
+    cmd(f"fix rec all print {RECORD_STEPS} \"$(step) ${{fplaten}}\" file {record} screen no title none")
+    t1 = time.perf_counter()
+    t_stress = 2 * BASE["radius"]
+    load, chunk, first = 0, 2000, True
+    while True:
+        cmd(f"run {chunk}" + ("" if first else " pre no post no"))
+        first = False
+        load += chunk
+        rows = np.loadtxt(record, ndmin=2)
+        step = rows[:, 0] - steps
+        h = top - v * step * dt
+        # the plane's force on the particles is the sum of their contact forces from it
+        s = -rows[:, 1] / (L * t_stress)
+        seated = np.nonzero(s >= test["seating_stress"])[0]
+        if len(seated):
+            h0 = float(h[seated[0]])
+            strain = (h0 - h[seated[0]:]) / h0
+            if strain[-1] >= test["max_strain"]:
+                last = int(np.argmax(strain >= test["max_strain"])) + 1
+                strain, stress = strain[:last].tolist(), s[seated[0]:][:last].tolist()
+                break
+        elif load * v * dt > 0.5 * top:
+            raise RuntimeError("LAMMPS: the platen never carried the seating stress")
+    t_test = time.perf_counter() - t1
+    version = lmp.version()
+    lmp.close()
+    total = steps + load  # every step run, the last chunk's overshoot past max_strain included
+    return {
+        "particles": n,
+        "types": LAMMPS_TYPES,
+        "settle_steps": steps,
+        "settle_unbalanced": unbal,
+        "porosity": porosity,
+        "top_m": top,
+        "height_m": h0,
+        "steps": total,
+        "wall_s": t_settle + t_test,
+        "particle_steps_per_s": n * total / (t_settle + t_test),
+        "version": str(version),
+        "strain": strain,
+        "stress_Pa": stress,
+    }
+
+
 def window_mean(strain: np.ndarray, stress: np.ndarray, at: float) -> float:
     sel = np.abs(strain - at) <= WINDOW
     return float(stress[sel].mean()) if np.any(sel) else float("nan")
@@ -292,9 +444,7 @@ def main(argv=None) -> int:
     runs = {}
     runners = {"gelsweep": lambda: run_gelsweep(packing, box, test), "yade": lambda: run_yade(packing, box, test, folder)}
     if "lammps" in codes:
-        from peers_lammps import run_lammps
-
-        runners["lammps"] = lambda: run_lammps(packing, box, test, BASE, folder)
+        runners["lammps"] = lambda: run_lammps(packing, box, test, folder)
     for code in ["gelsweep"] + [c for c in codes if c != "gelsweep"]:
         t = time.perf_counter()
         runs[code] = runners[code]()
