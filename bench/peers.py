@@ -1,6 +1,6 @@
 """gelsweep beside YADE (and LAMMPS) on the same 2D packing and the same compression test, one CPU core each.
 
-    python bench/peers.py                      # 1500 spheres; writes bench/results/peers_cpu.json
+    python bench/peers.py --codes gelsweep,yade,lammps   # 1000 spheres; writes bench/results/peers_cpu.json
     python bench/peers.py --particles 400 --codes gelsweep,yade --json /tmp/p.json
 
 Steps:
@@ -118,16 +118,33 @@ def gelsweep_law() -> dict:
     }
 
 
+def gelsweep_case(packing: Path, box: dict, mean_radius: float, speed: float, seat: float, max_strain: float):
+    """The compression case gelsweep runs on the packing (validated parameters)."""
+    from engine import scenarios
+    from engine.scenarios import Case
+
+    params = scenarios.get("compression").validate(
+        {
+            **gelsweep_law(),
+            "packing": str(packing),
+            "width": box["width"],
+            "height": box["height"],
+            "radius": mean_radius,
+            "platen_speed": speed,
+            "seating_stress": seat,
+            "max_strain": max_strain,
+            "strain_increment": BASE["strain_increment"],
+        }
+    )
+    return Case("gelsweep", params, 0)
+
+
 def test_setup(packing: Path, box: dict, inertial: float, max_strain: float) -> dict:
     """The test every code runs: time step, settle bounds, platen speed and seating stress [SI]."""
-    from engine import scenarios
     from engine.genesis import read_packing
-    from engine.params import material_from
-    from engine.scenarios.common import time_steps
+    from engine.scenarios.compression import _build
 
     x, r = read_packing(str(packing))
-    mat = material_from(scenarios.get("compression").validate(gelsweep_law()))
-    dt_gen, dt = time_steps(BASE["timestep_factor"], mat, float(r.min()), float(r.max()))
     top = float((x[:, 1] + r).max())
     porosity = 1 - float(np.sum(np.pi * r * r)) / (box["width"] * top)
     rho, g = BASE["density"], BASE["gravity"]
@@ -136,10 +153,17 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float) -> 
     seat = 0.5 * rho * g * (1 - porosity) * top
     # the platen speed whose inertial number I = (v/H0) d sqrt(ρ/p) is ``inertial`` at p = seat
     speed = inertial * top / (2 * float(r.mean()) * math.sqrt(rho / seat))
-    fall = math.sqrt(2 * box["height"] / g)
+    # gelsweep's own time step and re-settle bounds for this case, which the peers copy: the
+    # re-settle runs at least a fall time, then until the unbalanced force is below
+    # settle_tolerance of the weight (checked every CHECK_STEPS) or to its step cap
+    world = _build(gelsweep_case(packing, box, float(r.mean()), speed, seat, max_strain))
+    cfg_i, cfg_f = world.cfg_i, world.cfg_f
+    assert cfg_i[2] == CHECK_STEPS
+    dt = float(world.spec.dt)
+    if abs(dt - float(cfg_f[14])) > 1e-9 * dt:
+        raise RuntimeError("this gelsweep re-settles a packing at its genesis step; the peers are set up for one step throughout")
     return {
         "dt": dt,
-        "genesis_dt": dt_gen,
         "platen_speed": speed,
         "seating_stress": seat,
         "max_strain": max_strain,
@@ -147,10 +171,8 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float) -> 
         "mean_radius": float(r.mean()),
         "packing_porosity": porosity,
         "packing_top_m": top,
-        # gelsweep re-settles a packing for at least a fall time (at its settle step) and at
-        # most 5 fall times or 20 000 steps; the peers get the same bounds in time
-        "min_settle_time_s": int(fall / dt_gen) * dt_gen,
-        "max_settle_time_s": max(5 * int(fall / dt_gen), 20000) * dt_gen,
+        "min_settle_steps": int(cfg_i[3]),
+        "max_settle_steps": int(cfg_i[4]),
     }
 
 
@@ -158,25 +180,13 @@ def run_gelsweep(packing: Path, box: dict, test: dict) -> dict:
     import warp as wp
 
     from engine import scenarios
-    from engine.scenarios import Case
 
     wp.config.quiet = True
     wp.force_load(device="cpu")  # load every compiled module before the clock starts
-    sc = scenarios.get("compression")
-    params = sc.validate(
-        {
-            **gelsweep_law(),
-            "packing": str(packing),
-            "width": box["width"],
-            "height": box["height"],
-            "radius": test["mean_radius"],
-            "platen_speed": test["platen_speed"],
-            "seating_stress": test["seating_stress"],
-            "max_strain": test["max_strain"],
-            "strain_increment": BASE["strain_increment"],
-        }
-    )
-    (res,) = sc.run([Case("gelsweep", params, 0)], device="cpu")
+    case = gelsweep_case(packing, box, test["mean_radius"], test["platen_speed"], test["seating_stress"], test["max_strain"])
+    c0 = time.process_time()
+    (res,) = scenarios.get("compression").run([case], device="cpu")
+    cpu = time.process_time() - c0
     if res.status != "done":
         raise RuntimeError(f"gelsweep case failed: {res.error}")
     m = res.metrics
@@ -186,10 +196,13 @@ def run_gelsweep(packing: Path, box: dict, test: dict) -> dict:
         "steps": m["steps"],
         "wall_s": m["wall_time_s"],
         "particle_steps_per_s": m["particle_steps"] / m["wall_time_s"],
+        "cpu_s": cpu,
+        "particle_steps_per_cpu_s": m["particle_steps"] / cpu,
         "porosity": m["porosity"],
         "height_m": m["height_m"],
         "dt_s": m["dt_s"],
-        "settle_unbalanced": m.get("resettle_unbalanced", m.get("settle_unbalanced_ratio")),
+        "settle_steps": m.get("resettle_steps"),
+        "settle_unbalanced": m.get("resettle_unbalanced"),
         "strain": curve["strain"],
         "stress_Pa": curve["stress_Pa"],
     }
@@ -216,8 +229,8 @@ def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         "local_damping": BASE["local_damping"],
         "dt": test["dt"],
         "check_steps": CHECK_STEPS,
-        "min_settle_steps": int(test["min_settle_time_s"] / test["dt"]),
-        "max_settle_steps": int(test["max_settle_time_s"] / test["dt"]),
+        "min_settle_steps": test["min_settle_steps"],
+        "max_settle_steps": test["max_settle_steps"],
         "settle_tolerance": BASE["settle_tolerance"],
         "platen_speed": test["platen_speed"],
         "seating_stress": test["seating_stress"],
@@ -232,6 +245,7 @@ def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         raise RuntimeError(f"YADE failed ({proc.returncode}): {proc.stdout[-2000:]}{proc.stderr[-2000:]}")
     out = json.loads(out_path.read_text())
     out["particle_steps_per_s"] = out["particles"] * out["steps"] / out["wall_s"]
+    out["particle_steps_per_cpu_s"] = out["particles"] * out["steps"] / out["cpu_s"]
     out["version"] = next((ln.split()[-1] for ln in proc.stdout.splitlines() if ln.startswith("Welcome to Yade")), "?")
     return out
 
@@ -318,9 +332,8 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         f = lmp.numpy.extract_atom("f")[:n, :2]
         return float(np.hypot(f[:, 0], f[:, 1]).sum()) / weight
 
-    t0 = time.perf_counter()
-    min_settle = int(test["min_settle_time_s"] / dt)
-    max_settle = int(test["max_settle_time_s"] / dt)
+    t0, c0 = time.perf_counter(), time.process_time()
+    min_settle, max_settle = test["min_settle_steps"], test["max_settle_steps"]
     cmd(f"run {min_settle - min_settle % CHECK_STEPS}")
     steps = min_settle - min_settle % CHECK_STEPS
     unbal = unbalanced()
@@ -329,8 +342,9 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         steps += CHECK_STEPS
         unbal = unbalanced()
     t_settle = time.perf_counter() - t0
-    pos = lmp.numpy.extract_atom("x")[:n, :2]
-    top = float((pos[:, 1] + r).max())
+    # LAMMPS sorts its atoms in memory: take each atom's radius in the same order
+    pos, rad = lmp.numpy.extract_atom("x")[:n, :2], lmp.numpy.extract_atom("radius")[:n]
+    top = float((pos[:, 1] + rad).max())
     porosity = 1 - float(np.sum(np.pi * r * r)) / (L * top)
     v = test["platen_speed"]
     cmd(f"variable ptop equal {float(-v)!r}*(step-{steps})*{float(dt)!r}")
@@ -338,13 +352,17 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
     for k in range(LAMMPS_TYPES):
         kn = E * rk[k]
         cmd(f"fix top{k} c{k} wall/gran/region granular hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu_w)!r} region platen contacts")
+    # fixes act in the order defined: the damping again after the platen, so that it damps the
+    # whole force, platen contacts included, as in gelsweep and YADE
+    cmd("unfix damp")
+    cmd(f"fix damp all damping/cundall {float(BASE['local_damping'])!r} {float(BASE['local_damping'])!r}")
     terms = " ".join(f"f_top{k}[3]" for k in range(LAMMPS_TYPES))
     cmd(f"compute ptop all reduce sum {terms}")
     cmd("variable fplaten equal " + "+".join(f"c_ptop[{k + 1}]" for k in range(LAMMPS_TYPES)))
     record = Path(folder) / "lammps_platen.txt"
     # the platen force every RECORD_STEPS steps, written by LAMMPS itself: the test runs in
     # long chunks, so the Python between them costs nothing measurable
-    cmd(f"fix rec all print {RECORD_STEPS} \"$(step) ${{fplaten}}\" file {record} screen no title none")
+    cmd(f"fix rec all print {RECORD_STEPS} \"$(step) ${{fplaten}}\" file {record} screen no title \"# step platen_force_on_particles_N\"")
     t1 = time.perf_counter()
     t_stress = 2 * BASE["radius"]
     load, chunk, first = 0, 2000, True
@@ -368,6 +386,7 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         elif load * v * dt > 0.5 * top:
             raise RuntimeError("LAMMPS: the platen never carried the seating stress")
     t_test = time.perf_counter() - t1
+    cpu = time.process_time() - c0
     version = lmp.version()
     lmp.close()
     total = steps + load  # every step run, the last chunk's overshoot past max_strain included
@@ -382,6 +401,8 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         "steps": total,
         "wall_s": t_settle + t_test,
         "particle_steps_per_s": n * total / (t_settle + t_test),
+        "cpu_s": cpu,
+        "particle_steps_per_cpu_s": n * total / cpu,
         "version": str(version),
         "strain": strain,
         "stress_Pa": stress,
@@ -425,11 +446,12 @@ def cpu_name() -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--particles", type=int, default=1500, help="spheres in the packing")
+    ap.add_argument("--particles", type=int, default=1000, help="spheres in the packing")
     ap.add_argument("--codes", default="gelsweep,yade", help="comma list of gelsweep, yade, lammps")
     ap.add_argument("--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the seating stress [-]")
     ap.add_argument("--max-strain", type=float, default=0.1, help="strain at which the test stops [-]")
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "peers_cpu.json"), help="output file")
+    ap.add_argument("--packing", default=None, help="x,y,r CSV [m] of an earlier run (its --keep folder's packing_0.csv, with the same --particles) instead of making one")
     ap.add_argument("--keep", default=None, help="folder to keep the packing and the peers' files in")
     args = ap.parse_args(argv)
     codes = [c.strip() for c in args.codes.split(",") if c.strip()]
@@ -437,7 +459,10 @@ def main(argv=None) -> int:
     folder.mkdir(parents=True, exist_ok=True)
 
     t0 = time.perf_counter()
-    packing, box = make_packing(args.particles, folder)
+    if args.packing:
+        packing, box = Path(args.packing), dict(zip(("width", "height"), geometry(args.particles)))
+    else:
+        packing, box = make_packing(args.particles, folder)
     test = test_setup(packing, box, args.inertial, args.max_strain)
     print(f"packing: {test['particles']} spheres, {box['width'] * 1e3:.2f} mm wide, top {test['packing_top_m'] * 1e3:.2f} mm, porosity {test['packing_porosity']:.4f} ({time.perf_counter() - t0:.0f} s)")
     print(f"test: dt {test['dt']:.3e} s, platen {test['platen_speed'] * 1e3:.3f} mm/s, seating stress {test['seating_stress']:.1f} Pa, to strain {args.max_strain:g}")
@@ -449,7 +474,7 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         runs[code] = runners[code]()
         r = runs[code]
-        print(f"{code}: {r['steps']} steps in {r['wall_s']:.1f} s, {r['particle_steps_per_s']:.3e} particle-steps/s; H0 {r['height_m'] * 1e3:.3f} mm ({time.perf_counter() - t:.0f} s with start-up)")
+        print(f"{code}: {r['steps']} steps in {r['wall_s']:.1f} s ({r['cpu_s']:.1f} s CPU), {r['particle_steps_per_s']:.3e} particle-steps/s ({r['particle_steps_per_cpu_s']:.3e} per CPU-second); H0 {r['height_m'] * 1e3:.3f} mm ({time.perf_counter() - t:.0f} s with start-up)")
     result = {
         "benchmark": "peers",
         "machine": {"cpu": cpu_name(), "cores": os.cpu_count(), "one_core_each": True},
@@ -467,9 +492,10 @@ def main(argv=None) -> int:
             continue
         c = compare(g, runs[code])
         c["rate_ratio_gelsweep_over_peer"] = g["particle_steps_per_s"] / runs[code]["particle_steps_per_s"]
+        c["cpu_rate_ratio_gelsweep_over_peer"] = g["particle_steps_per_cpu_s"] / runs[code]["particle_steps_per_cpu_s"]
         result["comparisons"][code] = c
         ok &= c["agrees"]
-        print(f"gelsweep / {code}: rate ratio {c['rate_ratio_gelsweep_over_peer']:.2f}; modulus {c['modulus_Pa'][0]:.4g} vs {c['modulus_Pa'][1]:.4g} Pa ({100 * c['modulus_rel_diff']:+.1f} %)")
+        print(f"gelsweep / {code}: rate ratio {c['rate_ratio_gelsweep_over_peer']:.2f} (per CPU-second {c['cpu_rate_ratio_gelsweep_over_peer']:.2f}); modulus {c['modulus_Pa'][0]:.4g} vs {c['modulus_Pa'][1]:.4g} Pa ({100 * c['modulus_rel_diff']:+.1f} %)")
         for e in STRAINS:
             a, b = c[f"stress_at_{e:g}_Pa"]
             print(f"    stress at {e:g}: {a:.4g} vs {b:.4g} Pa ({100 * c[f'stress_at_{e:g}_rel_diff']:+.1f} %)")

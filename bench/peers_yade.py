@@ -95,10 +95,10 @@ def settle_check():
         O.pause()
 
 
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 O.run()
 O.wait()
-t_settle = time.perf_counter() - t0
+t_settle, c_settle = time.perf_counter() - t0, time.process_time() - c0
 settle_steps = O.iter
 
 top = max(O.bodies[i].state.pos[1] + radius[i] for i in spheres)
@@ -126,10 +126,10 @@ def record():
 
 
 O.engines = O.engines + [PyRunner(command="record()", iterPeriod=cfg["record_steps"])]
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 O.run()
 O.wait()
-t_test = time.perf_counter() - t1
+t_test, c_test = time.perf_counter() - t1, time.process_time() - c1
 
 json.dump(
     {
@@ -143,6 +143,7 @@ json.dump(
         "steps": O.iter,
         "test_wall_s": t_test,
         "wall_s": t_settle + t_test,
+        "cpu_s": c_settle + c_test,
         "strain": rec["strain"],
         "stress_Pa": rec["stress"],
         "threads": O.numThreads,
