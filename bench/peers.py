@@ -77,6 +77,7 @@ STRAINS = (0.02, 0.05, 0.08, 0.1)  # where the stresses are compared
 WINDOW = 0.005  # ± strain window of each stress comparison
 TOLERANCE = 0.10  # agreement asked of the curves (issue: 10 %)
 CHECK_STEPS = 100  # gelsweep's settle check period [steps]
+MAKE_TOLERANCE = 1e-6  # unbalanced force / weight at which YADE's packing counts as made [-]
 RECORD_STEPS = 10  # YADE/LAMMPS record period [steps] (gelsweep samples every step)
 
 
@@ -98,6 +99,44 @@ def make_packing(n: int, folder: Path) -> tuple[Path, dict]:
     params = scenarios.get("compression").validate({**gelsweep_law(), "particles": n, "width": width, "height": height, "radius": BASE["radius"], "radius_spread": BASE["radius_spread"]})
     (path,) = make_packings([Case("packing", params, 0)], "cpu", folder)
     return Path(path), {"width": width, "height": height}
+
+
+def make_packing_yade(n: int, folder: Path) -> tuple[Path, dict]:
+    """One packing made by YADE: gelsweep's radius distribution, dropped as a loose cloud with
+    the test's friction and damping, settled by the same criterion; as x,y,r CSV [m].
+
+    A frictional packing is looser than gelsweep's frictionless genesis makes, and it holds
+    only if the re-settle keeps the friction (the outside check's case)."""
+    from engine import scenarios
+    from engine.genesis import random_radii
+    from engine.params import material_from
+    from engine.scenarios.common import time_steps
+
+    rng = np.random.default_rng(0)
+    r = random_radii(rng, n, BASE["radius"], BASE["radius_spread"])
+    width, _ = geometry(n)
+    cell = 2.05 * float(r.max())
+    cols = int(width / cell)
+    rows = -(-n // cols)
+    pitch = width / cols
+    k = np.arange(n)
+    # a jittered grid, each sphere inside its cell: nothing overlaps at the start
+    x = (k % cols + 0.5) * pitch + rng.uniform(-1, 1, n) * (0.5 * pitch - r)
+    y = (k // cols + 0.5) * cell + rng.uniform(-1, 1, n) * (0.5 * cell - r)
+    height = rows * cell
+    cloud = folder / "cloud.csv"
+    np.savetxt(cloud, np.column_stack([x, y, r]), delimiter=",", header="x,y,r", comments="", fmt="%.17g")
+    mat = material_from(scenarios.get("compression").validate(gelsweep_law()))
+    _, dt = time_steps(BASE["timestep_factor"], mat, float(r.min()), float(r.max()))
+    fall = int(math.sqrt(2 * height / BASE["gravity"]) / dt)
+    out = folder / "packing_yade.csv"
+    # settled far below the test's tolerance: a frictional packing that still creeps would
+    # go on creeping, differently, in each code's re-settle
+    cfg = {**yade_material(width), "packing": str(cloud), "dt": dt, "check_steps": CHECK_STEPS, "min_settle_steps": 2 * fall,
+           "max_settle_steps": 40 * fall, "settle_tolerance": MAKE_TOLERANCE, "make": True, "packing_out": str(out)}
+    made = run_yade_script(cfg, folder, "make")
+    print(f"YADE packing: settled in {made['settle_steps']} steps ({made['settle_wall_s']:.0f} s), unbalanced {made['settle_unbalanced']:.1e}")
+    return out, {"width": width, "height": height}
 
 
 def gelsweep_law() -> dict:
@@ -215,10 +254,10 @@ def yade_command() -> list[str]:
     raise RuntimeError("YADE not found: apt-get install -y yade")
 
 
-def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
-    cfg = {
-        "packing": str(packing),
-        "width": box["width"],
+def yade_material(width: float) -> dict:
+    """The YADE side's contact law, mass and walls [SI] (the mapping in the module docstring)."""
+    return {
+        "width": width,
         "stress_thickness": 2 * BASE["radius"],
         "modulus": BASE["modulus"],
         "shear_over_normal": 1.0 / BASE["stiffness_ratio"],
@@ -227,6 +266,25 @@ def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         "density": BASE["density"],
         "gravity": BASE["gravity"],
         "local_damping": BASE["local_damping"],
+    }
+
+
+def run_yade_script(cfg: dict, folder: Path, tag: str) -> dict:
+    cfg_path, out_path = folder / f"yade_{tag}_cfg.json", folder / f"yade_{tag}_out.json"
+    cfg_path.write_text(json.dumps(cfg))
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(yade_command() + [str(ROOT / "bench" / "peers_yade.py"), str(cfg_path), str(out_path)], env=env, cwd=folder, capture_output=True, text=True, timeout=3600)
+    if proc.returncode != 0 or not out_path.exists():
+        raise RuntimeError(f"YADE failed ({proc.returncode}): {proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+    out = json.loads(out_path.read_text())
+    out["version"] = next((ln.split()[-1] for ln in proc.stdout.splitlines() if ln.startswith("Welcome to Yade")), "?")
+    return out
+
+
+def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
+    cfg = {
+        **yade_material(box["width"]),
+        "packing": str(packing),
         "dt": test["dt"],
         "check_steps": CHECK_STEPS,
         "min_settle_steps": test["min_settle_steps"],
@@ -237,16 +295,9 @@ def run_yade(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         "max_strain": test["max_strain"],
         "record_steps": RECORD_STEPS,
     }
-    cfg_path, out_path = folder / "yade_cfg.json", folder / "yade_out.json"
-    cfg_path.write_text(json.dumps(cfg))
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(yade_command() + [str(ROOT / "bench" / "peers_yade.py"), str(cfg_path), str(out_path)], env=env, cwd=folder, capture_output=True, text=True, timeout=3600)
-    if proc.returncode != 0 or not out_path.exists():
-        raise RuntimeError(f"YADE failed ({proc.returncode}): {proc.stdout[-2000:]}{proc.stderr[-2000:]}")
-    out = json.loads(out_path.read_text())
+    out = run_yade_script(cfg, folder, "test")
     out["particle_steps_per_s"] = out["particles"] * out["steps"] / out["wall_s"]
     out["particle_steps_per_cpu_s"] = out["particles"] * out["steps"] / out["cpu_s"]
-    out["version"] = next((ln.split()[-1] for ln in proc.stdout.splitlines() if ln.startswith("Welcome to Yade")), "?")
     return out
 
 
@@ -451,7 +502,8 @@ def main(argv=None) -> int:
     ap.add_argument("--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the seating stress [-]")
     ap.add_argument("--max-strain", type=float, default=0.1, help="strain at which the test stops [-]")
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "peers_cpu.json"), help="output file")
-    ap.add_argument("--packing", default=None, help="x,y,r CSV [m] of an earlier run (its --keep folder's packing_0.csv, with the same --particles) instead of making one")
+    ap.add_argument("--maker", default=None, choices=["yade", "gelsweep"], help="who makes the packing: yade (frictional, settled with the test's friction; the default where YADE is installed) or gelsweep (its frictionless genesis)")
+    ap.add_argument("--packing", default=None, help="x,y,r CSV [m] of an earlier run (in its --keep folder, beside the box.json written there) instead of making one")
     ap.add_argument("--keep", default=None, help="folder to keep the packing and the peers' files in")
     args = ap.parse_args(argv)
     codes = [c.strip() for c in args.codes.split(",") if c.strip()]
@@ -459,10 +511,15 @@ def main(argv=None) -> int:
     folder.mkdir(parents=True, exist_ok=True)
 
     t0 = time.perf_counter()
+    maker = args.maker or ("yade" if shutil.which("yade") or shutil.which("yadedaily") else "gelsweep")
     if args.packing:
-        packing, box = Path(args.packing), dict(zip(("width", "height"), geometry(args.particles)))
+        packing = Path(args.packing)
+        box = json.loads((packing.parent / "box.json").read_text())
+    elif maker == "yade":
+        packing, box = make_packing_yade(args.particles, folder)
     else:
         packing, box = make_packing(args.particles, folder)
+    (packing.parent / "box.json").write_text(json.dumps(box))
     test = test_setup(packing, box, args.inertial, args.max_strain)
     print(f"packing: {test['particles']} spheres, {box['width'] * 1e3:.2f} mm wide, top {test['packing_top_m'] * 1e3:.2f} mm, porosity {test['packing_porosity']:.4f} ({time.perf_counter() - t0:.0f} s)")
     print(f"test: dt {test['dt']:.3e} s, platen {test['platen_speed'] * 1e3:.3f} mm/s, seating stress {test['seating_stress']:.1f} Pa, to strain {args.max_strain:g}")
@@ -481,6 +538,7 @@ def main(argv=None) -> int:
         "base": BASE,
         "test": test,
         "box": box,
+        "packing_maker": "given" if args.packing else maker,
         "tolerance": TOLERANCE,
         "runs": runs,
         "comparisons": {},

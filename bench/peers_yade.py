@@ -1,7 +1,8 @@
 """YADE side of bench/peers.py: a sphere monolayer (z locked) through gelsweep's compression test.
 
 Run by bench/peers.py as ``yade -j1 -n -x bench/peers_yade.py CONFIG.json OUT.json`` (YADE's
-own Python; it cannot import gelsweep). CONFIG holds the packing CSV and the test's values in SI
+own Python; it cannot import gelsweep). With ``make`` in CONFIG it only settles the spheres
+(a loose cloud falling under gravity, with friction) and writes them as the packing CSV. CONFIG holds the packing CSV and the test's values in SI
 units; OUT gets the curve and the timings. The protocol is gelsweep's for a packing read from a
 CSV (engine/scenarios/compression.py), step for step:
 
@@ -100,6 +101,16 @@ O.run()
 O.wait()
 t_settle, c_settle = time.perf_counter() - t0, time.process_time() - c0
 settle_steps = O.iter
+
+if cfg.get("make"):
+    # packing mode: the settled spheres are the packing, written as gelsweep reads it
+    with open(cfg["packing_out"], "w") as f:
+        f.write("x,y,r\n")
+        for i in spheres:
+            p = O.bodies[i].state.pos
+            f.write(f"{p[0]!r},{p[1]!r},{radius[i]!r}\n")
+    json.dump({"particles": n, "settle_steps": settle_steps, "settle_unbalanced": state["ratio"], "settle_wall_s": t_settle}, open(out_path, "w"))
+    sys.exit(0)
 
 top = max(O.bodies[i].state.pos[1] + radius[i] for i in spheres)
 area = sum(math.pi * radius[i] ** 2 for i in spheres)
