@@ -465,8 +465,8 @@ def window_mean(strain: np.ndarray, stress: np.ndarray, at: float) -> float:
     return float(stress[sel].mean()) if np.any(sel) else float("nan")
 
 
-def compare(ref: dict, other: dict) -> dict:
-    """Relative differences of ``other``'s curve from ``ref``'s (gelsweep): modulus and stresses."""
+def curve_differences(ref: dict, other: dict) -> dict:
+    """Relative differences of ``other``'s curve from ``ref``'s: modulus (0-0.1) and stresses."""
     from engine.scenarios.compression import fit_slope
 
     out = {}
@@ -482,6 +482,22 @@ def compare(ref: dict, other: dict) -> dict:
     rel = [abs(v) for k, v in out.items() if k.endswith("rel_diff") and np.isfinite(v)]
     out["max_abs_rel_diff"] = max(rel) if rel else float("nan")
     out["agrees"] = bool(rel) and len(rel) == 1 + len(STRAINS) and max(rel) <= TOLERANCE
+    return out
+
+
+def compare(ref: dict, other: dict) -> dict:
+    """``other`` against ``ref`` (gelsweep), each with strain from its own seating (the test as
+    each code runs it), and under ``common_origin`` with ``other``'s strain counted from
+    ``ref``'s seated height H0 instead: the stress against the platen's position.
+
+    The seating moment is a threshold on a noisy force that only a few surface grains carry,
+    and it moves each code's strain origin by its own fraction of a percent; the common
+    origin takes that out and leaves the specimens' response."""
+    out = curve_differences(ref, other)
+    h = other["height_m"] * (1 - np.asarray(other["strain"]))
+    rebased = {**other, "strain": ((ref["height_m"] - h) / ref["height_m"]).tolist()}
+    out["common_origin"] = curve_differences(ref, rebased)
+    out["seated_height_rel_diff"] = (other["height_m"] - ref["height_m"]) / ref["height_m"]
     return out
 
 
@@ -558,6 +574,9 @@ def main(argv=None) -> int:
             a, b = c[f"stress_at_{e:g}_Pa"]
             print(f"    stress at {e:g}: {a:.4g} vs {b:.4g} Pa ({100 * c[f'stress_at_{e:g}_rel_diff']:+.1f} %)")
         print(f"    largest difference {100 * c['max_abs_rel_diff']:.1f} % ({'within' if c['agrees'] else 'OUTSIDE'} {100 * TOLERANCE:.0f} %)")
+        co = c["common_origin"]
+        print(f"    seated {100 * c['seated_height_rel_diff']:+.2f} % higher; from gelsweep's seated height: modulus {100 * co['modulus_rel_diff']:+.1f} %, stresses "
+              + ", ".join(f"{100 * co[f'stress_at_{e:g}_rel_diff']:+.1f} %" for e in STRAINS) + f" (largest {100 * co['max_abs_rel_diff']:.1f} %)")
     result["all_agree"] = bool(ok)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
