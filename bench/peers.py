@@ -178,7 +178,7 @@ def gelsweep_case(packing: Path, box: dict, mean_radius: float, speed: float, se
     return Case("gelsweep", params, 0)
 
 
-def test_setup(packing: Path, box: dict, inertial: float, max_strain: float) -> dict:
+def test_setup(packing: Path, box: dict, inertial: float, max_strain: float, seating_factor: float) -> dict:
     """The test every code runs: time step, settle bounds, platen speed and seating stress [SI]."""
     from engine.genesis import read_packing
     from engine.scenarios.compression import _build
@@ -187,11 +187,15 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float) -> 
     top = float((x[:, 1] + r).max())
     porosity = 1 - float(np.sum(np.pi * r * r)) / (box["width"] * top)
     rho, g = BASE["density"], BASE["gravity"]
-    # gelsweep's default seating stress, the mean gravity stress ρg(1-n)H0/2, from the packing
-    # as written, given explicitly to every code
-    seat = 0.5 * rho * g * (1 - porosity) * top
-    # the platen speed whose inertial number I = (v/H0) d sqrt(ρ/p) is ``inertial`` at p = seat
-    speed = inertial * top / (2 * float(r.mean()) * math.sqrt(rho / seat))
+    # the seating stress: ``seating_factor`` × gelsweep's default, the mean gravity stress
+    # ρg(1-n)H0/2, from the packing as written, given explicitly to every code. At the gravity
+    # stress one protruding grain can carry the platen alone (at an overlap of a few % of r:
+    # ``one_grain_seating_overlap``), so the strain origin is set by whichever grain sticks
+    # out most after each code's re-settle, and moved 0.2-0.4 % of H0 between codes
+    seat = seating_factor * 0.5 * rho * g * (1 - porosity) * top
+    # the platen speed whose inertial number I = (v/H0) d sqrt(ρ/p) is ``inertial`` at the
+    # gravity stress p, the lowest stress the specimen sees
+    speed = inertial * top / (2 * float(r.mean()) * math.sqrt(rho * seating_factor / seat))
     # gelsweep's own time step and re-settle bounds for this case, which the peers copy: the
     # re-settle runs at least a fall time, then until the unbalanced force is below
     # settle_tolerance of the weight (checked every CHECK_STEPS) or to its step cap
@@ -201,10 +205,13 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float) -> 
     dt = float(world.spec.dt)
     if abs(dt - float(cfg_f[14])) > 1e-9 * dt:
         raise RuntimeError("this gelsweep re-settles a packing at its genesis step; the peers are set up for one step throughout")
+    kn_max = BASE["modulus"] * float(r.max())
     return {
         "dt": dt,
         "platen_speed": speed,
         "seating_stress": seat,
+        "seating_factor": seating_factor,
+        "one_grain_seating_overlap": seat * box["width"] * 2 * BASE["radius"] / kn_max / float(r.mean()),
         "max_strain": max_strain,
         "particles": len(r),
         "mean_radius": float(r.mean()),
@@ -472,6 +479,9 @@ def curve_differences(ref: dict, other: dict) -> dict:
     out = {}
     ea, sa = np.asarray(ref["strain"]), np.asarray(ref["stress_Pa"])
     eb, sb = np.asarray(other["strain"]), np.asarray(other["stress_Pa"])
+    # both over their common strain range: a window at the end of one curve is one-sided
+    top = min(ea.max(), eb.max())
+    ea, sa, eb, sb = ea[ea <= top], sa[ea <= top], eb[eb <= top], sb[eb <= top]
     ma, mb = fit_slope(ea, sa, 0.1), fit_slope(eb, sb, 0.1)
     out["modulus_Pa"] = [ma, mb]
     out["modulus_rel_diff"] = (mb - ma) / ma
@@ -516,6 +526,7 @@ def main(argv=None) -> int:
     ap.add_argument("--particles", type=int, default=1000, help="spheres in the packing")
     ap.add_argument("--codes", default="gelsweep,yade", help="comma list of gelsweep, yade, lammps")
     ap.add_argument("--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the seating stress [-]")
+    ap.add_argument("--seating-factor", type=float, default=10.0, help="seating stress over the specimen's mean gravity stress (gelsweep's default seating stress) [-]")
     ap.add_argument("--max-strain", type=float, default=0.1, help="strain at which the test stops [-]")
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "peers_cpu.json"), help="output file")
     ap.add_argument("--maker", default=None, choices=["yade", "gelsweep"], help="who makes the packing: yade (frictional, settled with the test's friction; the default where YADE is installed) or gelsweep (its frictionless genesis)")
@@ -536,9 +547,9 @@ def main(argv=None) -> int:
     else:
         packing, box = make_packing(args.particles, folder)
     (packing.parent / "box.json").write_text(json.dumps(box))
-    test = test_setup(packing, box, args.inertial, args.max_strain)
+    test = test_setup(packing, box, args.inertial, args.max_strain, args.seating_factor)
     print(f"packing: {test['particles']} spheres, {box['width'] * 1e3:.2f} mm wide, top {test['packing_top_m'] * 1e3:.2f} mm, porosity {test['packing_porosity']:.4f} ({time.perf_counter() - t0:.0f} s)")
-    print(f"test: dt {test['dt']:.3e} s, platen {test['platen_speed'] * 1e3:.3f} mm/s, seating stress {test['seating_stress']:.1f} Pa, to strain {args.max_strain:g}")
+    print(f"test: dt {test['dt']:.3e} s, platen {test['platen_speed'] * 1e3:.3f} mm/s, seating stress {test['seating_stress']:.1f} Pa ({args.seating_factor:g} × gravity stress; one grain alone would carry it at an overlap of {test['one_grain_seating_overlap']:.2f} r), to strain {args.max_strain:g}")
     runs = {}
     runners = {"gelsweep": lambda: run_gelsweep(packing, box, test), "yade": lambda: run_yade(packing, box, test, folder)}
     if "lammps" in codes:

@@ -41,7 +41,7 @@ def check_agreement(peers_run, code: str) -> None:
     # constant: 0-8 % measured at 300-1500 spheres on such a packing.
     res, peers = peers_run
     c = res["comparisons"][code]
-    diffs = {k: v for k, v in c.items() if k.endswith("rel_diff") and k != "seated_height_rel_diff"}
+    diffs = {k: v for k, v in c.items() if k.endswith("_rel_diff") and k.startswith(("modulus", "stress_at"))}
     assert len(diffs) == 1 + len(peers.STRAINS)
     assert all(abs(v) <= peers.TOLERANCE for v in diffs.values()), diffs
     # both ran the same specimen: the platen seated at the same height (to the seating
