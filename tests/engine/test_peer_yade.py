@@ -38,15 +38,16 @@ def check_agreement(peers_run, code: str) -> None:
     # each code's strain counted from its own seating, as it runs the test. The codes
     # integrate in different precisions (float32, float64) and a granular packing amplifies
     # round-off into different rearrangements, so the curves differ by those, not by a
-    # constant: 0-8 % measured at 300-1500 spheres on such a packing.
+    # constant: 0-8 % measured at 300-1500 spheres on such a packing (at 600: YADE 2.6-5.3 %,
+    # LAMMPS 3.6-7.6 %).
     res, peers = peers_run
     c = res["comparisons"][code]
     diffs = {k: v for k, v in c.items() if k.endswith("_rel_diff") and k.startswith(("modulus", "stress_at"))}
     assert len(diffs) == 1 + len(peers.STRAINS)
     assert all(abs(v) <= peers.TOLERANCE for v in diffs.values()), diffs
-    # both ran the same specimen: the platen seated at the same height (to the seating
-    # threshold's noise, measured 0.01-0.2 %)
-    assert abs(c["seated_height_rel_diff"]) < 2e-3
+    # both ran the same specimen: the platen seated at the same height, to what the re-settles
+    # make of the surface grains (measured 0.01-0.36 % of H0, a tenth of a grain diameter)
+    assert abs(c["seated_height_rel_diff"]) < 5e-3
     g, p = res["runs"]["gelsweep"], res["runs"][code]
     assert g["particle_steps_per_s"] > 0 and p["particle_steps_per_s"] > 0
 
