@@ -5,35 +5,39 @@
 
 Steps:
 
-1. gelsweep makes one packing (its genesis; ``engine.scenarios.compression.make_packings``) of
-   ``--particles`` spheres in a box of width L, and writes it as the ``x,y,r`` CSV that
-   ``packing=`` reads;
-2. each code loads that CSV, re-settles it under gravity with the test's friction and damping,
-   puts the top platen on the highest sphere, moves it down at the same speed, counts strain
-   from the same seating stress and records σ = F_platen/(L t) against ε = Δh/H0 to
-   ``--max-strain``;
-3. the script prints each code's rate (particle-steps per second over the whole run, re-settle
-   included, one core: Warp's CPU path is single-threaded; YADE runs with ``-j1`` and
-   OMP_NUM_THREADS=1; LAMMPS as one serial process), the ratios, and the agreement of the
-   curves: the relative difference of the modulus (least squares over 0 ≤ ε ≤ 0.1, gelsweep's
-   own fit) and of the stress at a few strains (each the mean of the samples within ±0.005 of
-   it, since a single sample carries the platen force's step-to-step noise); JSON to
-   bench/results/.
+1. one packing of ``--particles`` spheres in a box of width L, written as the ``x,y,r`` CSV that
+   gelsweep's ``packing=`` reads: by default made by YADE (gelsweep's radius distribution
+   dropped as a loose cloud with the test's friction and damping: a frictional packing, which
+   holds only if the re-settle keeps the friction), or by gelsweep's genesis (``--maker
+   gelsweep``: grown and settled frictionless, dense);
+2. each code loads that CSV, re-settles it under gravity with the test's friction and damping
+   (gelsweep's own bounds), puts the top platen on the highest sphere, moves it down at the
+   same speed, counts strain from the same seating stress (``--seating-factor`` × the gravity
+   stress) and records σ = F_platen/(L t) against ε = Δh/H0 to ``--max-strain``;
+3. the script prints each code's rate (particle-steps over the whole run, re-settle included,
+   per wall-clock second and per CPU-second of the process; one core: Warp's CPU path is
+   single-threaded; YADE runs with ``-j1`` and OMP_NUM_THREADS=1; LAMMPS as one serial
+   process), the ratios, and the agreement of the curves: the relative difference of the
+   modulus (least squares over 0 ≤ ε ≤ 0.1, gelsweep's own fit) and of the stress at a few
+   strains (each the mean of the samples within ±0.005 of it, since a single sample carries
+   the platen force's step-to-step noise), from each code's own seating and from gelsweep's
+   seated height (``common_origin``); JSON to bench/results/. Exit status 0 only if every
+   peer agrees within 10 % from its own seating.
 
 The same test in each code (the mapping; docs/yade-comparison.md explains it):
 
 - spheres in a monolayer: gelsweep ``mass_model=sphere`` (m = 4/3 ρπr³, I = 2/5 m r²);
   YADE spheres with ``blockedDOFs='zXY'``; LAMMPS ``dimension 2`` with ``atom_style sphere``,
-  whose 2D mass is the sphere's (LAMMPS sets the density of a 2D sphere per area: set here so
-  that m = 4/3 ρπr³);
+  whose 2D ``set density`` still gives the sphere's mass 4/3 ρπr³;
 - normal stiffness: YADE's FrictMat with one Young's modulus E gives every pair
   k_n = 2E R_a R_b/(R_a+R_b), and E R against a wall; gelsweep ``stiffness_law=harmonic`` with
   ``modulus`` = E is that law, walls included (a wall is a mirror sphere of the particle's
   radius). Shear: YADE's k_s = ν k_n with ``poisson`` ν = 1/``stiffness_ratio``;
 - friction μ between grains, μ_w at walls (YADE takes the smaller friction angle of the two
   materials, so μ_w ≤ μ); no viscous dashpot (gelsweep ``cor=1``; YADE's CundallStrack law
-  has none); Cundall local damping α (gelsweep ``local_damping``, YADE NewtonIntegrator
-  ``damping``, both on the whole force, gravity included);
+  has none; LAMMPS hooke damping 0); Cundall local damping α (gelsweep ``local_damping``, YADE NewtonIntegrator
+  ``damping``, LAMMPS ``fix damping/cundall`` defined after every other force fix: all on the
+  whole force, gravity and the platen included);
 - the same time step (gelsweep's: ``timestep_factor`` of its critical step) in every code;
 - walls: bottom, left and right fixed, the top platen moving; stress over L·t with t the mean
   sphere diameter (gelsweep ``thickness``; YADE's force over L × the monolayer's thickness).
