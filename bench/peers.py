@@ -529,7 +529,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--particles", type=int, default=1000, help="spheres in the packing")
     ap.add_argument("--codes", default="gelsweep,yade", help="comma list of gelsweep, yade, lammps")
-    ap.add_argument("--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the seating stress [-]")
+    ap.add_argument("--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the gravity stress [-]")
     ap.add_argument("--seating-factor", type=float, default=10.0, help="seating stress over the specimen's mean gravity stress (gelsweep's default seating stress) [-]")
     ap.add_argument("--max-strain", type=float, default=0.1, help="strain at which the test stops [-]")
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "peers_cpu.json"), help="output file")

@@ -14,8 +14,8 @@ import peers  # noqa: E402
 
 def curve(h_seat: float, h_ref: float, modulus: float) -> dict:
     """σ = modulus·(h_ref - h)/h_ref against the platen height h, recorded from the seating at h_seat
-    (397 samples: none on the edge of a ±0.005 window, where rounding would pick a side)."""
-    h = h_seat * (1 - np.linspace(0, 0.1, 397))
+    (3997 samples, ~2.5e-5 apart, none on the edge of a ±0.005 window)."""
+    h = h_seat * (1 - np.linspace(0, 0.1, 3997))
     return {"height_m": h_seat, "strain": ((h_seat - h) / h_seat).tolist(), "stress_Pa": (modulus * (h_ref - h) / h_ref).tolist()}
 
 
@@ -25,17 +25,17 @@ def test_common_origin_removes_a_seating_offset():
     # further at ε = 0.02, σ = E(1 - 0.997·0.98) = 1.147·E·0.02, +14.7 %; from one seated
     # height the curves are the same line (the modulus to rounding; each window's stress to
     # the window's sampling, as the rebased samples sit on another grid). Each window mean
-    # is over ~40 samples 2.5e-4 apart; one sample more or less at an edge moves a window's
-    # mean strain by up to 0.6 %, so the ratio of two by up to ~1 %: ±0.01
+    # is over ~400 samples 2.5e-5 apart; one sample more or less at an edge moves a window's
+    # mean strain by up to 1.3e-5, 0.07 % of 0.02, so a ratio of two by up to ~0.15 %: ±0.003
     ref = curve(10.0e-3, 10.0e-3, 2e4)
     other = curve(9.97e-3, 10.0e-3, 2e4)
     c = peers.compare(ref, other)
     assert c["seated_height_rel_diff"] == pytest.approx(-3e-3)
-    assert c["stress_at_0.02_rel_diff"] == pytest.approx(0.147, abs=0.01)
+    assert c["stress_at_0.02_rel_diff"] == pytest.approx(0.147, abs=0.003)
     assert not c["agrees"]
     co = c["common_origin"]
     for e in peers.STRAINS:
-        assert abs(co[f"stress_at_{e:g}_rel_diff"]) < 0.01
+        assert abs(co[f"stress_at_{e:g}_rel_diff"]) < 0.003
     assert abs(co["modulus_rel_diff"]) < 1e-9 and co["agrees"]
 
 
