@@ -515,6 +515,21 @@ def compare(ref: dict, other: dict) -> dict:
     return out
 
 
+def dump_json(result: dict) -> str:
+    """JSON with each list of numbers on one line, the curves' samples to 7 significant digits."""
+    import re
+
+    def short(obj):
+        if isinstance(obj, dict):
+            return {k: short(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            return [float(f"{v:.7g}") if isinstance(v, float) else short(v) for v in obj]
+        return obj
+
+    text = json.dumps(short(result), indent=1)
+    return re.sub(r"\[\s*([-0-9.eE+,\s]+?)\s*\]", lambda m: "[" + ", ".join(x.strip() for x in m.group(1).split(",")) + "]", text)
+
+
 def cpu_name() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -595,7 +610,7 @@ def main(argv=None) -> int:
     result["all_agree"] = bool(ok)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=1))
+    path.write_text(dump_json(result))
     print(f"wrote {path}")
     return 0 if ok else 1
 
