@@ -242,13 +242,13 @@ def run_gelsweep(packing: Path, box: dict, test: dict) -> dict:
     m = res.metrics
     curve = res.series["stress_strain"]
     return {
-        "particles": m["particles"],
+        "particles": m["particle_count"],
         "steps": m["steps"],
         "wall_s": m["wall_time_s"],
         "particle_steps_per_s": m["particle_steps"] / m["wall_time_s"],
         "cpu_s": cpu,
         "particle_steps_per_cpu_s": m["particle_steps"] / cpu,
-        "porosity": m["porosity"],
+        "porosity": m["porosity_reached"],
         "height_m": m["height_m"],
         "dt_s": m["dt_s"],
         "settle_steps": m.get("resettle_steps"),

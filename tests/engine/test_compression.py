@@ -319,7 +319,7 @@ def test_a_frictional_packing_from_csv_keeps_its_porosity(tmp_path):
     assert frictional > _porosity_of(settled[0.0], box["width"]) + 0.03, (frictional, _porosity_of(settled[0.0], box["width"]))
     r = SC.run([case("again", packing=settled[0.5], friction=0.5, wall_friction=0.5, **box)], device="cpu")[0]
     assert r.status == "done", r.error
-    assert r.metrics["porosity"] == pytest.approx(frictional, abs=2e-3)
+    assert r.metrics["porosity_reached"] == pytest.approx(frictional, abs=2e-3)
     # settled already, its re-settle converges to the tolerance before the step cap
     assert r.metrics["resettle_capped"] is False and r.metrics["resettle_unbalanced"] < 1e-3
     assert 0 < r.metrics["resettle_steps"]
