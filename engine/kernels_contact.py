@@ -23,6 +23,7 @@ from .contact import (
     rupture_distance,
     vdw_force,
 )
+from .contact_tatara import CONTACT_TATARA, tatara_contact, tatara_wall_limit
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -141,6 +142,8 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
         world_adhesion: wp.array(dtype=float),
         world_ext_on: wp.array(dtype=int),
         world_time_scale: wp.array(dtype=float),
+        world_contact_law: wp.array(dtype=int),
+        world_poisson: wp.array(dtype=float),
         world_wall_start: wp.array(dtype=int),
         world_wall_count: wp.array(dtype=int),
         wall_p0: wp.array(dtype=wp.vec2),
@@ -215,6 +218,12 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 adh = world_adhesion[w]
             chi = world_relax_ratio[w]
         hist = tau > 0.0 or mu_r > 0.0
+        # large-deformation law (contact_law=tatara): compiled into the extended kernel only
+        claw = int(0)
+        nu = float(0.0)
+        if wp.static(extensions):
+            claw = world_contact_law[w]
+            nu = world_poisson[w]
 
         xi = particle_x[i]
         ri = particle_radius[i]
@@ -278,6 +287,11 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 vrel = vbb - va - (wa * ra + wb * rb) * t
                 mc = ma * mb / (ma + mb)
                 kn = normal_stiffness(law, E, ra, rb, th)
+                tat = wp.vec3(0.0, 0.0, 0.0)
+                if wp.static(extensions):
+                    if claw == CONTACT_TATARA:
+                        tat = tatara_contact(delta, ra, rb, 0, E, nu, th)
+                        kn = tat[1]  # the tangent: the dashpot and the shear spring follow it
                 ks = kn / kn_ks
                 rate = -wp.dot(vrel, n)
                 rr = ra * rb / (ra + rb)
@@ -286,6 +300,8 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 aux = wp.vec2(0.0, 0.0)
                 if wp.static(extensions):
                     fel = power_law_spring(kn, delta, expo, wp.min(ra, rb))
+                    if claw == CONTACT_TATARA:
+                        fel = tat[0]
                     if hist:
                         aux = nbr_aux[slot]
                     # the Maxwell arm may relax to zero but never pulls a contact into tension
@@ -400,6 +416,13 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 t = perp(n)
                 vrel = wall_v[wid] - particle_v[i] - (particle_w[i] * ri) * t
                 kn = normal_stiffness(law, E, ri, ri, th)
+                tat = wp.vec3(0.0, 0.0, 0.0)
+                wlim = olim
+                if wp.static(extensions):
+                    if claw == CONTACT_TATARA:
+                        tat = tatara_contact(delta, ri, ri, 1, E, nu, th)
+                        kn = tat[1]
+                        wlim = tatara_wall_limit(olim)
                 ks = kn / kn_ks
                 rate = -wp.dot(vrel, n)
                 fel = kn * delta
@@ -407,6 +430,8 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 mu_this = mu_w
                 if wp.static(extensions):
                     fel = power_law_spring(kn, delta, expo, ri)
+                    if claw == CONTACT_TATARA:
+                        fel = tat[0]
                     f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
                     if wall_mu[wid] >= 0.0:
                         mu_this = wall_mu[wid]
@@ -434,7 +459,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                         tq += mr
                     aux_new = wp.vec2(mr, f1)
                 nc += 1
-                if delta > olim * ri:
+                if delta > wlim * ri:
                     wp.atomic_max(world_fail, w, FAIL_OVERLAP)
             if bridge != 0:
                 fw += capillary_force(-delta, ri, ri, vbw, gamma, theta) * n

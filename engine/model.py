@@ -19,7 +19,7 @@ __all__ = ["WorldSpec", "Batch", "critical_timestep", "FAIL_REASONS"]
 NO_STEP_LIMIT = 2**31 - 1
 FAIL_REASONS = {
     1: "non-finite position or velocity (numerical blow-up; lower timestep_factor)",
-    2: "runaway overlap (overlap above the limit: contacts too soft for the load, or time step unstable)",
+    2: "runaway overlap (overlap above the limit: contacts too soft for the load, or time step unstable; the linear law's limit is half a radius: for large compression use contact_law=tatara)",
     3: "particle escaped the domain",
     4: "neighbour row overflow (too many neighbours within the interaction range)",
     5: "cell overflow (particles far too densely packed)",
@@ -59,6 +59,11 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
         kn = 2.0 * mat.modulus * 2.0 * r_max
     else:
         kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
+    if mat.contact_law == "tatara":
+        # the law's tangent at the largest overlap a world can reach before it fails
+        from .large_strain import tatara_peak_stiffness
+
+        kn = tatara_peak_stiffness(mat.modulus, mat.poisson_ratio, mat.thickness, r_min, r_max, mat.overlap_limit)
     ks = kn / mat.stiffness_ratio
     if mat.mass_model == "sphere":
         m_min = mat.density * 4.0 / 3.0 * math.pi * r_min**3
@@ -104,8 +109,9 @@ class WorldSpec:
     """Verlet skin [m]; default 0.2·min radius."""
     interaction_range: float = 0.0
     """Extra gap [m] within which non-contact forces act (cohesion)."""
-    overlap_limit: float = 0.5
-    """Overlap, as a fraction of the smaller radius, above which the world fails [-]."""
+    overlap_limit: float | None = None
+    """Overlap, as a fraction of the smaller radius, above which the world fails [-];
+    None: the contact law's (``Material.overlap_limit``: 0.5 linear, 1.2 tatara)."""
     escape_remove: bool = False
     """Remove particles that leave the domain instead of failing the world."""
     max_steps: int | None = None
@@ -142,6 +148,7 @@ class Batch:
         import warp as wp
 
         from .contact import DASHPOT_CODES, LAW_CODES, MASS_CODES
+        from .large_strain import CONTACT_LAW_CODES
         from .kernels_neighbors import ROW_MAX
 
         if not 1 <= row_capacity <= int(ROW_MAX):
@@ -273,9 +280,11 @@ class Batch:
         self.world_time_scale = per_world(np.ones(W), float)
         self.any_extension = any(
             m.rolling_friction > 0 or m.relaxation_time > 0 or m.stiffness_exponent != 1.0 or m.adhesion > 0 for m in mats
-        )
+        ) or any(m.contact_law != "linear" for m in mats)  # the tatara law is compiled into the extended kernel only
         self.world_dt = per_world([s.dt for s in worlds], float)
-        self.world_overlap_limit = per_world([s.overlap_limit for s in worlds], float)
+        self.world_overlap_limit = per_world([s.material.overlap_limit if s.overlap_limit is None else s.overlap_limit for s in worlds], float)
+        self.world_contact_law = per_world([CONTACT_LAW_CODES[m.contact_law] for m in mats], int)
+        self.world_poisson = per_world([m.poisson_ratio for m in mats], float)
         self.world_skin = per_world(skins, float)
         self.world_range = per_world([s.reach() for s in worlds], float)
         coh = [s.cohesion or Cohesion() for s in worlds]

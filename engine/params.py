@@ -141,6 +141,7 @@ def cor_to_damping_ratio(cor: float) -> float:
 
 
 STIFFNESS_LAWS = ("deformability", "seed")
+from .large_strain import CONTACT_LAWS, LINEAR_OVERLAP_LIMIT, TATARA_OVERLAP_LIMIT  # noqa: E402
 EXTENSION_NAMES = ("stiffness_exponent", "relaxation_time", "relaxing_ratio", "rolling_friction", "adhesion")
 DASHPOTS = ("full", "no_tension")
 MASS_MODELS = ("disc", "sphere")
@@ -188,6 +189,10 @@ class Material:
     """Rolling resistance coefficient μ_r (moment cap μ_r R_r F_n, R_r = R_aR_b/(R_a+R_b)); 0 = off [-]."""
     adhesion: float = 0.0
     """Contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t; 0 = off [Pa]."""
+    contact_law: str = "linear"
+    """Elastic normal force: `linear` (k_n δ) or `tatara` (large compression of soft grains, engine/large_strain.py) [-]."""
+    poisson_ratio: float = 0.5
+    """Grains' Poisson's ratio ν, used by `tatara` only; 0.5 is incompressible [-], in [0, 0.5]."""
     extra: dict = field(default_factory=dict)
     """Cohesion and model extensions, by name (see their own parameter tables)."""
 
@@ -228,6 +233,23 @@ class Material:
         for name in ("relaxation_time", "relaxing_ratio", "rolling_friction", "adhesion"):
             if getattr(self, name) < 0:
                 raise ParamError(name, f"must be >= 0; got {getattr(self, name)!r}")
+        if self.contact_law not in CONTACT_LAWS:
+            raise ParamError("contact_law", f"must be one of {', '.join(CONTACT_LAWS)}; got {self.contact_law!r}")
+        if not 0.0 <= self.poisson_ratio <= 0.5:
+            raise ParamError("poisson_ratio", f"must be in [0, 0.5]; got {self.poisson_ratio!r}")
+        if self.contact_law == "tatara" and self.stiffness_exponent != 1.0:
+            # both replace the linear spring's force; which one would act is not for the user to guess
+            raise ParamError("stiffness_exponent", f"must be 1 with contact_law=tatara (the tatara law replaces the power-law spring); got {self.stiffness_exponent!r}")
+
+    @property
+    def overlap_limit(self) -> float:
+        """Overlap over the smaller radius above which a world fails, by contact law [-].
+
+        Linear: half a radius, where a linear spring means nothing. Tatara: 1.2 radii, 60 %
+        compression of two equal grains (a wall contact fails at half of it, the same
+        compression of its one grain): the law holds to about 50 %.
+        """
+        return TATARA_OVERLAP_LIMIT if self.contact_law == "tatara" else LINEAR_OVERLAP_LIMIT
 
     @property
     def stiffness_peak_factor(self) -> float:
@@ -264,6 +286,8 @@ def material_params() -> tuple[Param, ...]:
         Param("relaxing_ratio", 1.0, "-", "stiffness of the viscoelastic Maxwell arm over k_n", float, low=0.0),
         Param("rolling_friction", 0.0, "-", "rolling resistance μ_r (elastic-plastic, moment cap μ_r R_r F_n); 0 = off", float, low=0.0, high=1.0),
         Param("adhesion", 0.0, "Pa", "contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t (a simple contact bond); 0 = off", float, low=0.0),
+        Param("contact_law", "linear", "-", "elastic normal force: linear (k_n δ, fails at half a radius of overlap) or tatara (Tatara's large compression of soft elastic grains, stiffening beyond Hertz, to ~50 % grain compression; docs/large-strain.md)", str, choices=CONTACT_LAWS),
+        Param("poisson_ratio", 0.5, "-", "grains' Poisson's ratio ν for contact_law=tatara (0.5 = incompressible, a hydrogel)", float, low=0.0, high=0.5),
         Param("timestep_factor", 0.2, "-", "time step as a fraction of the critical step: the damped leapfrog limit of a contact's normal and shear modes", float, low=0.0, high=10.0, low_open=True),
     )
 
@@ -283,6 +307,8 @@ def material_from(values: dict[str, Any]) -> Material:
         dashpot=values["dashpot"],
         mass_model=values["mass_model"],
         gravity=values["gravity"],
+        contact_law=values.get("contact_law", "linear"),
+        poisson_ratio=values.get("poisson_ratio", 0.5),
         **{k: values[k] for k in EXTENSION_NAMES if k in values},
     )
     m.check()

@@ -205,7 +205,7 @@ class Simulator:
                     b.world_capillary, b.world_water_content, b.world_gamma, b.world_theta, b.world_vdw, b.world_hamaker,
                     b.world_z0, b.world_wall_cohesion,
                     b.world_exponent, b.world_tau, b.world_relax_ratio, b.world_mu_roll, b.world_adhesion,
-                    b.world_ext_on, b.world_time_scale,
+                    b.world_ext_on, b.world_time_scale, b.world_contact_law, b.world_poisson,
                     b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_v, b.wall_active, b.wall_mu, K,
                     b.nbr_count, b.nbr_index, b.nbr_state, b.particle_nbridge_next,
                 ],

@@ -41,7 +41,7 @@ PARAMS = material_params() + cohesion_params() + (
     Param("platen_speed", 1e-4, "m/s", "top platen speed (seed: 0.1 mm/s)", float, low=0.0, low_open=True),
     Param("max_inertial_number", 0.0, "-", "if > 0, raise the platen speed up to the value whose inertial number at the seating stress equals this (quasi-static below 1e-3); reported as platen_speedup", float, low=0.0, high=1e-3),
     Param("mode", "confined", "-", "confined (side walls stay) or unconfined (side walls removed after genesis)", str, choices=("confined", "unconfined")),
-    Param("max_strain", 0.1, "-", "strain at which the test stops: by default the end of the modulus fit (0-0.1); further on, a confined specimen's linear contacts overlap towards the failure limit of half a radius (frictionless, 20 mm × 10 mm: failed at 0.15-0.18)", float, low=0.0, high=0.9, low_open=True),
+    Param("max_strain", 0.1, "-", "strain at which the test stops: by default the end of the modulus fit (0-0.1); further on, a confined specimen's linear contacts overlap towards the failure limit of half a radius (frictionless, 20 mm × 10 mm: failed at 0.15-0.18); contact_law=tatara holds to 1.2 radii (docs/large-strain.md)", float, low=0.0, high=0.9, low_open=True),
     Param("strain_increment", 1e-3, "-", "strain between curve samples", float, low=1e-5, high=0.1),
     Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
     Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
