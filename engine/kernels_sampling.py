@@ -1,7 +1,8 @@
 """Contact-force statistics for output: per-region sums and a binned field.
 
 Forces are recomputed from the state, not taken from the dynamics: for a contact
-(i < j) with overlap δ = R_i + R_j - |x_j - x_i| > 0, F_n = k_n δ (the spring; the
+(i < j) with overlap δ = R_i + R_j - |x_j - x_i| > 0, F_n = k_n δ (the spring, or the
+``tatara`` law's elastic force; the
 dashpot is left out so that a packing at rest and one in motion are measured alike)
 and F_s the stored shear history, so |F| = sqrt(F_n² + F_s²). Each contact is
 assigned to the first region whose box holds its contact point
@@ -17,6 +18,7 @@ import numpy as np
 import warp as wp
 
 from .contact import normal_stiffness, particle_mass, perp
+from .contact_tatara import CONTACT_TATARA, tatara_contact
 from .kernels_contact import closest_on_segment
 
 from .kernels_genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
@@ -43,6 +45,8 @@ def eval_contact_stats(
     world_law: wp.array(dtype=int),
     world_modulus: wp.array(dtype=float),
     world_thickness: wp.array(dtype=float),
+    world_contact_law: wp.array(dtype=int),
+    world_poisson: wp.array(dtype=float),
     nbr_count: wp.array(dtype=int),
     nbr_index: wp.array(dtype=int),
     nbr_shear: wp.array(dtype=float),
@@ -87,6 +91,8 @@ def eval_contact_stats(
             continue
         n = d / dist
         fn = normal_stiffness(law, E, ri, rj, th) * delta
+        if world_contact_law[w] == CONTACT_TATARA:
+            fn = tatara_contact(delta, ri, rj, 0, E, world_poisson[w], th)[0]  # i < j: the dynamics' canonical order
         fs = nbr_shear[base + s * stride]
         fvec = -fn * n + fs * perp(n)
         mag = wp.sqrt(fn * fn + fs * fs)
@@ -196,7 +202,7 @@ class ContactSampler:
             b.particle_count,
             inputs=[
                 b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.world_law, b.world_modulus,
-                b.world_thickness, b.nbr_count, b.nbr_index, b.nbr_shear, world_sample_slot,
+                b.world_thickness, b.world_contact_law, b.world_poisson, b.nbr_count, b.nbr_index, b.nbr_shear, world_sample_slot,
                 self.field_from, self.region_box, self.region_count, self.samples, self.field_lo, self.field_bin,
                 self.field_n_d, self.field_capacity,
             ],

@@ -201,3 +201,27 @@ def test_tatara_and_linear_cases_are_batch_invariant():
         assert a.metrics["steps"] == b.metrics["steps"]
     # the two laws differ (the test could not pass by ignoring contact_law)
     assert alone["tat"].metrics["dt_s"] < alone["lin"].metrics["dt_s"]
+
+
+def test_contact_force_sampling_reports_the_tatara_force(device):
+    # the extrusion's contact-force statistics recompute forces from positions: under
+    # contact_law=tatara they must be the law's force, not k_n δ (which is ~2.8× it at
+    # δ = 0.3 R). One pair, a vanishing step (rows built, positions kept to float32)
+    import warp as wp
+
+    from engine.kernels_sampling import ContactSampler
+
+    R = 2e-4
+    d = 0.3 * R
+    x = np.array([[0.0, 0.0], [2 * R - d, 0.0]])
+    mat = Material(modulus=E, poisson_ratio=NU, contact_law="tatara", gravity=0.0, friction=0.0)
+    spec = WorldSpec(mat, x, np.full(2, R), lo=(-10 * R, -10 * R), hi=(12 * R, 10 * R), dt=1e-15)
+    b = Batch([spec], device=device)
+    Simulator(b).step()
+    box = np.array([[[-10 * R, -10 * R, 12 * R, 10 * R]]])
+    s = ContactSampler(b, box, 1, [((-10 * R, -10 * R), (12 * R, 10 * R), (2, 2))], np.zeros(1, np.int32))
+    s.launch(wp.array(np.zeros(1, np.int32), dtype=int, device=device))
+    rs, _ = s.read()
+    # float32 positions give δ to ~1e-7·2R/0.3R relative; F ∝ δ^~1.3 there: 1e-4 covers it
+    assert rs[0, 0, 0, 1] == 1.0
+    assert rs[0, 0, 0, 0] == pytest.approx(tatara_force(d, R, R, E, NU, T)[0], rel=1e-4)
