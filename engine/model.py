@@ -25,6 +25,8 @@ FAIL_REASONS = {
     5: "cell overflow (particles far too densely packed)",
     6: "step limit reached before the scenario finished",
 }
+# a tatara world past its own limit: the advice to switch laws would be no help there
+TATARA_OVERLAP_REASON = "runaway overlap (above the tatara law's limit: a pair past 1.2 radii or a wall contact past 0.6, 60 % compression of a grain, beyond the law's ~50 % range; or time step unstable)"
 
 
 def _damped_limit(omega: float, zeta: float) -> float:

@@ -14,7 +14,8 @@ import warp as wp
 from . import kernels_contact as kc
 from . import kernels_integrate as ki
 from . import kernels_neighbors as kn
-from .model import FAIL_REASONS, Batch
+from .large_strain import CONTACT_LAW_CODES
+from .model import FAIL_REASONS, TATARA_OVERLAP_REASON, Batch
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -292,9 +293,13 @@ class Simulator:
     def failure_reasons(self) -> list[str | None]:
         status = self.b.world_status.numpy()
         fail = self.b.world_fail.numpy()
+        laws = self.b.world_contact_law.numpy()
         out = []
-        for s, f in zip(status, fail):
+        for s, f, law in zip(status, fail, laws):
             if s == FAILED or f:
+                if int(f) == 2 and law == CONTACT_LAW_CODES["tatara"]:
+                    out.append(TATARA_OVERLAP_REASON)
+                    continue
                 out.append(FAIL_REASONS.get(int(f), f"failure code {int(f)}"))
             elif s == RUNNING:
                 out.append(FAIL_REASONS[6])

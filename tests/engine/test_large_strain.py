@@ -225,3 +225,19 @@ def test_contact_force_sampling_reports_the_tatara_force(device):
     # float32 positions give δ to ~1e-7·2R/0.3R relative; F ∝ δ^~1.3 there: 1e-4 covers it
     assert rs[0, 0, 0, 1] == 1.0
     assert rs[0, 0, 0, 0] == pytest.approx(tatara_force(d, R, R, E, NU, T)[0], rel=1e-4)
+
+
+@pytest.mark.parametrize("w0, fails", [(0.55, False), (0.62, True)])
+def test_a_tatara_world_fails_past_its_own_limit_with_its_own_reason(device, w0, fails):
+    # a disc pressed 0.62 R into each of two walls is past the wall limit (0.6 R, 60 %
+    # compression of the grain); at 0.55 R it is inside it, where the linear law (0.5 R)
+    # would already have failed
+    R = 2e-4
+    mat = Material(modulus=E, contact_law="tatara", gravity=0.0)
+    spec = _squeezed(mat, 0.2 * critical_timestep(mat, R, R), w0 * R, 0.0)
+    _, _, _, _, b, sim = run_free([spec], 10, 10, device=device)
+    reason = sim.failure_reasons()[0]
+    if fails:
+        assert reason is not None and "tatara law's limit" in reason and "switch" not in reason
+    else:
+        assert b.world_status.numpy()[0] == 0 and b.world_fail.numpy()[0] == 0  # still running, no failure
