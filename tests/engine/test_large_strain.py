@@ -241,3 +241,26 @@ def test_a_tatara_world_fails_past_its_own_limit_with_its_own_reason(device, w0,
         assert reason is not None and "tatara law's limit" in reason and "switch" not in reason
     else:
         assert b.world_status.numpy()[0] == 0 and b.world_fail.numpy()[0] == 0  # still running, no failure
+
+
+def test_a_confined_specimen_compresses_to_half_strain_under_tatara_and_not_linear():
+    # the failure: the linear law's contacts pass half a radius of overlap and the
+    # world fails part-way; under tatara the same specimen reaches 0.5 strain, stiffening
+    # (a J-shaped curve: the secant modulus at 0.5 above that at 0.1) and within its limit.
+    # A CPU-sized specimen (~60 discs) at a fast platen: the point is the overlap, not
+    # quasi-statics
+    from engine import scenarios
+    from engine.scenarios import Case
+
+    sc = scenarios.get("compression")
+    tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.5, strain_increment=1e-2)
+    lin, tat = sc.run([Case("lin", sc.validate(tiny), 1), Case("tat", sc.validate({**tiny, "contact_law": "tatara"}), 1)], device="cpu")
+    assert lin.status == "failed" and "runaway overlap" in lin.error and "contact_law=tatara" in lin.error
+    assert lin.metrics["failed_at_strain"] < 0.5
+    assert tat.status == "done", tat.error
+    e = np.array(tat.series["stress_strain"]["strain"])
+    s = np.array(tat.series["stress_strain"]["stress_Pa"])
+    assert e[-1] >= 0.5
+    s10, s50 = s[np.argmin(abs(e - 0.1))], s[-1]
+    assert s50 / e[-1] > 2 * s10 / 0.1
+    assert tat.metrics["max_overlap"] < TATARA_OVERLAP_LIMIT
