@@ -14,7 +14,8 @@ import warp as wp
 from . import kernels_contact as kc
 from . import kernels_integrate as ki
 from . import kernels_neighbors as kn
-from .model import FAIL_REASONS, Batch
+from .large_strain import CONTACT_LAW_CODES
+from .model import FAIL_REASONS, TATARA_OVERLAP_REASON, Batch
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -205,7 +206,7 @@ class Simulator:
                     b.world_capillary, b.world_water_content, b.world_gamma, b.world_theta, b.world_vdw, b.world_hamaker,
                     b.world_z0, b.world_vdw_law, b.world_wall_cohesion,
                     b.world_exponent, b.world_tau, b.world_relax_ratio, b.world_mu_roll, b.world_adhesion,
-                    b.world_ext_on, b.world_time_scale,
+                    b.world_ext_on, b.world_time_scale, b.world_contact_law, b.world_poisson,
                     b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_v, b.wall_active, b.wall_mu, K,
                     b.nbr_count, b.nbr_index, b.nbr_state, b.particle_nbridge_next,
                 ],
@@ -292,9 +293,13 @@ class Simulator:
     def failure_reasons(self) -> list[str | None]:
         status = self.b.world_status.numpy()
         fail = self.b.world_fail.numpy()
+        laws = self.b.world_contact_law.numpy()
         out = []
-        for s, f in zip(status, fail):
+        for s, f, law in zip(status, fail, laws):
             if s == FAILED or f:
+                if int(f) == 2 and law == CONTACT_LAW_CODES["tatara"]:
+                    out.append(TATARA_OVERLAP_REASON)
+                    continue
                 out.append(FAIL_REASONS.get(int(f), f"failure code {int(f)}"))
             elif s == RUNNING:
                 out.append(FAIL_REASONS[6])
