@@ -11,6 +11,18 @@ from sqlalchemy import text
 
 from db import Base, Database
 
+
+def _head() -> str:
+    """The newest migration's revision, from the migrations folder itself."""
+    from alembic.config import Config
+    from alembic.script import ScriptDirectory
+
+    from db.session import MIGRATIONS
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS))
+    return ScriptDirectory.from_config(cfg).get_current_head()
+
 REASON = available()
 # skipped where PostgreSQL or psycopg is missing, except in CI (CI=true): there the cluster fixture fails
 pytestmark = pytest.mark.skipif(REASON is not None and not os.environ.get("CI"), reason=REASON or "")
@@ -41,7 +53,7 @@ def test_migrations_match_the_models_on_postgres(db):
 
     with db.engine.connect() as conn:
         assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
-        assert conn.execute(text("select version_num from alembic_version")).scalar() == "0002"
+        assert conn.execute(text("select version_num from alembic_version")).scalar() == _head()
 
 
 def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
