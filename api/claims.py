@@ -124,8 +124,14 @@ def claim_batch(session: Session, owner: str, limit: int, tries: int = 5) -> lis
     return []
 
 
-def serve_from_cache(session: Session, cases: list[Case], token: str) -> list[Case]:
-    """Finish the cases whose params hash + engine version match a stored done result; return the rest."""
+def serve_from_cache(session: Session, cases: list[Case], token: str, snapshots=None,
+                     wants_snapshots: frozenset[str] = frozenset()) -> list[Case]:
+    """Finish the cases whose params hash + engine version match a stored done result; return the rest.
+
+    A case in ``wants_snapshots`` (ids) is served only with its donor's snapshots, copied by
+    ``snapshots`` (an api.snapshots.SnapshotStore); a donor without them (files removed, or over
+    the size limit) leaves it to run.
+    """
     hashes = {c.params_hash for c in cases}
     donors = {}
     rows = session.execute(
@@ -141,11 +147,17 @@ def serve_from_cache(session: Session, cases: list[Case], token: str) -> list[Ca
             rest.append(c)
             continue
         donor, result = hit
+        wants = c.id in wants_snapshots
+        if wants and (snapshots is None or not snapshots.copy(donor.study_id, donor.id, c.study_id, c.id)):
+            rest.append(c)
+            continue
         owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
             status=CaseStatus.done.value, cached=True, cached_from=donor.cached_from or donor.id,
             wall_time_s=0.0, particle_steps=0.0, progress=1.0, finished_at=utcnow(), lease_owner=None)).rowcount
         if owned:  # a case cancelled (or its study deleted) since the claim gets no result
             session.add(Result(case_id=c.id, metrics=dict(result.metrics), series=dict(result.series)))
+        elif wants:
+            snapshots.remove(c.study_id, c.id)
     if len(rest) < len(cases):
         refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
@@ -159,10 +171,13 @@ def heartbeat(session: Session, token: str, progress: float) -> int:
     return n
 
 
-def write_results(session: Session, cases: list[Case], results, token: str, batch_wall_s: float) -> None:
-    """Store a batch's results in one transaction; cases whose lease was lost are left alone."""
+def write_results(session: Session, cases: list[Case], results, token: str, batch_wall_s: float) -> set[str]:
+    """Store a batch's results in one transaction; cases whose lease was lost are left alone.
+
+    Returns the ids of the cases written (the batch's lease still theirs)."""
     by_id = {r.id: r for r in results}
     now = utcnow()
+    written = set()
     for c in cases:
         r = by_id.get(c.id)
         if r is None:
@@ -177,10 +192,13 @@ def write_results(session: Session, cases: list[Case], results, token: str, batc
             )
         owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
             progress=1.0, finished_at=now, lease_owner=None, **values)).rowcount
+        if owned:
+            written.add(c.id)
         if owned and r is not None:
             session.add(Result(case_id=c.id, metrics=metrics, series=plain(dict(r.series or {}))))
     refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
+    return written
 
 
 def release(session: Session, cases: list[Case], token: str) -> None:

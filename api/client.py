@@ -242,6 +242,24 @@ class Client:
         """Queue a study's failed cases again: ``{id, status, requeued}``."""
         return self._check(self.http.post(f"/studies/{study_id}/rerun")).json()
 
+    def snapshots(self, case_id: str, path: str | Path) -> Path:
+        """Download a case's VTK snapshots (a zip of particles.pvd and its .vtu files) to ``path``; returns it.
+
+        The study must have asked for them (spec ``snapshots: N``); otherwise, or while the case
+        runs, ServiceError 404 with the reason. Written under a temporary name, renamed when complete.
+        """
+        path = Path(path)
+        part = path.with_name(path.name + ".part")
+        with self.http.stream("GET", f"/cases/{case_id}/snapshots.zip") as r:
+            if r.status_code >= 400:
+                r.read()
+                self._check(r)
+            with part.open("wb") as f:
+                for chunk in r.iter_bytes():
+                    f.write(chunk)
+        part.replace(path)
+        return path
+
 
 def dump_json(obj, path: str | Path) -> None:
     Path(path).write_text(json.dumps(obj, indent=1))

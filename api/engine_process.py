@@ -7,6 +7,11 @@ in the child (a segfault in a kernel, a kill) gives that batch back to the worke
 cases again under the attempt limit (:class:`EngineDied`), and the next batch starts a new child.
 The child ends with its parent (within a second of the worker's death, even mid-batch).
 
+A batch message is ``("batch", scenario, cases, device, snapshots)``: ``snapshots`` is an
+engine.snapshots.SnapshotRequest (interval and folder) or None; the child runs the batch
+inside it, so the VTK files land in that folder (``case_<id>/``) on the worker's file
+system, where the worker picks them up: the reply stays the list of results.
+
 A diagnosis (one long job of many batches) runs in the same child: the parent names the
 runner (``api.diagnosis:execute``) and the job; the child sends its progress, fraction and
 message, over the pipe before the result.
@@ -87,10 +92,11 @@ def _serve(conn, progress, nice: int, parent: int | None = None) -> None:  # in 
                 _, runner, job, device = message
                 out = resolve(runner)(job, device=device, progress=_PipeProgress(conn))
             else:
-                from engine import scenarios
+                from engine import scenarios, snapshots
 
-                _, name, cases, device = message
-                out = scenarios.get(name).run(cases, device=device, progress=report)
+                _, name, cases, device, request = message
+                with snapshots.recording(request):
+                    out = scenarios.get(name).run(cases, device=device, progress=report)
             conn.send((True, out))
         except Exception as exc:  # the job fails with the reason; the child lives on
             conn.send((False, f"{type(exc).__name__}: {exc}"))
@@ -112,9 +118,11 @@ class EngineProcess:
         child.close()
 
     def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None],
-            cancel: threading.Event | None = None) -> list:
-        """One engine batch: the scenario's results, or RuntimeError with the reason (at once if ``cancel`` is set)."""
-        return self._call(("batch", scenario, cases, device), progress, shared_progress=True, cancel=cancel)
+            cancel: threading.Event | None = None, snapshots=None) -> list:
+        """One engine batch: the scenario's results, or RuntimeError with the reason (at once if ``cancel`` is set).
+
+        ``snapshots``: an engine.snapshots.SnapshotRequest, whose folder receives the cases' VTK files."""
+        return self._call(("batch", scenario, cases, device, snapshots), progress, shared_progress=True, cancel=cancel)
 
     def run_diagnosis(self, runner: str, job: dict, device: str, progress: Callable[[float, str], None]) -> Any:
         """One diagnosis: what ``runner`` (``module:function``) returns for ``job``, or RuntimeError with the reason."""
@@ -177,13 +185,17 @@ class EnginePool:
         self.procs = procs if procs is not None else [EngineProcess(nice=nice) for _ in range(max(1, jobs))]
         self._cancel = threading.Event()  # the running batch's: set by a failing sub-batch or close()
 
-    def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None]) -> list:
-        """One engine batch over the children: one result per case, in order, or RuntimeError with the reason."""
+    def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None],
+            snapshots=None) -> list:
+        """One engine batch over the children: one result per case, in order, or RuntimeError with the reason.
+
+        ``snapshots`` (a SnapshotRequest or None) goes to every child: each writes its own cases' folders."""
         from engine.scenarios.parallel import deal
 
+        extra = {} if snapshots is None else {"snapshots": snapshots}
         groups = deal(len(cases), len(self.procs) if device == "cpu" else 1)
         if len(groups) == 1:
-            return self.procs[0].run(scenario, cases, device, progress)
+            return self.procs[0].run(scenario, cases, device, progress, **extra)
         cancel = self._cancel = threading.Event()
         done = [0.0] * len(groups)
         results: list = [None] * len(cases)
@@ -196,7 +208,7 @@ class EnginePool:
                 progress(sum(f * len(g) for f, g in zip(done, groups)) / len(cases), f"{len(groups)} sub-batches")
 
             try:
-                out = self.procs[k].run(scenario, [cases[i] for i in groups[k]], device, report, cancel=cancel)
+                out = self.procs[k].run(scenario, [cases[i] for i in groups[k]], device, report, cancel=cancel, **extra)
                 for i, r in zip(groups[k], out, strict=True):
                     results[i] = r
             except Exception as exc:

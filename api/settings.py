@@ -55,6 +55,11 @@ class Settings(BaseSettings):
                                      "(`packing: NAME`); unset: a study gives its packings' content, no server file is read")
     max_packing_bytes: int = Field(500_000, ge=1, description="largest packing content a study may carry, all its "
                                    "packings together, and largest file read from packing_dir [bytes]")
+    snapshot_dir: Path | None = Field(None, description="folder of the cases' VTK snapshots (a zip per case, under "
+                                      "its study's id); unset: `gelsweep-snapshots` beside the SQLite file, or in the "
+                                      "working folder for another store")
+    max_snapshot_bytes: int = Field(200 * 2**20, ge=1, description="most snapshot bytes one case may keep (its .vtu "
+                                    "and .pvd files together) [bytes]; a case over it keeps none, and its download says why")
 
     events_poll_s: float = Field(1.0, gt=0, le=60, description="how often a study page's live-progress stream "
                                  "(server-sent events) reads the study [s]")

@@ -21,6 +21,9 @@ def create_study(session: Session, spec: StudySpec, scenario, cases: list[CaseSp
     """Store a validated study and its queued cases in one transaction."""
     from engine.scenarios import params_hash
 
+    from .snapshots import batch_key, case_hash
+
+    every = spec.snapshots
     study = Study(
         id=new_id("s"),
         name=spec.name,
@@ -40,8 +43,8 @@ def create_study(session: Session, spec: StudySpec, scenario, cases: list[CaseSp
             scenario=spec.scenario,
             params=c.params,
             seed=c.seed,
-            batch_key=str(scenario.batch_key(c.params)),
-            params_hash=params_hash(spec.scenario, c.params, c.seed, engine_version),
+            batch_key=batch_key(str(scenario.batch_key(c.params)), every),
+            params_hash=case_hash(params_hash(spec.scenario, c.params, c.seed, engine_version), every),
             engine_version=engine_version,
             status=CaseStatus.queued.value,
             created_at=now,

@@ -25,6 +25,7 @@ from .claims import (claim_batch, claim_diagnosis, diagnosis_heartbeat, fail_bat
 from .engine_process import EngineDied, EngineError
 from .registry import Registry
 from .settings import Settings
+from .snapshots import SnapshotStore, every_of
 
 __all__ = ["Worker", "WorkerStats"]
 
@@ -69,6 +70,7 @@ class Worker:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._engine = None
+        self.snapshots = SnapshotStore.from_settings(self.settings)
         if self.settings.engine_process:
             from .engine_process import EnginePool
 
@@ -87,14 +89,35 @@ class Worker:
                     return False
             else:
                 token = cases[0].claim_token
-                todo = serve_from_cache(session, cases, token)
+                every = self._snapshot_intervals(session, cases)
+                todo = serve_from_cache(session, cases, token, self.snapshots,
+                                        frozenset(c.id for c in cases if every[c.id]))
                 self.stats.cases_cached += len(cases) - len(todo)
                 todo, inputs = self._prepare(session, todo, token)
+                todo = self._one_interval(session, todo, every, token)
         if not cases:
             self._run_diagnosis(diagnosis)
         elif todo:
-            self._run(todo, token, inputs)
+            self._run(todo, token, inputs, every[todo[0].id])
         return True
+
+    def _snapshot_intervals(self, session, cases: list[Case]) -> dict[str, int]:
+        """Case id → the snapshot interval its study asks for [curve samples]; 0: none."""
+        by_study = {sid: every_of(session.get(Study, sid).spec) for sid in {c.study_id for c in cases}}
+        return {c.id: by_study[c.study_id] for c in cases}
+
+    def _one_interval(self, session, cases: list[Case], every: dict[str, int], token: str) -> list[Case]:
+        """The cases that share the first case's interval (an engine batch takes one); the others go back.
+
+        The batch key holds the interval, so a claimed batch has one already; this keeps a store
+        written otherwise (by hand, or an older version) from giving cases the wrong snapshots."""
+        if not cases:
+            return cases
+        first = every[cases[0].id]
+        other = [c for c in cases if every[c.id] != first]
+        if other:
+            release(session, other, token)
+        return [c for c in cases if every[c.id] == first]
 
     def _prepare(self, session, cases: list[Case], token: str) -> tuple[list[Case], dict[str, dict]]:
         """The cases to run now and their engine inputs (packing texts stored with their studies).
@@ -153,7 +176,8 @@ class Worker:
             self.stats.last_error = why
         return run, inputs
 
-    def _run(self, cases: list[Case], token: str, inputs: dict[str, dict] | None = None) -> None:
+    def _run(self, cases: list[Case], token: str, inputs: dict[str, dict] | None = None, snapshot_every: int = 0) -> None:
+        from engine import snapshots
         from engine.scenarios import Case as EngineCase
 
         if self._stop.is_set():  # stopped between the claim and the run: give the batch back unrun
@@ -173,10 +197,15 @@ class Worker:
                      for c in cases]
             log.info("running %d %s cases on %s", len(batch), name, self.settings.device)
             report = lambda f, msg="": progress.__setitem__("f", float(f))  # noqa: E731
+            request = None
+            if snapshot_every:
+                request = snapshots.SnapshotRequest(snapshot_every, self.snapshots.incoming(token))
             if self._engine is not None:
-                results = self._engine.run(name, batch, self.settings.device, report)
+                extra = {} if request is None else {"snapshots": request}
+                results = self._engine.run(name, batch, self.settings.device, report, **extra)
             else:
-                results = self.registry.get(name).run(batch, device=self.settings.device, progress=report)
+                with snapshots.recording(request):
+                    results = self.registry.get(name).run(batch, device=self.settings.device, progress=report)
             error = None
         except Exception as exc:
             results, error, died = None, _reason(exc), isinstance(exc, EngineDied)
@@ -190,27 +219,49 @@ class Worker:
             self.stats.busy = False
         wall = time.perf_counter() - t0
         self.stats.engine_runs += 1
-        with self.db.session() as session:
-            if results is None and self._stop.is_set():  # shut down mid-batch: not the cases' fault
-                release(session, cases, token)
-                log.info("released %d cases back to the queue on shutdown", len(cases))
-            elif results is None and progress.get("abandoned"):  # stopped by _abandon: nothing of it is ours to write
-                log.info("batch %s stopped: its cases were cancelled, deleted or re-leased", token)
-            elif results is None and died:  # not the cases' verdict: they run again, as after a lost lease
-                again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)
-                self.stats.requeued += again
-                self.stats.cases_failed += failed
-                self.stats.last_error = error
-                log.warning("engine process died: %d cases queued again, %d failed after %d attempts", again, failed,
-                            self.settings.max_attempts)
-            elif results is None:
-                fail_batch(session, cases, token, error)
-                self.stats.cases_failed += len(cases)
-                self.stats.last_error = error
-            else:
-                write_results(session, cases, results, token, wall)
-                self.stats.cases_simulated += len(cases)
-                self.stats.cases_failed += sum(r.status != "done" for r in results)
+        try:
+            with self.db.session() as session:
+                if results is None and self._stop.is_set():  # shut down mid-batch: not the cases' fault
+                    release(session, cases, token)
+                    log.info("released %d cases back to the queue on shutdown", len(cases))
+                elif results is None and progress.get("abandoned"):  # stopped by _abandon: nothing of it is ours to write
+                    log.info("batch %s stopped: its cases were cancelled, deleted or re-leased", token)
+                elif results is None and died:  # not the cases' verdict: they run again, as after a lost lease
+                    again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)
+                    self.stats.requeued += again
+                    self.stats.cases_failed += failed
+                    self.stats.last_error = error
+                    log.warning("engine process died: %d cases queued again, %d failed after %d attempts", again, failed,
+                                self.settings.max_attempts)
+                elif results is None:
+                    fail_batch(session, cases, token, error)
+                    self.stats.cases_failed += len(cases)
+                    self.stats.last_error = error
+                else:
+                    self._write(session, cases, results, token, wall, snapshot_every)
+                    self.stats.cases_simulated += len(cases)
+                    self.stats.cases_failed += sum(r.status != "done" for r in results)
+        finally:  # the batch's folder, whatever became of its results
+            if snapshot_every:
+                self.snapshots.discard_incoming(token)
+
+    def _write(self, session, cases: list[Case], results, token: str, wall: float, snapshot_every: int) -> None:
+        """Store the results; with snapshots, each case's zip first (a done case never lacks it),
+        removed again for a case whose lease was lost (cancelled, deleted, re-leased)."""
+        if snapshot_every:
+            folder = self.snapshots.incoming(token)
+            got = {r.id for r in results}
+            for c in cases:
+                if c.id in got:
+                    try:
+                        self.snapshots.keep(c.study_id, c.id, folder / f"case_{c.id}")
+                    except OSError as exc:  # a full disk loses the files, not the result
+                        log.error("case %s: snapshots not kept: %s", c.id, exc)
+        written = write_results(session, cases, results, token, wall)
+        if snapshot_every:
+            for c in cases:
+                if c.id not in written:
+                    self.snapshots.remove(c.study_id, c.id)
 
     def _run_diagnosis(self, d: Diagnosis) -> None:
         token = d.claim_token

@@ -154,7 +154,7 @@ def _cuda_rate(particles: int) -> float:
 
 
 def _spec_cases(path: Path):
-    """(scenario, cases, swept axes) of a spec file, as the service expands it."""
+    """(scenario, cases, swept axes, snapshots every [-]) of a spec file, as the service expands it."""
     from . import scenarios
     from .spec import expand, load_spec_file
 
@@ -168,7 +168,7 @@ def _spec_cases(path: Path):
     from .scenarios import Case
 
     expanded = expand(spec, sc, max_cases=1_000_000)
-    return sc, [Case(f"{k:04d}", c.params, c.seed) for k, c in enumerate(expanded)], list(spec.sweep)
+    return sc, [Case(f"{k:04d}", c.params, c.seed) for k, c in enumerate(expanded)], list(spec.sweep), spec.snapshots
 
 
 JOURNAL = "cases.jsonl"
@@ -233,7 +233,7 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
         from .spec import SpecError
 
         try:
-            sc, cases, swept = _spec_cases(Path(scenario))
+            sc, cases, swept, spec_snapshots = _spec_cases(Path(scenario))
         except FileNotFoundError:
             click.echo(f"error: spec: no file {scenario}", err=True)
             sys.exit(EXIT_BAD_INPUT)
@@ -242,6 +242,8 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
             where = ".".join(map(str, first["loc"])) or "file"
             click.echo(f"error: spec {where}: {first['msg']}" + (f" (and {len(e.errors) - 1} more)" if len(e.errors) > 1 else ""), err=True)
             sys.exit(EXIT_BAD_INPUT)
+        if ctx.get_parameter_source("snapshots") != click.core.ParameterSource.COMMANDLINE:
+            snapshots = spec_snapshots  # the spec's `snapshots:`, unless --snapshots overrides it
     else:
         try:
             sc = scenarios.get(scenario)

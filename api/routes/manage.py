@@ -8,8 +8,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from ..deps import SessionDep
+from ..deps import SessionDep, SettingsDep
 from ..schemas import DeleteResult, RerunResult
+from ..snapshots import SnapshotStore
 from ..store import delete_study, rerun_failed
 from .studies import get_study_or_404
 
@@ -17,10 +18,12 @@ router = APIRouter(prefix="/studies", tags=["studies"])
 
 
 @router.delete("/{study_id}", response_model=DeleteResult, summary="Delete Study",
-               responses={200: {"description": "the study, its cases and their results are deleted"}})
-def delete(study_id: str, session: SessionDep):
+               responses={200: {"description": "the study, its cases, their results and snapshot files are deleted"}})
+def delete(study_id: str, session: SessionDep, settings: SettingsDep):
     study = get_study_or_404(session, study_id)
-    return DeleteResult(id=study_id, deleted_cases=delete_study(session, study))
+    n = delete_study(session, study)
+    SnapshotStore.from_settings(settings).remove_study(study_id)  # after the commit: a failed delete keeps them
+    return DeleteResult(id=study_id, deleted_cases=n)
 
 
 @router.post("/{study_id}/rerun", response_model=RerunResult, summary="Rerun Failed Cases",

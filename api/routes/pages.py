@@ -27,9 +27,11 @@ from .. import compare, plots
 from ..demo import DEMO_SPEC, DEMO_SUMMARY
 from ..deps import RegistryDep, SessionDep, SettingsDep
 from ..registry import UnknownScenario, engine_version
+from ..snapshots import SnapshotStore, every_of
 from ..spec import SpecError, StudySpec
 from ..store import cancel_study, create_study, delete_study, rerun_failed
 from ..tables import case_table, study_cases, unit_of
+from .cases import snapshots_zip
 from .diagnoses import diagnosis_public, finished_result, get_diagnosis_or_404
 from .diagnoses import summary as diagnosis_summary
 from .studies import get_study_or_404, study_public, summary, validated_cases
@@ -102,8 +104,9 @@ def rerun_from_page(study_id: str, session: SessionDep):
 
 
 @router.post("/ui/studies/{study_id}/delete", response_class=RedirectResponse, status_code=303)
-def delete_from_page(study_id: str, session: SessionDep):
+def delete_from_page(study_id: str, session: SessionDep, settings: SettingsDep):
     delete_study(session, get_study_or_404(session, study_id))
+    SnapshotStore.from_settings(settings).remove_study(study_id)
     return RedirectResponse("/", status_code=303)
 
 
@@ -382,17 +385,25 @@ def _count(session, study, *statuses: str) -> int:
 
 
 @router.get("/ui/cases/{case_id}", response_class=HTMLResponse)
-async def case_page(case_id: str, request: Request, session: SessionDep, registry: RegistryDep):
+async def case_page(case_id: str, request: Request, session: SessionDep, registry: RegistryDep,
+                    settings: SettingsDep):
     c = session.get(Case, case_id)
     if c is None:
         raise HTTPException(404, f"no case {case_id!r}")
+    snapshots = None  # a study that did not ask for snapshots: nothing said about them
+    if every_of(c.study.spec):
+        try:
+            snapshots_zip(session, settings, c.id)
+            snapshots = {"url": f"/cases/{c.id}/snapshots.zip"}
+        except HTTPException as e:  # not finished, or not kept: say why
+            snapshots = {"why": e.detail}
     scenario = _scenario(registry, c.scenario)
     units = {p.name: p.unit for p in scenario.params} if scenario else {}
     params = [(k, v, units.get(k, "")) for k, v in c.params.items()]
     metrics = [(k, v, unit_of(k)) for k, v in (c.result.metrics if c.result else {}).items()]
     series = list((c.result.series if c.result else {}) or {})
     return templates.TemplateResponse(request, "case.html", {
-        "c": c, "params": params, "metrics": metrics, "series": series,
+        "c": c, "params": params, "metrics": metrics, "series": series, "snapshots": snapshots,
         "running": c.status in ("queued", "running")})
 
 

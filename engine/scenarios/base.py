@@ -60,6 +60,8 @@ class Scenario(abc.ABC):
 
     name: str = ""
     description: str = ""
+    #: whether ``run`` takes particle snapshots (engine.snapshots) when a request is active
+    takes_snapshots: bool = False
     params: tuple[Param, ...] = ()
     #: series that ``run`` fills, with their columns (for CSV export and plots)
     series_columns: dict[str, tuple[str, ...]] = {}

@@ -622,6 +622,7 @@ def partial_curve_metrics(strain: np.ndarray) -> dict:
 
 class CompressionScenario(Scenario):
     name = "compression"
+    takes_snapshots = True
     description = "Uniaxial compression of a 2D hydrogel specimen (seed §3.3-3.6): stress-strain curve, modulus, strength."
     params = PARAMS
     series_columns = {"stress_strain": ("strain", "stress_Pa")}

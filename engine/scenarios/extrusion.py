@@ -486,6 +486,7 @@ EXTRUSION_COLUMNS = (
 
 class ExtrusionScenario(Scenario):
     name = "extrusion"
+    takes_snapshots = True
     description = "Syringe extrusion (seed ch. 5): contact forces at needle entry, center, exit and substrate; piston force; extruded mass."
     params = PARAMS
     series_columns = {
