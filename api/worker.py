@@ -248,13 +248,15 @@ class Worker:
     def _write(self, session, cases: list[Case], results, token: str, wall: float, snapshot_every: int) -> None:
         """Store the results; with snapshots, each case's zip first (a done case never lacks it),
         removed again for a case whose lease was lost (cancelled, deleted, re-leased)."""
+        from engine.snapshots import case_folder
+
         if snapshot_every:
             folder = self.snapshots.incoming(token)
             got = {r.id for r in results}
             for c in cases:
                 if c.id in got:
                     try:
-                        self.snapshots.keep(c.study_id, c.id, folder / f"case_{c.id}")
+                        self.snapshots.keep(c.study_id, c.id, case_folder(folder, c.id))
                     except OSError as exc:  # a full disk loses the files, not the result
                         log.error("case %s: snapshots not kept: %s", c.id, exc)
         written = write_results(session, cases, results, token, wall)

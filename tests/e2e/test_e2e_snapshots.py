@@ -92,3 +92,29 @@ def test_snapshots_are_kept_per_case_served_from_the_cache_and_deleted_with_the_
         assert not (snap_server.snap_dir / again["sid"]).exists()
         assert [p.name for p in snap_server.snap_dir.iterdir() if p.name != ".incoming"] == []
         assert not any((snap_server.snap_dir / ".incoming").glob("*"))  # the batches' folders are gone too
+
+
+def test_a_batch_split_over_engine_processes_keeps_every_case_s_snapshots(engine_runs, tmp_path):
+    """GELSWEEP_ENGINE_JOBS=2: each child writes its own cases' files into the batch's folder."""
+    from engine.snapshots import read_series
+
+    s = Server(tmp_path / "gelsweep.db", tmp_path / "server.log", GELSWEEP_ENGINE_JOBS="2",
+               GELSWEEP_SNAPSHOT_DIR=str(tmp_path / "snaps")).start()
+    try:
+        with Client(s.url) as c:
+            spec = {**SPEC, "base": {k: v for k, v in SPEC["base"].items() if k != "cor"},
+                    "sweep": {"cor": [0.3, 0.9]}, "snapshots": EVERY}
+            sid = c.submit(spec)
+            assert c.wait(sid, progress=False, poll_s=0.2, timeout_s=300)["status"] == "done"
+            cases = c.http.get(f"/studies/{sid}/cases").json()["data"]
+            assert len(cases) == 2
+            for case in cases:
+                full = c.case(case["id"])
+                assert full["metrics"]["batch_size"] == 1  # the batch of two was split over the two children
+                with zipfile.ZipFile(c.snapshots(case["id"], tmp_path / f"{case['id']}.zip")) as z:
+                    z.extractall(tmp_path / case["id"])
+                series = read_series(tmp_path / case["id"] / "particles.pvd")
+                assert len(series) >= 2
+                assert all(len(m.points) == full["metrics"]["particle_count"] for _, m in series)
+    finally:
+        s.stop()
