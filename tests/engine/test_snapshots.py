@@ -123,3 +123,23 @@ def test_run_command_without_meshio_stops_before_running(tmp_path, monkeypatch):
     r = CliRunner().invoke(main, ["run", "compression", "--snapshots", "3", "--quiet", "--out", str(tmp_path / "o")])
     assert r.exit_code == EXIT_BAD_INPUT and "parameter snapshots" in r.output and "gelsweep[vtk]" in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_run_command_takes_the_spec_files_snapshots_field(tmp_path):
+    """`gelsweep run SPEC.yaml` honours the spec's `snapshots: N`, as the service does; a scenario
+    without sample points refuses it before running (exit 2, the field's path)."""
+    import yaml
+    from click.testing import CliRunner
+
+    from engine.cli import EXIT_BAD_INPUT, main
+
+    spec = tmp_path / "s.yaml"
+    spec.write_text(yaml.safe_dump({"scenario": "compression", "base": {**TINY, "cor": 0.5}, "snapshots": 3}))
+    r = CliRunner().invoke(main, ["run", str(spec), "--quiet", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    series = snapshots.read_series(tmp_path / "o" / "snapshots" / "case_0000" / "particles.pvd")
+    assert len(series) >= 2 and len(series[-1][1].points) > 0
+    spec.write_text(yaml.safe_dump({"scenario": "repose", "snapshots": 3}))
+    r = CliRunner().invoke(main, ["run", str(spec), "--quiet", "--out", str(tmp_path / "r")])
+    assert r.exit_code == EXIT_BAD_INPUT and "error: spec snapshots:" in r.output, r.output
+    assert not (tmp_path / "r").exists()
