@@ -140,8 +140,8 @@ def serve_from_cache(session: Session, cases: list[Case], token: str, snapshots=
     ).all()
     for donor, result in rows:
         donors.setdefault((donor.params_hash, donor.engine_version), (donor, result))
-    rest = []
-    for c in cases:
+    rest, served = [], []
+    for c in cases:  # the files first: no copy happens while this transaction holds the store's write lock
         hit = donors.get((c.params_hash, c.engine_version))
         if hit is None:
             rest.append(c)
@@ -151,6 +151,8 @@ def serve_from_cache(session: Session, cases: list[Case], token: str, snapshots=
         if wants and (snapshots is None or not snapshots.copy(donor.study_id, donor.id, c.study_id, c.id)):
             rest.append(c)
             continue
+        served.append((c, donor, result, wants))
+    for c, donor, result, wants in served:
         owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
             status=CaseStatus.done.value, cached=True, cached_from=donor.cached_from or donor.id,
             wall_time_s=0.0, particle_steps=0.0, progress=1.0, finished_at=utcnow(), lease_owner=None)).rowcount

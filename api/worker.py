@@ -103,7 +103,8 @@ class Worker:
 
     def _snapshot_intervals(self, session, cases: list[Case]) -> dict[str, int]:
         """Case id → the snapshot interval its study asks for [curve samples]; 0: none."""
-        by_study = {sid: every_of(session.get(Study, sid).spec) for sid in {c.study_id for c in cases}}
+        studies = {sid: session.get(Study, sid) for sid in {c.study_id for c in cases}}
+        by_study = {sid: every_of(st.spec if st is not None else None) for sid, st in studies.items()}  # None: deleted
         return {c.id: by_study[c.study_id] for c in cases}
 
     def _one_interval(self, session, cases: list[Case], every: dict[str, int], token: str) -> list[Case]:
