@@ -180,7 +180,7 @@ def status(study_id, url, token):
 def results(study_id, csv_path, json_path, table, url, token):
     """Fetch a study's results (one row per case, units in the headers); CSV on stdout by default."""
     with Client(url, token=token) as c:
-        try:
+        with _client_errors(c):
             if csv_path:
                 with open(csv_path, "w") as f:
                     f.write(c.csv(study_id, table))
@@ -188,8 +188,6 @@ def results(study_id, csv_path, json_path, table, url, token):
                 dump_json(c.table(study_id, table), json_path)
             if not csv_path and not json_path:
                 click.echo(c.csv(study_id, table), nl=False)
-        except ServiceError as e:
-            raise click.ClickException(str(e)) from None
 
 
 LIST_OPTIONS = ("candidates", "holdout")
@@ -255,15 +253,14 @@ def submit_diagnosis(measured, pairs, calibrate, fmt, device, wait, timeout, url
     options = diagnosis_options(pairs, calibrate)
     source = sys.stdin.read() if measured == "-" else Path(measured)
     with Client(url, token=token) as c:
-        try:
+        with _client_errors(c):
             did = c.submit_diagnosis(source, options, format=fmt, device=device)
-        except ServiceError as e:
-            raise click.ClickException(str(e)) from None
         click.echo(did)
         if wait:
             try:
-                d = c.wait_diagnosis(did, timeout=timeout,
-                                     progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS")))
+                with _client_errors(c):
+                    d = c.wait_diagnosis(did, timeout=timeout,
+                                         progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS")))
             except TimeoutError as e:
                 raise click.ClickException(str(e)) from None
             found = (d.get("result") or {}).get("cause") if d["status"] == "done" else d.get("error")
@@ -279,10 +276,8 @@ def submit_diagnosis(measured, pairs, calibrate, fmt, device, wait, timeout, url
 def diagnosis_status(diagnosis_id, url, token):
     """Print a diagnosis' status, progress and, when done, its finding (cause, parameters, errors) as JSON."""
     with Client(url, token=token) as c:
-        try:
+        with _client_errors(c):
             d = c.diagnosis(diagnosis_id)
-        except ServiceError as e:
-            raise click.ClickException(str(e)) from None
     keep = ("id", "status", "progress", "progress_message", "source", "device", "attempts", "error", "report_error",
             "created_at", "started_at", "finished_at", "wall_time_s")
     out = {k: d.get(k) for k in keep}
