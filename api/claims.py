@@ -20,8 +20,8 @@ from sqlalchemy import and_, delete, or_, select, update
 from sqlalchemy.orm import Session, undefer
 
 from db.models import Case, CaseStatus, Diagnosis, DiagnosisFile, DiagnosisStatus, Result, utcnow
-
 from engine.jsonsafe import plain
+
 from .store import refresh_study_status
 
 log = logging.getLogger("gelsweep.worker")

@@ -6,7 +6,8 @@ thread), and an async dependency runs on the event loop instead of taking a thre
 
 from __future__ import annotations
 
-from typing import Annotated, AsyncIterator
+from collections.abc import AsyncIterator
+from typing import Annotated
 
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session

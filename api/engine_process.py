@@ -24,7 +24,8 @@ import multiprocessing as mp
 import os
 import threading
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 log = logging.getLogger("gelsweep.engine")
 

@@ -7,7 +7,7 @@ never passed through; markdown-it also refuses ``javascript:`` and similar link 
 from __future__ import annotations
 
 import html
-from typing import Callable
+from collections.abc import Callable
 from urllib.parse import unquote, urlsplit
 
 

@@ -62,7 +62,7 @@ class SnapshotStore:
     max_bytes: int
 
     @classmethod
-    def from_settings(cls, settings) -> "SnapshotStore":
+    def from_settings(cls, settings) -> SnapshotStore:
         root = Path(settings.snapshot_dir) if settings.snapshot_dir else default_root(settings.database_url)
         return cls(root=root, max_bytes=int(settings.max_snapshot_bytes))
 

@@ -19,9 +19,25 @@ from dataclasses import dataclass, field
 from db import Database
 from db.models import Case, Diagnosis, Study
 
-from .claims import (claim_batch, claim_diagnosis, diagnosis_heartbeat, fail_batch, fail_diagnosis, heartbeat, release,
-                     release_diagnosis, requeue_expired, retry_or_fail, retry_or_fail_diagnosis, requeue_expired_diagnoses, requeue_orphan_diagnoses,
-                     requeue_orphans, serve_from_cache, write_diagnosis, write_results)
+from .claims import (
+    claim_batch,
+    claim_diagnosis,
+    diagnosis_heartbeat,
+    fail_batch,
+    fail_diagnosis,
+    heartbeat,
+    release,
+    release_diagnosis,
+    requeue_expired,
+    requeue_expired_diagnoses,
+    requeue_orphan_diagnoses,
+    requeue_orphans,
+    retry_or_fail,
+    retry_or_fail_diagnosis,
+    serve_from_cache,
+    write_diagnosis,
+    write_results,
+)
 from .engine_process import EngineDied, EngineError
 from .registry import Registry
 from .settings import Settings

@@ -184,7 +184,7 @@ def main(argv=None) -> int:
         base.pop(n)
     out = {
         "benchmark": "extrusion_grid",
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "device": args.device,
         "device_name": device_name(args.device),
         "warp": wp.__version__,

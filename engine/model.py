@@ -158,8 +158,8 @@ class Batch:
         import warp as wp
 
         from .contact import DASHPOT_CODES, LAW_CODES, MASS_CODES, VDW_LAW_CODES
-        from .large_strain import CONTACT_LAW_CODES
         from .kernels_neighbors import ROW_MAX
+        from .large_strain import CONTACT_LAW_CODES
 
         if not 1 <= row_capacity <= int(ROW_MAX):
             raise ValueError(f"row_capacity: must be 1-{int(ROW_MAX)} partners (the neighbour kernel's local row); got {row_capacity}")

@@ -146,6 +146,7 @@ def cor_to_damping_ratio(cor: float) -> float:
 
 STIFFNESS_LAWS = ("deformability", "seed", "harmonic")
 from .large_strain import CONTACT_LAWS, LINEAR_OVERLAP_LIMIT, TATARA_OVERLAP_LIMIT  # noqa: E402
+
 EXTENSION_NAMES = ("stiffness_exponent", "relaxation_time", "relaxing_ratio", "rolling_friction", "adhesion")
 DASHPOTS = ("full", "no_tension")
 MASS_MODELS = ("disc", "sphere")

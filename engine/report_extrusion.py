@@ -353,7 +353,7 @@ def write_plots(groups, out: Path) -> list[Path]:
             prof = r.series.get("force_profile")
             if prof:
                 ax.plot(np.array(prof["mean_force_N"], float) * 1e3, np.array(prof["y_m"], float) * 1e3, lw=1, label=f"seed {r.seed}")
-        for (x0, y0, x1, y1), name, m in zip(sy.regions(), REGIONS, FORCE_METRICS):
+        for (_x0, y0, _x1, y1), name, m in zip(sy.regions(), REGIONS, FORCE_METRICS):
             mean, std, _ = g["stats"][m]
             yc = 0.5 * (y0 + y1) * 1e3
             if math.isfinite(mean):

@@ -18,9 +18,9 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import xml.etree.ElementTree as ET
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
 
 import numpy as np
 
@@ -143,7 +143,7 @@ def write_pvd(path: Path, frames: list[tuple[float, str]]) -> None:
     ET.ElementTree(root).write(path, xml_declaration=True, encoding="utf-8")
 
 
-def read_series(pvd: Path) -> list[tuple[float, "object"]]:
+def read_series(pvd: Path) -> list[tuple[float, object]]:
     """(time [s], meshio.Mesh) for each file of a .pvd series."""
     import meshio
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import warp as wp
@@ -133,7 +133,7 @@ def restart_wall_at_height(
 class Simulator:
     """Advances a :class:`Batch`; ``world_update(sim)`` launches the scenario's per-world kernel."""
 
-    def __init__(self, batch: Batch, world_update: Callable[["Simulator"], None] | None = None):
+    def __init__(self, batch: Batch, world_update: Callable[[Simulator], None] | None = None):
         self.b = batch
         self.device = batch.device
         self._graphs: dict[int, wp.Graph] = {}

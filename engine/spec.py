@@ -35,7 +35,7 @@ class SpecError(ValueError):
         super().__init__("; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in errors))
 
     @classmethod
-    def at(cls, loc: list, msg: str) -> "SpecError":
+    def at(cls, loc: list, msg: str) -> SpecError:
         return cls([{"loc": list(loc), "msg": msg, "type": "value_error"}])
 
 

@@ -20,10 +20,10 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import undefer
 
 from db.models import Diagnosis, DiagnosisFile, DiagnosisStatus
+from engine.jsonsafe import plain
 
 from ..deps import SessionDep, SettingsDep
 from ..diagnosis import MEDIA_TYPES, EngineMissing, UploadError, measured_json, parse_options, parse_upload
-from engine.jsonsafe import plain
 from ..registry import engine_version
 from ..reports import render_markdown
 from ..schemas import DiagnosesPublic, DiagnosisCreated, DiagnosisPublic, DiagnosisSummary

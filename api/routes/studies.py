@@ -18,9 +18,18 @@ from sqlalchemy import func, select
 from db.models import Case, Study, StudyTag
 
 from ..deps import RegistryDep, SessionDep, SettingsDep
-from ..registry import UnknownScenario, engine_version
-from ..schemas import CancelResult, CasesPublic, CaseSummary, StudiesPublic, StudyCreated, StudyPublic, StudySummary, Table
 from ..packings import resolve_and_count
+from ..registry import UnknownScenario, engine_version
+from ..schemas import (
+    CancelResult,
+    CasesPublic,
+    CaseSummary,
+    StudiesPublic,
+    StudyCreated,
+    StudyPublic,
+    StudySummary,
+    Table,
+)
 from ..spec import SpecError, StudySpec, expand
 from ..store import cancel_study, case_counts, create_study, progress_and_eta
 from ..tables import case_table, series_table, to_csv

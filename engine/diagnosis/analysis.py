@@ -33,8 +33,8 @@ import math
 import tempfile
 import time
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -225,7 +225,7 @@ class _Calibration:
     def d(self) -> int:
         return len(self.model.dims)
 
-    def add(self, u: np.ndarray, curves: list, tests: list["_Test"], embedded: bool = False) -> None:
+    def add(self, u: np.ndarray, curves: list, tests: list[_Test], embedded: bool = False) -> None:
         self.embedded.append(embedded)
         self.u.append(np.asarray(u, float))
         self.curves.append(curves)

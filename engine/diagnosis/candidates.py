@@ -11,8 +11,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 __all__ = ["CANDIDATES", "Dimension", "Model", "candidate_space"]
 
 

@@ -84,9 +84,10 @@ import csv
 import json
 import math
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -304,7 +305,7 @@ class MeasuredTest:
             self.path = np.array(p, dtype="<U9")
         self.conditions = {str(k): float(v) for k, v in self.conditions.items()}
 
-    def loading(self) -> "MeasuredTest":
+    def loading(self) -> MeasuredTest:
         """A copy restricted to the loading points (strain [-], stress [Pa]; same conditions)."""
         m = self.path == LOADING
         return MeasuredTest(self.id, self.strain[m], self.stress[m], self.path[m], dict(self.conditions))
@@ -471,7 +472,7 @@ def _parse_csv(text: str) -> list[MeasuredTest]:
         if not any(cells):
             continue
 
-        def cell(name: str) -> str:
+        def cell(name: str, cells: list[str] = cells) -> str:
             j = cols[name][0]
             return cells[j] if j < len(cells) else ""
 
@@ -583,7 +584,7 @@ def _json_test(t: Any, index: int, top_units: dict[str, str]) -> MeasuredTest:
             raise MeasuredDataError(name, "duplicate condition", test_id=tid)
         x = _json_number(v, name, tid, None)
         unit = units.get(name, known[1])
-        f = _with_test(lambda: _factor(name, unit), tid)
+        f = _with_test(lambda name=name, unit=unit: _factor(name, unit), tid)
         conditions[name] = float(_to_si(x, f))
     return MeasuredTest(tid, _to_si(values["strain"], f_strain), _to_si(values["stress"], f_stress), np.array(path), conditions)
 

@@ -33,7 +33,7 @@ class DiagnosisOptions:
     seed_offset: int = 0
     """First packing seed used by the analysis [-]."""
 
-    def check(self) -> "DiagnosisOptions":
+    def check(self) -> DiagnosisOptions:
         """Raise :class:`ParamError` naming the first inadmissible field."""
         if self.scenario != "compression":
             raise ParamError("scenario", f"only 'compression' can be diagnosed so far; got {self.scenario!r}")
@@ -78,7 +78,7 @@ class DiagnosisOptions:
         return d
 
     @classmethod
-    def from_json(cls, d: dict) -> "DiagnosisOptions":
+    def from_json(cls, d: dict) -> DiagnosisOptions:
         """Build and check options from a JSON object; unknown keys are errors naming the key."""
         if not isinstance(d, dict):
             raise ParamError("options", "must be a JSON object")

@@ -5,8 +5,9 @@ from __future__ import annotations
 import abc
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from ..params import Param, ParamError, validate_params
 
@@ -72,7 +73,7 @@ class Scenario(abc.ABC):
         self.check(out)
         return out
 
-    def check(self, p: dict[str, Any]) -> None:
+    def check(self, p: dict[str, Any]) -> None:  # noqa: B027  an optional hook: no cross-field checks by default
         """Cross-field checks (override); raise ParamError(field, reason)."""
 
     def implied_particles(self, p: dict[str, Any]) -> int:

@@ -15,12 +15,20 @@ import warp as wp
 
 from .. import kernels_contact as kc
 from .. import snapshots
+from ..genesis import (
+    check_fill,
+    implied_particles,
+    jittered_positions,
+    parse_packing,
+    particle_count,
+    random_radii,
+    read_packing,
+)
 from ..kernels_genesis import genesis_phase, start_test_law, unbalanced_force_ratio
 from ..kernels_sampling import track_largest_overlap
-from ..solver import restart_wall_at_height
-from ..genesis import check_fill, implied_particles, jittered_positions, parse_packing, particle_count, random_radii, read_packing
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
+from ..solver import restart_wall_at_height
 from .base import Case, Scenario, require
 from .common import run_batch, time_steps
 

@@ -50,9 +50,9 @@ from ..contact import particle_mass
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
 from ..kernels_genesis import genesis_phase, start_test_law
-from ..solver import restart_wall_at_height
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
+from ..solver import restart_wall_at_height
 from .base import Case, Scenario, require
 from .common import run_batch, time_steps
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from ..kernels_genesis import genesis_phase, start_test_law
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
+from ..kernels_genesis import genesis_phase, start_test_law
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require

@@ -1,12 +1,11 @@
 import pytest
+from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
 from api.main import create_app
 from api.registry import Registry
 from api.settings import Settings
 from api.worker import Worker
-
-from fake_scenario import FakeScenario
 
 
 @pytest.fixture

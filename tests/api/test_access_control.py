@@ -1,13 +1,12 @@
 """GELSWEEP_API_TOKEN: writes need the bearer token (reads too when closed); bodies and studies are bounded."""
 
 import pytest
+from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
 from api.client import Client, ServiceError
 from api.main import create_app
 from api.registry import Registry
-
-from fake_scenario import FakeScenario
 
 SPEC = {"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}}
 TOKEN = "s3cret-token"

@@ -7,15 +7,15 @@ import threading
 import time
 from datetime import timedelta
 
+import fake_diagnosis
 import pytest
+from fake_diagnosis import CSV
 from sqlalchemy import select, update
 
-import fake_diagnosis
 from api.claims import claim_diagnosis, requeue_expired_diagnoses, write_diagnosis
 from api.registry import Registry
 from api.worker import Worker
 from db.models import Diagnosis, DiagnosisFile, utcnow
-from fake_diagnosis import CSV
 
 
 @pytest.fixture(autouse=True)

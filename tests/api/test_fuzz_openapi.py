@@ -34,10 +34,11 @@ if os.environ.get("CI"):  # CI installs the test extra: a missing schemathesis i
 else:
     schemathesis = pytest.importorskip("schemathesis")
 import httpx  # noqa: E402
-from hypothesis.errors import Unsatisfiable  # noqa: E402
-from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
-
 from fake_scenario import FakeScenario  # noqa: E402
+from hypothesis import HealthCheck, given  # noqa: E402
+from hypothesis import settings as hsettings
+from hypothesis import strategies as st
+from hypothesis.errors import Unsatisfiable  # noqa: E402
 
 EXAMPLES = int(os.environ.get("GELSWEEP_FUZZ_EXAMPLES", "80"))
 MIN_REQUESTS = 1000
@@ -116,9 +117,10 @@ def live(tmp_path_factory):
 def _diagnoses(app) -> tuple[str, str]:
     """A done diagnosis (result and report files, as the fake engine makes them) and a queued one, stored directly."""
     import fake_diagnosis
+
     from api.claims import claim_diagnosis, write_diagnosis
-    from engine.jsonsafe import plain
     from api.store import create_diagnosis
+    from engine.jsonsafe import plain
 
     measured = fake_diagnosis.parse_measured(fake_diagnosis.CSV, "csv", "fuzz.csv")
     with app.state.db.session() as s:
@@ -145,8 +147,12 @@ def _diagnoses(app) -> tuple[str, str]:
 def test_fuzz_every_operation_of_the_openapi_schema(live):
     import requests
     from schemathesis.generation.modes import GenerationMode
-    from schemathesis.specs.openapi.checks import (content_type_conformance, response_headers_conformance,
-                                                   response_schema_conformance, status_code_conformance)
+    from schemathesis.specs.openapi.checks import (
+        content_type_conformance,
+        response_headers_conformance,
+        response_schema_conformance,
+        status_code_conformance,
+    )
 
     checks = [status_code_conformance, response_schema_conformance, content_type_conformance,
               response_headers_conformance]

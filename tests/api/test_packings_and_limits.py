@@ -4,6 +4,7 @@ per case, per study and per worker batch. Everything is refused before anything 
 from __future__ import annotations
 
 import pytest
+from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
 from api.main import create_app
@@ -11,7 +12,6 @@ from api.registry import Registry
 from api.worker import Worker
 from engine import scenarios
 from engine.params import Param
-from fake_scenario import FakeScenario
 
 SECRET = "s3cr3t-line-of-a-server-file"
 PACKING = "x,y,r\n1e-3,1e-3,2e-4\n2e-3,1e-3,2e-4\n3e-3,1e-3,2e-4\n"

@@ -2,10 +2,11 @@
 
 import re
 
-from api.demo import DEMO_SPEC
-from api.registry import Registry
-from api.main import create_app
 from fastapi.testclient import TestClient
+
+from api.demo import DEMO_SPEC
+from api.main import create_app
+from api.registry import Registry
 
 
 def test_front_page_lists_studies_and_offers_the_demo(client):
@@ -81,8 +82,9 @@ def test_metric_plot_draws_one_line_per_value_of_the_other_axis(client, worker):
 def test_a_failed_case_curve_is_plotted_dashed_and_exported(client, app, settings):
     # a compression case that fails while loading keeps its curve to the failure: the study
     # page draws it (dashed, legend "(failed)") and the curves CSV carries its rows
-    from api.worker import Worker
     from fake_scenario import FakeScenario
+
+    from api.worker import Worker
 
     w = Worker(app.state.db, settings, Registry({"fake": FakeScenario(fail_cor=0.4)}))
     sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}}).json()["id"]

@@ -2,11 +2,11 @@
 
 import re
 
+from fake_scenario import FakeScenario
+
 from api.registry import Registry
 from api.worker import Worker
 from engine.scenarios.base import CaseResult
-
-from fake_scenario import FakeScenario
 
 
 class FailsInGenesis(FakeScenario):

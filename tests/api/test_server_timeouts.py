@@ -49,7 +49,7 @@ def closed_after(sock: socket.socket, limit_s: float, trickle: bytes = b"") -> f
         try:
             if sock.recv(4096) == b"":
                 return time.monotonic() - t0
-        except socket.timeout:
+        except TimeoutError:
             pass
         except ConnectionResetError:
             return time.monotonic() - t0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import zipfile
 
 import pytest
+from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
 from api.main import create_app
@@ -18,8 +19,6 @@ from api.settings import Settings
 from api.snapshots import SnapshotStore, default_root
 from api.worker import Worker
 from db.models import Case
-
-from fake_scenario import FakeScenario
 
 BASE = {"scenario": "snapfake", "base": {"cor": 0.5}}
 

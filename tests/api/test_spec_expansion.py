@@ -1,10 +1,9 @@
 """Spec expansion: grid and zip order, ranges, seeds, and every rejected input with its path."""
 
 import pytest
+from fake_scenario import FakeScenario
 
 from api.spec import SpecError, StudySpec, count_cases, expand
-
-from fake_scenario import FakeScenario
 
 SC = FakeScenario()
 

@@ -2,6 +2,7 @@
 
 import threading
 
+from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 from pydantic import SecretStr
 from sqlalchemy import func, select
@@ -10,8 +11,6 @@ from api.main import create_app
 from api.registry import Registry
 from api.worker import Worker
 from db.models import Case, Result, StudyTag
-
-from fake_scenario import FakeScenario
 
 SPEC = {"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0]}, "seeds": 2, "tags": ["m"]}
 TOKEN = "tok-123"
@@ -109,7 +108,7 @@ def test_management_routes_need_the_token_when_one_is_set(settings):
         assert c.post(f"/studies/{sid}/cancel", headers=ok).json()["status"] == "cancelled"
         assert c.delete(f"/studies/{sid}", headers=ok).status_code == 200
         schema = c.get("/openapi.json").json()["paths"]
-        for path, method in ((f"/studies/{{study_id}}", "delete"), ("/studies/{study_id}/rerun", "post")):
+        for path, method in (("/studies/{study_id}", "delete"), ("/studies/{study_id}/rerun", "post")):
             op = schema[path][method]
             assert {"200", "401", "404"} <= set(op["responses"]) and op["security"] == [{"bearer": []}]
 

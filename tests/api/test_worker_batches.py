@@ -4,9 +4,9 @@ from datetime import timedelta
 
 from sqlalchemy import select, update
 
+from api.claims import claim_batch, requeue_expired
 from api.registry import Registry
 from api.settings import Settings
-from api.claims import claim_batch, requeue_expired
 from api.worker import Worker
 from db.models import Case, utcnow
 

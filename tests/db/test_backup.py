@@ -33,13 +33,13 @@ def gelsweep(*args, env=None):
 
 
 def test_backup_of_a_running_store_restores_every_row(tmp_path):
+    from fake_scenario import FakeScenario
     from fastapi.testclient import TestClient
 
     from api.main import create_app
     from api.registry import Registry
     from api.settings import Settings
     from api.worker import Worker
-    from fake_scenario import FakeScenario
 
     db_path, out = tmp_path / "live.db", tmp_path / "copy.db"
     settings = Settings(database_url=f"sqlite:///{db_path}", worker=False, engine_process=False, worker_id="w")

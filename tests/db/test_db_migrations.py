@@ -3,6 +3,7 @@
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect, text
+from sqlalchemy.exc import StatementError
 
 from db import Base, Case, Database, Diagnosis, DiagnosisFile, Result, Study, StudyTag
 from db.session import make_engine, migrate
@@ -63,7 +64,7 @@ def test_json_columns_are_compact_and_refuse_nan(tmp_path):
         s.commit()
         assert s.execute(text("select spec from studies")).scalar() == '{"a":[1,2]}'
         s.add(Study(id="s2", scenario="x", spec={"a": float("nan")}, case_count=0, engine_version="0"))
-        with pytest.raises(Exception):
+        with pytest.raises(StatementError, match="not JSON compliant"):  # json.dumps(allow_nan=False)'s ValueError, wrapped
             s.commit()
 
 

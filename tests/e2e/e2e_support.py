@@ -38,7 +38,7 @@ class Server:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
 
-    def start(self, timeout_s: float = 60.0) -> "Server":
+    def start(self, timeout_s: float = 60.0) -> Server:
         self.port = free_port()
         env = {**os.environ, "DATABASE_URL": f"sqlite:///{self.db_path}", "GELSWEEP_HEARTBEAT_S": "0.5",
                "GELSWEEP_POLL_S": "0.2", "PYTHONPATH": str(ROOT), **self.extra_env}

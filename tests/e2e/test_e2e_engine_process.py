@@ -5,9 +5,9 @@ import signal
 import threading
 
 import pytest
+from e2e_support import comparable
 
 from api.engine_process import EngineProcess
-from e2e_support import comparable
 
 
 @pytest.fixture

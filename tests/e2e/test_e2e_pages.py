@@ -11,7 +11,6 @@ import subprocess
 from pathlib import Path
 
 import httpx
-
 import pytest
 from e2e_support import TINY_COMPRESSION, Server
 
@@ -148,13 +147,13 @@ def test_a_running_study_page_is_updated_by_server_sent_events(tmp_path):
     import uvicorn
 
     sys.path.insert(0, str(Path(__file__).parents[1] / "api"))
+    from e2e_support import free_port
     from fake_scenario import FakeScenario
 
     from api.main import create_app
     from api.registry import Registry
     from api.settings import Settings
     from api.worker import Worker
-    from e2e_support import free_port
 
     settings = Settings(database_url=f"sqlite:///{tmp_path / 'live.db'}", worker=False, engine_process=False,
                         worker_id="live", events_poll_s=0.1, batch_size=1,

@@ -1,8 +1,8 @@
 """Stop a server with queued cases (and one left 'running' by a dead worker); a restarted server finishes them."""
 
-import sqlite3
-from datetime import datetime, timedelta, timezone
 import signal
+import sqlite3
+from datetime import UTC, datetime, timedelta
 
 import httpx
 from e2e_support import Server, comparable, direct_run
@@ -21,7 +21,7 @@ def test_restart_resumes_queued_and_dead_running_cases(engine_runs, tmp_path):
     first.stop(signal.SIGKILL)  # dies without a word
 
     # a worker elsewhere had claimed case 0 and died with it: its heartbeat is old
-    stale = (datetime.now(timezone.utc) - timedelta(seconds=30)).replace(tzinfo=None).isoformat(sep=" ")
+    stale = (datetime.now(UTC) - timedelta(seconds=30)).replace(tzinfo=None).isoformat(sep=" ")
     with sqlite3.connect(db) as conn:
         conn.execute("update cases set status='running', lease_owner='dead-host:1', claim_token='t', attempts=1,"
                      " heartbeat_at=? where id=?", (stale, f"{sid}-0000"))

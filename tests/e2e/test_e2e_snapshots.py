@@ -11,8 +11,8 @@ files.
 from __future__ import annotations
 
 import io
-import zipfile
 import xml.etree.ElementTree as ET
+import zipfile
 
 import httpx
 import pytest

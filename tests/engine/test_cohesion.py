@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-import warp as wp
 
 from engine.contact import VDW_CUTOFF, VDW_SEED, capillary_force, rupture_distance, vdw_force
 from engine.genesis import jittered_positions

@@ -8,13 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import warp as wp
+from test_incline import G, R, along_slope_acceleration, incline_world
 
 from engine.contact import maxwell_arm
 from engine.model import Batch, WorldSpec, critical_timestep
 from engine.params import Material, ParamError
 from engine.solver import Simulator
-
-from test_incline import G, R, along_slope_acceleration, incline_world
 
 
 def resting_disc(mat: Material, device: str, t_end: float = 0.03):

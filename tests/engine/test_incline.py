@@ -6,11 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from dem_helpers import run_free
 
 from engine.model import WorldSpec, critical_timestep
 from engine.params import Material
-
-from dem_helpers import run_free
 
 G = 9.81
 R = 0.2e-3

@@ -12,13 +12,17 @@ import math
 
 import numpy as np
 import pytest
+from dem_helpers import run_free
 
-from engine.large_strain import TATARA_OVERLAP_LIMIT, tatara_force, tatara_of_radius, tatara_overlap, tatara_peak_stiffness
-from engine.model import Batch, WorldSpec, _damped_limit, critical_timestep
+from engine.large_strain import (
+    TATARA_OVERLAP_LIMIT,
+    tatara_force,
+    tatara_overlap,
+    tatara_peak_stiffness,
+)
+from engine.model import Batch, WorldSpec, critical_timestep
 from engine.params import Material, ParamError
 from engine.solver import Simulator
-
-from dem_helpers import run_free
 
 E, NU, T = 3.9e3, 0.5, 1.0
 

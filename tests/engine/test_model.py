@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from dem_helpers import run_free
 
 from engine.model import Batch, WorldSpec, critical_timestep
-from engine.solver import Simulator
 from engine.params import Material
-
-from dem_helpers import run_free
+from engine.solver import Simulator
 
 R = 1e-4
 

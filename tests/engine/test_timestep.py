@@ -21,11 +21,10 @@ import math
 
 import numpy as np
 import pytest
+from dem_helpers import run_free
 
 from engine.model import WorldSpec, _damped_limit, critical_timestep
 from engine.params import Material, cor_to_damping_ratio
-
-from dem_helpers import run_free
 
 R = 2e-4
 DELTA0 = 0.02 * R

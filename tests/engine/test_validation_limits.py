@@ -68,7 +68,7 @@ def test_packing_errors_never_quote_the_content():
     from engine.genesis import parse_packing
 
     secret = "s3cr3t-line-of-a-file"
-    for text in (f"x,y,r\n{secret},1,1\n", f"{secret}\n1,2,3\n", f"x,y,r\n1,2\n"):
+    for text in (f"x,y,r\n{secret},1,1\n", f"{secret}\n1,2,3\n", "x,y,r\n1,2\n"):
         with pytest.raises(ParamError) as e:
             parse_packing(text)
         assert secret not in str(e.value)

@@ -1,12 +1,11 @@
 """initial schema: studies, tags, cases, results
 
 Revision ID: 0001
-Revises: 
+Revises:
 Create Date: 2026-12-14 02:53:07.144832
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0001'
 down_revision = None

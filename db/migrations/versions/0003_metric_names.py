@@ -8,9 +8,8 @@ Revision ID: 0003_metric_names
 Revises: 0002
 Create Date: 2026-12-17 21:40:00
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0003_metric_names'
 down_revision = '0002'

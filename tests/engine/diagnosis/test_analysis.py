@@ -8,8 +8,6 @@ in real engine data.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
