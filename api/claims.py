@@ -36,12 +36,20 @@ def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
     if not study_ids:
         return 0
     failed = session.execute(
-        update(Case).where(running, Case.attempts >= max_attempts).values(
-            status=CaseStatus.failed.value, error=f"lease expired {max_attempts} times (worker lost)",
-            lease_owner=None, claim_token=None, finished_at=utcnow())
+        update(Case)
+        .where(running, Case.attempts >= max_attempts)
+        .values(
+            status=CaseStatus.failed.value,
+            error=f"lease expired {max_attempts} times (worker lost)",
+            lease_owner=None,
+            claim_token=None,
+            finished_at=utcnow(),
+        )
     ).rowcount
     n = session.execute(
-        update(Case).where(running).values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
+        update(Case)
+        .where(running)
+        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
     ).rowcount
     refresh_study_status(session, study_ids)
     session.commit()
@@ -58,8 +66,11 @@ def requeue_orphans(session: Session, worker_id: str) -> int:
     if not orphans:
         return 0
     study_ids = session.scalars(select(Case.study_id).where(Case.lease_owner.in_(orphans)).distinct()).all()
-    n = session.execute(update(Case).where(Case.status == CaseStatus.running.value, Case.lease_owner.in_(orphans))
-                        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)).rowcount
+    n = session.execute(
+        update(Case)
+        .where(Case.status == CaseStatus.running.value, Case.lease_owner.in_(orphans))
+        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
+    ).rowcount
     refresh_study_status(session, study_ids)
     session.commit()
     log.warning("re-queued %d cases left running by %s", n, ", ".join(orphans))
@@ -96,24 +107,41 @@ def claim_batch(session: Session, owner: str, limit: int, tries: int = 5) -> lis
     """
     for _ in range(tries):
         first = session.execute(
-            select(Case.scenario, Case.batch_key).where(Case.status == CaseStatus.queued.value)
-            .order_by(Case.created_at, Case.id).limit(1)
+            select(Case.scenario, Case.batch_key)
+            .where(Case.status == CaseStatus.queued.value)
+            .order_by(Case.created_at, Case.id)
+            .limit(1)
         ).first()
         if first is None:
             session.rollback()
             return []
-        candidates = select(Case.id).where(
-            Case.status == CaseStatus.queued.value, Case.scenario == first.scenario, Case.batch_key == first.batch_key
-        ).order_by(Case.created_at, Case.id).limit(limit)
+        candidates = (
+            select(Case.id)
+            .where(
+                Case.status == CaseStatus.queued.value,
+                Case.scenario == first.scenario,
+                Case.batch_key == first.batch_key,
+            )
+            .order_by(Case.created_at, Case.id)
+            .limit(limit)
+        )
         if session.get_bind().dialect.name == "postgresql":
             candidates = candidates.with_for_update(skip_locked=True)
         ids = session.scalars(candidates).all()
         token = uuid.uuid4().hex
         now = utcnow()
         session.execute(
-            update(Case).where(Case.id.in_(ids), Case.status == CaseStatus.queued.value).values(
-                status=CaseStatus.running.value, lease_owner=owner, claim_token=token, heartbeat_at=now,
-                started_at=now, attempts=Case.attempts + 1, progress=0.0),
+            update(Case)
+            .where(Case.id.in_(ids), Case.status == CaseStatus.queued.value)
+            .values(
+                status=CaseStatus.running.value,
+                lease_owner=owner,
+                claim_token=token,
+                heartbeat_at=now,
+                started_at=now,
+                attempts=Case.attempts + 1,
+                progress=0.0,
+            ),
             execution_options={"synchronize_session": False},
         )
         cases = session.scalars(select(Case).where(Case.claim_token == token).order_by(Case.index)).all()
@@ -124,8 +152,9 @@ def claim_batch(session: Session, owner: str, limit: int, tries: int = 5) -> lis
     return []
 
 
-def serve_from_cache(session: Session, cases: list[Case], token: str, snapshots=None,
-                     wants_snapshots: frozenset[str] = frozenset()) -> list[Case]:
+def serve_from_cache(
+    session: Session, cases: list[Case], token: str, snapshots=None, wants_snapshots: frozenset[str] = frozenset()
+) -> list[Case]:
     """Finish the cases whose params hash + engine version match a stored done result; return the rest.
 
     A case in ``wants_snapshots`` (ids) is served only with its donor's snapshots, copied by
@@ -135,8 +164,10 @@ def serve_from_cache(session: Session, cases: list[Case], token: str, snapshots=
     hashes = {c.params_hash for c in cases}
     donors = {}
     rows = session.execute(
-        select(Case, Result).join(Result, Result.case_id == Case.id).options(undefer(Result.series)).where(
-            Case.params_hash.in_(hashes), Case.status == CaseStatus.done.value)
+        select(Case, Result)
+        .join(Result, Result.case_id == Case.id)
+        .options(undefer(Result.series))
+        .where(Case.params_hash.in_(hashes), Case.status == CaseStatus.done.value)
     ).all()
     for donor, result in rows:
         donors.setdefault((donor.params_hash, donor.engine_version), (donor, result))
@@ -153,9 +184,20 @@ def serve_from_cache(session: Session, cases: list[Case], token: str, snapshots=
             continue
         served.append((c, donor, result, wants))
     for c, donor, result, wants in served:
-        owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
-            status=CaseStatus.done.value, cached=True, cached_from=donor.cached_from or donor.id,
-            wall_time_s=0.0, particle_steps=0.0, progress=1.0, finished_at=utcnow(), lease_owner=None)).rowcount
+        owned = session.execute(
+            update(Case)
+            .where(Case.id == c.id, Case.claim_token == token)
+            .values(
+                status=CaseStatus.done.value,
+                cached=True,
+                cached_from=donor.cached_from or donor.id,
+                wall_time_s=0.0,
+                particle_steps=0.0,
+                progress=1.0,
+                finished_at=utcnow(),
+                lease_owner=None,
+            )
+        ).rowcount
         if owned:  # a case cancelled (or its study deleted) since the claim gets no result
             session.add(Result(case_id=c.id, metrics=dict(result.metrics), series=dict(result.series)))
         elif wants:
@@ -167,8 +209,11 @@ def serve_from_cache(session: Session, cases: list[Case], token: str, snapshots=
 
 
 def heartbeat(session: Session, token: str, progress: float) -> int:
-    n = session.execute(update(Case).where(Case.claim_token == token, Case.status == CaseStatus.running.value)
-                        .values(heartbeat_at=utcnow(), progress=progress)).rowcount
+    n = session.execute(
+        update(Case)
+        .where(Case.claim_token == token, Case.status == CaseStatus.running.value)
+        .values(heartbeat_at=utcnow(), progress=progress)
+    ).rowcount
     session.commit()
     return n
 
@@ -192,8 +237,11 @@ def write_results(session: Session, cases: list[Case], results, token: str, batc
                 wall_time_s=_num(metrics.get("wall_time_s"), batch_wall_s),
                 particle_steps=_num(metrics.get("particle_steps"), None),
             )
-        owned = session.execute(update(Case).where(Case.id == c.id, Case.claim_token == token).values(
-            progress=1.0, finished_at=now, lease_owner=None, **values)).rowcount
+        owned = session.execute(
+            update(Case)
+            .where(Case.id == c.id, Case.claim_token == token)
+            .values(progress=1.0, finished_at=now, lease_owner=None, **values)
+        ).rowcount
         if owned:
             written.add(c.id)
         if owned and r is not None:
@@ -205,9 +253,13 @@ def write_results(session: Session, cases: list[Case], results, token: str, batc
 
 def release(session: Session, cases: list[Case], token: str) -> None:
     """Give claimed cases back to the queue (a worker shutting down mid-batch)."""
-    session.execute(update(Case).where(Case.id.in_([c.id for c in cases]), Case.claim_token == token).values(
-        status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
-        attempts=Case.attempts - 1))
+    session.execute(
+        update(Case)
+        .where(Case.id.in_([c.id for c in cases]), Case.claim_token == token)
+        .values(
+            status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0, attempts=Case.attempts - 1
+        )
+    )
     refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
 
@@ -218,19 +270,33 @@ def retry_or_fail(session: Session, cases: list[Case], token: str, error: str, m
     Returns (re-queued, failed)."""
     ids = [c.id for c in cases]
     mine = and_(Case.id.in_(ids), Case.claim_token == token)
-    failed = session.execute(update(Case).where(mine, Case.attempts >= max_attempts).values(
-        status=CaseStatus.failed.value, error=f"{error}; {max_attempts} attempts", finished_at=utcnow(),
-        lease_owner=None, claim_token=None)).rowcount
-    n = session.execute(update(Case).where(mine).values(
-        status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)).rowcount
+    failed = session.execute(
+        update(Case)
+        .where(mine, Case.attempts >= max_attempts)
+        .values(
+            status=CaseStatus.failed.value,
+            error=f"{error}; {max_attempts} attempts",
+            finished_at=utcnow(),
+            lease_owner=None,
+            claim_token=None,
+        )
+    ).rowcount
+    n = session.execute(
+        update(Case)
+        .where(mine)
+        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
+    ).rowcount
     refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
     return n, failed
 
 
 def fail_batch(session: Session, cases: list[Case], token: str, error: str) -> None:
-    session.execute(update(Case).where(Case.id.in_([c.id for c in cases]), Case.claim_token == token).values(
-        status=CaseStatus.failed.value, error=error, finished_at=utcnow(), lease_owner=None))
+    session.execute(
+        update(Case)
+        .where(Case.id.in_([c.id for c in cases]), Case.claim_token == token)
+        .values(status=CaseStatus.failed.value, error=error, finished_at=utcnow(), lease_owner=None)
+    )
     refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
 
@@ -251,8 +317,12 @@ def claim_diagnosis(session: Session, owner: str, device: str, tries: int = 5) -
     """Claim the oldest queued diagnosis this worker's device can run (FOR UPDATE SKIP LOCKED on PostgreSQL)."""
     wanted = or_(Diagnosis.device.is_(None), Diagnosis.device.in_(devices_served(device)))
     for _ in range(tries):
-        q = select(Diagnosis.id).where(Diagnosis.status == DiagnosisStatus.queued.value, wanted).order_by(
-            Diagnosis.created_at, Diagnosis.id).limit(1)
+        q = (
+            select(Diagnosis.id)
+            .where(Diagnosis.status == DiagnosisStatus.queued.value, wanted)
+            .order_by(Diagnosis.created_at, Diagnosis.id)
+            .limit(1)
+        )
         if session.get_bind().dialect.name == "postgresql":
             q = q.with_for_update(skip_locked=True)
         did = session.scalar(q)
@@ -261,79 +331,164 @@ def claim_diagnosis(session: Session, owner: str, device: str, tries: int = 5) -
             return None
         token, now = uuid.uuid4().hex, utcnow()
         n = session.execute(
-            update(Diagnosis).where(Diagnosis.id == did, Diagnosis.status == DiagnosisStatus.queued.value).values(
-                status=DiagnosisStatus.running.value, lease_owner=owner, claim_token=token, heartbeat_at=now,
-                started_at=now, attempts=Diagnosis.attempts + 1, progress=0.0, progress_message="claimed",
-                updated_at=now),
+            update(Diagnosis)
+            .where(Diagnosis.id == did, Diagnosis.status == DiagnosisStatus.queued.value)
+            .values(
+                status=DiagnosisStatus.running.value,
+                lease_owner=owner,
+                claim_token=token,
+                heartbeat_at=now,
+                started_at=now,
+                attempts=Diagnosis.attempts + 1,
+                progress=0.0,
+                progress_message="claimed",
+                updated_at=now,
+            ),
             execution_options={"synchronize_session": False},
         ).rowcount
         session.commit()
         if n:  # else another worker took it between our read and our update: try the next one
-            return session.scalars(select(Diagnosis).where(Diagnosis.id == did).options(undefer(Diagnosis.measured_text))
-                                   .execution_options(populate_existing=True)).one()
+            return session.scalars(
+                select(Diagnosis)
+                .where(Diagnosis.id == did)
+                .options(undefer(Diagnosis.measured_text))
+                .execution_options(populate_existing=True)
+            ).one()
     return None
 
 
 def diagnosis_heartbeat(session: Session, token: str, progress: float, message: str) -> int:
     now = utcnow()
-    n = session.execute(update(Diagnosis).where(Diagnosis.claim_token == token,
-                                                Diagnosis.status == DiagnosisStatus.running.value)
-                        .values(heartbeat_at=now, updated_at=now, progress=min(max(float(progress), 0.0), 1.0),
-                                progress_message=str(message)[:500])).rowcount
+    n = session.execute(
+        update(Diagnosis)
+        .where(Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value)
+        .values(
+            heartbeat_at=now,
+            updated_at=now,
+            progress=min(max(float(progress), 0.0), 1.0),
+            progress_message=str(message)[:500],
+        )
+    ).rowcount
     session.commit()
     return n
 
 
-def write_diagnosis(session: Session, diagnosis_id: str, token: str, result: dict, files, report_error: str | None,
-                    wall_s: float) -> bool:
+def write_diagnosis(
+    session: Session, diagnosis_id: str, token: str, result: dict, files, report_error: str | None, wall_s: float
+) -> bool:
     """Store the result and report files in one transaction; False (nothing stored) if the lease was lost."""
     now = utcnow()
     cause = result.get("cause")
-    owned = session.execute(update(Diagnosis).where(
-        Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value)
-        .values(status=DiagnosisStatus.done.value, result=plain(result), error=None, report_error=report_error,
-                cause=None if cause is None else str(cause)[:200], progress=1.0, progress_message="done",
-                finished_at=now, updated_at=now, lease_owner=None, wall_time_s=wall_s)).rowcount
+    owned = session.execute(
+        update(Diagnosis)
+        .where(
+            Diagnosis.id == diagnosis_id,
+            Diagnosis.claim_token == token,
+            Diagnosis.status == DiagnosisStatus.running.value,
+        )
+        .values(
+            status=DiagnosisStatus.done.value,
+            result=plain(result),
+            error=None,
+            report_error=report_error,
+            cause=None if cause is None else str(cause)[:200],
+            progress=1.0,
+            progress_message="done",
+            finished_at=now,
+            updated_at=now,
+            lease_owner=None,
+            wall_time_s=wall_s,
+        )
+    ).rowcount
     if owned:
         session.execute(delete(DiagnosisFile).where(DiagnosisFile.diagnosis_id == diagnosis_id))
         for name, media_type, content in files:
-            session.add(DiagnosisFile(diagnosis_id=diagnosis_id, name=name, media_type=media_type, size=len(content),
-                                      content=content))
+            session.add(
+                DiagnosisFile(
+                    diagnosis_id=diagnosis_id, name=name, media_type=media_type, size=len(content), content=content
+                )
+            )
     session.commit()
     return bool(owned)
 
 
 def fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, wall_s: float | None = None) -> None:
     now = utcnow()
-    session.execute(update(Diagnosis).where(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,
-                                            Diagnosis.status == DiagnosisStatus.running.value).values(
-        status=DiagnosisStatus.failed.value, error=error, finished_at=now, updated_at=now, lease_owner=None,
-        wall_time_s=wall_s))
+    session.execute(
+        update(Diagnosis)
+        .where(
+            Diagnosis.id == diagnosis_id,
+            Diagnosis.claim_token == token,
+            Diagnosis.status == DiagnosisStatus.running.value,
+        )
+        .values(
+            status=DiagnosisStatus.failed.value,
+            error=error,
+            finished_at=now,
+            updated_at=now,
+            lease_owner=None,
+            wall_time_s=wall_s,
+        )
+    )
     session.commit()
 
 
-def retry_or_fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, max_attempts: int,
-                            wall_s: float | None = None) -> bool:
+def retry_or_fail_diagnosis(
+    session: Session, diagnosis_id: str, token: str, error: str, max_attempts: int, wall_s: float | None = None
+) -> bool:
     """A diagnosis whose engine process died: queued again (True) or, after ``max_attempts``, failed."""
     now = utcnow()
-    mine = and_(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,
-                Diagnosis.status == DiagnosisStatus.running.value)
-    failed = session.execute(update(Diagnosis).where(mine, Diagnosis.attempts >= max_attempts).values(
-        status=DiagnosisStatus.failed.value, error=f"{error}; {max_attempts} attempts", finished_at=now,
-        updated_at=now, lease_owner=None, claim_token=None, wall_time_s=wall_s)).rowcount
-    again = session.execute(update(Diagnosis).where(mine).values(
-        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
-        progress_message="engine process died: queued again", updated_at=now)).rowcount
+    mine = and_(
+        Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value
+    )
+    failed = session.execute(
+        update(Diagnosis)
+        .where(mine, Diagnosis.attempts >= max_attempts)
+        .values(
+            status=DiagnosisStatus.failed.value,
+            error=f"{error}; {max_attempts} attempts",
+            finished_at=now,
+            updated_at=now,
+            lease_owner=None,
+            claim_token=None,
+            wall_time_s=wall_s,
+        )
+    ).rowcount
+    again = session.execute(
+        update(Diagnosis)
+        .where(mine)
+        .values(
+            status=DiagnosisStatus.queued.value,
+            lease_owner=None,
+            claim_token=None,
+            progress=0.0,
+            progress_message="engine process died: queued again",
+            updated_at=now,
+        )
+    ).rowcount
     session.commit()
     return bool(again) and not failed
 
 
 def release_diagnosis(session: Session, diagnosis_id: str, token: str) -> None:
     """Give a claimed diagnosis back to the queue (a worker shutting down), its attempt not counted."""
-    session.execute(update(Diagnosis).where(Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token,
-                                            Diagnosis.status == DiagnosisStatus.running.value).values(
-        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
-        progress_message="released by a stopping worker", attempts=Diagnosis.attempts - 1, updated_at=utcnow()))
+    session.execute(
+        update(Diagnosis)
+        .where(
+            Diagnosis.id == diagnosis_id,
+            Diagnosis.claim_token == token,
+            Diagnosis.status == DiagnosisStatus.running.value,
+        )
+        .values(
+            status=DiagnosisStatus.queued.value,
+            lease_owner=None,
+            claim_token=None,
+            progress=0.0,
+            progress_message="released by a stopping worker",
+            attempts=Diagnosis.attempts - 1,
+            updated_at=utcnow(),
+        )
+    )
     session.commit()
 
 
@@ -341,14 +496,34 @@ def requeue_expired_diagnoses(session: Session, lease_s: float, max_attempts: in
     """Running diagnoses whose heartbeat is older than ``lease_s`` go back to the queue, or fail after max_attempts."""
     now = utcnow()
     cutoff = now - timedelta(seconds=lease_s)
-    running = and_(Diagnosis.status == DiagnosisStatus.running.value,
-                   or_(Diagnosis.heartbeat_at.is_(None), Diagnosis.heartbeat_at < cutoff))
-    failed = session.execute(update(Diagnosis).where(running, Diagnosis.attempts >= max_attempts).values(
-        status=DiagnosisStatus.failed.value, error=f"lease expired {max_attempts} times (worker lost)",
-        lease_owner=None, claim_token=None, finished_at=now, updated_at=now)).rowcount
-    n = session.execute(update(Diagnosis).where(running).values(
-        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
-        progress_message="lease expired: queued again", updated_at=now)).rowcount
+    running = and_(
+        Diagnosis.status == DiagnosisStatus.running.value,
+        or_(Diagnosis.heartbeat_at.is_(None), Diagnosis.heartbeat_at < cutoff),
+    )
+    failed = session.execute(
+        update(Diagnosis)
+        .where(running, Diagnosis.attempts >= max_attempts)
+        .values(
+            status=DiagnosisStatus.failed.value,
+            error=f"lease expired {max_attempts} times (worker lost)",
+            lease_owner=None,
+            claim_token=None,
+            finished_at=now,
+            updated_at=now,
+        )
+    ).rowcount
+    n = session.execute(
+        update(Diagnosis)
+        .where(running)
+        .values(
+            status=DiagnosisStatus.queued.value,
+            lease_owner=None,
+            claim_token=None,
+            progress=0.0,
+            progress_message="lease expired: queued again",
+            updated_at=now,
+        )
+    ).rowcount
     session.commit()
     if n or failed:
         log.warning("re-queued %d diagnoses with expired leases, failed %d", n, failed)
@@ -357,15 +532,24 @@ def requeue_expired_diagnoses(session: Session, lease_s: float, max_attempts: in
 
 def requeue_orphan_diagnoses(session: Session, worker_id: str) -> int:
     """At start-up: re-queue running diagnoses left by a previous life of this worker or a dead process on this host."""
-    owners = session.scalars(select(Diagnosis.lease_owner).where(
-        Diagnosis.status == DiagnosisStatus.running.value).distinct()).all()
+    owners = session.scalars(
+        select(Diagnosis.lease_owner).where(Diagnosis.status == DiagnosisStatus.running.value).distinct()
+    ).all()
     orphans = _orphaned(owners, worker_id)
     if not orphans:
         return 0
-    n = session.execute(update(Diagnosis).where(Diagnosis.status == DiagnosisStatus.running.value,
-                                                Diagnosis.lease_owner.in_(orphans)).values(
-        status=DiagnosisStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0,
-        progress_message="worker restarted: queued again", updated_at=utcnow())).rowcount
+    n = session.execute(
+        update(Diagnosis)
+        .where(Diagnosis.status == DiagnosisStatus.running.value, Diagnosis.lease_owner.in_(orphans))
+        .values(
+            status=DiagnosisStatus.queued.value,
+            lease_owner=None,
+            claim_token=None,
+            progress=0.0,
+            progress_message="worker restarted: queued again",
+            updated_at=utcnow(),
+        )
+    ).rowcount
     session.commit()
     log.warning("re-queued %d diagnoses left running by %s", n, ", ".join(orphans))
     return n

@@ -14,14 +14,27 @@ import click
 
 from .client import DEFAULT_URL, Client, ServiceError, dump_json
 
-url_option = click.option("--url", envvar="GELSWEEP_URL", default=DEFAULT_URL, show_default=True,
-                          help="service URL (env GELSWEEP_URL)")
-token_option = click.option("--token", envvar="GELSWEEP_API_TOKEN", default=None,
-                            help="API token, sent as 'Authorization: Bearer' (env GELSWEEP_API_TOKEN)")
-device_option = click.option("--device", default=None, help="Warp device of the worker: cpu or cuda[:N] (env GELSWEEP_DEVICE)")
-db_option = click.option("--database-url", default=None, help="SQLAlchemy URL (env DATABASE_URL; default sqlite:///gelsweep.db)")
-jobs_option = click.option("--jobs", type=int, default=None,
-                           help="CPU: split each batch over N engine processes, one core each (env GELSWEEP_ENGINE_JOBS; default 1)")
+url_option = click.option(
+    "--url", envvar="GELSWEEP_URL", default=DEFAULT_URL, show_default=True, help="service URL (env GELSWEEP_URL)"
+)
+token_option = click.option(
+    "--token",
+    envvar="GELSWEEP_API_TOKEN",
+    default=None,
+    help="API token, sent as 'Authorization: Bearer' (env GELSWEEP_API_TOKEN)",
+)
+device_option = click.option(
+    "--device", default=None, help="Warp device of the worker: cpu or cuda[:N] (env GELSWEEP_DEVICE)"
+)
+db_option = click.option(
+    "--database-url", default=None, help="SQLAlchemy URL (env DATABASE_URL; default sqlite:///gelsweep.db)"
+)
+jobs_option = click.option(
+    "--jobs",
+    type=int,
+    default=None,
+    help="CPU: split each batch over N engine processes, one core each (env GELSWEEP_ENGINE_JOBS; default 1)",
+)
 
 
 def _client_errors(c: Client):
@@ -39,7 +52,9 @@ def _client_errors(c: Client):
         except ServiceError as e:
             raise click.ClickException(str(e)) from None
         except httpx.TransportError as e:
-            raise click.ClickException(f"no gelsweep service at {c.url} ({type(e).__name__}: {e}); start one with `gelsweep serve` or give --url") from None
+            raise click.ClickException(
+                f"no gelsweep service at {c.url} ({type(e).__name__}: {e}); start one with `gelsweep serve` or give --url"
+            ) from None
         except yaml.YAMLError as e:
             where = getattr(e, "problem_mark", None)
             at = f" at line {where.line + 1}, column {where.column + 1}" if where is not None else ""
@@ -59,7 +74,10 @@ def _settings(device, database_url, **more):
     try:
         return Settings(**over)
     except ValidationError as e:
-        bad = "; ".join(": ".join(filter(None, (".".join(map(str, x["loc"])), x["msg"].removeprefix("Value error, ")))) for x in e.errors())
+        bad = "; ".join(
+            ": ".join(filter(None, (".".join(map(str, x["loc"])), x["msg"].removeprefix("Value error, "))))
+            for x in e.errors()
+        )
         hint = "; --device takes cpu or cuda[:N]" if any(x["loc"][:1] == ("device",) for x in e.errors()) else ""
         raise click.UsageError(f"bad setting ({bad}){hint}") from None
 
@@ -83,7 +101,10 @@ def serve(host, port, device, database_url, worker, jobs):
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings = _settings(device, database_url, worker=worker, engine_jobs=jobs)
-    click.echo(f"gelsweep: http://{host}:{port}/  store {settings.database_url}  worker {'on' if settings.worker else 'off'} ({_engine_desc(settings)})", err=True)
+    click.echo(
+        f"gelsweep: http://{host}:{port}/  store {settings.database_url}  worker {'on' if settings.worker else 'off'} ({_engine_desc(settings)})",
+        err=True,
+    )
     from .server import config
 
     uvicorn.Server(config(create_app(settings), settings, host, port, log_level="warning")).run()
@@ -102,7 +123,9 @@ def worker(device, database_url, jobs):
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings = _settings(device, database_url, engine_jobs=jobs)
     w = Worker(Database(settings.database_url), settings)
-    click.echo(f"gelsweep worker {settings.worker_id} on {_engine_desc(settings)}, store {settings.database_url}", err=True)
+    click.echo(
+        f"gelsweep worker {settings.worker_id} on {_engine_desc(settings)}, store {settings.database_url}", err=True
+    )
     signal.signal(signal.SIGTERM, lambda *_: w.stop(timeout=0))  # a batch in flight goes back to the queue
     try:
         w.loop()
@@ -166,14 +189,29 @@ def status(study_id, url, token):
     with Client(url, token=token) as c:
         with _client_errors(c):
             s = c.study(study_id)
-    keep = ("id", "name", "scenario", "status", "case_count", "counts", "progress", "eta_s", "created_at", "finished_at")
+    keep = (
+        "id",
+        "name",
+        "scenario",
+        "status",
+        "case_count",
+        "counts",
+        "progress",
+        "eta_s",
+        "created_at",
+        "finished_at",
+    )
     click.echo(json.dumps({k: s[k] for k in keep}, indent=1))
 
 
 @click.command()
 @click.argument("study_id")
-@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, writable=True), help="write the per-case table as CSV")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, writable=True), help="write the per-case table as JSON")
+@click.option(
+    "--csv", "csv_path", type=click.Path(dir_okay=False, writable=True), help="write the per-case table as CSV"
+)
+@click.option(
+    "--json", "json_path", type=click.Path(dir_okay=False, writable=True), help="write the per-case table as JSON"
+)
 @click.option("--table", default=None, help="a series instead of the per-case table (e.g. stress_strain)")
 @url_option
 @token_option
@@ -235,12 +273,26 @@ def diagnosis_options(pairs: tuple[str, ...], calibrate: tuple[str, ...]) -> dic
 
 @click.command("submit-diagnosis")
 @click.argument("measured", type=click.Path(exists=True, dir_okay=False, allow_dash=True))
-@click.option("--option", "pairs", multiple=True, metavar="KEY=VALUE",
-              help="a diagnosis option: seeds=3, samples=16, candidates=a,b, holdout=T2, fixed.particles=120 (repeatable)")
-@click.option("--calibrate", multiple=True, metavar="NAME=LOW,HIGH",
-              help="calibrate this baseline parameter within bounds, SI (repeatable; default modulus=1e3,1e5)")
-@click.option("--format", "fmt", type=click.Choice(["csv", "json"]), default=None,
-              help="how MEASURED is written (default: its extension; '-' reads stdin)")
+@click.option(
+    "--option",
+    "pairs",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="a diagnosis option: seeds=3, samples=16, candidates=a,b, holdout=T2, fixed.particles=120 (repeatable)",
+)
+@click.option(
+    "--calibrate",
+    multiple=True,
+    metavar="NAME=LOW,HIGH",
+    help="calibrate this baseline parameter within bounds, SI (repeatable; default modulus=1e3,1e5)",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "json"]),
+    default=None,
+    help="how MEASURED is written (default: its extension; '-' reads stdin)",
+)
 @click.option("--device", default=None, help="run only on a worker of this device: cpu, cuda or cuda:N (default: any)")
 @click.option("--wait", is_flag=True, help="wait for the diagnosis to finish, with a progress bar")
 @click.option("--timeout", default=None, type=float, help="with --wait: give up after this many seconds")
@@ -259,8 +311,9 @@ def submit_diagnosis(measured, pairs, calibrate, fmt, device, wait, timeout, url
         if wait:
             try:
                 with _client_errors(c):
-                    d = c.wait_diagnosis(did, timeout=timeout,
-                                         progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS")))
+                    d = c.wait_diagnosis(
+                        did, timeout=timeout, progress=sys.stderr.isatty() or bool(os.environ.get("GELSWEEP_PROGRESS"))
+                    )
             except TimeoutError as e:
                 raise click.ClickException(str(e)) from None
             found = (d.get("result") or {}).get("cause") if d["status"] == "done" else d.get("error")
@@ -278,19 +331,36 @@ def diagnosis_status(diagnosis_id, url, token):
     with Client(url, token=token) as c:
         with _client_errors(c):
             d = c.diagnosis(diagnosis_id)
-    keep = ("id", "status", "progress", "progress_message", "source", "device", "attempts", "error", "report_error",
-            "created_at", "started_at", "finished_at", "wall_time_s")
+    keep = (
+        "id",
+        "status",
+        "progress",
+        "progress_message",
+        "source",
+        "device",
+        "attempts",
+        "error",
+        "report_error",
+        "created_at",
+        "started_at",
+        "finished_at",
+        "wall_time_s",
+    )
     out = {k: d.get(k) for k in keep}
     r = d.get("result") or {}
     if r:
-        out["finding"] = {k: r.get(k) for k in ("cause", "parameters", "baseline_error", "extended_error", "heldout_gain")}
+        out["finding"] = {
+            k: r.get(k) for k in ("cause", "parameters", "baseline_error", "extended_error", "heldout_gain")
+        }
     out["links"] = {k: f"{c.url}{v}" for k, v in (d.get("links") or {}).items()}
     click.echo(json.dumps(out, indent=1))
 
 
-PG_DUMP_HINT = ("the store is PostgreSQL: back it up with its own tool, from a machine that reaches it:\n"
-                "  pg_dump --format=custom --file {out} '{url}'\n"
-                "and restore into an empty database with: pg_restore --dbname '<url>' {out}")
+PG_DUMP_HINT = (
+    "the store is PostgreSQL: back it up with its own tool, from a machine that reaches it:\n"
+    "  pg_dump --format=custom --file {out} '{url}'\n"
+    "and restore into an empty database with: pg_restore --dbname '<url>' {out}"
+)
 
 
 @click.command()
@@ -315,7 +385,9 @@ def backup(out, database_url, force):
         click.echo(PG_DUMP_HINT.format(out=out, url=shown), err=True)
         sys.exit(2)
     if url.get_backend_name() != "sqlite" or not url.database or url.database == ":memory:":
-        raise click.UsageError(f"backup works on a SQLite file or prints pg_dump's command for PostgreSQL; the store is {url.get_backend_name()}")
+        raise click.UsageError(
+            f"backup works on a SQLite file or prints pg_dump's command for PostgreSQL; the store is {url.get_backend_name()}"
+        )
     src_path = Path(url.database)
     if not src_path.is_file():
         raise click.ClickException(f"no SQLite store at {src_path}")
@@ -358,18 +430,42 @@ def _manage(name: str, doc: str, call, say):
     return command
 
 
-cancel = _manage("cancel", "Cancel a study: its queued cases are not run, its running ones are dropped (results discarded).",
-                 Client.cancel, lambda o: f"study {o['id']}: {o['cancelled']} cases cancelled; status {o['status']}")
-rerun = _manage("rerun", "Queue a study's failed cases again.",
-                Client.rerun, lambda o: f"study {o['id']}: {o['requeued']} failed cases queued again; status {o['status']}")
-delete = _manage("delete", "Delete a study, its cases and their results.",
-                 Client.delete, lambda o: f"study {o['id']} deleted with its {o['deleted_cases']} cases")
+cancel = _manage(
+    "cancel",
+    "Cancel a study: its queued cases are not run, its running ones are dropped (results discarded).",
+    Client.cancel,
+    lambda o: f"study {o['id']}: {o['cancelled']} cases cancelled; status {o['status']}",
+)
+rerun = _manage(
+    "rerun",
+    "Queue a study's failed cases again.",
+    Client.rerun,
+    lambda o: f"study {o['id']}: {o['requeued']} failed cases queued again; status {o['status']}",
+)
+delete = _manage(
+    "delete",
+    "Delete a study, its cases and their results.",
+    Client.delete,
+    lambda o: f"study {o['id']} deleted with its {o['deleted_cases']} cases",
+)
 
 
 def register(group: click.Group) -> None:
     """Add the service commands to the ``gelsweep`` group."""
-    for cmd in (serve, worker, wait_for_db, submit, status, results, cancel, rerun, delete, submit_diagnosis,
-                diagnosis_status, backup):
+    for cmd in (
+        serve,
+        worker,
+        wait_for_db,
+        submit,
+        status,
+        results,
+        cancel,
+        rerun,
+        delete,
+        submit_diagnosis,
+        diagnosis_status,
+        backup,
+    ):
         group.add_command(cmd)
 
 

@@ -35,7 +35,9 @@ class ServiceError(RuntimeError):
     def __init__(self, status: int, detail: Any):
         self.status, self.detail = status, detail
         if isinstance(detail, list):
-            text = "; ".join(f"{'.'.join(str(p) for p in d.get('loc', [])[1:]) or 'body'}: {d.get('msg')}" for d in detail)
+            text = "; ".join(
+                f"{'.'.join(str(p) for p in d.get('loc', [])[1:]) or 'body'}: {d.get('msg')}" for d in detail
+            )
         else:
             text = str(detail)
         super().__init__(f"HTTP {status}: {text}")
@@ -182,8 +184,9 @@ class Client:
         """The results (or a series) table as Parquet bytes (``?format=parquet``)."""
         return self._get(f"/studies/{study_id}/results", format="parquet", table=table).content
 
-    def submit_diagnosis(self, measured: str | Path, options: dict | None = None, format: str | None = None,
-                         device: str | None = None) -> str:
+    def submit_diagnosis(
+        self, measured: str | Path, options: dict | None = None, format: str | None = None, device: str | None = None
+    ) -> str:
         """Submit measured curves (a .csv/.json path or the text) for a diagnosis; returns its id.
 
         ``options`` are DiagnosisOptions fields (``calibrate``, ``seeds``, ``candidates``, ...);
@@ -202,8 +205,9 @@ class Client:
     def diagnoses(self, **filters) -> list[dict]:
         return self._get("/diagnoses", **filters).json()["data"]
 
-    def wait_diagnosis(self, diagnosis_id: str, timeout: float | None = None, poll_s: float = 2.0,
-                       progress: bool = False) -> dict:
+    def wait_diagnosis(
+        self, diagnosis_id: str, timeout: float | None = None, poll_s: float = 2.0, progress: bool = False
+    ) -> dict:
         """Poll until the diagnosis is done or failed; returns its record. TimeoutError after ``timeout`` s."""
         bar = None
         if progress:
@@ -220,7 +224,9 @@ class Client:
                 if d["status"] in DIAGNOSIS_FINISHED:
                     return d
                 if timeout is not None and time.monotonic() - t0 > timeout:
-                    raise TimeoutError(f"diagnosis {diagnosis_id} not finished after {timeout} s (status {d['status']})")
+                    raise TimeoutError(
+                        f"diagnosis {diagnosis_id} not finished after {timeout} s (status {d['status']})"
+                    )
                 time.sleep(poll_s)
         finally:
             if bar is not None:

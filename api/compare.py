@@ -55,10 +55,16 @@ def metric_lines(study: Study, cases: list[Case], metric: str, param: str | None
         by_x = groups[label]
         xs = sorted(by_x)
         ys = [[y for y, _ in by_x[x]] for x in xs]
-        lines.append({
-            "label": label, "x": xs, "mean": [statistics.fmean(v) for v in ys],
-            "sd": [statistics.stdev(v) if len(v) > 1 else 0.0 for v in ys],
-            "lo": [min(v) for v in ys], "hi": [max(v) for v in ys], "n": [len(v) for v in ys],
-            "points": [[x, y, cid] for x in xs for y, cid in by_x[x]],
-        })
+        lines.append(
+            {
+                "label": label,
+                "x": xs,
+                "mean": [statistics.fmean(v) for v in ys],
+                "sd": [statistics.stdev(v) if len(v) > 1 else 0.0 for v in ys],
+                "lo": [min(v) for v in ys],
+                "hi": [max(v) for v in ys],
+                "n": [len(v) for v in ys],
+                "points": [[x, y, cid] for x in xs for y, cid in by_x[x]],
+            }
+        )
     return lines

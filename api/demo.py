@@ -18,6 +18,8 @@ DEMO_SPEC = {
     "seeds": 3,
     "tags": ["demo", "cor-sweep"],
 }
-DEMO_SUMMARY = ("5 restitutions × 3 random packings: about 200 discs of the seed's size in a 4 mm × 10 mm box "
-                "(a specimen about 19 grains tall), the platen as fast as stays quasi-static (inertial number 8·10⁻⁴) — "
-                "about a minute on a CPU")
+DEMO_SUMMARY = (
+    "5 restitutions × 3 random packings: about 200 discs of the seed's size in a 4 mm × 10 mm box "
+    "(a specimen about 19 grains tall), the platen as fast as stays quasi-static (inertial number 8·10⁻⁴) — "
+    "about a minute on a CPU"
+)

@@ -24,8 +24,13 @@ from engine.jsonsafe import plain
 log = logging.getLogger("gelsweep.diagnosis")
 
 MEDIA_TYPES = {
-    ".md": "text/markdown; charset=utf-8", ".png": "image/png", ".svg": "image/svg+xml", ".json": "application/json",
-    ".csv": "text/csv; charset=utf-8", ".txt": "text/plain; charset=utf-8", ".pdf": "application/pdf",
+    ".md": "text/markdown; charset=utf-8",
+    ".png": "image/png",
+    ".svg": "image/svg+xml",
+    ".json": "application/json",
+    ".csv": "text/csv; charset=utf-8",
+    ".txt": "text/plain; charset=utf-8",
+    ".pdf": "application/pdf",
 }
 MAX_FILE_BYTES = 20_000_000  # one report file; larger ones are left out (named in report_error)
 ENGINE_PARTS = ("measured", "candidates", "analysis", "report")
@@ -90,8 +95,9 @@ def parse_options(options: dict[str, Any] | None):
 
     fixed = options.get("fixed") if isinstance(options, dict) else None
     if isinstance(fixed, dict) and fixed.get("packing"):  # the engine would read it as a path on the server
-        raise UploadError(["options", "fixed", "packing"], "a diagnosis makes its own packings; the server reads "
-                                                           "no packing path")
+        raise UploadError(
+            ["options", "fixed", "packing"], "a diagnosis makes its own packings; the server reads no packing path"
+        )
     try:
         from engine.diagnosis import DiagnosisOptions
 

@@ -46,6 +46,7 @@ def _die_with_parent(parent: int, every_s: float = 0.5) -> None:
     prctl(PR_SET_PDEATHSIG): its signal comes when the parent *thread* that started the child
     ends, and the children of sub-batches are started from short-lived threads.
     """
+
     def watch():
         while True:
             if os.getppid() != parent:
@@ -113,13 +114,21 @@ class EngineProcess:
     def _start(self) -> None:
         self.conn, child = self.ctx.Pipe()
         self.progress = self.ctx.Value("d", 0.0)
-        self.proc = self.ctx.Process(target=_serve, args=(child, self.progress, self.nice, os.getpid()), daemon=True,
-                                     name="gelsweep-engine")
+        self.proc = self.ctx.Process(
+            target=_serve, args=(child, self.progress, self.nice, os.getpid()), daemon=True, name="gelsweep-engine"
+        )
         self.proc.start()
         child.close()
 
-    def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None],
-            cancel: threading.Event | None = None, snapshots=None) -> list:
+    def run(
+        self,
+        scenario: str,
+        cases: list,
+        device: str,
+        progress: Callable[[float, str], None],
+        cancel: threading.Event | None = None,
+        snapshots=None,
+    ) -> list:
         """One engine batch: the scenario's results, or RuntimeError with the reason (at once if ``cancel`` is set).
 
         ``snapshots``: an engine.snapshots.SnapshotRequest, whose folder receives the cases' VTK files."""
@@ -129,8 +138,13 @@ class EngineProcess:
         """One diagnosis: what ``runner`` (``module:function``) returns for ``job``, or RuntimeError with the reason."""
         return self._call(("diagnosis", runner, job, device), progress, shared_progress=False)
 
-    def _call(self, message: tuple, progress: Callable[[float, str], None], shared_progress: bool,
-              cancel: threading.Event | None = None) -> Any:
+    def _call(
+        self,
+        message: tuple,
+        progress: Callable[[float, str], None],
+        shared_progress: bool,
+        cancel: threading.Event | None = None,
+    ) -> Any:
         with self._lock:  # a close() after this sees the started child; one before it, the cancel
             if cancel is not None and cancel.is_set():
                 raise RuntimeError("cancelled: another sub-batch of the batch failed or the worker stopped")
@@ -186,8 +200,9 @@ class EnginePool:
         self.procs = procs if procs is not None else [EngineProcess(nice=nice) for _ in range(max(1, jobs))]
         self._cancel = threading.Event()  # the running batch's: set by a failing sub-batch or close()
 
-    def run(self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None],
-            snapshots=None) -> list:
+    def run(
+        self, scenario: str, cases: list, device: str, progress: Callable[[float, str], None], snapshots=None
+    ) -> list:
         """One engine batch over the children: one result per case, in order, or RuntimeError with the reason.
 
         ``snapshots`` (a SnapshotRequest or None) goes to every child: each writes its own cases' folders."""

@@ -30,7 +30,11 @@ def table_frame(table: Any):
     # a metric that is NaN in JSON arrives as null: a numeric column with nulls holds NaN, not None
     for h in headers:
         values = [v for v in frame[h] if v is not None]
-        if frame[h].dtype == object and values and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        if (
+            frame[h].dtype == object
+            and values
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+        ):
             frame[h] = pd.to_numeric(frame[h])
     return frame
 

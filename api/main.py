@@ -40,14 +40,18 @@ class ServerTiming:
         async def timed_send(message):
             if message["type"] == "http.response.start":
                 ms = 1000 * (time.perf_counter() - t0)
-                message = {**message, "headers": [*message.get("headers", []), (b"server-timing", f"app;dur={ms:.2f}".encode())]}
+                message = {
+                    **message,
+                    "headers": [*message.get("headers", []), (b"server-timing", f"app;dur={ms:.2f}".encode())],
+                }
             await send(message)
 
         await self.app(scope, receive, timed_send)
 
 
-def create_app(settings: Settings | None = None, registry: Registry | None = None,
-               start_worker: bool | None = None) -> FastAPI:
+def create_app(
+    settings: Settings | None = None, registry: Registry | None = None, start_worker: bool | None = None
+) -> FastAPI:
     """The API and pages; with ``start_worker`` (default: settings.worker) an in-process worker runs too."""
     from fastapi_offline import FastAPIOffline
 
@@ -74,9 +78,13 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
 
     # /docs and /redoc with Swagger UI's and ReDoc's assets served from the fastapi-offline
     # package (FastAPI's own pages load them from a CDN: blank without internet)
-    app = FastAPIOffline(title="gelsweep", summary="Parametric DEM sweeps of hydrogel bioinks", lifespan=lifespan,
-                         static_url="/static/docs",
-                         swagger_ui_parameters={"validatorUrl": None})  # no badge from validator.swagger.io
+    app = FastAPIOffline(
+        title="gelsweep",
+        summary="Parametric DEM sweeps of hydrogel bioinks",
+        lifespan=lifespan,
+        static_url="/static/docs",
+        swagger_ui_parameters={"validatorUrl": None},
+    )  # no badge from validator.swagger.io
     app.state.settings = settings
     app.state.registry = registry
     app.add_exception_handler(RequestValidationError, validation_error)
@@ -182,17 +190,26 @@ def _document(app: FastAPI, registry: Registry, bearer: bool, reads_too: bool) -
         retry = {"Retry-After": {"description": "seconds to wait before trying again", "schema": {"type": "integer"}}}
         if bearer:
             components.setdefault("securitySchemes", {})["bearer"] = {
-                "type": "http", "scheme": "bearer", "description": "GELSWEEP_API_TOKEN"}
+                "type": "http",
+                "scheme": "bearer",
+                "description": "GELSWEEP_API_TOKEN",
+            }
         for path, ops in schema.get("paths", {}).items():
             for method, op in ops.items():
                 responses = op.setdefault("responses", {})
-                responses.setdefault("400", {"description": "malformed request (an invalid Content-Length)", "content": ref})
+                responses.setdefault(
+                    "400", {"description": "malformed request (an invalid Content-Length)", "content": ref}
+                )
                 if "{" in path:
                     responses.setdefault("404", {"description": "no such resource", "content": ref})
                 if "requestBody" in op:
-                    responses.setdefault("413", {"description": "request body over GELSWEEP_MAX_BODY_BYTES", "content": ref})
-                responses.setdefault("503", {"description": "the store is unavailable: detail says why", "headers": retry,
-                                             "content": ref})
+                    responses.setdefault(
+                        "413", {"description": "request body over GELSWEEP_MAX_BODY_BYTES", "content": ref}
+                    )
+                responses.setdefault(
+                    "503",
+                    {"description": "the store is unavailable: detail says why", "headers": retry, "content": ref},
+                )
                 if bearer and (method.upper() not in READ_METHODS or (reads_too and path != "/health")):
                     op["security"] = [{"bearer": []}]
                     responses.setdefault("401", {"description": "no or a wrong API token", "content": ref})

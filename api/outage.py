@@ -23,13 +23,26 @@ OUTAGES = (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.DisconnectionE
 
 _CAUSES = (
     (("readonly", "read-only", "read only"), "the store is read-only"),
-    (("disk is full", "no space left", "disk full", "database or disk is full", "could not extend file"),
-     "the store's disk is full"),
+    (
+        ("disk is full", "no space left", "disk full", "database or disk is full", "could not extend file"),
+        "the store's disk is full",
+    ),
     (("disk i/o error", "i/o error"), "the store's disk failed (I/O error)"),
     (("database is locked", "lock timeout", "deadlock"), "the store is busy (locked past its timeout)"),
     (("queuepool limit", "timed out"), "the store did not answer in time"),
-    (("connect", "connection", "server closed", "terminating", "starting up", "shutting down", "no such file",
-      "unable to open database"), "the store cannot be reached"),
+    (
+        (
+            "connect",
+            "connection",
+            "server closed",
+            "terminating",
+            "starting up",
+            "shutting down",
+            "no such file",
+            "unable to open database",
+        ),
+        "the store cannot be reached",
+    ),
 )
 
 
@@ -43,8 +56,11 @@ def cause_of(error: BaseException) -> str:
 
 
 def unavailable(cause: str, body: dict | None = None) -> JSONResponse:
-    return JSONResponse(status_code=503, content=body or {"detail": f"store unavailable: {cause}"},
-                        headers={"Retry-After": str(RETRY_AFTER_S)})
+    return JSONResponse(
+        status_code=503,
+        content=body or {"detail": f"store unavailable: {cause}"},
+        headers={"Retry-After": str(RETRY_AFTER_S)},
+    )
 
 
 async def store_outage(request: Request, error: Exception) -> JSONResponse:

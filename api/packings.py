@@ -63,8 +63,14 @@ def _parse(name: str, text: str, loc: list) -> Packing:
         x, _ = parse_packing(text)
     except ParamError as e:
         raise SpecError.at(loc, f"packing {name!r}: {e.reason}") from None
-    return Packing(name, text, hashlib.sha256(text.encode()).hexdigest(), len(x),
-                   (float(x[:, 0].min()), float(x[:, 0].max())), (float(x[:, 1].min()), float(x[:, 1].max())))
+    return Packing(
+        name,
+        text,
+        hashlib.sha256(text.encode()).hexdigest(),
+        len(x),
+        (float(x[:, 0].min()), float(x[:, 0].max())),
+        (float(x[:, 1].min()), float(x[:, 1].max())),
+    )
 
 
 class Resolver:
@@ -77,12 +83,15 @@ class Resolver:
         total = 0
         for name, text in spec.packings.items():
             if not NAME.fullmatch(name):
-                raise SpecError.at(["packings", name], "a packing name is 1-100 letters, digits, '.', '_' or '-', "
-                                                       "starting with a letter or digit")
+                raise SpecError.at(
+                    ["packings", name],
+                    "a packing name is 1-100 letters, digits, '.', '_' or '-', starting with a letter or digit",
+                )
             total += len(text.encode())
             if total > max_bytes:
-                raise SpecError.at(["packings", name], f"the study's packings are over {max_bytes} bytes "
-                                                       f"(GELSWEEP_MAX_PACKING_BYTES)")
+                raise SpecError.at(
+                    ["packings", name], f"the study's packings are over {max_bytes} bytes (GELSWEEP_MAX_PACKING_BYTES)"
+                )
 
     def get(self, name: str, loc: list) -> Packing:
         if name in self.found:
@@ -113,8 +122,10 @@ class Resolver:
         if not ok:
             raise SpecError.at(loc, f"no packing {name!r} under `packings` or in the server's packing folder")
         if size > self.max_bytes:
-            raise SpecError.at(loc, f"packing {name!r} of the server's folder is over {self.max_bytes} bytes "
-                                    f"(GELSWEEP_MAX_PACKING_BYTES)")
+            raise SpecError.at(
+                loc,
+                f"packing {name!r} of the server's folder is over {self.max_bytes} bytes (GELSWEEP_MAX_PACKING_BYTES)",
+            )
         try:
             return real.read_bytes().decode("utf-8", errors="replace")
         except OSError:
@@ -143,10 +154,13 @@ def resolve_and_count(spec: StudySpec, scenario, cases: list[CaseSpec], settings
     total = sum(counts)
     if total > settings.max_study_particles:
         loc = ["seeds"] if spec.seeds > 1 else ["sweep"] if spec.sweep else ["base"]
-        raise SpecError.at(loc, f"the study's {len(cases)} cases (seeds included) imply {total} particles in all, "
-                                f"up to {max(counts)} a case; the limit is {settings.max_study_particles} "
-                                f"(GELSWEEP_MAX_STUDY_PARTICLES): fewer seeds or sweep values, fewer particles "
-                                f"or a larger radius")
+        raise SpecError.at(
+            loc,
+            f"the study's {len(cases)} cases (seeds included) imply {total} particles in all, "
+            f"up to {max(counts)} a case; the limit is {settings.max_study_particles} "
+            f"(GELSWEEP_MAX_STUDY_PARTICLES): fewer seeds or sweep values, fewer particles "
+            f"or a larger radius",
+        )
     return counts
 
 
@@ -158,10 +172,16 @@ def _case_count(spec, scenario, c: CaseSpec, resolver: Resolver, settings, label
         pk = resolver.get(name, loc)
         key = id(p)
         if key not in labelled:  # the seeds of one parameter set share their dict
-            for axis, (lo, hi), size in (("width", pk.x_range, p.get("width")), ("height", pk.y_range, p.get("height"))):
+            for axis, (lo, hi), size in (
+                ("width", pk.x_range, p.get("width")),
+                ("height", pk.y_range, p.get("height")),
+            ):
                 if size is not None and (lo < 0 or hi > size):
-                    raise SpecError.at(loc, f"packing {name!r}: particle centres span {lo:g}..{hi:g} m, outside "
-                                            f"the box 0..{axis} ({size:g} m)")
+                    raise SpecError.at(
+                        loc,
+                        f"packing {name!r}: particle centres span {lo:g}..{hi:g} m, outside "
+                        f"the box 0..{axis} ({size:g} m)",
+                    )
             labelled[key] = {**p, "packing": pk.label}
         c.params = labelled[key]
         n = pk.count
@@ -170,9 +190,15 @@ def _case_count(spec, scenario, c: CaseSpec, resolver: Resolver, settings, label
         n = int(scenario.implied_particles(p))
         field = "particles" if p.get("particles") else "radius"
     if n > settings.max_case_particles:
-        what = (f"packing {name!r} has {n} particles" if name else
-                f"particles {p['particles']}" if p.get("particles") else
-                f"radius {p.get('radius', 0):g} m with porosity {p.get('porosity', 0):g} implies {n} particles")
-        raise SpecError.at(locate(field, c.origin, spec),
-                           f"{what} a case; the limit is {settings.max_case_particles} (GELSWEEP_MAX_CASE_PARTICLES)")
+        what = (
+            f"packing {name!r} has {n} particles"
+            if name
+            else f"particles {p['particles']}"
+            if p.get("particles")
+            else f"radius {p.get('radius', 0):g} m with porosity {p.get('porosity', 0):g} implies {n} particles"
+        )
+        raise SpecError.at(
+            locate(field, c.origin, spec),
+            f"{what} a case; the limit is {settings.max_case_particles} (GELSWEEP_MAX_CASE_PARTICLES)",
+        )
     return n

@@ -37,8 +37,16 @@ def _scaled(values, factor: float) -> list:
     return [v * factor if isinstance(v, (int, float)) else v for v in values] if factor != 1.0 else list(values)
 
 
-def curves_svg(curves: list[tuple], x: str, y: str, x_unit: str, y_unit: str, title: str,
-               loading: str | None = None, empty: str = "no curves yet") -> bytes:
+def curves_svg(
+    curves: list[tuple],
+    x: str,
+    y: str,
+    x_unit: str,
+    y_unit: str,
+    title: str,
+    loading: str | None = None,
+    empty: str = "no curves yet",
+) -> bytes:
     """One line per (legend label, series[, failed]) tuple, y against x; a failed case's curve (to its failure) dashed, ending in a ×.
 
     Axes carry symbols and the units they are drawn in, as the command line's plots
@@ -53,7 +61,7 @@ def curves_svg(curves: list[tuple], x: str, y: str, x_unit: str, y_unit: str, ti
             if x in s and y in s and len(s[x]):
                 failed = bool(flag and flag[0])
                 xs, ys = _scaled(s[x], fx), _scaled(s[y], fy)
-                line, = ax.plot(xs, ys, label=legend, lw=1.4, ls="--" if failed else "-")
+                (line,) = ax.plot(xs, ys, label=legend, lw=1.4, ls="--" if failed else "-")
                 if failed:
                     ax.plot(xs[-1], ys[-1], "x", color=line.get_color())
                 drawn += 1
@@ -68,8 +76,14 @@ def curves_svg(curves: list[tuple], x: str, y: str, x_unit: str, y_unit: str, ti
         return _svg(fig)
 
 
-def metrics_svg(points: dict[str, dict[str, list[tuple[float, float]]]], x: str, x_unit: str,
-                units: dict[str, str], loading: str | None = None, empty: str = "no results yet") -> bytes:
+def metrics_svg(
+    points: dict[str, dict[str, list[tuple[float, float]]]],
+    x: str,
+    x_unit: str,
+    units: dict[str, str],
+    loading: str | None = None,
+    empty: str = "no results yet",
+) -> bytes:
     """One panel per metric, against the swept parameter ``x``: every case as a dot, the mean over
     seeds as a line; one line per group (the values of the other swept parameters). Each panel
     is titled with the metric's name, its axes with symbols and units (``E [kPa]``)."""

@@ -70,5 +70,11 @@ def config(app, settings, host: str, port: int, **more):
     """The uvicorn Config of ``gelsweep serve``: the header deadline and keep-alive limit of ``settings``."""
     import uvicorn
 
-    return uvicorn.Config(app, host=host, port=port, http=protocol(settings.header_timeout_s),
-                          timeout_keep_alive=settings.keep_alive_s, **more)
+    return uvicorn.Config(
+        app,
+        host=host,
+        port=port,
+        http=protocol(settings.header_timeout_s),
+        timeout_keep_alive=settings.keep_alive_s,
+        **more,
+    )

@@ -49,8 +49,13 @@ def default_root(database_url: str) -> Path:
         url = make_url(database_url)
     except Exception:
         url = None
-    if url is not None and url.get_backend_name() == "sqlite" and url.database and url.database != ":memory:" \
-            and not url.database.startswith("file:"):
+    if (
+        url is not None
+        and url.get_backend_name() == "sqlite"
+        and url.database
+        and url.database != ":memory:"
+        and not url.database.startswith("file:")
+    ):
         db = Path(url.database)
         return db.parent / f"{db.stem}-snapshots"
     return Path("gelsweep-snapshots")
@@ -97,8 +102,10 @@ class SnapshotStore:
         if not files:
             why = "the engine wrote no snapshot for this case"
         elif total > self.max_bytes:
-            why = (f"its {len(files)} snapshot files take {total} bytes, over the limit of {self.max_bytes} bytes "
-                   "per case (GELSWEEP_MAX_SNAPSHOT_BYTES); ask for fewer (a larger `snapshots` interval)")
+            why = (
+                f"its {len(files)} snapshot files take {total} bytes, over the limit of {self.max_bytes} bytes "
+                "per case (GELSWEEP_MAX_SNAPSHOT_BYTES); ask for fewer (a larger `snapshots` interval)"
+            )
         if why is not None:
             self.note_path(study_id, case_id).write_text(why + "\n", encoding="utf-8")
             return None

@@ -42,5 +42,8 @@ class DiagnosisRequest(UnicodeBody):
     model_config = ConfigDict(extra="forbid")
     measured: MeasuredUpload
     options: dict[str, Any] = Field(default_factory=dict, description="DiagnosisOptions fields: calibrate, seeds, ...")
-    device: str | None = Field(None, pattern="^(cpu|cuda(:[0-9]+)?)$",
-                               description="run only on a worker of this device (cuda: any CUDA device); none: any worker")
+    device: str | None = Field(
+        None,
+        pattern="^(cpu|cuda(:[0-9]+)?)$",
+        description="run only on a worker of this device (cuda: any CUDA device); none: any worker",
+    )

@@ -37,29 +37,49 @@ def create_study(session: Session, spec: StudySpec, scenario, cases: list[CaseSp
     )
     now = utcnow()
     for i, c in enumerate(cases):
-        study.cases.append(Case(
-            id=f"{study.id}-{i:04d}",
-            index=i,
-            scenario=spec.scenario,
-            params=c.params,
-            seed=c.seed,
-            batch_key=batch_key(str(scenario.batch_key(c.params)), every),
-            params_hash=case_hash(params_hash(spec.scenario, c.params, c.seed, engine_version), every),
-            engine_version=engine_version,
-            status=CaseStatus.queued.value,
-            created_at=now,
-        ))
+        study.cases.append(
+            Case(
+                id=f"{study.id}-{i:04d}",
+                index=i,
+                scenario=spec.scenario,
+                params=c.params,
+                seed=c.seed,
+                batch_key=batch_key(str(scenario.batch_key(c.params)), every),
+                params_hash=case_hash(params_hash(spec.scenario, c.params, c.seed, engine_version), every),
+                engine_version=engine_version,
+                status=CaseStatus.queued.value,
+                created_at=now,
+            )
+        )
     session.add(study)
     session.commit()
     return study
 
 
-def create_diagnosis(session: Session, *, options: dict, measured: dict, fmt: str, text: str, source: str,
-                     device: str | None, engine_version: str) -> Diagnosis:
+def create_diagnosis(
+    session: Session,
+    *,
+    options: dict,
+    measured: dict,
+    fmt: str,
+    text: str,
+    source: str,
+    device: str | None,
+    engine_version: str,
+) -> Diagnosis:
     """Store a checked diagnosis, queued (options and measured curves as JSON, the upload as received)."""
-    d = Diagnosis(id=new_id("d"), status=DiagnosisStatus.queued.value, options=options, measured=measured,
-                  measured_format=fmt, measured_text=text, measured_source=source[:200], device=device,
-                  engine_version=engine_version, created_at=utcnow())
+    d = Diagnosis(
+        id=new_id("d"),
+        status=DiagnosisStatus.queued.value,
+        options=options,
+        measured=measured,
+        measured_format=fmt,
+        measured_text=text,
+        measured_source=source[:200],
+        device=device,
+        engine_version=engine_version,
+        created_at=utcnow(),
+    )
     session.add(d)
     session.commit()
     return d
@@ -105,9 +125,14 @@ def refresh_study_status(session: Session, study_ids) -> None:
 def progress_and_eta(session: Session, study: Study, counts: dict[str, int]) -> tuple[float, float | None]:
     """Fraction of cases finished [-] (running cases count by their batch progress) and ETA [s]."""
     total = max(study.case_count, 1)
-    running_progress = session.scalar(
-        select(func.coalesce(func.sum(Case.progress), 0.0)).where(Case.study_id == study.id, Case.status == "running")
-    ) or 0.0
+    running_progress = (
+        session.scalar(
+            select(func.coalesce(func.sum(Case.progress), 0.0)).where(
+                Case.study_id == study.id, Case.status == "running"
+            )
+        )
+        or 0.0
+    )
     finished = sum(counts[s] for s in FINISHED)
     fraction = min(1.0, (finished + float(running_progress)) / total)
     if fraction >= 1.0 or counts["queued"] + counts["running"] == 0:
@@ -135,8 +160,9 @@ def cancel_study(session: Session, study: Study) -> int:
     n = 0
     for status, why in ((CaseStatus.queued.value, CANCELLED_QUEUED), (CaseStatus.running.value, CANCELLED_RUNNING)):
         n += session.execute(
-            update(Case).where(Case.study_id == study.id, Case.status == status).values(
-                status=CaseStatus.cancelled.value, error=why, finished_at=now, lease_owner=None, claim_token=None)
+            update(Case)
+            .where(Case.study_id == study.id, Case.status == status)
+            .values(status=CaseStatus.cancelled.value, error=why, finished_at=now, lease_owner=None, claim_token=None)
         ).rowcount
     refresh_study_status(session, [study.id])
     session.commit()
@@ -147,14 +173,31 @@ def rerun_failed(session: Session, study: Study) -> int:
     """Queue the study's failed cases again (attempts reset, their partial results deleted); returns how many."""
     from db.models import Result
 
-    ids = session.scalars(select(Case.id).where(Case.study_id == study.id, Case.status == CaseStatus.failed.value)).all()
+    ids = session.scalars(
+        select(Case.id).where(Case.study_id == study.id, Case.status == CaseStatus.failed.value)
+    ).all()
     if not ids:
         return 0
     session.execute(delete(Result).where(Result.case_id.in_(ids)))
-    session.execute(update(Case).where(Case.id.in_(ids), Case.status == CaseStatus.failed.value).values(
-        status=CaseStatus.queued.value, error=None, attempts=0, progress=0.0, started_at=None, finished_at=None,
-        lease_owner=None, claim_token=None, heartbeat_at=None, cached=False, cached_from=None, wall_time_s=None,
-        particle_steps=None))
+    session.execute(
+        update(Case)
+        .where(Case.id.in_(ids), Case.status == CaseStatus.failed.value)
+        .values(
+            status=CaseStatus.queued.value,
+            error=None,
+            attempts=0,
+            progress=0.0,
+            started_at=None,
+            finished_at=None,
+            lease_owner=None,
+            claim_token=None,
+            heartbeat_at=None,
+            cached=False,
+            cached_from=None,
+            wall_time_s=None,
+            particle_steps=None,
+        )
+    )
     session.execute(update(Study).where(Study.id == study.id).values(finished_at=None))
     refresh_study_status(session, [study.id])
     session.commit()

@@ -17,7 +17,9 @@ _BASE = r"Pa|kPa|MPa|N|m|mm|um|s|ms|kg|J|W|m2|m3|rad|deg|Hz|K"
 # a trailing unit in a name (engine convention): modulus_Pa, wall_time_s, force_N; a rate as
 # ``_per_``: strain_rate_per_s (1/s), platen_speed_used_m_per_s (m/s), extrusion_rate_kg_per_s;
 # the older compact spellings flow_m3_s, speed_m_s (m3/s, m/s)
-_UNIT_SUFFIX = re.compile(rf"(?:_(?P<num>{_BASE}))?_per_(?P<den>{_BASE})$|_(?P<compact>N_m|kg_s|m_s|m3_s|rad_s)$|_(?P<unit>{_BASE})$")
+_UNIT_SUFFIX = re.compile(
+    rf"(?:_(?P<num>{_BASE}))?_per_(?P<den>{_BASE})$|_(?P<compact>N_m|kg_s|m_s|m3_s|rad_s)$|_(?P<unit>{_BASE})$"
+)
 
 
 def unit_of(name: str) -> str:
@@ -51,13 +53,17 @@ def case_table(session: Session, study: Study, scenario) -> Table:
     """One row per case: id, status, seed, every parameter, every metric."""
     cases = study_cases(session, study)
     units = {p.name: p.unit for p in scenario.params} if scenario is not None else {}
-    columns = [Column(name="case_id", unit="-", header="case_id"), Column(name="status", unit="-", header="status"),
-               Column(name="cached", unit="-", header="cached"), Column(name="seed", unit="-", header="seed")]
+    columns = [
+        Column(name="case_id", unit="-", header="case_id"),
+        Column(name="status", unit="-", header="status"),
+        Column(name="cached", unit="-", header="cached"),
+        Column(name="seed", unit="-", header="seed"),
+    ]
     param_names = list(cases[0].params) if cases else []
     columns += [Column(name=p, unit=units.get(p, "-"), header=header(p, units.get(p, "-"), False)) for p in param_names]
     metric_names: list[str] = []
     for c in cases:
-        for m in (c.result.metrics if c.result else {}):
+        for m in c.result.metrics if c.result else {}:
             if m not in metric_names:
                 metric_names.append(m)
     # a metric named as a parameter or a fixed column (a scenario whose measured value kept the
@@ -85,7 +91,7 @@ def series_table(session: Session, study: Study, name: str, columns_hint: list[s
     cases = study_cases(session, study, with_series=True)
     names: list[str] = list(columns_hint or [])
     for c in cases:
-        for col in ((c.result.series or {}).get(name, {}) if c.result else {}):
+        for col in (c.result.series or {}).get(name, {}) if c.result else {}:
             if col not in names:
                 names.append(col)
     rows = []

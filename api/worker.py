@@ -106,8 +106,9 @@ class Worker:
             else:
                 token = cases[0].claim_token
                 every = self._snapshot_intervals(session, cases)
-                todo = serve_from_cache(session, cases, token, self.snapshots,
-                                        frozenset(c.id for c in cases if every[c.id]))
+                todo = serve_from_cache(
+                    session, cases, token, self.snapshots, frozenset(c.id for c in cases if every[c.id])
+                )
                 self.stats.cases_cached += len(cases) - len(todo)
                 todo, inputs = self._prepare(session, todo, token)
                 todo = self._one_interval(session, todo, every, token)
@@ -156,8 +157,13 @@ class Worker:
                     specs[c.study_id] = session.get(Study, c.study_id).spec or {}
                 text = stored_text(specs[c.study_id], label)
                 if text is None:
-                    bad.append((c, "packing: its content is not stored with the study (a packing is uploaded with "
-                                   "the study or named from the server's packing folder; paths are not read)"))
+                    bad.append(
+                        (
+                            c,
+                            "packing: its content is not stored with the study (a packing is uploaded with "
+                            "the study or named from the server's packing folder; paths are not read)",
+                        )
+                    )
                     continue
                 try:
                     n = len(parse_packing(text)[0])
@@ -176,8 +182,13 @@ class Worker:
         for c, n in zip(keep, counts):
             need = memory_bytes(n)
             if need > budget:
-                bad.append((c, f"needs about {need / 2**30:.1f} GiB ({n} particles at {BYTES_PER_PARTICLE} bytes), over "
-                               f"this worker's memory budget of {budget / 2**30:.1f} GiB (GELSWEEP_WORKER_MEMORY_BYTES)"))
+                bad.append(
+                    (
+                        c,
+                        f"needs about {need / 2**30:.1f} GiB ({n} particles at {BYTES_PER_PARTICLE} bytes), over "
+                        f"this worker's memory budget of {budget / 2**30:.1f} GiB (GELSWEEP_WORKER_MEMORY_BYTES)",
+                    )
+                )
             elif run and used + need > budget:
                 break
             else:
@@ -193,7 +204,9 @@ class Worker:
             self.stats.last_error = why
         return run, inputs
 
-    def _run(self, cases: list[Case], token: str, inputs: dict[str, dict] | None = None, snapshot_every: int = 0) -> None:
+    def _run(
+        self, cases: list[Case], token: str, inputs: dict[str, dict] | None = None, snapshot_every: int = 0
+    ) -> None:
         from engine import snapshots
         from engine.scenarios import Case as EngineCase
 
@@ -210,8 +223,10 @@ class Worker:
         self.stats.busy = True
         try:
             name = cases[0].scenario
-            batch = [EngineCase(id=c.id, params=dict(c.params), seed=c.seed, inputs=(inputs or {}).get(c.id, {}))
-                     for c in cases]
+            batch = [
+                EngineCase(id=c.id, params=dict(c.params), seed=c.seed, inputs=(inputs or {}).get(c.id, {}))
+                for c in cases
+            ]
             log.info("running %d %s cases on %s", len(batch), name, self.settings.device)
             report = lambda f, msg="": progress.__setitem__("f", float(f))  # noqa: E731
             request = None
@@ -241,15 +256,21 @@ class Worker:
                 if results is None and self._stop.is_set():  # shut down mid-batch: not the cases' fault
                     release(session, cases, token)
                     log.info("released %d cases back to the queue on shutdown", len(cases))
-                elif results is None and progress.get("abandoned"):  # stopped by _abandon: nothing of it is ours to write
+                elif results is None and progress.get(
+                    "abandoned"
+                ):  # stopped by _abandon: nothing of it is ours to write
                     log.info("batch %s stopped: its cases were cancelled, deleted or re-leased", token)
                 elif results is None and died:  # not the cases' verdict: they run again, as after a lost lease
                     again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)
                     self.stats.requeued += again
                     self.stats.cases_failed += failed
                     self.stats.last_error = error
-                    log.warning("engine process died: %d cases queued again, %d failed after %d attempts", again, failed,
-                                self.settings.max_attempts)
+                    log.warning(
+                        "engine process died: %d cases queued again, %d failed after %d attempts",
+                        again,
+                        failed,
+                        self.settings.max_attempts,
+                    )
                 elif results is None:
                     fail_batch(session, cases, token, error)
                     self.stats.cases_failed += len(cases)
@@ -291,11 +312,16 @@ class Worker:
             return
         progress = {"f": 0.0, "msg": "starting"}
         done = threading.Event()
-        beat = threading.Thread(target=self._beat, args=(token, progress, done, diagnosis_heartbeat), daemon=True,
-                                name="gelsweep-heartbeat")
+        beat = threading.Thread(
+            target=self._beat, args=(token, progress, done, diagnosis_heartbeat), daemon=True, name="gelsweep-heartbeat"
+        )
         beat.start()
-        job = {"format": d.measured_format, "text": d.measured_text, "source": d.measured_source,
-               "options": dict(d.options)}
+        job = {
+            "format": d.measured_format,
+            "text": d.measured_text,
+            "source": d.measured_source,
+            "options": dict(d.options),
+        }
 
         def report(f, msg=""):
             progress["f"], progress["msg"] = float(f), str(msg or progress["msg"])
@@ -361,7 +387,9 @@ class Worker:
         (engine_process off) cannot be stopped; its results are dropped when it ends."""
         if self._engine is not None and not progress.get("abandoned"):
             progress["abandoned"] = True
-            log.info("batch %s: none of its cases is ours any more (cancelled, deleted or re-leased): stopping it", token)
+            log.info(
+                "batch %s: none of its cases is ours any more (cancelled, deleted or re-leased): stopping it", token
+            )
             self._engine.close()
 
     def loop(self) -> None:

@@ -63,7 +63,9 @@ def git_state() -> dict:
 
     def git(*a):
         try:
-            return subprocess.run(["git", *a], cwd=root, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+            return subprocess.run(
+                ["git", *a], cwd=root, capture_output=True, text=True, timeout=10, check=True
+            ).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return None
 
@@ -148,7 +150,13 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     ap.add_argument("--seeds", type=int, default=3, help="packing seeds per (nozzle, needle) pair")
     ap.add_argument("--first-seed", type=int, default=0, help="seed of the first packing")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="extrusion parameter override (repeatable), as gelsweep run --set")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="extrusion parameter override (repeatable), as gelsweep run --set",
+    )
     ap.add_argument("--out", default=None, help="output file (default bench/results/extrusion_grid_<device>.json)")
     ap.add_argument("--no-single", action="store_true", help="skip the one-case-alone run")
     args = ap.parse_args(argv)
@@ -205,21 +213,34 @@ def main(argv=None) -> int:
     def save():
         path.write_text(json.dumps(out, indent=2))  # after every stage, so a cut-short run keeps its figures
 
-    print(f"extrusion grid: {len(cases)} cases ({len(NOZZLE_DIAMETERS)} nozzles × {len(NEEDLE_LENGTHS)} needles × {args.seeds} seeds) on {args.device} ({out['device_name']}), warp {wp.__version__}", flush=True)
+    print(
+        f"extrusion grid: {len(cases)} cases ({len(NOZZLE_DIAMETERS)} nozzles × {len(NEEDLE_LENGTHS)} needles × {args.seeds} seeds) on {args.device} ({out['device_name']}), warp {wp.__version__}",
+        flush=True,
+    )
     w = warm_up(cases[0], args.device)
     out["warmup"] = w
-    out["kernel_cache_dir"] = wp.config.kernel_cache_dir  # set once Warp is initialised; a warm cache makes the warm-up a load, not a compile
+    out["kernel_cache_dir"] = (
+        wp.config.kernel_cache_dir
+    )  # set once Warp is initialised; a warm cache makes the warm-up a load, not a compile
     save()
-    print(f"warm-up (kernel compile/load + first launch, 1 world): {w['first_call_seconds']:.2f} s (next step {w['second_call_seconds'] * 1e3:.1f} ms)", flush=True)
+    print(
+        f"warm-up (kernel compile/load + first launch, 1 world): {w['first_call_seconds']:.2f} s (next step {w['second_call_seconds'] * 1e3:.1f} ms)",
+        flush=True,
+    )
 
     g = run_cases(sc, cases, args.device)
     out["grid"] = g
     save()
-    print(f"grid: {g['cases']} cases, {g['failed']} failed, {g['particles']} particles, {g['particle_steps']:.3e} particle-steps in {g['seconds']:.1f} s: {g['particle_steps_per_second']:.3e} particle-steps/s", flush=True)
+    print(
+        f"grid: {g['cases']} cases, {g['failed']} failed, {g['particles']} particles, {g['particle_steps']:.3e} particle-steps in {g['seconds']:.1f} s: {g['particle_steps_per_second']:.3e} particle-steps/s",
+        flush=True,
+    )
     print(f"  {'id':>4} {'d [µm]':>6} {'L [mm]':>6} {'seed':>4} {'status':>6} {'particles':>9} {'steps':>8}  notes")
     for r in g["per_case"]:
         note = r["error"] or ", ".join(k for k in ("gravity_drained", "piston_bottomed") if r[k])
-        print(f"  {r['id']:>4} {r['nozzle_diameter_m'] * 1e6:6.0f} {r['needle_length_m'] * 1e3:6.2f} {r['seed']:4d} {r['status']:>6} {r['particles']:9d} {r['steps']:8d}  {note}")
+        print(
+            f"  {r['id']:>4} {r['nozzle_diameter_m'] * 1e6:6.0f} {r['needle_length_m'] * 1e3:6.2f} {r['seed']:4d} {r['status']:>6} {r['particles']:9d} {r['steps']:8d}  {note}"
+        )
 
     if not args.no_single:
         s = run_cases(sc, cases[:1], args.device)
@@ -232,8 +253,13 @@ def main(argv=None) -> int:
         }
         save()
         sp = out["speedup"]
-        print(f"single case {cases[0].id} alone: {s['particle_steps']:.3e} particle-steps ({s['max_steps']} steps) in {s['seconds']:.1f} s: {s['particle_steps_per_second']:.3e} particle-steps/s" + (f", FAILED: {s['per_case'][0]['error']}" if s["failed"] else ""))
-        print(f"batched speed-up: {n} × {s['seconds']:.1f} s = {sp['one_at_a_time_seconds_estimate']:.1f} s one at a time vs {g['seconds']:.1f} s batched = {sp['wall']:.2f}×; particle-steps/s ratio {sp['particle_steps_per_second']:.2f}×")
+        print(
+            f"single case {cases[0].id} alone: {s['particle_steps']:.3e} particle-steps ({s['max_steps']} steps) in {s['seconds']:.1f} s: {s['particle_steps_per_second']:.3e} particle-steps/s"
+            + (f", FAILED: {s['per_case'][0]['error']}" if s["failed"] else "")
+        )
+        print(
+            f"batched speed-up: {n} × {s['seconds']:.1f} s = {sp['one_at_a_time_seconds_estimate']:.1f} s one at a time vs {g['seconds']:.1f} s batched = {sp['wall']:.2f}×; particle-steps/s ratio {sp['particle_steps_per_second']:.2f}×"
+        )
     failed = [r for r in g["per_case"] if r["status"] != "done"]
     for r in failed:
         print(f"  case {r['id']} failed: {r['error']}")

@@ -100,7 +100,16 @@ def make_packing(n: int, folder: Path) -> tuple[Path, dict]:
     from engine.scenarios.compression import make_packings
 
     width, height = geometry(n)
-    params = scenarios.get("compression").validate({**gelsweep_law(), "particles": n, "width": width, "height": height, "radius": BASE["radius"], "radius_spread": BASE["radius_spread"]})
+    params = scenarios.get("compression").validate(
+        {
+            **gelsweep_law(),
+            "particles": n,
+            "width": width,
+            "height": height,
+            "radius": BASE["radius"],
+            "radius_spread": BASE["radius_spread"],
+        }
+    )
     (path,) = make_packings([Case("packing", params, 0)], "cpu", folder)
     return Path(path), {"width": width, "height": height}
 
@@ -136,10 +145,21 @@ def make_packing_yade(n: int, folder: Path) -> tuple[Path, dict]:
     out = folder / "packing_yade.csv"
     # settled far below the test's tolerance: a frictional packing that still creeps would
     # go on creeping, differently, in each code's re-settle
-    cfg = {**yade_material(width), "packing": str(cloud), "dt": dt, "check_steps": CHECK_STEPS, "min_settle_steps": 2 * fall,
-           "max_settle_steps": 40 * fall, "settle_tolerance": MAKE_TOLERANCE, "make": True, "packing_out": str(out)}
+    cfg = {
+        **yade_material(width),
+        "packing": str(cloud),
+        "dt": dt,
+        "check_steps": CHECK_STEPS,
+        "min_settle_steps": 2 * fall,
+        "max_settle_steps": 40 * fall,
+        "settle_tolerance": MAKE_TOLERANCE,
+        "make": True,
+        "packing_out": str(out),
+    }
     made = run_yade_script(cfg, folder, "make")
-    print(f"YADE packing: settled in {made['settle_steps']} steps ({made['settle_wall_s']:.0f} s), unbalanced {made['settle_unbalanced']:.1e}")
+    print(
+        f"YADE packing: settled in {made['settle_steps']} steps ({made['settle_wall_s']:.0f} s), unbalanced {made['settle_unbalanced']:.1e}"
+    )
     return out, {"width": width, "height": height}
 
 
@@ -208,7 +228,9 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float, sea
     assert cfg_i[2] == CHECK_STEPS
     dt = float(world.spec.dt)
     if abs(dt - float(cfg_f[14])) > 1e-9 * dt:
-        raise RuntimeError("this gelsweep re-settles a packing at its genesis step; the peers are set up for one step throughout")
+        raise RuntimeError(
+            "this gelsweep re-settles a packing at its genesis step; the peers are set up for one step throughout"
+        )
     kn_max = BASE["modulus"] * float(r.max())
     return {
         "dt": dt,
@@ -233,7 +255,9 @@ def run_gelsweep(packing: Path, box: dict, test: dict) -> dict:
 
     wp.config.quiet = True
     wp.force_load(device="cpu")  # load every compiled module before the clock starts
-    case = gelsweep_case(packing, box, test["mean_radius"], test["platen_speed"], test["seating_stress"], test["max_strain"])
+    case = gelsweep_case(
+        packing, box, test["mean_radius"], test["platen_speed"], test["seating_stress"], test["max_strain"]
+    )
     c0 = time.process_time()
     (res,) = scenarios.get("compression").run([case], device="cpu")
     cpu = time.process_time() - c0
@@ -284,7 +308,14 @@ def run_yade_script(cfg: dict, folder: Path, tag: str) -> dict:
     cfg_path, out_path = folder / f"yade_{tag}_cfg.json", folder / f"yade_{tag}_out.json"
     cfg_path.write_text(json.dumps(cfg))
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(yade_command() + [str(ROOT / "bench" / "peers_yade.py"), str(cfg_path), str(out_path)], env=env, cwd=folder, capture_output=True, text=True, timeout=3600)
+    proc = subprocess.run(
+        yade_command() + [str(ROOT / "bench" / "peers_yade.py"), str(cfg_path), str(out_path)],
+        env=env,
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=3600,
+    )
     if proc.returncode != 0 or not out_path.exists():
         raise RuntimeError(f"YADE failed ({proc.returncode}): {proc.stdout[-2000:]}{proc.stderr[-2000:]}")
     out = json.loads(out_path.read_text())
@@ -346,7 +377,9 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
     rho, g, L, dt = BASE["density"], BASE["gravity"], box["width"], test["dt"]
     edges = np.linspace(r.min(), r.max(), LAMMPS_TYPES + 1)
     kind = np.clip(np.searchsorted(edges, r, side="right") - 1, 0, LAMMPS_TYPES - 1)
-    rk = np.array([r[kind == k].mean() if np.any(kind == k) else 0.5 * (edges[k] + edges[k + 1]) for k in range(LAMMPS_TYPES)])
+    rk = np.array(
+        [r[kind == k].mean() if np.any(kind == k) else 0.5 * (edges[k] + edges[k + 1]) for k in range(LAMMPS_TYPES)]
+    )
     lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     cmd = lmp.command
     H, d = box["height"], 2 * float(r.max())
@@ -370,7 +403,9 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
     for a in range(LAMMPS_TYPES):
         for b in range(a, LAMMPS_TYPES):
             kn = 2 * E * rk[a] * rk[b] / (rk[a] + rk[b])
-            cmd(f"pair_coeff {a + 1} {b + 1} hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu)!r}")
+            cmd(
+                f"pair_coeff {a + 1} {b + 1} hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu)!r}"
+            )
     for k in range(LAMMPS_TYPES):
         kn = E * rk[k]
         law = f"granular hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu_w)!r}"
@@ -413,7 +448,9 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
     cmd(f"region platen plane 0.0 {float(top)!r} 0.0 0.0 -1.0 0.0 move NULL v_ptop NULL units box")
     for k in range(LAMMPS_TYPES):
         kn = E * rk[k]
-        cmd(f"fix top{k} c{k} wall/gran/region granular hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu_w)!r} region platen contacts")
+        cmd(
+            f"fix top{k} c{k} wall/gran/region granular hooke {float(kn)!r} 0.0 tangential linear_history {float(kn / kr)!r} 0.0 {float(mu_w)!r} region platen contacts"
+        )
     # fixes act in the order defined: the damping again after the platen, so that it damps the
     # whole force, platen contacts included, as in gelsweep and YADE
     cmd("unfix damp")
@@ -424,7 +461,9 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
     record = Path(folder) / "lammps_platen.txt"
     # the platen force every RECORD_STEPS steps, written by LAMMPS itself: the test runs in
     # long chunks, so the Python between them costs nothing measurable
-    cmd(f"fix rec all print {RECORD_STEPS} \"$(step) ${{fplaten}}\" file {record} screen no title \"# step platen_force_on_particles_N\"")
+    cmd(
+        f'fix rec all print {RECORD_STEPS} "$(step) ${{fplaten}}" file {record} screen no title "# step platen_force_on_particles_N"'
+    )
     t1 = time.perf_counter()
     t_stress = 2 * BASE["radius"]
     load, chunk, first = 0, 2000, True
@@ -440,10 +479,10 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
         seated = np.nonzero(s >= test["seating_stress"])[0]
         if len(seated):
             h0 = float(h[seated[0]])
-            strain = (h0 - h[seated[0]:]) / h0
+            strain = (h0 - h[seated[0] :]) / h0
             if strain[-1] >= test["max_strain"]:
                 last = int(np.argmax(strain >= test["max_strain"])) + 1
-                strain, stress = strain[:last].tolist(), s[seated[0]:][:last].tolist()
+                strain, stress = strain[:last].tolist(), s[seated[0] :][:last].tolist()
                 break
         elif load * v * dt > 0.5 * top:
             raise RuntimeError("LAMMPS: the platen never carried the seating stress")
@@ -527,7 +566,9 @@ def dump_json(result: dict) -> str:
         return obj
 
     text = json.dumps(short(result), indent=1)
-    return re.sub(r"\[\s*([-0-9.eE+,\s]+?)\s*\]", lambda m: "[" + ", ".join(x.strip() for x in m.group(1).split(",")) + "]", text)
+    return re.sub(
+        r"\[\s*([-0-9.eE+,\s]+?)\s*\]", lambda m: "[" + ", ".join(x.strip() for x in m.group(1).split(",")) + "]", text
+    )
 
 
 def cpu_name() -> str:
@@ -544,12 +585,28 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--particles", type=int, default=1000, help="spheres in the packing")
     ap.add_argument("--codes", default="gelsweep,yade", help="comma list of gelsweep, yade, lammps")
-    ap.add_argument("--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the gravity stress [-]")
-    ap.add_argument("--seating-factor", type=float, default=10.0, help="seating stress over the specimen's mean gravity stress (gelsweep's default seating stress) [-]")
+    ap.add_argument(
+        "--inertial", type=float, default=5e-4, help="inertial number of the platen speed at the gravity stress [-]"
+    )
+    ap.add_argument(
+        "--seating-factor",
+        type=float,
+        default=10.0,
+        help="seating stress over the specimen's mean gravity stress (gelsweep's default seating stress) [-]",
+    )
     ap.add_argument("--max-strain", type=float, default=0.1, help="strain at which the test stops [-]")
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "peers_cpu.json"), help="output file")
-    ap.add_argument("--maker", default=None, choices=["yade", "gelsweep"], help="who makes the packing: yade (frictional, settled with the test's friction; the default where YADE is installed) or gelsweep (its frictionless genesis)")
-    ap.add_argument("--packing", default=None, help="x,y,r CSV [m] of an earlier run (in its --keep folder, beside the box.json written there) instead of making one")
+    ap.add_argument(
+        "--maker",
+        default=None,
+        choices=["yade", "gelsweep"],
+        help="who makes the packing: yade (frictional, settled with the test's friction; the default where YADE is installed) or gelsweep (its frictionless genesis)",
+    )
+    ap.add_argument(
+        "--packing",
+        default=None,
+        help="x,y,r CSV [m] of an earlier run (in its --keep folder, beside the box.json written there) instead of making one",
+    )
     ap.add_argument("--keep", default=None, help="folder to keep the packing and the peers' files in")
     args = ap.parse_args(argv)
     codes = [c.strip() for c in args.codes.split(",") if c.strip()]
@@ -567,17 +624,26 @@ def main(argv=None) -> int:
         packing, box = make_packing(args.particles, folder)
     (packing.parent / "box.json").write_text(json.dumps(box))
     test = test_setup(packing, box, args.inertial, args.max_strain, args.seating_factor)
-    print(f"packing: {test['particles']} spheres, {box['width'] * 1e3:.2f} mm wide, top {test['packing_top_m'] * 1e3:.2f} mm, porosity {test['packing_porosity']:.4f} ({time.perf_counter() - t0:.0f} s)")
-    print(f"test: dt {test['dt']:.3e} s, platen {test['platen_speed'] * 1e3:.3f} mm/s, seating stress {test['seating_stress']:.1f} Pa ({args.seating_factor:g} × gravity stress; one grain alone would carry it at an overlap of {test['one_grain_seating_overlap']:.2f} r), to strain {args.max_strain:g}")
+    print(
+        f"packing: {test['particles']} spheres, {box['width'] * 1e3:.2f} mm wide, top {test['packing_top_m'] * 1e3:.2f} mm, porosity {test['packing_porosity']:.4f} ({time.perf_counter() - t0:.0f} s)"
+    )
+    print(
+        f"test: dt {test['dt']:.3e} s, platen {test['platen_speed'] * 1e3:.3f} mm/s, seating stress {test['seating_stress']:.1f} Pa ({args.seating_factor:g} × gravity stress; one grain alone would carry it at an overlap of {test['one_grain_seating_overlap']:.2f} r), to strain {args.max_strain:g}"
+    )
     runs = {}
-    runners = {"gelsweep": lambda: run_gelsweep(packing, box, test), "yade": lambda: run_yade(packing, box, test, folder)}
+    runners = {
+        "gelsweep": lambda: run_gelsweep(packing, box, test),
+        "yade": lambda: run_yade(packing, box, test, folder),
+    }
     if "lammps" in codes:
         runners["lammps"] = lambda: run_lammps(packing, box, test, folder)
     for code in ["gelsweep"] + [c for c in codes if c != "gelsweep"]:
         t = time.perf_counter()
         runs[code] = runners[code]()
         r = runs[code]
-        print(f"{code}: {r['steps']} steps in {r['wall_s']:.1f} s ({r['cpu_s']:.1f} s CPU), {r['particle_steps_per_s']:.3e} particle-steps/s ({r['particle_steps_per_cpu_s']:.3e} per CPU-second); H0 {r['height_m'] * 1e3:.3f} mm ({time.perf_counter() - t:.0f} s with start-up)")
+        print(
+            f"{code}: {r['steps']} steps in {r['wall_s']:.1f} s ({r['cpu_s']:.1f} s CPU), {r['particle_steps_per_s']:.3e} particle-steps/s ({r['particle_steps_per_cpu_s']:.3e} per CPU-second); H0 {r['height_m'] * 1e3:.3f} mm ({time.perf_counter() - t:.0f} s with start-up)"
+        )
     result = {
         "benchmark": "peers",
         "machine": {"cpu": cpu_name(), "cores": os.cpu_count(), "one_core_each": True},
@@ -599,14 +665,21 @@ def main(argv=None) -> int:
         c["cpu_rate_ratio_gelsweep_over_peer"] = g["particle_steps_per_cpu_s"] / runs[code]["particle_steps_per_cpu_s"]
         result["comparisons"][code] = c
         ok &= c["agrees"]
-        print(f"gelsweep / {code}: rate ratio {c['rate_ratio_gelsweep_over_peer']:.2f} (per CPU-second {c['cpu_rate_ratio_gelsweep_over_peer']:.2f}); modulus {c['modulus_Pa'][0]:.4g} vs {c['modulus_Pa'][1]:.4g} Pa ({100 * c['modulus_rel_diff']:+.1f} %)")
+        print(
+            f"gelsweep / {code}: rate ratio {c['rate_ratio_gelsweep_over_peer']:.2f} (per CPU-second {c['cpu_rate_ratio_gelsweep_over_peer']:.2f}); modulus {c['modulus_Pa'][0]:.4g} vs {c['modulus_Pa'][1]:.4g} Pa ({100 * c['modulus_rel_diff']:+.1f} %)"
+        )
         for e in STRAINS:
             a, b = c[f"stress_at_{e:g}_Pa"]
             print(f"    stress at {e:g}: {a:.4g} vs {b:.4g} Pa ({100 * c[f'stress_at_{e:g}_rel_diff']:+.1f} %)")
-        print(f"    largest difference {100 * c['max_abs_rel_diff']:.1f} % ({'within' if c['agrees'] else 'OUTSIDE'} {100 * TOLERANCE:.0f} %)")
+        print(
+            f"    largest difference {100 * c['max_abs_rel_diff']:.1f} % ({'within' if c['agrees'] else 'OUTSIDE'} {100 * TOLERANCE:.0f} %)"
+        )
         co = c["common_origin"]
-        print(f"    seated {100 * c['seated_height_rel_diff']:+.2f} % higher; from gelsweep's seated height: modulus {100 * co['modulus_rel_diff']:+.1f} %, stresses "
-              + ", ".join(f"{100 * co[f'stress_at_{e:g}_rel_diff']:+.1f} %" for e in STRAINS) + f" (largest {100 * co['max_abs_rel_diff']:.1f} %)")
+        print(
+            f"    seated {100 * c['seated_height_rel_diff']:+.2f} % higher; from gelsweep's seated height: modulus {100 * co['modulus_rel_diff']:+.1f} %, stresses "
+            + ", ".join(f"{100 * co[f'stress_at_{e:g}_rel_diff']:+.1f} %" for e in STRAINS)
+            + f" (largest {100 * co['max_abs_rel_diff']:.1f} %)"
+        )
     result["all_agree"] = bool(ok)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -47,9 +47,25 @@ out_path = sys.argv[2]
 g = cfg["gravity"]
 L = cfg["width"]
 t_stress = cfg["stress_thickness"]
-O.materials.append(FrictMat(young=cfg["modulus"], poisson=cfg["shear_over_normal"], frictionAngle=math.atan(cfg["friction"]), density=cfg["density"], label="grain"))
+O.materials.append(
+    FrictMat(
+        young=cfg["modulus"],
+        poisson=cfg["shear_over_normal"],
+        frictionAngle=math.atan(cfg["friction"]),
+        density=cfg["density"],
+        label="grain",
+    )
+)
 # FrictPhys takes the smaller of the two friction angles: walls smoother than the grains
-O.materials.append(FrictMat(young=cfg["modulus"], poisson=cfg["shear_over_normal"], frictionAngle=math.atan(cfg["wall_friction"]), density=cfg["density"], label="wall"))
+O.materials.append(
+    FrictMat(
+        young=cfg["modulus"],
+        poisson=cfg["shear_over_normal"],
+        frictionAngle=math.atan(cfg["wall_friction"]),
+        density=cfg["density"],
+        label="wall",
+    )
+)
 assert cfg["wall_friction"] <= cfg["friction"], "YADE uses min(mu, mu_wall) at a wall"
 
 spheres = []
@@ -72,7 +88,11 @@ right = O.bodies.append(utils.wall((L, 0, 0), axis=0, material="wall"))
 O.engines = [
     ForceResetter(),
     InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb()]),
-    InteractionLoop([Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom()], [Ip2_FrictMat_FrictMat_FrictPhys()], [Law2_ScGeom_FrictPhys_CundallStrack()]),
+    InteractionLoop(
+        [Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom()],
+        [Ip2_FrictMat_FrictMat_FrictPhys()],
+        [Law2_ScGeom_FrictPhys_CundallStrack()],
+    ),
     NewtonIntegrator(gravity=(0, -g, 0), damping=cfg["local_damping"]),
     PyRunner(command="settle_check()", iterPeriod=cfg["check_steps"], label="settler"),
 ]
@@ -92,7 +112,9 @@ def unbalanced_ratio():
 
 def settle_check():
     state["ratio"] = unbalanced_ratio()
-    if (O.iter >= cfg["min_settle_steps"] and state["ratio"] < cfg["settle_tolerance"]) or O.iter >= cfg["max_settle_steps"]:
+    if (O.iter >= cfg["min_settle_steps"] and state["ratio"] < cfg["settle_tolerance"]) or O.iter >= cfg[
+        "max_settle_steps"
+    ]:
         O.pause()
 
 
@@ -109,7 +131,10 @@ if cfg.get("make"):
         for i in spheres:
             p = O.bodies[i].state.pos
             f.write(f"{p[0]!r},{p[1]!r},{radius[i]!r}\n")
-    json.dump({"particles": n, "settle_steps": settle_steps, "settle_unbalanced": state["ratio"], "settle_wall_s": t_settle}, open(out_path, "w"))
+    json.dump(
+        {"particles": n, "settle_steps": settle_steps, "settle_unbalanced": state["ratio"], "settle_wall_s": t_settle},
+        open(out_path, "w"),
+    )
     sys.exit(0)
 
 top = max(O.bodies[i].state.pos[1] + radius[i] for i in spheres)

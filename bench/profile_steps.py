@@ -53,7 +53,9 @@ def extrusion_batch(n_worlds: int, device: str, overrides: dict, skip: int):
 
     sc = scenarios.get("extrusion")
     seeds = max(1, -(-n_worlds // (len(NOZZLE_DIAMETERS) * len(NEEDLE_LENGTHS))))
-    cases = expand_cli_cases(sc, overrides, [("nozzle_diameter", list(NOZZLE_DIAMETERS)), ("needle_length", list(NEEDLE_LENGTHS))], seeds, 0)
+    cases = expand_cli_cases(
+        sc, overrides, [("nozzle_diameter", list(NOZZLE_DIAMETERS)), ("needle_length", list(NEEDLE_LENGTHS))], seeds, 0
+    )
     # the grid's order is seed-major within each (nozzle, needle): take a spread of geometries
     cases = sorted(cases, key=lambda c: (c.seed, c.id))[:n_worlds]
     eb = ExtrusionBatch([_build(c) for c in cases], device)
@@ -132,7 +134,9 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="compression", choices=["compression", "extrusion"])
     ap.add_argument("--worlds", default="256", help="comma-separated batch sizes")
     ap.add_argument("--steps", type=int, default=500, help="profiled steps")
-    ap.add_argument("--skip", type=int, default=20000, help="extrusion: steps into the extrusion phase before profiling")
+    ap.add_argument(
+        "--skip", type=int, default=20000, help="extrusion: steps into the extrusion phase before profiling"
+    )
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="scenario parameter override")
     ap.add_argument("--json", default=None, help="output file (default bench/results/profile_<scenario>_<device>.json)")
     args = ap.parse_args(argv)
@@ -140,10 +144,22 @@ def main(argv=None) -> int:
 
     wp.config.quiet = True
     overrides = dict(s.split("=", 1) for s in args.set)
-    path = Path(args.json) if args.json else Path(__file__).parent / "results" / f"profile_{args.scenario}_{args.device}.json"
+    path = (
+        Path(args.json)
+        if args.json
+        else Path(__file__).parent / "results" / f"profile_{args.scenario}_{args.device}.json"
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     name = wp.get_device(args.device).name if args.device != "cpu" else "cpu"
-    out = {"benchmark": "profile_steps", "scenario": args.scenario, "device": args.device, "device_name": name, "warp": wp.__version__, "overrides": overrides, "results": []}
+    out = {
+        "benchmark": "profile_steps",
+        "scenario": args.scenario,
+        "device": args.device,
+        "device_name": name,
+        "warp": wp.__version__,
+        "overrides": overrides,
+        "results": [],
+    }
     for w in (int(x) for x in args.worlds.split(",")):
         if args.scenario == "compression":
             sim = compression_batch(w, args.device, overrides)
@@ -161,7 +177,9 @@ def main(argv=None) -> int:
             flush=True,
         )
         for k in r["kernels"]:
-            print(f"  {k['kernel']:<40} {k['us_per_step']:9.2f} µs/step {100 * k['share']:5.1f} %  {k['ns_per_particle']:7.3f} ns/particle  ×{k['launches_per_step']:.0f}")
+            print(
+                f"  {k['kernel']:<40} {k['us_per_step']:9.2f} µs/step {100 * k['share']:5.1f} %  {k['ns_per_particle']:7.3f} ns/particle  ×{k['launches_per_step']:.0f}"
+            )
     print(f"wrote {path}")
     return 0
 

@@ -49,8 +49,12 @@ def connections(db) -> int:
     from sqlalchemy import text
 
     with db.engine.connect() as c:
-        return c.execute(text("SELECT count(*) FROM pg_stat_activity WHERE backend_type = 'client backend' "
-                              "AND pid <> pg_backend_pid()")).scalar()
+        return c.execute(
+            text(
+                "SELECT count(*) FROM pg_stat_activity WHERE backend_type = 'client backend' "
+                "AND pid <> pg_backend_pid()"
+            )
+        ).scalar()
 
 
 def submit(url: str, n: int) -> str:
@@ -61,7 +65,9 @@ def submit(url: str, n: int) -> str:
     from api.registry import Registry
     from api.settings import Settings
 
-    app = create_app(Settings(database_url=url, worker=False, max_cases=max(10_000, n)), Registry({"fake": FakeScenario()}))
+    app = create_app(
+        Settings(database_url=url, worker=False, max_cases=max(10_000, n)), Registry({"fake": FakeScenario()})
+    )
     with TestClient(app) as client:
         r = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.01, "stop": 1, "num": n}}})
         if r.status_code != 202:
@@ -75,7 +81,9 @@ def counts(db, sid) -> dict[str, int]:
     from db.models import Case
 
     with db.session() as s:
-        return dict(s.execute(select(Case.status, func.count()).where(Case.study_id == sid).group_by(Case.status)).all())
+        return dict(
+            s.execute(select(Case.status, func.count()).where(Case.study_id == sid).group_by(Case.status)).all()
+        )
 
 
 def span_s(db, sid) -> float:
@@ -84,7 +92,9 @@ def span_s(db, sid) -> float:
     from db.models import Case
 
     with db.session() as s:
-        t0, t1 = s.execute(select(func.min(Case.started_at), func.max(Case.finished_at)).where(Case.study_id == sid)).one()
+        t0, t1 = s.execute(
+            select(func.min(Case.started_at), func.max(Case.finished_at)).where(Case.study_id == sid)
+        ).one()
     return (t1 - t0).total_seconds()
 
 
@@ -98,9 +108,22 @@ def one_run(url: str, k: int, n: int, batch: int, tmp: Path, timeout_s: float) -
         for i in range(k):
             log = tmp / f"w{k}-{i}.runs"
             out = open(tmp / f"w{k}-{i}.out", "wb")
-            procs.append(subprocess.Popen([sys.executable, str(ROOT / "tests" / "db" / "pg_worker.py"), url,
-                                           f"bench{k}-{i}", str(log), "0", "0"],
-                                          stdout=out, stderr=subprocess.STDOUT, env=env))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        str(ROOT / "tests" / "db" / "pg_worker.py"),
+                        url,
+                        f"bench{k}-{i}",
+                        str(log),
+                        "0",
+                        "0",
+                    ],
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                )
+            )
             logs.append(log)
         t = time.monotonic()
         while connections(db) < base + k:  # every worker has imported and connected (requeue_orphans)
@@ -133,10 +156,19 @@ def one_run(url: str, k: int, n: int, batch: int, tmp: Path, timeout_s: float) -
         lines = log.read_text().splitlines() if log.exists() else []
         per_worker.append(sum(line.startswith("start ") for line in lines))
     claims = sum(per_worker)
-    return dict(workers=k, cases=n, done=c.get("done", 0), failed=c.get("failed", 0), claims=claims,
-                claims_per_worker=per_worker, span_s=round(span, 3), wall_s=round(wall, 3),
-                claims_per_s=round(claims / span, 1), cases_per_s=round(n / span, 1),
-                cases_per_s_wall=round(n / wall, 1))
+    return dict(
+        workers=k,
+        cases=n,
+        done=c.get("done", 0),
+        failed=c.get("failed", 0),
+        claims=claims,
+        claims_per_worker=per_worker,
+        span_s=round(span, 3),
+        wall_s=round(wall, 3),
+        claims_per_s=round(claims / span, 1),
+        cases_per_s=round(n / span, 1),
+        cases_per_s_wall=round(n / wall, 1),
+    )
 
 
 def main() -> None:
@@ -161,15 +193,27 @@ def main() -> None:
                 for i in range(a.repeats):
                     r = one_run(url, k, a.cases, a.batch_size, Path(tmp) / f"{k}-{i}", a.timeout)
                     reps.append(r)
-                    print(f"{k} worker(s) #{i + 1}: {r['claims']} claims, {r['claims_per_s']} claims/s, "
-                          f"{r['cases_per_s']} cases/s ({r['span_s']} s first claim to last write; "
-                          f"{r['cases_per_s_wall']} cases/s by wall clock)", flush=True)
+                    print(
+                        f"{k} worker(s) #{i + 1}: {r['claims']} claims, {r['claims_per_s']} claims/s, "
+                        f"{r['cases_per_s']} cases/s ({r['span_s']} s first claim to last write; "
+                        f"{r['cases_per_s_wall']} cases/s by wall clock)",
+                        flush=True,
+                    )
                 med = sorted(reps, key=lambda r: r["cases_per_s"])[len(reps) // 2]
-                runs.append(dict(workers=k, claims_per_s=med["claims_per_s"], cases_per_s=med["cases_per_s"],
-                                 min_cases_per_s=min(r["cases_per_s"] for r in reps),
-                                 max_cases_per_s=max(r["cases_per_s"] for r in reps), repeats=reps))
-                print(f"{k} worker(s), median of {len(reps)}: {med['claims_per_s']} claims/s, {med['cases_per_s']} cases/s",
-                      flush=True)
+                runs.append(
+                    dict(
+                        workers=k,
+                        claims_per_s=med["claims_per_s"],
+                        cases_per_s=med["cases_per_s"],
+                        min_cases_per_s=min(r["cases_per_s"] for r in reps),
+                        max_cases_per_s=max(r["cases_per_s"] for r in reps),
+                        repeats=reps,
+                    )
+                )
+                print(
+                    f"{k} worker(s), median of {len(reps)}: {med['claims_per_s']} claims/s, {med['cases_per_s']} cases/s",
+                    flush=True,
+                )
     finally:
         cluster.stop()
     server = "external (GELSWEEP_TEST_POSTGRES_URL)" if os.environ.get("GELSWEEP_TEST_POSTGRES_URL") else None
@@ -177,11 +221,19 @@ def main() -> None:
         from pg_cluster import _bin
 
         server = subprocess.run([_bin("postgres"), "--version"], capture_output=True, text=True).stdout.strip()
-    doc = dict(benchmark="queue_throughput", batch_size=a.batch_size, cases_per_study=a.cases, repeats=a.repeats,
-               rates="over first claim to last result write; median of the repeats by cases/s",
-               scenario="fake (no simulation, batch sleep 0)", postgres=server, fsync="off",
-               machine=dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version()),
-               command=" ".join(["python", "bench/queue_throughput.py", *sys.argv[1:]]), runs=runs)
+    doc = dict(
+        benchmark="queue_throughput",
+        batch_size=a.batch_size,
+        cases_per_study=a.cases,
+        repeats=a.repeats,
+        rates="over first claim to last result write; median of the repeats by cases/s",
+        scenario="fake (no simulation, batch sleep 0)",
+        postgres=server,
+        fsync="off",
+        machine=dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version()),
+        command=" ".join(["python", "bench/queue_throughput.py", *sys.argv[1:]]),
+        runs=runs,
+    )
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(doc, indent=2) + "\n")
     print(json.dumps(doc, indent=2))

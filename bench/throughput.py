@@ -46,7 +46,16 @@ def kernel_times(sim, steps: int) -> dict:
     return dict(sorted(totals.items(), key=lambda kv: -kv[1]))
 
 
-def measure(n_worlds: int, device: str, steps: int, phase: str, overrides: dict, profile: int = 0, skin: float | None = None, registers: int | None = None) -> dict:
+def measure(
+    n_worlds: int,
+    device: str,
+    steps: int,
+    phase: str,
+    overrides: dict,
+    profile: int = 0,
+    skin: float | None = None,
+    registers: int | None = None,
+) -> dict:
     import warp as wp
 
     from engine import scenarios
@@ -112,11 +121,34 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     ap.add_argument("--worlds", default="1,16,256,1024", help="comma-separated batch sizes")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per batch size")
-    ap.add_argument("--phase", default="load", choices=["load", "genesis"], help="time the loading phase (default) or the start of genesis")
+    ap.add_argument(
+        "--phase",
+        default="load",
+        choices=["load", "genesis"],
+        help="time the loading phase (default) or the start of genesis",
+    )
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="compression parameter override")
-    ap.add_argument("--profile", type=int, default=0, metavar="STEPS", help="CUDA: after timing, GPU time per kernel over STEPS steps launched one by one")
-    ap.add_argument("--skin", type=float, default=None, metavar="FACTOR", help="Verlet skin as a multiple of each world's smallest radius (engine default 0.2)")
-    ap.add_argument("--contact-registers", type=int, default=None, metavar="N", help="CUDA: cap the plain contact kernel at N registers a thread (engine default 64)")
+    ap.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="CUDA: after timing, GPU time per kernel over STEPS steps launched one by one",
+    )
+    ap.add_argument(
+        "--skin",
+        type=float,
+        default=None,
+        metavar="FACTOR",
+        help="Verlet skin as a multiple of each world's smallest radius (engine default 0.2)",
+    )
+    ap.add_argument(
+        "--contact-registers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="CUDA: cap the plain contact kernel at N registers a thread (engine default 64)",
+    )
     ap.add_argument("--json", default=None, help="output file (default bench/results/throughput_<device>.json)")
     args = ap.parse_args(argv)
     import warp as wp

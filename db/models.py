@@ -65,7 +65,9 @@ class Study(Base):
     finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
 
     tags: Mapped[list[StudyTag]] = relationship(cascade="all, delete-orphan", lazy="selectin")
-    cases: Mapped[list[Case]] = relationship(back_populates="study", cascade="all, delete-orphan", order_by="Case.index")
+    cases: Mapped[list[Case]] = relationship(
+        back_populates="study", cascade="all, delete-orphan", order_by="Case.index"
+    )
 
     @property
     def tag_names(self) -> list[str]:
@@ -177,8 +179,9 @@ class Diagnosis(Base):
     started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
 
-    files: Mapped[list[DiagnosisFile]] = relationship(cascade="all, delete-orphan", order_by="DiagnosisFile.name",
-                                                      lazy="selectin")
+    files: Mapped[list[DiagnosisFile]] = relationship(
+        cascade="all, delete-orphan", order_by="DiagnosisFile.name", lazy="selectin"
+    )
 
 
 class DiagnosisFile(Base):

@@ -16,6 +16,8 @@ DEFAULT_URL = "sqlite:///gelsweep.db"
 def _compact_json(obj) -> str:
     """JSON columns without spaces: curves are long lists of numbers."""
     return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+
+
 MIGRATIONS = Path(__file__).with_name("migrations")
 
 

@@ -28,7 +28,9 @@ def _split_assign(text: str, opt: str) -> tuple[str, str]:
     return name.strip(), value.strip()
 
 
-def expand_cli_cases(scenario, sets: dict[str, str], sweeps: list[tuple[str, list[str]]], seeds: int, first_seed: int = 0):
+def expand_cli_cases(
+    scenario, sets: dict[str, str], sweeps: list[tuple[str, list[str]]], seeds: int, first_seed: int = 0
+):
     """Grid of the sweep axes × seeds → list of Case, every value validated (ParamError on bad input)."""
     from .scenarios import Case
 
@@ -110,7 +112,10 @@ def params_cmd(scenario: str, as_json: bool) -> None:
 
 
 jobs_option = click.option(
-    "--jobs", default=1, show_default=True, type=click.IntRange(1, 1024),
+    "--jobs",
+    default=1,
+    show_default=True,
+    type=click.IntRange(1, 1024),
     help="CPU: split each batch into this many sub-batches run side by side, one process each (same results bit for bit)",
 )
 
@@ -124,7 +129,10 @@ EXIT_CASES_FAILED = 3
 
 def _check_jobs(device: str, jobs: int) -> None:
     if jobs > 1 and device != "cpu":
-        click.echo("error: parameter jobs: sub-batches in several processes are for --device cpu (one GPU runs one batch best)", err=True)
+        click.echo(
+            "error: parameter jobs: sub-batches in several processes are for --device cpu (one GPU runs one batch best)",
+            err=True,
+        )
         sys.exit(EXIT_BAD_INPUT)
 
 
@@ -194,8 +202,15 @@ def _read_journal(out: Path, cases) -> dict:
         except ValueError:
             continue  # the line a kill cut short: that case runs again
         c = by_id.get(d.get("id"))
-        if c is None or json.dumps(plain(c.params), sort_keys=True) != json.dumps(plain(d["params"]), sort_keys=True) or c.seed != d["seed"]:
-            click.echo(f"error: parameter resume: case {d.get('id')} in {path} was run with other inputs than this sweep's; use another --out", err=True)
+        if (
+            c is None
+            or json.dumps(plain(c.params), sort_keys=True) != json.dumps(plain(d["params"]), sort_keys=True)
+            or c.seed != d["seed"]
+        ):
+            click.echo(
+                f"error: parameter resume: case {d.get('id')} in {path} was run with other inputs than this sweep's; use another --out",
+                err=True,
+            )
             sys.exit(EXIT_BAD_INPUT)
         kept[c.id] = CaseResult(**d)
     return kept
@@ -204,18 +219,46 @@ def _read_journal(out: Path, cases) -> dict:
 @main.command("run")
 @click.argument("scenario")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="fix a parameter (repeatable)")
-@click.option("--sweep", "sweeps", multiple=True, metavar="NAME=V1,V2,...", help="sweep a parameter (repeatable; axes form a grid)")
-@click.option("--seeds", default=1, show_default=True, type=click.IntRange(1, 10000), help="random packings per parameter set")
+@click.option(
+    "--sweep",
+    "sweeps",
+    multiple=True,
+    metavar="NAME=V1,V2,...",
+    help="sweep a parameter (repeatable; axes form a grid)",
+)
+@click.option(
+    "--seeds", default=1, show_default=True, type=click.IntRange(1, 10000), help="random packings per parameter set"
+)
 @click.option("--first-seed", default=0, show_default=True, type=int, help="seed of the first packing")
-@click.option("--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batch runs")
+@click.option(
+    "--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batch runs"
+)
 @jobs_option
-@click.option("--chunk", default=0, type=click.IntRange(0, None), metavar="N",
-              help="cases per batch; each batch's results are written to OUT as it finishes (default: --jobs on cpu, every case in one batch on cuda)")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), help="output folder (required unless --dry-run)")
-@click.option("--resume", is_flag=True, help="keep the cases OUT already holds (an interrupted run's) and run only the rest")
-@click.option("--snapshots", default=0, type=click.IntRange(0, None), metavar="N",
-              help="write each case's particles as VTK (OUT/snapshots/case_ID/particles.pvd) every N curve samples, and an animation of the first case; 0: none")
-@click.option("--dry-run", is_flag=True, help="print the cases, their particle counts and an estimate of steps and time; run nothing")
+@click.option(
+    "--chunk",
+    default=0,
+    type=click.IntRange(0, None),
+    metavar="N",
+    help="cases per batch; each batch's results are written to OUT as it finishes (default: --jobs on cpu, every case in one batch on cuda)",
+)
+@click.option(
+    "--out", "out", type=click.Path(file_okay=False, path_type=Path), help="output folder (required unless --dry-run)"
+)
+@click.option(
+    "--resume", is_flag=True, help="keep the cases OUT already holds (an interrupted run's) and run only the rest"
+)
+@click.option(
+    "--snapshots",
+    default=0,
+    type=click.IntRange(0, None),
+    metavar="N",
+    help="write each case's particles as VTK (OUT/snapshots/case_ID/particles.pvd) every N curve samples, and an animation of the first case; 0: none",
+)
+@click.option(
+    "--dry-run",
+    is_flag=True,
+    help="print the cases, their particle counts and an estimate of steps and time; run nothing",
+)
 @click.option("--quiet", is_flag=True, help="no progress bar")
 def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out, resume, snapshots, dry_run, quiet):
     """Run SCENARIO's sweep (or the study spec SCENARIO.yaml, as `gelsweep submit` sends it) in batches
@@ -225,10 +268,17 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
     ctx = click.get_current_context()
     as_spec = scenario.endswith((".yaml", ".yml", ".json")) or Path(scenario).is_file()
     if as_spec:
-        given = [n for n in ("sets", "sweeps", "seeds", "first_seed") if ctx.get_parameter_source(n) == click.core.ParameterSource.COMMANDLINE]
+        given = [
+            n
+            for n in ("sets", "sweeps", "seeds", "first_seed")
+            if ctx.get_parameter_source(n) == click.core.ParameterSource.COMMANDLINE
+        ]
         if given:
             opt = {"sets": "set", "sweeps": "sweep", "seeds": "seeds", "first_seed": "first-seed"}[given[0]]
-            click.echo(f"error: parameter {opt}: a spec file gives the cases (base, sweep, seeds); change them in {scenario}", err=True)
+            click.echo(
+                f"error: parameter {opt}: a spec file gives the cases (base, sweep, seeds); change them in {scenario}",
+                err=True,
+            )
             sys.exit(EXIT_BAD_INPUT)
         from .spec import SpecError
 
@@ -240,7 +290,11 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
         except SpecError as e:
             first = e.errors[0]
             where = ".".join(map(str, first["loc"])) or "file"
-            click.echo(f"error: spec {where}: {first['msg']}" + (f" (and {len(e.errors) - 1} more)" if len(e.errors) > 1 else ""), err=True)
+            click.echo(
+                f"error: spec {where}: {first['msg']}"
+                + (f" (and {len(e.errors) - 1} more)" if len(e.errors) > 1 else ""),
+                err=True,
+            )
             sys.exit(EXIT_BAD_INPUT)
         if ctx.get_parameter_source("snapshots") != click.core.ParameterSource.COMMANDLINE:
             snapshots = spec_snapshots  # the spec's `snapshots:`, unless --snapshots overrides it
@@ -305,7 +359,9 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
     click.echo(f"{sc.name}: {len(todo)} case(s){resumed} in {where} on {device}", err=True)
     from tqdm import tqdm
 
-    bar = tqdm(total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr)
+    bar = tqdm(
+        total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr
+    )
 
     def progress_of(k: int):
         def progress(frac: float, msg: str) -> None:
@@ -328,7 +384,10 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
     except KeyboardInterrupt:
         bar.close()
         journal.close()
-        click.echo(f"interrupted: {len(kept)} of {len(cases)} case(s) kept in {out / JOURNAL}; run again with --resume for the rest", err=True)
+        click.echo(
+            f"interrupted: {len(kept)} of {len(cases)} case(s) kept in {out / JOURNAL}; run again with --resume for the rest",
+            err=True,
+        )
         sys.exit(130)
     journal.close()
     progress_of(len(chunks))(0.0, "done")
@@ -380,33 +439,82 @@ def _dry_run(sc, cases, swept, device, jobs, size) -> None:
     click.echo("case  seed  particles  steps (at most)  " + "  ".join(swept))
     for c, n, steps, note in rows:
         vals = "  ".join(f"{c.params[a]}" if c.params[a] != "" else '""' for a in swept)
-        click.echo(f"{c.id}  {c.seed:4d}  {n if n is not None else '?':>9}  {steps if steps is not None else '?':>15}  {vals}  {note}".rstrip())
+        click.echo(
+            f"{c.id}  {c.seed:4d}  {n if n is not None else '?':>9}  {steps if steps is not None else '?':>15}  {vals}  {note}".rstrip()
+        )
     if device == "cpu":
         seconds = total_ps / (CPU_RATE * min(jobs, max(size, 1)))
         how = f"{CPU_RATE:.1e} particle-steps/s per core, {min(jobs, size)} core(s)"
     else:
         seconds = sum(ps / _cuda_rate(chunk_n[g]) for g, ps in chunk_ps.items())
         how = "an H100's measured rate at each batch's size"
-    click.echo(f"at most {total_ps:.3g} particle-steps: about {seconds:.3g} s on {device} at {how} "
-               "(docs/performance.md; a case usually ends well before its step limit)")
+    click.echo(
+        f"at most {total_ps:.3g} particle-steps: about {seconds:.3g} s on {device} at {how} "
+        "(docs/performance.md; a case usually ends well before its step limit)"
+    )
 
 
 @main.command("diagnose")
 @click.argument("measured", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--scenario", default="compression", show_default=True, help="scenario the measured curves come from")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="hold a scenario parameter fixed (repeatable)")
-@click.option("--calibrate", "calibrate", multiple=True, metavar="NAME=LOW,HIGH", help="baseline parameter to calibrate within bounds (repeatable; default modulus=1e3,1e5)")
-@click.option("--candidates", default="", metavar="A,B,...", help="candidate causes to try (default: all; see --list-candidates)")
-@click.option("--holdout", "holdout", multiple=True, metavar="TEST_ID", help="hold this test out of the fit (repeatable; default: the middle-rate test of three or more)")
-@click.option("--seeds", default=2, show_default=True, type=click.IntRange(1, 64), help="packings averaged per simulated curve")
-@click.option("--samples", default=12, show_default=True, type=click.IntRange(2, 4096), help="parameter samples per model and iteration")
-@click.option("--iterations", default=3, show_default=True, type=click.IntRange(1, 50), help="calibration iterations (one engine batch each)")
+@click.option(
+    "--calibrate",
+    "calibrate",
+    multiple=True,
+    metavar="NAME=LOW,HIGH",
+    help="baseline parameter to calibrate within bounds (repeatable; default modulus=1e3,1e5)",
+)
+@click.option(
+    "--candidates", default="", metavar="A,B,...", help="candidate causes to try (default: all; see --list-candidates)"
+)
+@click.option(
+    "--holdout",
+    "holdout",
+    multiple=True,
+    metavar="TEST_ID",
+    help="hold this test out of the fit (repeatable; default: the middle-rate test of three or more)",
+)
+@click.option(
+    "--seeds", default=2, show_default=True, type=click.IntRange(1, 64), help="packings averaged per simulated curve"
+)
+@click.option(
+    "--samples",
+    default=12,
+    show_default=True,
+    type=click.IntRange(2, 4096),
+    help="parameter samples per model and iteration",
+)
+@click.option(
+    "--iterations",
+    default=3,
+    show_default=True,
+    type=click.IntRange(1, 50),
+    help="calibration iterations (one engine batch each)",
+)
 @click.option("--first-seed", default=0, show_default=True, type=int, help="first packing seed of the analysis")
-@click.option("--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batches run")
+@click.option(
+    "--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batches run"
+)
 @jobs_option
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="report folder")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds, samples, iterations, first_seed, device, jobs, out, quiet):
+def diagnose_cmd(
+    measured,
+    scenario,
+    sets,
+    calibrate,
+    candidates,
+    holdout,
+    seeds,
+    samples,
+    iterations,
+    first_seed,
+    device,
+    jobs,
+    out,
+    quiet,
+):
     """Calibrate against MEASURED curves (CSV/JSON, units in the header), name what the model misses and why.
 
     Writes OUT/diagnosis.json, OUT/report.md (with plots) and OUT/curves.csv.
@@ -434,15 +542,25 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
         cal[n] = (lo, hi)
     try:
         fixed = dict(_split_assign(s, "--set") for s in sets)  # checked and coerced by the options
-        opts = DiagnosisOptions(scenario=scenario, fixed=fixed, calibrate=cal or DiagnosisOptions().calibrate,
-                                candidates=tuple(x.strip() for x in candidates.split(",") if x.strip()) or None,
-                                seeds=seeds, samples=samples, iterations=iterations, holdout=tuple(holdout), seed_offset=first_seed).check()
+        opts = DiagnosisOptions(
+            scenario=scenario,
+            fixed=fixed,
+            calibrate=cal or DiagnosisOptions().calibrate,
+            candidates=tuple(x.strip() for x in candidates.split(",") if x.strip()) or None,
+            seeds=seeds,
+            samples=samples,
+            iterations=iterations,
+            holdout=tuple(holdout),
+            seed_offset=first_seed,
+        ).check()
     except ParamError as e:
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     from tqdm import tqdm
 
-    bar = tqdm(total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr)
+    bar = tqdm(
+        total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr
+    )
 
     def progress(frac: float, msg: str) -> None:
         bar.n = int(1000 * min(max(frac, 0.0), 1.0))
@@ -450,7 +568,13 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
         bar.refresh()
 
     try:
-        result = run_diagnosis(ms, opts, device=device, progress=progress, simulate=EngineSimulator(scenario, device, jobs) if jobs > 1 else None)
+        result = run_diagnosis(
+            ms,
+            opts,
+            device=device,
+            progress=progress,
+            simulate=EngineSimulator(scenario, device, jobs) if jobs > 1 else None,
+        )
     except ParamError as e:
         bar.close()
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
@@ -458,7 +582,10 @@ def diagnose_cmd(measured, scenario, sets, calibrate, candidates, holdout, seeds
     bar.close()
     write_report(result, out)
     cause = result["cause"] or "none (no extension justified)"
-    click.echo(f"cause: {cause}; held-out error {result['baseline_error']:.1%} -> {result['extended_error']:.1%}; wrote {out}/report.md", err=True)
+    click.echo(
+        f"cause: {cause}; held-out error {result['baseline_error']:.1%} -> {result['extended_error']:.1%}; wrote {out}/report.md",
+        err=True,
+    )
 
 
 def _register_service() -> None:

@@ -134,7 +134,9 @@ def particle_liquid(r: float, water_content: float):
 @wp.func
 def bridge_volume(ra: float, rb: float, na: int, nb: int, water_content: float):
     """V_b = V_L,a/n_a + V_L,b/n_b (seed eq 2.20) [m³]; a particle's liquid is shared among its bridges."""
-    return particle_liquid(ra, water_content) / float(wp.max(na, 1)) + particle_liquid(rb, water_content) / float(wp.max(nb, 1))
+    return particle_liquid(ra, water_content) / float(wp.max(na, 1)) + particle_liquid(rb, water_content) / float(
+        wp.max(nb, 1)
+    )
 
 
 @wp.func

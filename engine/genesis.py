@@ -19,8 +19,18 @@ import numpy as np
 
 from .params import ParamError
 
-__all__ = ["particle_count", "implied_particles", "check_fill", "memory_bytes", "random_radii", "jittered_positions",
-           "read_packing", "parse_packing", "DENSEST_DISC_PACKING", "BYTES_PER_PARTICLE"]
+__all__ = [
+    "particle_count",
+    "implied_particles",
+    "check_fill",
+    "memory_bytes",
+    "random_radii",
+    "jittered_positions",
+    "read_packing",
+    "parse_packing",
+    "DENSEST_DISC_PACKING",
+    "BYTES_PER_PARTICLE",
+]
 
 DENSEST_DISC_PACKING = math.pi / math.sqrt(12.0)
 """Area fraction of the hexagonal packing of equal discs [-], the densest there is. Genesis grows discs
@@ -62,10 +72,17 @@ def check_fill(p: dict, area: float, box: str) -> int:
     n = implied_particles(p, area)
     cover = n * mean_disc_area(p["radius"], p["radius_spread"]) / area
     if cover > DENSEST_DISC_PACKING:
-        field, given = ("particles", f"{n} particles") if p.get("particles") else ("porosity", f"porosity {p['porosity']:g} ({n} particles)")
-        raise ParamError(field, f"{given} of radius {p['radius']:g} m (spread {p['radius_spread']:g}) would cover "
-                                f"{100 * cover:.0f} % of the {box}; discs cover at most {100 * DENSEST_DISC_PACKING:.1f} % "
-                                f"(hexagonal packing): give fewer particles, a smaller radius or a larger box")
+        field, given = (
+            ("particles", f"{n} particles")
+            if p.get("particles")
+            else ("porosity", f"porosity {p['porosity']:g} ({n} particles)")
+        )
+        raise ParamError(
+            field,
+            f"{given} of radius {p['radius']:g} m (spread {p['radius_spread']:g}) would cover "
+            f"{100 * cover:.0f} % of the {box}; discs cover at most {100 * DENSEST_DISC_PACKING:.1f} % "
+            f"(hexagonal packing): give fewer particles, a smaller radius or a larger box",
+        )
     return n
 
 
@@ -91,9 +108,12 @@ def check_batch_memory(counts: list[int], params: dict, budget: int | None, what
     if budget is None or need <= budget:
         return
     field = "particles" if params.get("particles") else "radius"
-    raise ParamError(field, f"{len(counts)} case(s) of up to {max(counts)} particles ({sum(counts)} in all) need about "
-                            f"{need / 2**30:.1f} GiB, more than {what} ({budget / 2**30:.1f} GiB): fewer seeds or "
-                            f"sweep values, fewer particles or a larger radius")
+    raise ParamError(
+        field,
+        f"{len(counts)} case(s) of up to {max(counts)} particles ({sum(counts)} in all) need about "
+        f"{need / 2**30:.1f} GiB, more than {what} ({budget / 2**30:.1f} GiB): fewer seeds or "
+        f"sweep values, fewer particles or a larger radius",
+    )
 
 
 def random_radii(rng: np.random.Generator, n: int, r_mean: float, spread: float) -> np.ndarray:

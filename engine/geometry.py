@@ -19,7 +19,17 @@ __all__ = ["Syringe", "REGIONS", "WALL_NAMES"]
 REGIONS = ("entry", "center", "exit", "substrate")
 """Contact-force monitoring regions, in the order of the device arrays."""
 
-WALL_NAMES = ("substrate", "outlet", "needle_left", "needle_right", "cone_left", "cone_right", "barrel_left", "barrel_right", "piston")
+WALL_NAMES = (
+    "substrate",
+    "outlet",
+    "needle_left",
+    "needle_right",
+    "cone_left",
+    "cone_right",
+    "barrel_left",
+    "barrel_right",
+    "piston",
+)
 """Wall segments, in the order :meth:`Syringe.walls` returns them."""
 
 REGION_DIAMETERS = 5.0

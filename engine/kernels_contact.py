@@ -329,7 +329,9 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                     if hist:
                         mr = float(0.0)
                         if mu_r > 0.0:
-                            mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0))
+                            mr = rolling_moment(
+                                aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0)
+                            )
                         nbr_aux[slot] = wp.vec2(mr, f1)
                         if i < j:
                             tq += mr
@@ -458,7 +460,9 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                     mr = float(0.0)
                     if mu_r > 0.0:
                         rw = ri  # rolling on a flat wall: R_r = R (R_aR_b/(R_a+R_b) with R_b → ∞)
-                        mr = rolling_moment(aux[0], 2.25 * kn * mu_r * mu_r * rw * rw, particle_w[i] * dt, mu_r * rw * wp.max(r[0], 0.0))
+                        mr = rolling_moment(
+                            aux[0], 2.25 * kn * mu_r * mu_r * rw * rw, particle_w[i] * dt, mu_r * rw * wp.max(r[0], 0.0)
+                        )
                         tq += mr
                     aux_new = wp.vec2(mr, f1)
                 nc += 1

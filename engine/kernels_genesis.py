@@ -91,7 +91,18 @@ def genesis_phase(
     else:
         world_gravity_now[w] = gravity
         if ps % check == 0:
-            ratio = unbalanced_force_ratio(start, count, particle_active, particle_radius0, particle_growth, particle_f, density, thickness, mass_model, gravity)
+            ratio = unbalanced_force_ratio(
+                start,
+                count,
+                particle_active,
+                particle_radius0,
+                particle_growth,
+                particle_f,
+                density,
+                thickness,
+                mass_model,
+                gravity,
+            )
             if (ps >= min_settle and ratio < tol) or ps >= max_settle:
                 done = 1.0
     return wp.vec2(done, ratio)

@@ -24,10 +24,13 @@ from .kernels_genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
-__all__ = ["eval_contact_stats", "track_largest_overlap", "ContactSampler", "force_chain_ratio", "unbalanced_force_ratio"]
-
-
-
+__all__ = [
+    "eval_contact_stats",
+    "track_largest_overlap",
+    "ContactSampler",
+    "force_chain_ratio",
+    "unbalanced_force_ratio",
+]
 
 
 @wp.func
@@ -200,10 +203,27 @@ class ContactSampler:
             eval_contact_stats,
             b.particle_count,
             inputs=[
-                b.particle_world, b.particle_active, b.particle_x, b.particle_radius, b.world_law, b.world_modulus,
-                b.world_thickness, b.world_contact_law, b.world_poisson, b.nbr_count, b.nbr_index, b.nbr_shear, world_sample_slot,
-                self.field_from, self.region_box, self.region_count, self.samples, self.field_lo, self.field_bin,
-                self.field_n_d, self.field_capacity,
+                b.particle_world,
+                b.particle_active,
+                b.particle_x,
+                b.particle_radius,
+                b.world_law,
+                b.world_modulus,
+                b.world_thickness,
+                b.world_contact_law,
+                b.world_poisson,
+                b.nbr_count,
+                b.nbr_index,
+                b.nbr_shear,
+                world_sample_slot,
+                self.field_from,
+                self.region_box,
+                self.region_count,
+                self.samples,
+                self.field_lo,
+                self.field_bin,
+                self.field_n_d,
+                self.field_capacity,
             ],
             outputs=[self.region_stats, self.field_stats],
             device=b.device,

@@ -48,7 +48,9 @@ LINEAR_OVERLAP_LIMIT = 0.5
 def _correction(a, r, nu, c):
     q = a * a + 4.0 * r * r
     s = np.sqrt(q)
-    return c * (2.0 * (1.0 - nu) / s + 4.0 * r * r / (q * s)), c * (-2.0 * (1.0 - nu) * a / (q * s) - 12.0 * r * r * a / (q * q * s))
+    return c * (2.0 * (1.0 - nu) / s + 4.0 * r * r / (q * s)), c * (
+        -2.0 * (1.0 - nu) * a / (q * s) - 12.0 * r * r * a / (q * q * s)
+    )
 
 
 def tatara_of_radius(a, ra: float, rb: float | None, modulus: float, nu: float, thickness: float):
@@ -72,7 +74,9 @@ def tatara_of_radius(a, ra: float, rb: float | None, modulus: float, nu: float, 
     return delta, col * f, col * fp / ddelta
 
 
-def tatara_force(delta: float, ra: float, rb: float | None, modulus: float, nu: float, thickness: float) -> tuple[float, float]:
+def tatara_force(
+    delta: float, ra: float, rb: float | None, modulus: float, nu: float, thickness: float
+) -> tuple[float, float]:
     """(F [N], dF/dδ [N/m]) at overlap δ [m], by bisection on a (a reference independent of
     the device's Newton iteration)."""
     if delta <= 0:
@@ -88,7 +92,9 @@ def tatara_force(delta: float, ra: float, rb: float | None, modulus: float, nu: 
     return float(f), float(k)
 
 
-def tatara_peak_stiffness(modulus: float, nu: float, thickness: float, r_min: float, r_max: float, overlap_limit: float = TATARA_OVERLAP_LIMIT) -> float:
+def tatara_peak_stiffness(
+    modulus: float, nu: float, thickness: float, r_min: float, r_max: float, overlap_limit: float = TATARA_OVERLAP_LIMIT
+) -> float:
     """Largest tangent stiffness a contact can reach before its world fails [N/m]: pairs at
     ``overlap_limit``·R_min (two smallest grains, and the smallest with the largest) and a
     wall at half that overlap (the same compression of its one grain), the stiffest.

@@ -88,7 +88,11 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
     if mat.rolling_friction > 0 and spin > 0:
         # rolling spring k_r = 2.25 k_n μ_r² R_r², undamped; stiffest on a flat wall (R_r = R)
         # against one spin: ω² = k_r/I = 2.25 μ_r² k_n (m R²/I)/m
-        limits.append(_damped_limit(math.sqrt(2.25 * mat.rolling_friction**2 * kn * mat.stiffness_peak_factor * spin / m_min), 0.0))
+        limits.append(
+            _damped_limit(
+                math.sqrt(2.25 * mat.rolling_friction**2 * kn * mat.stiffness_peak_factor * spin / m_min), 0.0
+            )
+        )
     return min(limits)
 
 
@@ -162,7 +166,9 @@ class Batch:
         from .large_strain import CONTACT_LAW_CODES
 
         if not 1 <= row_capacity <= int(ROW_MAX):
-            raise ValueError(f"row_capacity: must be 1-{int(ROW_MAX)} partners (the neighbour kernel's local row); got {row_capacity}")
+            raise ValueError(
+                f"row_capacity: must be 1-{int(ROW_MAX)} partners (the neighbour kernel's local row); got {row_capacity}"
+            )
         self.device = device
         self.worlds = worlds
         self.world_count = W = len(worlds)
@@ -210,7 +216,9 @@ class Batch:
         self.particle_x = arr(_cat([s.x for s in worlds], f32, (2,)), wp.vec2)
         # what float32 rounding took from particle_x [m], given back at the next step (Kahan)
         self.particle_x_lo = wp.zeros(N, dtype=wp.vec2, device=device)
-        self.particle_v = arr(_cat([s.v if s.v is not None else np.zeros((s.n, 2)) for s in worlds], f32, (2,)), wp.vec2)
+        self.particle_v = arr(
+            _cat([s.v if s.v is not None else np.zeros((s.n, 2)) for s in worlds], f32, (2,)), wp.vec2
+        )
         self.particle_w = arr(_cat([s.w if s.w is not None else np.zeros(s.n) for s in worlds], f32), float)
         self.particle_f = wp.zeros(N, dtype=wp.vec2, device=device)
         self.particle_t = wp.zeros(N, dtype=float, device=device)
@@ -291,10 +299,13 @@ class Batch:
         self.world_ext_on = per_world(np.ones(W), int)
         self.world_time_scale = per_world(np.ones(W), float)
         self.any_extension = any(
-            m.rolling_friction > 0 or m.relaxation_time > 0 or m.stiffness_exponent != 1.0 or m.adhesion > 0 for m in mats
+            m.rolling_friction > 0 or m.relaxation_time > 0 or m.stiffness_exponent != 1.0 or m.adhesion > 0
+            for m in mats
         ) or any(m.contact_law != "linear" for m in mats)  # the tatara law is compiled into the extended kernel only
         self.world_dt = per_world([s.dt for s in worlds], float)
-        self.world_overlap_limit = per_world([s.material.overlap_limit if s.overlap_limit is None else s.overlap_limit for s in worlds], float)
+        self.world_overlap_limit = per_world(
+            [s.material.overlap_limit if s.overlap_limit is None else s.overlap_limit for s in worlds], float
+        )
         self.world_contact_law = per_world([CONTACT_LAW_CODES[m.contact_law] for m in mats], int)
         self.world_poisson = per_world([m.poisson_ratio for m in mats], float)
         self.world_skin = per_world(skins, float)
@@ -313,7 +324,9 @@ class Batch:
         self.world_wall_cohesion = per_world([int(c.walls) for c in coh], int)
         self.world_radius_scale = per_world([s.radius_scale for s in worlds], float)
         self.world_escape_remove = per_world([1 if s.escape_remove else 0 for s in worlds], int)
-        self.world_max_steps = per_world([NO_STEP_LIMIT if s.max_steps is None else min(int(s.max_steps), NO_STEP_LIMIT) for s in worlds], int)
+        self.world_max_steps = per_world(
+            [NO_STEP_LIMIT if s.max_steps is None else min(int(s.max_steps), NO_STEP_LIMIT) for s in worlds], int
+        )
         self.world_lo = arr(np.array([s.lo for s in worlds], f32), wp.vec2)
         self.world_hi = arr(np.array([s.hi for s in worlds], f32), wp.vec2)
         self.world_grid_lo = arr(np.array(lo, f32), wp.vec2)
@@ -324,6 +337,8 @@ class Batch:
         self.world_status = wp.zeros(W, dtype=int, device=device)
         self.world_fail = wp.zeros(W, dtype=int, device=device)
         self.world_rebuild = arr(np.ones(W, i32), int)  # every world builds its rows at the first step
-        self.world_rebuild_next = wp.zeros(W, dtype=int, device=device)  # raised by the integrator, handed over at the step's end
+        self.world_rebuild_next = wp.zeros(
+            W, dtype=int, device=device
+        )  # raised by the integrator, handed over at the step's end
         self.world_time = wp.zeros(W, dtype=wp.float64, device=device)
         self.world_step = wp.zeros(W, dtype=int, device=device)

@@ -250,7 +250,10 @@ class Material:
             raise ParamError("poisson_ratio", f"must be in [0, 0.5]; got {self.poisson_ratio!r}")
         if self.contact_law == "tatara" and self.stiffness_exponent != 1.0:
             # both replace the linear spring's force; which one would act is not for the user to guess
-            raise ParamError("stiffness_exponent", f"must be 1 with contact_law=tatara (the tatara law replaces the power-law spring); got {self.stiffness_exponent!r}")
+            raise ParamError(
+                "stiffness_exponent",
+                f"must be 1 with contact_law=tatara (the tatara law replaces the power-law spring); got {self.stiffness_exponent!r}",
+            )
 
     @property
     def overlap_limit(self) -> float:
@@ -280,26 +283,105 @@ class Material:
 def material_params() -> tuple[Param, ...]:
     """The contact-law parameters shared by every scenario (Table 1 defaults)."""
     return (
-        Param("cor", 0.1, "-", "normal coefficient of restitution e (0 = fully damped, 1 = elastic)", float, low=0.0, high=1.0, low_open=True),
+        Param(
+            "cor",
+            0.1,
+            "-",
+            "normal coefficient of restitution e (0 = fully damped, 1 = elastic)",
+            float,
+            low=0.0,
+            high=1.0,
+            low_open=True,
+        ),
         Param("friction", 0.001, "-", "particle-particle Coulomb friction coefficient μ", float, low=0.0),
         Param("wall_friction", 0.001, "-", "particle-wall Coulomb friction coefficient", float, low=0.0),
         Param("stiffness_ratio", 0.5, "-", "normal-to-shear stiffness ratio k_n/k_s", float, low=0.0, low_open=True),
         Param("modulus", 3.9e3, "Pa", "contact modulus E_c", float, low=0.0, low_open=True),
-        Param("stiffness_law", "deformability", "-", "k_n law: deformability (size-free in 2D, default), seed (eq 2.8, k_n = 2E_c(R_a+R_b)) or harmonic (k_n = 2E_c R_aR_b/(R_a+R_b), YADE FrictMat's law with E_c as its Young's modulus: for comparison with YADE)", str, choices=STIFFNESS_LAWS),
+        Param(
+            "stiffness_law",
+            "deformability",
+            "-",
+            "k_n law: deformability (size-free in 2D, default), seed (eq 2.8, k_n = 2E_c(R_a+R_b)) or harmonic (k_n = 2E_c R_aR_b/(R_a+R_b), YADE FrictMat's law with E_c as its Young's modulus: for comparison with YADE)",
+            str,
+            choices=STIFFNESS_LAWS,
+        ),
         Param("density", 1140.0, "kg/m^3", "particle density ρ", float, low=0.0, low_open=True),
         Param("local_damping", 0.5, "-", "Cundall local damping ratio α", float, low=0.0, high=1.0, high_open=True),
         Param("thickness", 1.0, "m", "disc thickness t (PFC2D unit thickness)", float, low=0.0, low_open=True),
-        Param("dashpot", "full", "-", "normal dashpot mode: full (PFC) or no_tension (F_n >= 0)", str, choices=DASHPOTS),
-        Param("mass_model", "disc", "-", "disc (m = ρπr²t) or sphere (m = 4/3 ρπr³, monolayer comparison)", str, choices=MASS_MODELS),
+        Param(
+            "dashpot", "full", "-", "normal dashpot mode: full (PFC) or no_tension (F_n >= 0)", str, choices=DASHPOTS
+        ),
+        Param(
+            "mass_model",
+            "disc",
+            "-",
+            "disc (m = ρπr²t) or sphere (m = 4/3 ρπr³, monolayer comparison)",
+            str,
+            choices=MASS_MODELS,
+        ),
         Param("gravity", 9.81, "m/s^2", "gravitational acceleration (along -y)", float, low=0.0),
-        Param("stiffness_exponent", 1.0, "-", "power-law normal spring F = k_n δ (δ/δ_ref)^(m-1), δ_ref = 5 % of the smaller radius (1 = linear, 1.5 = Hertz-like)", float, low=0.5, high=3.0),
-        Param("relaxation_time", 0.0, "s", "viscoelastic contact: relaxation time τ of a Maxwell arm (stiffness relaxing_ratio·k_n) beside the normal spring; 0 = off", float, low=0.0),
+        Param(
+            "stiffness_exponent",
+            1.0,
+            "-",
+            "power-law normal spring F = k_n δ (δ/δ_ref)^(m-1), δ_ref = 5 % of the smaller radius (1 = linear, 1.5 = Hertz-like)",
+            float,
+            low=0.5,
+            high=3.0,
+        ),
+        Param(
+            "relaxation_time",
+            0.0,
+            "s",
+            "viscoelastic contact: relaxation time τ of a Maxwell arm (stiffness relaxing_ratio·k_n) beside the normal spring; 0 = off",
+            float,
+            low=0.0,
+        ),
         Param("relaxing_ratio", 1.0, "-", "stiffness of the viscoelastic Maxwell arm over k_n", float, low=0.0),
-        Param("rolling_friction", 0.0, "-", "rolling resistance μ_r (elastic-plastic, moment cap μ_r R_r F_n); 0 = off", float, low=0.0, high=1.0),
-        Param("adhesion", 0.0, "Pa", "contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t (a simple contact bond); 0 = off", float, low=0.0),
-        Param("contact_law", "linear", "-", "elastic normal force: linear (k_n δ, fails at half a radius of overlap) or tatara (Tatara's large compression of soft elastic grains, stiffening beyond Hertz, to ~50 % grain compression; docs/large-strain.md)", str, choices=CONTACT_LAWS),
-        Param("poisson_ratio", 0.5, "-", "grains' Poisson's ratio ν for contact_law=tatara (0.5 = incompressible, a hydrogel)", float, low=0.0, high=0.5),
-        Param("timestep_factor", 0.2, "-", "time step as a fraction of the critical step: the damped leapfrog limit of a contact's normal and shear modes", float, low=0.0, high=10.0, low_open=True),
+        Param(
+            "rolling_friction",
+            0.0,
+            "-",
+            "rolling resistance μ_r (elastic-plastic, moment cap μ_r R_r F_n); 0 = off",
+            float,
+            low=0.0,
+            high=1.0,
+        ),
+        Param(
+            "adhesion",
+            0.0,
+            "Pa",
+            "contact adhesion stress σ_a: touching particles attract with σ_a·2R_r·t (a simple contact bond); 0 = off",
+            float,
+            low=0.0,
+        ),
+        Param(
+            "contact_law",
+            "linear",
+            "-",
+            "elastic normal force: linear (k_n δ, fails at half a radius of overlap) or tatara (Tatara's large compression of soft elastic grains, stiffening beyond Hertz, to ~50 % grain compression; docs/large-strain.md)",
+            str,
+            choices=CONTACT_LAWS,
+        ),
+        Param(
+            "poisson_ratio",
+            0.5,
+            "-",
+            "grains' Poisson's ratio ν for contact_law=tatara (0.5 = incompressible, a hydrogel)",
+            float,
+            low=0.0,
+            high=0.5,
+        ),
+        Param(
+            "timestep_factor",
+            0.2,
+            "-",
+            "time step as a fraction of the critical step: the damped leapfrog limit of a contact's normal and shear modes",
+            float,
+            low=0.0,
+            high=10.0,
+            low_open=True,
+        ),
     )
 
 
@@ -336,7 +418,9 @@ def saturation_vapour_pressure(temperature_C: float) -> float:
     return 1000.0 * 0.61094 * math.exp(17.625 * temperature_C / (temperature_C + 243.04))
 
 
-def water_content_from_humidity(relative_humidity: float, temperature_C: float, porosity: float, water_density: float = 1000.0) -> float:
+def water_content_from_humidity(
+    relative_humidity: float, temperature_C: float, porosity: float, water_density: float = 1000.0
+) -> float:
     """ω_c = ν/(1-ν) · AH/ρ_w with AH = RH e_w/(R_v T) (seed eqs 2.21-2.27) [-].
 
     ``relative_humidity`` is a fraction (0.5 for 50 %), ``porosity`` ν the pore fraction.
@@ -384,15 +468,46 @@ def cohesion_params() -> tuple[Param, ...]:
     """Cohesion parameters (Table 2 defaults)."""
     return (
         Param("capillary", False, "-", "capillary bridges (Soulié force, Lian rupture) on|off", bool),
-        Param("water_content", 0.0, "-", "liquid volume per solid volume ω_c (0 with relative_humidity > 0: from humidity)", float, low=0.0, high=0.5),
-        Param("relative_humidity", 0.0, "-", "relative humidity RH as a fraction (0.5 = 50 %); gives ω_c via seed eqs 2.21-2.27", float, low=0.0, high=1.0),
-        Param("temperature_C", 25.0, "degC", "temperature for the humidity → water content conversion", float, low=-40.0, high=100.0),
+        Param(
+            "water_content",
+            0.0,
+            "-",
+            "liquid volume per solid volume ω_c (0 with relative_humidity > 0: from humidity)",
+            float,
+            low=0.0,
+            high=0.5,
+        ),
+        Param(
+            "relative_humidity",
+            0.0,
+            "-",
+            "relative humidity RH as a fraction (0.5 = 50 %); gives ω_c via seed eqs 2.21-2.27",
+            float,
+            low=0.0,
+            high=1.0,
+        ),
+        Param(
+            "temperature_C",
+            25.0,
+            "degC",
+            "temperature for the humidity → water content conversion",
+            float,
+            low=-40.0,
+            high=100.0,
+        ),
         Param("surface_tension", 0.072, "N/m", "liquid surface tension γ", float, low=0.0, low_open=True),
         Param("contact_angle", 0.0, "deg", "liquid-solid contact angle θ", float, low=0.0, high=90.0),
         Param("vdw", False, "-", "van der Waals attraction on|off", bool),
         Param("hamaker", 1e-19, "J", "Hamaker constant A (1e-20..1e-19 J)", float, low=0.0, low_open=True),
         Param("z0", 0.5e-9, "m", "van der Waals cut-off distance z0", float, low=0.0, low_open=True),
-        Param("vdw_law", "seed", "-", "van der Waals force below z0 (SPEC §4): seed (the thesis's, linear from 0 at contact to A R_eq/(6 z0²) at z0, 0 in overlap, so resting contacts feel none) or cutoff (the literature's, held at A R_eq/(6 z0²) for every gap below z0, overlap included)", str, choices=VDW_LAWS),
+        Param(
+            "vdw_law",
+            "seed",
+            "-",
+            "van der Waals force below z0 (SPEC §4): seed (the thesis's, linear from 0 at contact to A R_eq/(6 z0²) at z0, 0 in overlap, so resting contacts feel none) or cutoff (the literature's, held at A R_eq/(6 z0²) for every gap below z0, overlap included)",
+            str,
+            choices=VDW_LAWS,
+        ),
         Param("wall_cohesion", True, "-", "walls get the same cohesion on|off", bool),
     )
 

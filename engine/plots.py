@@ -10,22 +10,62 @@ __all__ = ["plot_results", "axis_label", "plot_scale", "SYMBOLS"]
 
 # symbol of a column, metric or parameter on a plot's axis; others keep their name
 SYMBOLS = {
-    "strain": "ε", "stress_Pa": "σ", "modulus_Pa": "E", "modulus_1pct_Pa": "E (0-1 %)", "peak_stress_Pa": "σ_peak",
-    "residual_stress_Pa": "σ_residual", "normal_stress_Pa": "σ_n", "seating_stress_Pa": "σ_seat",
-    "porosity_reached": "n", "coordination": "Z", "inertial_number_max": "I_max", "max_overlap": "δ_max/r",
-    "measured_cor": "e_measured", "kinetic_energy_ratio": "KE_after/KE_before", "contact_duration_s": "t_contact",
-    "repose_angle_deg": "θ_repose", "heap_height_m": "h_heap", "runout_m": "x_runout",
-    "time_s": "t", "piston_force_N": "F_piston", "entry_force_N": "F_entry", "center_force_N": "F_centre",
-    "exit_force_N": "F_exit", "substrate_force_N": "F_substrate", "extruded_mass_kg": "m_extruded",
+    "strain": "ε",
+    "stress_Pa": "σ",
+    "modulus_Pa": "E",
+    "modulus_1pct_Pa": "E (0-1 %)",
+    "peak_stress_Pa": "σ_peak",
+    "residual_stress_Pa": "σ_residual",
+    "normal_stress_Pa": "σ_n",
+    "seating_stress_Pa": "σ_seat",
+    "porosity_reached": "n",
+    "coordination": "Z",
+    "inertial_number_max": "I_max",
+    "max_overlap": "δ_max/r",
+    "measured_cor": "e_measured",
+    "kinetic_energy_ratio": "KE_after/KE_before",
+    "contact_duration_s": "t_contact",
+    "repose_angle_deg": "θ_repose",
+    "heap_height_m": "h_heap",
+    "runout_m": "x_runout",
+    "time_s": "t",
+    "piston_force_N": "F_piston",
+    "entry_force_N": "F_entry",
+    "center_force_N": "F_centre",
+    "exit_force_N": "F_exit",
+    "substrate_force_N": "F_substrate",
+    "extruded_mass_kg": "m_extruded",
     # parameters
-    "cor": "e", "friction": "μ", "wall_friction": "μ_wall", "platen_friction": "μ_platen", "stiffness_ratio": "k_n/k_s",
-    "modulus": "E_c", "density": "ρ", "radius": "r", "radius_spread": "s", "porosity": "n_target", "local_damping": "α",
-    "platen_speed": "v_platen", "rolling_friction": "μ_r", "relaxation_time": "τ_relax", "adhesion": "σ_a",
-    "stiffness_exponent": "m", "relative_humidity": "RH", "water_content": "ω_c", "hamaker": "A", "z0": "z0",
+    "cor": "e",
+    "friction": "μ",
+    "wall_friction": "μ_wall",
+    "platen_friction": "μ_platen",
+    "stiffness_ratio": "k_n/k_s",
+    "modulus": "E_c",
+    "density": "ρ",
+    "radius": "r",
+    "radius_spread": "s",
+    "porosity": "n_target",
+    "local_damping": "α",
+    "platen_speed": "v_platen",
+    "rolling_friction": "μ_r",
+    "relaxation_time": "τ_relax",
+    "adhesion": "σ_a",
+    "stiffness_exponent": "m",
+    "relative_humidity": "RH",
+    "water_content": "ω_c",
+    "hamaker": "A",
+    "z0": "z0",
 }
 # in shear the curve is γ against τ, its slope a shear modulus (compression.py's loading=shear)
-SHEAR_SYMBOLS = {"strain": "γ", "stress_Pa": "τ", "modulus_Pa": "G", "modulus_1pct_Pa": "G (0-1 %)", "peak_stress_Pa": "τ_peak",
-                 "residual_stress_Pa": "τ_residual"}
+SHEAR_SYMBOLS = {
+    "strain": "γ",
+    "stress_Pa": "τ",
+    "modulus_Pa": "G",
+    "modulus_1pct_Pa": "G (0-1 %)",
+    "peak_stress_Pa": "τ_peak",
+    "residual_stress_Pa": "τ_residual",
+}
 # units drawn in another unit than the stored SI one: (drawn unit, factor)
 PLOT_UNITS = {"Pa": ("kPa", 1e-3)}
 
@@ -60,7 +100,10 @@ def _loading(results) -> str | None:
 def _label(r, swept):
     if not swept:
         return f"case {r.id} (seed {r.seed})"
-    return ", ".join(f"{n}={r.params[n]:g}" if isinstance(r.params[n], float) else f"{n}={r.params[n]}" for n in swept) + f" (seed {r.seed})"
+    return (
+        ", ".join(f"{n}={r.params[n]:g}" if isinstance(r.params[n], float) else f"{n}={r.params[n]}" for n in swept)
+        + f" (seed {r.seed})"
+    )
 
 
 def plot_results(scenario, results, out: Path, swept: list[str]) -> list[Path]:
@@ -80,7 +123,14 @@ def plot_results(scenario, results, out: Path, swept: list[str]) -> list[Path]:
             s = r.series["stress_strain"]
             failed = r.status != "done"
             label = _label(r, swept) + (f", failed at {s['strain'][-1]:.3g}" if failed else "")
-            ax.plot(s["strain"], [v / 1e3 for v in s["stress_Pa"]], color=cmap(k / max(1, len(drawn) - 1)), lw=1.2, ls="--" if failed else "-", label=label)
+            ax.plot(
+                s["strain"],
+                [v / 1e3 for v in s["stress_Pa"]],
+                color=cmap(k / max(1, len(drawn) - 1)),
+                lw=1.2,
+                ls="--" if failed else "-",
+                label=label,
+            )
             if failed:
                 ax.plot(s["strain"][-1], s["stress_Pa"][-1] / 1e3, "x", color="C3")
         loading = _loading(drawn)

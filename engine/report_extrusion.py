@@ -42,7 +42,16 @@ SEED_TABLE = {
 
 FORCE_METRICS = tuple(f"{r}_force_N" for r in REGIONS)
 MU_METRICS = tuple(f"{r}_mu_c" for r in REGIONS)
-OTHER_METRICS = ("piston_force_mean_N", "piston_contact_fraction", "gravity_drained", "extrusion_rate_kg_per_s", "continuity_rate_kg_per_s", "extruded_mass_kg", "lost_mass_kg", "packing_fraction")
+OTHER_METRICS = (
+    "piston_force_mean_N",
+    "piston_contact_fraction",
+    "gravity_drained",
+    "extrusion_rate_kg_per_s",
+    "continuity_rate_kg_per_s",
+    "extruded_mass_kg",
+    "lost_mass_kg",
+    "packing_fraction",
+)
 
 
 def _key(r, swept):
@@ -66,7 +75,11 @@ def group_results(results, swept: list[str]) -> list[dict]:
         for m in FORCE_METRICS + MU_METRICS + OTHER_METRICS:
             v = np.array([float(x.metrics.get(m, np.nan)) for x in g["results"]], dtype=float)  # booleans count as 0/1
             v = v[np.isfinite(v)]
-            stats[m] = (float(v.mean()) if len(v) else math.nan, float(v.std(ddof=1)) if len(v) > 1 else math.nan, int(len(v)))
+            stats[m] = (
+                float(v.mean()) if len(v) else math.nan,
+                float(v.std(ddof=1)) if len(v) > 1 else math.nan,
+                int(len(v)),
+            )
         g["stats"] = stats
         g["label"] = _case_label(g["params"], swept)
     return list(groups.values())
@@ -98,7 +111,11 @@ def force_rows(groups) -> list[dict]:
     rows = []
     for g in groups:
         p = g["params"]
-        row = {"nozzle_diameter_um": p["nozzle_diameter"] * 1e6, "needle_length_mm": p["needle_length"] * 1e3, "seeds": len(g["results"])}
+        row = {
+            "nozzle_diameter_um": p["nozzle_diameter"] * 1e6,
+            "needle_length_mm": p["needle_length"] * 1e3,
+            "seeds": len(g["results"]),
+        }
         for r, m in zip(REGIONS, FORCE_METRICS):
             row[f"{r}_N"], row[f"{r}_std_N"], _ = g["stats"][m]
         for r, m in zip(REGIONS, MU_METRICS):
@@ -130,7 +147,11 @@ def percentage_rows(groups) -> list[dict]:
                     sd = 0.0
                 else:
                     rel = [(s / f) if f else math.nan, (ref_s / ref) if ref else math.nan]
-                    sd = 100.0 * abs(f / ref) * math.sqrt(sum(x * x for x in rel if math.isfinite(x))) if ref and all(math.isfinite(x) for x in rel) else math.nan
+                    sd = (
+                        100.0 * abs(f / ref) * math.sqrt(sum(x * x for x in rel if math.isfinite(x)))
+                        if ref and all(math.isfinite(x) for x in rel)
+                        else math.nan
+                    )
                 row[f"{r}_pct"], row[f"{r}_pct_std"] = pct, sd
             rows.append(row)
     return rows
@@ -167,23 +188,52 @@ def write_tables(groups, out: Path) -> list[Path]:
             w = csv.DictWriter(f, fieldnames=list(pct[0]))
             w.writeheader()
             w.writerows(pct)
-    md = ["# Mean contact force per region (N)", "", "Mean ± std over packing seeds, steady window (the last `steady_fraction` of the piston travel).", ""]
+    md = [
+        "# Mean contact force per region (N)",
+        "",
+        "Mean ± std over packing seeds, steady window (the last `steady_fraction` of the piston travel).",
+        "",
+    ]
     md.append("| d (µm) | L (mm) | seeds | entry | center | exit | substrate | piston (N) |")
     md.append("|---|---|---|---|---|---|---|---|")
     for row, g in zip(rows, groups):
         s = g["stats"]
-        md.append(f"| {row['nozzle_diameter_um']:.0f} | {row['needle_length_mm']:g} | {row['seeds']} | " + " | ".join(_fmt(*s[m][:2]) for m in FORCE_METRICS) + f" | {_fmt(*s['piston_force_mean_N'][:2])} |")
-    md += ["", "## Force-chain component ratio μ_c (seed eq 5.1)", "", "μ_c > 0: chains lean to the vertical (y), μ_c < 0: to the horizontal.", ""]
+        md.append(
+            f"| {row['nozzle_diameter_um']:.0f} | {row['needle_length_mm']:g} | {row['seeds']} | "
+            + " | ".join(_fmt(*s[m][:2]) for m in FORCE_METRICS)
+            + f" | {_fmt(*s['piston_force_mean_N'][:2])} |"
+        )
+    md += [
+        "",
+        "## Force-chain component ratio μ_c (seed eq 5.1)",
+        "",
+        "μ_c > 0: chains lean to the vertical (y), μ_c < 0: to the horizontal.",
+        "",
+    ]
     md.append("| d (µm) | L (mm) | entry | center | exit | substrate |")
     md.append("|---|---|---|---|---|---|")
     for row, g in zip(rows, groups):
-        md.append(f"| {row['nozzle_diameter_um']:.0f} | {row['needle_length_mm']:g} | " + " | ".join(_fmt(*g["stats"][m][:2], digits=2) for m in MU_METRICS) + " |")
+        md.append(
+            f"| {row['nozzle_diameter_um']:.0f} | {row['needle_length_mm']:g} | "
+            + " | ".join(_fmt(*g["stats"][m][:2], digits=2) for m in MU_METRICS)
+            + " |"
+        )
     md += ["", "## Percentage difference against the shortest needle's entry force (seed Tables 6, 8, 10, 12)", ""]
     md.append("| d (µm) | L (mm) | entry % | center % | exit % | substrate % |")
     md.append("|---|---|---|---|---|---|")
     for row in pct:
-        md.append(f"| {row['nozzle_diameter_um']:.0f} | {row['needle_length_mm']:g} | " + " | ".join(_fmt(row[f"{r}_pct"], row[f"{r}_pct_std"], digits=3) for r in REGIONS) + " |")
-    md += ["", "## Which differences exceed packing noise", "", "Entry force between needle lengths of one diameter; resolved = |Δ| > 2·sqrt(s₁²/n₁ + s₂²/n₂).", ""]
+        md.append(
+            f"| {row['nozzle_diameter_um']:.0f} | {row['needle_length_mm']:g} | "
+            + " | ".join(_fmt(row[f"{r}_pct"], row[f"{r}_pct_std"], digits=3) for r in REGIONS)
+            + " |"
+        )
+    md += [
+        "",
+        "## Which differences exceed packing noise",
+        "",
+        "Entry force between needle lengths of one diameter; resolved = |Δ| > 2·sqrt(s₁²/n₁ + s₂²/n₂).",
+        "",
+    ]
     md.append("| d (µm) | L₁ → L₂ (mm) | Δ entry (N) | resolved |")
     md.append("|---|---|---|---|")
     by_d: dict[float, list] = {}
@@ -193,7 +243,9 @@ def write_tables(groups, out: Path) -> list[Path]:
         gs = sorted(by_d[d], key=lambda g: g["params"]["needle_length"])
         for a, b in zip(gs, gs[1:]):
             sa, sb = a["stats"]["entry_force_N"], b["stats"]["entry_force_N"]
-            md.append(f"| {d * 1e6:.0f} | {a['params']['needle_length'] * 1e3:g} → {b['params']['needle_length'] * 1e3:g} | {sb[0] - sa[0]:.3g} | {_resolved(sa, sb)} |")
+            md.append(
+                f"| {d * 1e6:.0f} | {a['params']['needle_length'] * 1e3:g} → {b['params']['needle_length'] * 1e3:g} | {sb[0] - sa[0]:.3g} | {_resolved(sa, sb)} |"
+            )
     p_md = out / "force_table.md"
     p_md.write_text("\n".join(md) + "\n")
     return [p_csv, p_pct, p_md]
@@ -248,7 +300,9 @@ def write_seed_comparison(groups, out: Path) -> Path:
             mean, std, _ = g["stats"][m]
             ratio = mean / ref[k] if math.isfinite(mean) else math.nan
             op = ours_pct.get(f"{r}_pct", math.nan)
-            md.append(f"| {d_um} | {L_mm:g} | {r} | {ref[k]:.4g} | {_fmt(mean, std)} | {ratio:.3g} | {op:.3g} | {seed_pct[k]:.3g} |")
+            md.append(
+                f"| {d_um} | {L_mm:g} | {r} | {ref[k]:.4g} | {_fmt(mean, std)} | {ratio:.3g} | {op:.3g} | {seed_pct[k]:.3g} |"
+            )
     if not matched:
         md.append("| – | – | – | – | no case matches a seed geometry | – | – | – |")
     md += [
@@ -276,7 +330,9 @@ def write_seed_comparison(groups, out: Path) -> Path:
         s = g["stats"]
         e, c, x = (s[m][0] for m in FORCE_METRICS[:3])
         if all(math.isfinite(v) for v in (e, c, x)):
-            md.append(f"- {g['label']}: entry {'>' if e > max(c, x) else '≤'} max(center, exit) (seed: entry largest in {seed_top} of {len(SEED_TABLE)} cases)")
+            md.append(
+                f"- {g['label']}: entry {'>' if e > max(c, x) else '≤'} max(center, exit) (seed: entry largest in {seed_top} of {len(SEED_TABLE)} cases)"
+            )
     p = out / "seed_comparison.md"
     p.write_text("\n".join(md) + "\n")
     return p
@@ -316,7 +372,11 @@ def _outline(ax, p, scale=1e3):
             continue
         ax.plot([x0 * scale, x1 * scale], [y0 * scale, y1 * scale], color="k", lw=1.0)
     for (x0, y0, x1, y1), name in zip(sy.regions(), REGIONS):
-        ax.add_patch(__import__("matplotlib.patches", fromlist=["Rectangle"]).Rectangle((x0 * scale, y0 * scale), (x1 - x0) * scale, (y1 - y0) * scale, fill=False, ls="--", lw=0.8, color="C3"))
+        ax.add_patch(
+            __import__("matplotlib.patches", fromlist=["Rectangle"]).Rectangle(
+                (x0 * scale, y0 * scale), (x1 - x0) * scale, (y1 - y0) * scale, fill=False, ls="--", lw=0.8, color="C3"
+            )
+        )
         ax.text(x1 * scale, y1 * scale, name, fontsize=6, color="C3", va="bottom")
     return sy
 
@@ -352,12 +412,19 @@ def write_plots(groups, out: Path) -> list[Path]:
         for r in g["results"]:
             prof = r.series.get("force_profile")
             if prof:
-                ax.plot(np.array(prof["mean_force_N"], float) * 1e3, np.array(prof["y_m"], float) * 1e3, lw=1, label=f"seed {r.seed}")
+                ax.plot(
+                    np.array(prof["mean_force_N"], float) * 1e3,
+                    np.array(prof["y_m"], float) * 1e3,
+                    lw=1,
+                    label=f"seed {r.seed}",
+                )
         for (_x0, y0, _x1, y1), name, m in zip(sy.regions(), REGIONS, FORCE_METRICS):
             mean, std, _ = g["stats"][m]
             yc = 0.5 * (y0 + y1) * 1e3
             if math.isfinite(mean):
-                ax.errorbar([mean * 1e3], [yc], xerr=[[std * 1e3 if math.isfinite(std) else 0.0]], fmt="s", color="k", ms=4)
+                ax.errorbar(
+                    [mean * 1e3], [yc], xerr=[[std * 1e3 if math.isfinite(std) else 0.0]], fmt="s", color="k", ms=4
+                )
                 ax.annotate(name, (mean * 1e3, yc), fontsize=7, xytext=(4, 2), textcoords="offset points")
         for y in (0.0, sy.y_needle_top, sy.y_barrel_bottom, sy.y_substrate):
             ax.axhline(y * 1e3, color="0.7", lw=0.6)
@@ -391,7 +458,11 @@ def _summary_plot(groups, out, plt):
             mean = [g["stats"][m][0] * 1e3 for g in gs]
             std = [np.nan_to_num(g["stats"][m][1]) * 1e3 for g in gs]
             ax.errorbar(L, mean, yerr=std, marker="o", capsize=3, color=f"C{c}", label=f"d = {d * 1e6:.0f} µm")
-            seed = [(ll, SEED_TABLE[(round(d * 1e6), round(ll, 6))][k] * 1e3) for ll in L if (round(d * 1e6), round(ll, 6)) in SEED_TABLE]
+            seed = [
+                (ll, SEED_TABLE[(round(d * 1e6), round(ll, 6))][k] * 1e3)
+                for ll in L
+                if (round(d * 1e6), round(ll, 6)) in SEED_TABLE
+            ]
             if seed:
                 ax.plot(*zip(*seed), ls="--", marker="x", color=f"C{c}", alpha=0.6)
         ax.set_title(f"{r} (solid: ours ± std, dashed: seed)", fontsize=9)

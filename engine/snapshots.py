@@ -188,7 +188,21 @@ def animate(pvd: Path, out: Path, fps: int = 10) -> Path:
         d = 2 * m.point_data["radius_m"]
         for c in drawn:  # the discs change in number (trimmed, escaped): a new collection per frame
             c.remove()
-        drawn[:] = [ax.add_collection(EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=m.points[:, :2], offset_transform=ax.transData, array=m.point_data["contact_force_magnitude_sum_N"], cmap="viridis", norm=norm))]
+        drawn[:] = [
+            ax.add_collection(
+                EllipseCollection(
+                    d,
+                    d,
+                    np.zeros_like(d),
+                    units="xy",
+                    offsets=m.points[:, :2],
+                    offset_transform=ax.transData,
+                    array=m.point_data["contact_force_magnitude_sum_N"],
+                    cmap="viridis",
+                    norm=norm,
+                )
+            )
+        ]
         title.set_text(f"t = {t:.4g} s")
         return drawn + [title]
 

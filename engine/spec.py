@@ -103,11 +103,16 @@ class StudySpec(UnicodeBody):
     seeds: Annotated[StrictInt, Field(ge=1, le=1000)] = 1
     tags: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(default_factory=list)
     snapshots: Annotated[StrictInt, Field(ge=0, le=MAX_SNAPSHOT_EVERY)] = Field(
-        0, description="keep each case's particles as VTK files (a .pvd time series of .vtu files) every this many "
-        "curve samples [-], downloadable per case; 0: none. Compression and extrusion take them")
-    packings: dict[str, str] = Field(default_factory=dict, description="packing name → its CSV text (columns x,y,r "
-                                     "[m]); a case's `packing` parameter names one (or a file of the server's packing "
-                                     "folder, where the operator configured one); stored with the study")
+        0,
+        description="keep each case's particles as VTK files (a .pvd time series of .vtu files) every this many "
+        "curve samples [-], downloadable per case; 0: none. Compression and extrusion take them",
+    )
+    packings: dict[str, str] = Field(
+        default_factory=dict,
+        description="packing name → its CSV text (columns x,y,r "
+        "[m]); a case's `packing` parameter names one (or a file of the server's packing "
+        "folder, where the operator configured one); stored with the study",
+    )
 
 
 @dataclass
@@ -198,11 +203,16 @@ def expand(spec: StudySpec, scenario, max_cases: int) -> list[CaseSpec]:
     if overlap:
         raise SpecError.at(["sweep", overlap[0]], "also given in base; a parameter is either fixed or swept")
     if spec.snapshots and not getattr(scenario, "takes_snapshots", False):
-        raise SpecError.at(["snapshots"], f"scenario {spec.scenario} has no curve sample points to take snapshots at; "
-                           "compression and extrusion take them (use 0 here)")
+        raise SpecError.at(
+            ["snapshots"],
+            f"scenario {spec.scenario} has no curve sample points to take snapshots at; "
+            "compression and extrusion take them (use 0 here)",
+        )
     n = count_cases(spec)
     if n > max_cases:
-        raise SpecError.at(["sweep"], f"study has {n} cases (seeds included); the limit is {max_cases} (GELSWEEP_MAX_CASES)")
+        raise SpecError.at(
+            ["sweep"], f"study has {n} cases (seeds included); the limit is {max_cases} (GELSWEEP_MAX_CASES)"
+        )
     axes = {name: axis_values(name, raw) for name, raw in spec.sweep.items()}
     names = list(axes)
     if spec.combine == "zip" and names:
@@ -263,4 +273,6 @@ def load_spec_file(path) -> StudySpec:
     try:
         return StudySpec.model_validate(data)
     except ValidationError as e:
-        raise SpecError([{"loc": list(err["loc"]), "msg": err["msg"], "type": err["type"]} for err in e.errors()]) from None
+        raise SpecError(
+            [{"loc": list(err["loc"]), "msg": err["msg"], "type": err["type"]} for err in e.errors()]
+        ) from None

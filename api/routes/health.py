@@ -24,8 +24,9 @@ def store_state(engine) -> StoreState:
             conn.exec_driver_sql("select 1")
             if engine.dialect.name == "postgresql":
                 if conn.exec_driver_sql("show transaction_read_only").scalar() == "on":
-                    return StoreState(state="read-only", cause="the store is read-only (a standby, or "
-                                                                "default_transaction_read_only)")
+                    return StoreState(
+                        state="read-only", cause="the store is read-only (a standby, or default_transaction_read_only)"
+                    )
                 return StoreState(state="ok")
             if engine.dialect.name == "sqlite":
                 return _sqlite_write_probe(conn)
@@ -51,15 +52,22 @@ def _sqlite_write_probe(conn) -> StoreState:
         conn.exec_driver_sql(f"pragma busy_timeout={int(old)}")
 
 
-@router.get("/health", response_model=Health,
-            responses={503: {"model": Health, "description": "the store is unreachable or read-only (see store.cause)"}})
+@router.get(
+    "/health",
+    response_model=Health,
+    responses={503: {"model": Health, "description": "the store is unreachable or read-only (see store.cause)"}},
+)
 def health(request: Request):
     worker = getattr(request.app.state, "worker", None)
     db = request.app.state.db
     store = store_state(db.engine)
-    body = Health(status="ok" if store.state in ("ok", "busy") else "unavailable", engine_version=engine_version(),
-                  database=db.engine.url.get_backend_name(), store=store,
-                  worker=worker.stats.as_dict() if worker else None)
+    body = Health(
+        status="ok" if store.state in ("ok", "busy") else "unavailable",
+        engine_version=engine_version(),
+        database=db.engine.url.get_backend_name(),
+        store=store,
+        worker=worker.stats.as_dict() if worker else None,
+    )
     if body.status != "ok":
         return unavailable(store.cause or store.state, body.model_dump())
     return body

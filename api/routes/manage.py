@@ -17,8 +17,12 @@ from .studies import get_study_or_404
 router = APIRouter(prefix="/studies", tags=["studies"])
 
 
-@router.delete("/{study_id}", response_model=DeleteResult, summary="Delete Study",
-               responses={200: {"description": "the study, its cases, their results and snapshot files are deleted"}})
+@router.delete(
+    "/{study_id}",
+    response_model=DeleteResult,
+    summary="Delete Study",
+    responses={200: {"description": "the study, its cases, their results and snapshot files are deleted"}},
+)
 def delete(study_id: str, session: SessionDep, settings: SettingsDep):
     study = get_study_or_404(session, study_id)
     n = delete_study(session, study)
@@ -26,8 +30,12 @@ def delete(study_id: str, session: SessionDep, settings: SettingsDep):
     return DeleteResult(id=study_id, deleted_cases=n)
 
 
-@router.post("/{study_id}/rerun", response_model=RerunResult, summary="Rerun Failed Cases",
-             responses={200: {"description": "the study's failed cases are queued again (none: requeued 0)"}})
+@router.post(
+    "/{study_id}/rerun",
+    response_model=RerunResult,
+    summary="Rerun Failed Cases",
+    responses={200: {"description": "the study's failed cases are queued again (none: requeued 0)"}},
+)
 def rerun(study_id: str, session: SessionDep):
     study = get_study_or_404(session, study_id)
     n = rerun_failed(session, study)

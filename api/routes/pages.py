@@ -75,9 +75,17 @@ def _scenario(registry, name):
 async def index(request: Request, session: SessionDep, error: str | None = None):
     studies = session.scalars(select(Study).order_by(Study.created_at.desc()).limit(50))
     diagnoses = session.scalars(select(Diagnosis).order_by(Diagnosis.created_at.desc()).limit(20))
-    return templates.TemplateResponse(request, "index.html", {
-        "studies": [summary(s) for s in studies], "diagnoses": [diagnosis_summary(d) for d in diagnoses],
-        "demo": DEMO_SPEC, "demo_summary": DEMO_SUMMARY, "error": error})
+    return templates.TemplateResponse(
+        request,
+        "index.html",
+        {
+            "studies": [summary(s) for s in studies],
+            "diagnoses": [diagnosis_summary(d) for d in diagnoses],
+            "demo": DEMO_SPEC,
+            "demo_summary": DEMO_SUMMARY,
+            "error": error,
+        },
+    )
 
 
 @router.post("/ui/demo", response_class=RedirectResponse, status_code=303)
@@ -119,8 +127,14 @@ def _progress_event(session, study_id: str) -> dict:
     if study is None:
         return {"id": study_id, "status": "deleted"}
     info = study_public(session, study)
-    return {"id": study.id, "status": info.status, "counts": info.counts, "progress": info.progress, "eta_s": info.eta_s,
-            "finished": sum(info.counts[k] for k in ("done", "failed", "cancelled"))}
+    return {
+        "id": study.id,
+        "status": info.status,
+        "counts": info.counts,
+        "progress": info.progress,
+        "eta_s": info.eta_s,
+        "finished": sum(info.counts[k] for k in ("done", "failed", "cancelled")),
+    }
 
 
 @router.get("/ui/studies/{study_id}/events")
@@ -149,8 +163,9 @@ async def study_events(study_id: str, request: Request, session: SessionDep, set
                 return
             await asyncio.sleep(poll)
 
-    return StreamingResponse(stream(), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+    return StreamingResponse(
+        stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
+    )
 
 
 def _units(registry, scenario_name: str) -> dict[str, str]:
@@ -165,9 +180,12 @@ async def study_metrics_data(study_id: str, session: SessionDep, registry: Regis
     cases = study_cases(session, study, status="done")
     x = study.swept[0] if study.swept else None
     names = plots.plot_metrics(study.scenario, compare.numeric_metrics(cases))
-    return {"x": x or "case index", "x_unit": _units(registry, study.scenario).get(x, "-") if x else "-",
-            "seeds": study.spec.get("seeds", 1),
-            "metrics": [{"name": m, "unit": unit_of(m), "lines": compare.metric_lines(study, cases, m, x)} for m in names]}
+    return {
+        "x": x or "case index",
+        "x_unit": _units(registry, study.scenario).get(x, "-") if x else "-",
+        "seeds": study.spec.get("seeds", 1),
+        "metrics": [{"name": m, "unit": unit_of(m), "lines": compare.metric_lines(study, cases, m, x)} for m in names],
+    }
 
 
 COMPARE_STUDIES = 200  # studies offered on the comparison page (newest first)
@@ -200,13 +218,24 @@ def _chosen(session, ids: list[str]) -> list[Study]:
 
 
 @router.get("/ui/compare", response_class=HTMLResponse)
-async def compare_page(request: Request, session: SessionDep, registry: RegistryDep,
-                       study: list[str] = Query(default=[]), metric: str | None = None, param: str | None = None):
+async def compare_page(
+    request: Request,
+    session: SessionDep,
+    registry: RegistryDep,
+    study: list[str] = Query(default=[]),
+    metric: str | None = None,
+    param: str | None = None,
+):
     """Several studies' metric against a parameter on one plot, each with its seed band, and their cases' table."""
     chosen = _chosen(session, study)
     metrics, params = _compare_choices(session, chosen)
-    metric = metric if metric in metrics else next(
-        (m for st in chosen for m in plots.plot_metrics(st.scenario, metrics)), metrics[0] if metrics else None)
+    metric = (
+        metric
+        if metric in metrics
+        else next(
+            (m for st in chosen for m in plots.plot_metrics(st.scenario, metrics)), metrics[0] if metrics else None
+        )
+    )
     param = param if param in params else (params[0] if params else None)
     rows = []
     for st in chosen:
@@ -217,25 +246,56 @@ async def compare_page(request: Request, session: SessionDep, registry: Registry
     units = {}
     for st in chosen:
         units.update(_units(registry, st.scenario))
-    return templates.TemplateResponse(request, "compare.html", {
-        "offered": [summary(s) for s in offered], "chosen": [s.id for s in chosen], "metrics": metrics,
-        "params": params, "metric": metric, "param": param, "rows": rows[:PAGE_ROWS * 4],
-        "hidden": max(0, len(rows) - PAGE_ROWS * 4), "param_unit": units.get(param, "-") if param else "-",
-        "metric_unit": unit_of(metric or ""), "running": False})
+    return templates.TemplateResponse(
+        request,
+        "compare.html",
+        {
+            "offered": [summary(s) for s in offered],
+            "chosen": [s.id for s in chosen],
+            "metrics": metrics,
+            "params": params,
+            "metric": metric,
+            "param": param,
+            "rows": rows[: PAGE_ROWS * 4],
+            "hidden": max(0, len(rows) - PAGE_ROWS * 4),
+            "param_unit": units.get(param, "-") if param else "-",
+            "metric_unit": unit_of(metric or ""),
+            "running": False,
+        },
+    )
 
 
 @router.get("/ui/compare/data.json")
-async def compare_data(session: SessionDep, registry: RegistryDep, study: list[str] = Query(default=[]),
-                       metric: str = Query(..., min_length=1), param: str | None = None):
+async def compare_data(
+    session: SessionDep,
+    registry: RegistryDep,
+    study: list[str] = Query(default=[]),
+    metric: str = Query(..., min_length=1),
+    param: str | None = None,
+):
     """The comparison plot's data: per study, its lines of ``metric`` against ``param`` with the seed spread."""
     chosen = _chosen(session, study)
     units = {}
     for st in chosen:
         units.update(_units(registry, st.scenario))
-    out = [{"id": st.id, "name": st.name or st.id, "seeds": st.spec.get("seeds", 1),
-            "lines": compare.metric_lines(st, study_cases(session, st, status="done"), metric, param)} for st in chosen]
-    return JSONResponse({"metric": metric, "unit": unit_of(metric), "param": param or "case index",
-                         "param_unit": units.get(param, "-") if param else "-", "studies": out})
+    out = [
+        {
+            "id": st.id,
+            "name": st.name or st.id,
+            "seeds": st.spec.get("seeds", 1),
+            "lines": compare.metric_lines(st, study_cases(session, st, status="done"), metric, param),
+        }
+        for st in chosen
+    ]
+    return JSONResponse(
+        {
+            "metric": metric,
+            "unit": unit_of(metric),
+            "param": param or "case index",
+            "param_unit": units.get(param, "-") if param else "-",
+            "studies": out,
+        }
+    )
 
 
 def _view(session, registry, study: Study):
@@ -257,8 +317,11 @@ def failures(session, study: Study) -> list[tuple[str, int, str]]:
     from sqlalchemy import func
 
     rows = session.execute(
-        select(Case.error, func.count(), func.min(Case.id)).where(Case.study_id == study.id, Case.status == "failed")
-        .group_by(Case.error).order_by(func.count().desc(), func.min(Case.id)).limit(FAILURES_SHOWN)
+        select(Case.error, func.count(), func.min(Case.id))
+        .where(Case.study_id == study.id, Case.status == "failed")
+        .group_by(Case.error)
+        .order_by(func.count().desc(), func.min(Case.id))
+        .limit(FAILURES_SHOWN)
     ).all()
     return [(error or "no reason recorded", n, first) for error, n, first in rows]
 
@@ -290,10 +353,21 @@ async def study_page(study_id: str, request: Request, session: SessionDep, regis
     scenario, table, shown = _view(session, registry, study)
     series = list(getattr(scenario, "series_columns", {}) or {})
     finished = sum(info.counts[s] for s in ("done", "failed", "cancelled"))
-    return templates.TemplateResponse(request, "study.html", {
-        "s": info, "rows": table.rows[:PAGE_ROWS], "hidden": max(0, len(table.rows) - PAGE_ROWS),
-        "columns": shown, "version": finished, "series": series, "failures": failures(session, study),
-        "running": info.status in ("queued", "running"), "live": True})
+    return templates.TemplateResponse(
+        request,
+        "study.html",
+        {
+            "s": info,
+            "rows": table.rows[:PAGE_ROWS],
+            "hidden": max(0, len(table.rows) - PAGE_ROWS),
+            "columns": shown,
+            "version": finished,
+            "series": series,
+            "failures": failures(session, study),
+            "running": info.status in ("queued", "running"),
+            "live": True,
+        },
+    )
 
 
 def _curve_axes(scenario, study: Study, session):
@@ -332,13 +406,34 @@ def study_curves(study_id: str, session: SessionDep, registry: RegistryDep, v: i
         # every case with a curve: a compression case that failed while loading keeps its curve to the failure
         cases = study_cases(session, study, with_series=True)
         many = study.spec.get("seeds", 1) > 1
-        curves = [(_legend(c, study.swept, many) + (" (failed)" if c.status == "failed" else ""), c.result.series[series], c.status == "failed")
-                  for c in cases if c.result and series and (c.result.series or {}).get(series)]
+        curves = [
+            (
+                _legend(c, study.swept, many) + (" (failed)" if c.status == "failed" else ""),
+                c.result.series[series],
+                c.status == "failed",
+            )
+            for c in cases
+            if c.result and series and (c.result.series or {}).get(series)
+        ]
         counts = {k: sum(c.status == k for c in cases) for k in ("done", "failed", "cancelled", "queued", "running")}
-        return plots.curves_svg(curves, x or "x", y or "y", unit_of(x or ""), unit_of(y or ""), series or "no series",
-                                loading=_study_loading(study), empty=_empty_text(counts, study.status))
+        return plots.curves_svg(
+            curves,
+            x or "x",
+            y or "y",
+            unit_of(x or ""),
+            unit_of(y or ""),
+            series or "no series",
+            loading=_study_loading(study),
+            empty=_empty_text(counts, study.status),
+        )
 
-    key = (study.id, "curves", _count(session, study, "done", "failed"), _count(session, study, "cancelled"), study.status)
+    key = (
+        study.id,
+        "curves",
+        _count(session, study, "done", "failed"),
+        _count(session, study, "cancelled"),
+        study.status,
+    )
     return Response(_cache.get(key, render), media_type=SVG)
 
 
@@ -370,10 +465,22 @@ def study_metrics(study_id: str, session: SessionDep, registry: RegistryDep, v: 
                     points[m].setdefault(group, []).append((float(xv), float(val)))
         counts = {k: _count(session, study, k) for k in ("done", "failed", "cancelled")}
         empty = _empty_text(counts, study.status).replace("no curves", "no results")
-        return plots.metrics_svg(points, x or "case index", x_unit, {m: unit_of(m) for m in names},
-                                 loading=_study_loading(study), empty=empty)
+        return plots.metrics_svg(
+            points,
+            x or "case index",
+            x_unit,
+            {m: unit_of(m) for m in names},
+            loading=_study_loading(study),
+            empty=empty,
+        )
 
-    key = (study.id, "metrics", _count(session, study, "done"), _count(session, study, "failed", "cancelled"), study.status)
+    key = (
+        study.id,
+        "metrics",
+        _count(session, study, "done"),
+        _count(session, study, "failed", "cancelled"),
+        study.status,
+    )
     return Response(_cache.get(key, render), media_type=SVG)
 
 
@@ -385,8 +492,7 @@ def _count(session, study, *statuses: str) -> int:
 
 
 @router.get("/ui/cases/{case_id}", response_class=HTMLResponse)
-async def case_page(case_id: str, request: Request, session: SessionDep, registry: RegistryDep,
-                    settings: SettingsDep):
+async def case_page(case_id: str, request: Request, session: SessionDep, registry: RegistryDep, settings: SettingsDep):
     c = session.get(Case, case_id)
     if c is None:
         raise HTTPException(404, f"no case {case_id!r}")
@@ -402,9 +508,18 @@ async def case_page(case_id: str, request: Request, session: SessionDep, registr
     params = [(k, v, units.get(k, "")) for k, v in c.params.items()]
     metrics = [(k, v, unit_of(k)) for k, v in (c.result.metrics if c.result else {}).items()]
     series = list((c.result.series if c.result else {}) or {})
-    return templates.TemplateResponse(request, "case.html", {
-        "c": c, "params": params, "metrics": metrics, "series": series, "snapshots": snapshots,
-        "running": c.status in ("queued", "running")})
+    return templates.TemplateResponse(
+        request,
+        "case.html",
+        {
+            "c": c,
+            "params": params,
+            "metrics": metrics,
+            "series": series,
+            "snapshots": snapshots,
+            "running": c.status in ("queued", "running"),
+        },
+    )
 
 
 @router.get("/ui/cases/{case_id}/{series}.svg", response_class=Response)
@@ -415,8 +530,10 @@ def case_plot(case_id: str, series: str, session: SessionDep):
         raise HTTPException(404, f"no series {series!r} for case {case_id!r}")
     x, y = list(s)[:2]
     loading = "shear" if c.params.get("loading") == "shear" else None
-    return Response(plots.curves_svg([(c.id, s, c.status == "failed")], x, y, unit_of(x), unit_of(y), series, loading=loading),
-                    media_type=SVG)
+    return Response(
+        plots.curves_svg([(c.id, s, c.status == "failed")], x, y, unit_of(x), unit_of(y), series, loading=loading),
+        media_type=SVG,
+    )
 
 
 @router.get("/ui/diagnoses/{diagnosis_id}", response_class=HTMLResponse)
@@ -426,11 +543,24 @@ async def diagnosis_page(diagnosis_id: str, request: Request, session: SessionDe
     candidates = [c for c in (r.get("candidates") or []) if isinstance(c, dict)]
     patterns = [p for p in (r.get("patterns") or []) if isinstance(p, dict)]
     scalars = [(k, r.get(k), unit_of(k)) for k in ("baseline_error", "extended_error", "heldout_gain") if k in r]
-    parameters = [(k, v, unit_of(k)) for k, v in (r.get("parameters") or {}).items()] if isinstance(
-        r.get("parameters"), dict) else []
-    return templates.TemplateResponse(request, "diagnosis.html", {
-        "d": d, "candidates": candidates, "patterns": patterns, "scalars": scalars, "parameters": parameters,
-        "has_curves": bool(r.get("curves")), "running": d.status in ("queued", "running")})
+    parameters = (
+        [(k, v, unit_of(k)) for k, v in (r.get("parameters") or {}).items()]
+        if isinstance(r.get("parameters"), dict)
+        else []
+    )
+    return templates.TemplateResponse(
+        request,
+        "diagnosis.html",
+        {
+            "d": d,
+            "candidates": candidates,
+            "patterns": patterns,
+            "scalars": scalars,
+            "parameters": parameters,
+            "has_curves": bool(r.get("curves")),
+            "running": d.status in ("queued", "running"),
+        },
+    )
 
 
 @router.get("/ui/diagnoses/{diagnosis_id}/curves.svg", response_class=Response)
@@ -447,8 +577,12 @@ def diagnosis_curves(diagnosis_id: str, session: SessionDep):
                 ys = c.get(col)
                 if isinstance(ys, list) and any(y is not None for y in ys):
                     pts = [(x, y) for x, y in zip(c["strain"], ys) if x is not None and y is not None]
-                    lines.append((f"{c.get('test_id', '?')} {what}", {"strain": [x for x, _ in pts],
-                                                                      "stress_Pa": [y for _, y in pts]}))
+                    lines.append(
+                        (
+                            f"{c.get('test_id', '?')} {what}",
+                            {"strain": [x for x, _ in pts], "stress_Pa": [y for _, y in pts]},
+                        )
+                    )
         return plots.curves_svg(lines, "strain", "stress_Pa", "-", "Pa", "measured and model curves")
 
     return Response(_cache.get((d.id, "diagnosis-curves", str(d.finished_at)), render), media_type=SVG)

@@ -10,8 +10,12 @@ router = APIRouter(prefix="/scenarios", tags=["scenarios"])
 
 
 def scenario_public(s) -> ScenarioPublic:
-    return ScenarioPublic(name=s.name, description=s.description, params=[p.describe() for p in s.params],
-                          series_columns={k: list(v) for k, v in (s.series_columns or {}).items()})
+    return ScenarioPublic(
+        name=s.name,
+        description=s.description,
+        params=[p.describe() for p in s.params],
+        series_columns={k: list(v) for k, v in (s.series_columns or {}).items()},
+    )
 
 
 @router.get("", response_model=list[ScenarioPublic])

@@ -53,9 +53,15 @@ def validated_cases(spec: StudySpec, registry, settings):
     return scenario, cases
 
 
-@router.post("", status_code=202, response_model=StudyCreated,
-             responses={422: {"description": "invalid spec: detail[].loc names the field, msg the reason"}})
-def submit_study(spec: StudySpec, response: Response, session: SessionDep, registry: RegistryDep, settings: SettingsDep):
+@router.post(
+    "",
+    status_code=202,
+    response_model=StudyCreated,
+    responses={422: {"description": "invalid spec: detail[].loc names the field, msg the reason"}},
+)
+def submit_study(
+    spec: StudySpec, response: Response, session: SessionDep, registry: RegistryDep, settings: SettingsDep
+):
     try:
         scenario, cases = validated_cases(spec, registry, settings)
     except SpecError as exc:
@@ -66,8 +72,15 @@ def submit_study(spec: StudySpec, response: Response, session: SessionDep, regis
 
 
 @router.get("", response_model=StudiesPublic)
-async def list_studies(session: SessionDep, settings: SettingsDep, status: str | None = None, scenario: str | None = None,
-                 tag: str | None = None, skip: int = Query(0, ge=0, le=MAX_SKIP), limit: int | None = Query(None, ge=1, le=1000)):
+async def list_studies(
+    session: SessionDep,
+    settings: SettingsDep,
+    status: str | None = None,
+    scenario: str | None = None,
+    tag: str | None = None,
+    skip: int = Query(0, ge=0, le=MAX_SKIP),
+    limit: int | None = Query(None, ge=1, le=1000),
+):
     q = select(Study)
     if status:
         q = q.where(Study.status == status)
@@ -76,13 +89,23 @@ async def list_studies(session: SessionDep, settings: SettingsDep, status: str |
     if tag:
         q = q.where(Study.id.in_(select(StudyTag.study_id).where(StudyTag.tag == tag)))
     count = session.scalar(select(func.count()).select_from(q.subquery()))
-    rows = session.scalars(q.order_by(Study.created_at.desc(), Study.id).offset(skip).limit(limit or settings.page_size))
+    rows = session.scalars(
+        q.order_by(Study.created_at.desc(), Study.id).offset(skip).limit(limit or settings.page_size)
+    )
     return StudiesPublic(data=[summary(s) for s in rows], count=count)
 
 
 def summary(s: Study) -> StudySummary:
-    return StudySummary(id=s.id, name=s.name, scenario=s.scenario, status=s.status, case_count=s.case_count,
-                        tags=s.tag_names, created_at=s.created_at, finished_at=s.finished_at)
+    return StudySummary(
+        id=s.id,
+        name=s.name,
+        scenario=s.scenario,
+        status=s.status,
+        case_count=s.case_count,
+        tags=s.tag_names,
+        created_at=s.created_at,
+        finished_at=s.finished_at,
+    )
 
 
 def get_study_or_404(session, study_id: str) -> Study:
@@ -95,8 +118,15 @@ def get_study_or_404(session, study_id: str) -> Study:
 def study_public(session, study: Study) -> StudyPublic:
     counts = case_counts(session, study.id)
     progress, eta = progress_and_eta(session, study, counts)
-    return StudyPublic(**summary(study).model_dump(), swept=study.swept, engine_version=study.engine_version,
-                       counts=counts, progress=progress, eta_s=eta, spec=study.spec)
+    return StudyPublic(
+        **summary(study).model_dump(),
+        swept=study.swept,
+        engine_version=study.engine_version,
+        counts=counts,
+        progress=progress,
+        eta_s=eta,
+        spec=study.spec,
+    )
 
 
 @router.get("/{study_id}", response_model=StudyPublic)
@@ -113,8 +143,14 @@ def cancel(study_id: str, session: SessionDep):
 
 
 @router.get("/{study_id}/cases", response_model=CasesPublic)
-async def list_cases(study_id: str, session: SessionDep, settings: SettingsDep, status: str | None = None,
-               skip: int = Query(0, ge=0, le=MAX_SKIP), limit: int | None = Query(None, ge=1, le=1000)):
+async def list_cases(
+    study_id: str,
+    session: SessionDep,
+    settings: SettingsDep,
+    status: str | None = None,
+    skip: int = Query(0, ge=0, le=MAX_SKIP),
+    limit: int | None = Query(None, ge=1, le=1000),
+):
     get_study_or_404(session, study_id)
     q = select(Case).where(Case.study_id == study_id)
     if status:
@@ -124,11 +160,23 @@ async def list_cases(study_id: str, session: SessionDep, settings: SettingsDep, 
     return CasesPublic(data=[CaseSummary.model_validate(c) for c in rows], count=count)
 
 
-@router.get("/{study_id}/results", response_model=Table,
-            responses={200: {"content": {"text/csv": {}, "application/vnd.apache.parquet": {}},
-                             "description": "JSON table, or CSV with format=csv, Parquet with format=parquet"}})
-async def results(study_id: str, session: SessionDep, registry: RegistryDep,
-            format: Literal["json", "csv", "parquet"] = "json", table: str | None = None):
+@router.get(
+    "/{study_id}/results",
+    response_model=Table,
+    responses={
+        200: {
+            "content": {"text/csv": {}, "application/vnd.apache.parquet": {}},
+            "description": "JSON table, or CSV with format=csv, Parquet with format=parquet",
+        }
+    },
+)
+async def results(
+    study_id: str,
+    session: SessionDep,
+    registry: RegistryDep,
+    format: Literal["json", "csv", "parquet"] = "json",
+    table: str | None = None,
+):
     study = get_study_or_404(session, study_id)
     try:
         scenario = registry.get(study.scenario)
@@ -144,8 +192,9 @@ async def results(study_id: str, session: SessionDep, registry: RegistryDep,
     if format == "csv":
         # header values are latin-1: a table name such as "\u0100" raised UnicodeEncodeError (a 500)
         name = re.sub(r"[^A-Za-z0-9._-]", "_", f"{study.id}-{out.table}.csv")
-        return PlainTextResponse(to_csv(out), media_type="text/csv",
-                                 headers={"Content-Disposition": f'attachment; filename="{name}"'})
+        return PlainTextResponse(
+            to_csv(out), media_type="text/csv", headers={"Content-Disposition": f'attachment; filename="{name}"'}
+        )
     if format == "parquet":
         from ..frames import to_parquet
 
@@ -154,6 +203,9 @@ async def results(study_id: str, session: SessionDep, registry: RegistryDep,
         except ImportError as e:
             raise HTTPException(501, str(e)) from None
         name = re.sub(r"[^A-Za-z0-9._-]", "_", f"{study.id}-{out.table}.parquet")
-        return Response(body, media_type="application/vnd.apache.parquet",
-                        headers={"Content-Disposition": f'attachment; filename="{name}"'})
+        return Response(
+            body,
+            media_type="application/vnd.apache.parquet",
+            headers={"Content-Disposition": f'attachment; filename="{name}"'},
+        )
     return out

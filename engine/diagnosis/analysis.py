@@ -262,7 +262,12 @@ class _Calibration:
         n_explore = max(1, self.n // 4)
         n_local = self.n - 1 - n_explore
         centres = U[self.rng.choice(len(U), size=n_local, p=w)]
-        new = np.vstack([centres + self.rng.multivariate_normal(np.zeros(self.d), 0.5 * cov, size=n_local), _lhs(self.rng, n_explore, self.d)])
+        new = np.vstack(
+            [
+                centres + self.rng.multivariate_normal(np.zeros(self.d), 0.5 * cov, size=n_local),
+                _lhs(self.rng, n_explore, self.d),
+            ]
+        )
         best = U[int(np.argmin(E))]
         guess = self._surrogate_minimum(U, E)
         if guess is None:
@@ -328,7 +333,12 @@ class _Calibration:
                 lv = np.log(vals)
                 m = float(w @ lv)
                 s = math.sqrt(max(float(w @ (lv - m) ** 2), 0.0))
-                unc[dim.name] = {"mean": math.exp(m), "low": math.exp(m - s), "high": math.exp(m + s), "relative_std": math.expm1(s)}
+                unc[dim.name] = {
+                    "mean": math.exp(m),
+                    "low": math.exp(m - s),
+                    "high": math.exp(m + s),
+                    "relative_std": math.expm1(s),
+                }
             else:
                 m = float(w @ vals)
                 s = math.sqrt(max(float(w @ (vals - m) ** 2), 0.0))
@@ -391,21 +401,40 @@ def _patterns(tests: list[_Test], base_curves: list[np.ndarray | None]) -> list[
         ups = [t for t in trends if t[1] > 0.05]
         downs = [t for t in trends if t[1] < -0.05]
         text = ", ".join(f"{i}: {v:+.1%}" for i, v in trends)
-        out.append({"name": "stiffening_at_large_strain", "detected": len(ups) > len(trends) / 2,
-                    "evidence": f"measured minus baseline over the upper half of the strain range changes by (per test, of the RMS stress) {text}"})
-        out.append({"name": "softening_at_large_strain", "detected": len(downs) > len(trends) / 2,
-                    "evidence": f"same trend, read the other way: {text}"})
+        out.append(
+            {
+                "name": "stiffening_at_large_strain",
+                "detected": len(ups) > len(trends) / 2,
+                "evidence": f"measured minus baseline over the upper half of the strain range changes by (per test, of the RMS stress) {text}",
+            }
+        )
+        out.append(
+            {
+                "name": "softening_at_large_strain",
+                "detected": len(downs) > len(trends) / 2,
+                "evidence": f"same trend, read the other way: {text}",
+            }
+        )
     # rate dependence: mean residual per test against log strain rate
     rates = np.array([x.rate for x in tests])
     means = np.array([np.mean(r) if r is not None else np.nan for r in rel])
     ok = np.isfinite(rates) & np.isfinite(means) & (rates > 0)
     if ok.sum() >= 2 and len(set(np.round(np.log10(rates[ok]), 3))) >= 2:
         lr = np.log10(rates[ok])
-        c = float(np.corrcoef(lr, means[ok])[0, 1]) if ok.sum() > 2 else float(np.sign((means[ok][1] - means[ok][0]) * (lr[1] - lr[0])))
+        c = (
+            float(np.corrcoef(lr, means[ok])[0, 1])
+            if ok.sum() > 2
+            else float(np.sign((means[ok][1] - means[ok][0]) * (lr[1] - lr[0])))
+        )
         spread = float(means[ok].max() - means[ok].min())
         detail = ", ".join(f"{x.test.id} ({x.rate:.3g}/s): {mm:+.1%}" for x, mm, o in zip(tests, means, ok) if o)
-        out.append({"name": "rate_dependence_between_tests", "detected": abs(c) >= 0.8 and spread >= 0.05,
-                    "evidence": f"mean residual per test {detail}; correlation with log rate {c:+.2f}, spread {spread:.1%}"})
+        out.append(
+            {
+                "name": "rate_dependence_between_tests",
+                "detected": abs(c) >= 0.8 and spread >= 0.05,
+                "evidence": f"mean residual per test {detail}; correlation with log rate {c:+.2f}, spread {spread:.1%}",
+            }
+        )
     # toe: measured softer than the model at the start of loading
     toes = []
     for x, r in zip(tests, rel):
@@ -416,8 +445,14 @@ def _patterns(tests: list[_Test], base_curves: list[np.ndarray | None]) -> list[
         if first.sum() >= 2:
             toes.append((x.test.id, float(np.mean(r[first]))))
     if toes:
-        out.append({"name": "toe_region", "detected": all(v < -0.05 for _, v in toes),
-                    "evidence": "mean residual over the first 15 % of strain: " + ", ".join(f"{i}: {v:+.1%}" for i, v in toes)})
+        out.append(
+            {
+                "name": "toe_region",
+                "detected": all(v < -0.05 for _, v in toes),
+                "evidence": "mean residual over the first 15 % of strain: "
+                + ", ".join(f"{i}: {v:+.1%}" for i, v in toes),
+            }
+        )
     # softening after a peak
     soft = []
     for x, sim in zip(tests, base_curves):
@@ -428,13 +463,25 @@ def _patterns(tests: list[_Test], base_curves: list[np.ndarray | None]) -> list[
             sdrop = float((sim[k] - sim[-1]) / sim[k]) if sim is not None and sim[k] > 0 else float("nan")
             soft.append((x.test.id, drop, sdrop))
     if soft:
-        out.append({"name": "softening_after_peak", "detected": any(d > 0.05 and not (sd >= 0.5 * d) for _, d, sd in soft),
-                    "evidence": "; ".join(f"{i}: measured drops {d:.1%} after its peak, baseline {sd:.1%}" for i, d, sd in soft)})
+        out.append(
+            {
+                "name": "softening_after_peak",
+                "detected": any(d > 0.05 and not (sd >= 0.5 * d) for _, d, sd in soft),
+                "evidence": "; ".join(
+                    f"{i}: measured drops {d:.1%} after its peak, baseline {sd:.1%}" for i, d, sd in soft
+                ),
+            }
+        )
     # level: the baseline cannot match the overall stress level
     allr = np.concatenate([r for r in rel if r is not None]) if any(r is not None for r in rel) else np.zeros(0)
     if len(allr):
-        out.append({"name": "level_offset", "detected": abs(float(allr.mean())) > 0.05,
-                    "evidence": f"mean residual over all points {float(allr.mean()):+.1%} of the RMS stress"})
+        out.append(
+            {
+                "name": "level_offset",
+                "detected": abs(float(allr.mean())) > 0.05,
+                "evidence": f"mean residual over all points {float(allr.mean()):+.1%} of the RMS stress",
+            }
+        )
     return out
 
 
@@ -446,8 +493,14 @@ def _unloading_patterns(ms: MeasuredSet) -> list[dict]:
             load_e, load_s = t.strain[~unload], t.stress[~unload]
             ue, us = t.strain[unload], t.stress[unload]
             below = float(np.mean(np.interp(ue, load_e, load_s) - us)) / (float(np.sqrt(np.mean(load_s**2))) or 1.0)
-            out.append({"name": "hysteresis_on_unloading", "detected": below > 0.05, "test": t.id,
-                        "evidence": f"test {t.id}: unloading runs {below:.1%} (of the RMS stress) below loading; the compression scenario simulates loading only, so no candidate here can address it"})
+            out.append(
+                {
+                    "name": "hysteresis_on_unloading",
+                    "detected": below > 0.05,
+                    "test": t.id,
+                    "evidence": f"test {t.id}: unloading runs {below:.1%} (of the RMS stress) below loading; the compression scenario simulates loading only, so no candidate here can address it",
+                }
+            )
     return out
 
 
@@ -520,7 +573,13 @@ def _curves_from(runs: list, k: int, tests: list[_Test], n_seeds: int) -> tuple[
     return curves, spreads, k
 
 
-def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate: Simulate | None = None) -> dict:
+def run_diagnosis(
+    measured: MeasuredSet,
+    options: DiagnosisOptions,
+    device: str = "cpu",
+    progress=None,
+    simulate: Simulate | None = None,
+) -> dict:
     """The whole analysis; returns diagnosis.json's content (see the module docstring)."""
     t_start = time.perf_counter()
     options.check()
@@ -537,8 +596,13 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     from .. import scenarios
 
     base_params = scenarios.get(options.scenario).validate(dict(options.fixed))  # with the scenario's defaults
-    models = [Model("baseline", "the model as given", baseline_dims)] + [candidate_space(n, baseline_dims, base_params, scale) for n in names]
-    cals = [_Calibration(m, options.samples, np.random.default_rng([options.seed_offset, zlib.crc32(m.name.encode())])) for m in models]
+    models = [Model("baseline", "the model as given", baseline_dims)] + [
+        candidate_space(n, baseline_dims, base_params, scale) for n in names
+    ]
+    cals = [
+        _Calibration(m, options.samples, np.random.default_rng([options.seed_offset, zlib.crc32(m.name.encode())]))
+        for m in models
+    ]
     seeds = [options.seed_offset + q for q in range(options.seeds)]
     n_sims = 0
     # common packings: made once per (test, seed) at the middle of the calibration box, so
@@ -552,8 +616,10 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
             return sim.make_packings([dict(x.params, **ref) for x in tests], which, tmp.name)
         except RuntimeError as e:
             at = ", ".join(f"{k} = {v:.4g}" for k, v in ref.items())
-            raise RuntimeError(f"{e}; the common packings are made at the middle of the calibration box ({at}): "
-                               "narrow the box to values that can carry the specimen's weight") from e
+            raise RuntimeError(
+                f"{e}; the common packings are made at the middle of the calibration box ({at}): "
+                "narrow the box to values that can carry the specimen's weight"
+            ) from e
 
     if hasattr(sim, "make_packings"):
         packings = common_packings(seeds)
@@ -626,7 +692,12 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         # each verification packing alone as well: the models share these packings, so the
         # per-packing differences between two models show how much of a gain the packing makes
         per_packing = [
-            _combine([relative_error(_sim_curve([runs[k0 + ti * nv + si]], x.test.strain), x.test.stress, x.held) for ti, x in enumerate(tests)])
+            _combine(
+                [
+                    relative_error(_sim_curve([runs[k0 + ti * nv + si]], x.test.strain), x.test.stress, x.held)
+                    for ti, x in enumerate(tests)
+                ]
+            )
             for si in range(nv)
         ]
         verified[c.model.name] = {
@@ -648,7 +719,9 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
     residuals = []
     for cv, x in zip(best_v["curves"], tests):
         if cv is not None and x.train.any():
-            residuals.append((x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0))
+            residuals.append(
+                (x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0)
+            )
     n_eff = _effective_points(residuals)
 
     def verified_summary(c):
@@ -672,21 +745,33 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         s["bic"] = _bic(s["train_error"], n_eff, c.d)
         s["delta_bic"] = bsum["bic"] - s["bic"]
         verdict = justification(bsum["heldout_error"], s["heldout_error"], s["delta_bic"], bsum["packing_spread"], nv)
-        s["heldout_gain"], s["beats_packing_noise"], s["justified"] = verdict["heldout_gain"], verdict["beats_packing_noise"], verdict["justified"]
+        s["heldout_gain"], s["beats_packing_noise"], s["justified"] = (
+            verdict["heldout_gain"],
+            verdict["beats_packing_noise"],
+            verdict["justified"],
+        )
         candidates.append(s)
     justified = [c for c in candidates if c["justified"]]
     cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
     ext_curves = verified[cause["name"]]["curves"] if cause else base_curves
     curves = []
     for x, b, e in zip(tests, base_curves, ext_curves):
-        curves.append({
-            "test_id": x.test.id,
-            "strain": x.test.strain.tolist(),
-            "measured_Pa": x.test.stress.tolist(),
-            "baseline_Pa": [None if b is None or not np.isfinite(v) else float(v) for v in (b if b is not None else x.test.strain * np.nan)],
-            "extended_Pa": [None if e is None or not np.isfinite(v) else float(v) for v in (e if e is not None else x.test.strain * np.nan)],
-            "held_out": x.held.tolist(),
-        })
+        curves.append(
+            {
+                "test_id": x.test.id,
+                "strain": x.test.strain.tolist(),
+                "measured_Pa": x.test.stress.tolist(),
+                "baseline_Pa": [
+                    None if b is None or not np.isfinite(v) else float(v)
+                    for v in (b if b is not None else x.test.strain * np.nan)
+                ],
+                "extended_Pa": [
+                    None if e is None or not np.isfinite(v) else float(v)
+                    for v in (e if e is not None else x.test.strain * np.nan)
+                ],
+                "held_out": x.held.tolist(),
+            }
+        )
     return {
         "cause": cause["name"] if cause else None,
         "mechanism": cause["mechanism"] if cause else None,
@@ -698,13 +783,27 @@ def run_diagnosis(measured: MeasuredSet, options: DiagnosisOptions, device: str 
         "baseline": bsum,
         "patterns": _patterns(tests, base_curves) + _unloading_patterns(measured),
         "curves": curves,
-        "tests": [{"id": x.test.id, "conditions": x.test.conditions, "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
-                   "held_out_test": x.held_out_test, "train_points": int(x.train.sum()), "heldout_points": int(x.held.sum())} for x in tests],
+        "tests": [
+            {
+                "id": x.test.id,
+                "conditions": x.test.conditions,
+                "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
+                "held_out_test": x.held_out_test,
+                "train_points": int(x.train.sum()),
+                "heldout_points": int(x.held.sum()),
+            }
+            for x in tests
+        ],
         "packing_spread": bsum["packing_spread"],
         "packing_noise": packing_noise(bsum["packing_spread"], nv),
         "verification_seeds": vseeds,
-        "criteria": {"min_delta_bic": MIN_DELTA_BIC, "min_heldout_gain": MIN_HELDOUT_GAIN, "effective_points": n_eff,
-                     "train_strain_fraction": TRAIN_STRAIN_FRACTION, "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests"},
+        "criteria": {
+            "min_delta_bic": MIN_DELTA_BIC,
+            "min_heldout_gain": MIN_HELDOUT_GAIN,
+            "effective_points": n_eff,
+            "train_strain_fraction": TRAIN_STRAIN_FRACTION,
+            "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests",
+        },
         "options": options.to_json(),
         "simulations": n_sims,
         "wall_time_s": time.perf_counter() - t_start,

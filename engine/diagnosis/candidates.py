@@ -53,9 +53,18 @@ class Model:
 
 # name → (mechanism, added scenario parameter or None for a discrete switch)
 CANDIDATES: dict[str, tuple[str, str | None]] = {
-    "power_law_stiffness": ("nonlinear normal stiffness F ∝ δ^m (Hertz-like stiffening with overlap)", "stiffness_exponent"),
-    "viscoelastic_contact": ("rate-dependent contact: a Maxwell arm (stiffness k_n, relaxation time τ) beside the normal spring", "relaxation_time"),
-    "rolling_resistance": ("rolling resistance at contacts (elastic-plastic moment, cap μ_r R_r F_n)", "rolling_friction"),
+    "power_law_stiffness": (
+        "nonlinear normal stiffness F ∝ δ^m (Hertz-like stiffening with overlap)",
+        "stiffness_exponent",
+    ),
+    "viscoelastic_contact": (
+        "rate-dependent contact: a Maxwell arm (stiffness k_n, relaxation time τ) beside the normal spring",
+        "relaxation_time",
+    ),
+    "rolling_resistance": (
+        "rolling resistance at contacts (elastic-plastic moment, cap μ_r R_r F_n)",
+        "rolling_friction",
+    ),
     "cohesion": ("cohesion: a contact adhesion stress σ_a between touching particles", "adhesion"),
     "platen_friction": ("friction between the specimen and the platens", "platen_friction"),
     "stiffness_law": ("the other normal-stiffness law (seed eq 2.8 ↔ size-free deformability)", None),
@@ -110,4 +119,6 @@ def candidate_space(name: str, baseline: list[Dimension], base_params: dict, dat
             at = float(base_params["wall_friction"])  # < 0: the platens have the walls' friction
         d = dims[-1]
         null_unit = d.to_unit(min(max(at, d.low), d.high))
-    return Model(name, mech, dims, fixed, added=(param,) if param else ("stiffness_law",), null=null, null_unit=null_unit)
+    return Model(
+        name, mech, dims, fixed, added=(param,) if param else ("stiffness_law",), null=null, null_unit=null_unit
+    )

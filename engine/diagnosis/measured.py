@@ -119,7 +119,16 @@ class MeasuredDataError(ValueError):
         data.csv: test 'A': row 7: stress: not a number ('abc')
     """
 
-    def __init__(self, field: str, reason: str, *, source: str = "", test_id: str | None = None, row: int | None = None, row_label: str = "row"):
+    def __init__(
+        self,
+        field: str,
+        reason: str,
+        *,
+        source: str = "",
+        test_id: str | None = None,
+        row: int | None = None,
+        row_label: str = "row",
+    ):
         self.field = field
         self.reason = reason
         self.source = source
@@ -183,20 +192,38 @@ def _norm_unit(unit: str) -> str:
 
 _STRAIN = _quantity("strain", "-", "-", (("-", "1", "mm/mm", "m/m"), 1, 1), (("%", "percent"), 1, 100))
 _STRESS = _quantity(
-    "stress", "Pa", None,
-    (("Pa", "N/m^2", "N/m2"), 1, 1), (("kPa", "kN/m^2"), 1000, 1), (("MPa", "N/mm^2", "N/mm2"), 1e6, 1), (("GPa",), 1e9, 1),
+    "stress",
+    "Pa",
+    None,
+    (("Pa", "N/m^2", "N/m2"), 1, 1),
+    (("kPa", "kN/m^2"), 1000, 1),
+    (("MPa", "N/mm^2", "N/mm2"), 1e6, 1),
+    (("GPa",), 1e9, 1),
 )
 _SPEED = _quantity(
-    "speed", "m/s", None,
-    (("m/s", "m_per_s"), 1, 1), (("cm/s",), 1, 100), (("mm/s", "mm_per_s"), 1, 1000), (("mm/min", "mm_per_min"), 1, 60000),
-    (("um/s", "µm/s", "um_per_s"), 1, 1e6), (("m/min",), 1, 60),
+    "speed",
+    "m/s",
+    None,
+    (("m/s", "m_per_s"), 1, 1),
+    (("cm/s",), 1, 100),
+    (("mm/s", "mm_per_s"), 1, 1000),
+    (("mm/min", "mm_per_min"), 1, 60000),
+    (("um/s", "µm/s", "um_per_s"), 1, 1e6),
+    (("m/min",), 1, 60),
 )
 _RATE = _quantity(
-    "strain rate", "1/s", None,
-    (("1/s", "s^-1", "/s", "per_s"), 1, 1), (("%/s",), 1, 100), (("1/min", "min^-1"), 1, 60), (("%/min",), 1, 6000),
+    "strain rate",
+    "1/s",
+    None,
+    (("1/s", "s^-1", "/s", "per_s"), 1, 1),
+    (("%/s",), 1, 100),
+    (("1/min", "min^-1"), 1, 60),
+    (("%/min",), 1, 6000),
 )
 _LENGTH = _quantity("length", "m", None, (("m",), 1, 1), (("cm",), 1, 100), (("mm",), 1, 1000), (("um", "µm"), 1, 1e6))
-_TEMPERATURE = _quantity("temperature", "degC", None, (("degC", "C", "°C", "celsius"), 1, 1), (("K", "kelvin"), 1, 1, -273.15))
+_TEMPERATURE = _quantity(
+    "temperature", "degC", None, (("degC", "C", "°C", "celsius"), 1, 1), (("K", "kelvin"), 1, 1, -273.15)
+)
 _FRACTION = _quantity("fraction", "-", "-", (("-", "1"), 1, 1), (("%", "percent"), 1, 100))
 _TIME = _quantity("time", "s", "s", (("s",), 1, 1), (("ms",), 1, 1000), (("min",), 60, 1), (("h",), 3600, 1))
 
@@ -299,7 +326,9 @@ class MeasuredTest:
             p = [str(v) for v in np.asarray(self.path, dtype=object).reshape(-1)]
             bad = sorted(set(p) - {LOADING, UNLOADING})
             if bad:
-                raise MeasuredDataError("path", f"unknown value {bad[0]!r}; accepted: {LOADING}, {UNLOADING}", test_id=self.id)
+                raise MeasuredDataError(
+                    "path", f"unknown value {bad[0]!r}; accepted: {LOADING}, {UNLOADING}", test_id=self.id
+                )
             if len(p) != n:
                 raise MeasuredDataError("path", f"{len(p)} values but strain has {n}", test_id=self.id)
             self.path = np.array(p, dtype="<U9")
@@ -334,7 +363,9 @@ class MeasuredSet:
         for t in self.tests:
             if t.id == str(test_id):
                 return t
-        raise KeyError(f"no test {str(test_id)!r} in {self.source or 'the measured set'}; tests: {', '.join(t.id for t in self.tests)}")
+        raise KeyError(
+            f"no test {str(test_id)!r} in {self.source or 'the measured set'}; tests: {', '.join(t.id for t in self.tests)}"
+        )
 
     def to_json(self) -> dict:
         """JSON-safe dict in SI (strain [-], stress [Pa], conditions in :data:`CONDITION_UNITS`).
@@ -361,11 +392,19 @@ class MeasuredSet:
 # ---------------------------------------------------------------------------- shared checks
 
 
-def _check_curve(test_id: str, strain: np.ndarray, stress: np.ndarray, path: list[str], rows: list[int], row_label: str) -> None:
+def _check_curve(
+    test_id: str, strain: np.ndarray, stress: np.ndarray, path: list[str], rows: list[int], row_label: str
+) -> None:
     """Curve checks on one test's values (in the file's units; the conversions keep order and sign)."""
     for k, s in enumerate(strain):
         if s < 0:
-            raise MeasuredDataError("strain", f"negative ({s:g}); compressive strain is positive", test_id=test_id, row=rows[k], row_label=row_label)
+            raise MeasuredDataError(
+                "strain",
+                f"negative ({s:g}); compressive strain is positive",
+                test_id=test_id,
+                row=rows[k],
+                row_label=row_label,
+            )
     load = [k for k, p in enumerate(path) if p == LOADING]
     if len(load) < 3:
         raise MeasuredDataError("strain", f"{len(load)} loading point(s); need at least 3", test_id=test_id)
@@ -376,23 +415,35 @@ def _check_curve(test_id: str, strain: np.ndarray, stress: np.ndarray, path: lis
                 raise MeasuredDataError(
                     "strain",
                     f"loading strain not strictly increasing ({strain[k]:g} after {strain[prev_load]:g} at {row_label} {rows[prev_load]})",
-                    test_id=test_id, row=rows[k], row_label=row_label,
+                    test_id=test_id,
+                    row=rows[k],
+                    row_label=row_label,
                 )
             prev_load = k
         elif k > 0 and strain[k] > strain[k - 1]:
             raise MeasuredDataError(
                 "strain",
                 f"unloading strain increases ({strain[k]:g} after {strain[k - 1]:g} at {row_label} {rows[k - 1]})",
-                test_id=test_id, row=rows[k], row_label=row_label,
+                test_id=test_id,
+                row=rows[k],
+                row_label=row_label,
             )
     if not np.max(stress[load]) > 0:
-        raise MeasuredDataError("stress", "no positive value on loading; compressive stress must be positive", test_id=test_id)
+        raise MeasuredDataError(
+            "stress", "no positive value on loading; compressive stress must be positive", test_id=test_id
+        )
 
 
 def _path_value(text: Any, test_id: str | None, row: int, row_label: str) -> str:
     p = _PATH_VALUES.get(str(text).strip().lower()) if isinstance(text, str) else None
     if p is None:
-        raise MeasuredDataError("path", f"unknown value {text!r}; accepted: loading, unloading, load, unload", test_id=test_id, row=row, row_label=row_label)
+        raise MeasuredDataError(
+            "path",
+            f"unknown value {text!r}; accepted: loading, unloading, load, unload",
+            test_id=test_id,
+            row=row,
+            row_label=row_label,
+        )
     return p
 
 
@@ -425,7 +476,7 @@ def _csv_column(header: str) -> tuple[str | None, str | None]:
         return _NAMES[norm]
     for prefix in _PREFIXES:
         if norm.startswith(prefix + "_"):
-            rest = h[len(prefix) + 1:] if len(norm) == len(h) else norm[len(prefix) + 1:]
+            rest = h[len(prefix) + 1 :] if len(norm) == len(h) else norm[len(prefix) + 1 :]
             return _NAMES[prefix][0], rest
     return None, None
 
@@ -460,7 +511,11 @@ def _parse_csv(text: str) -> list[MeasuredTest]:
                 raise
     for need in ("strain", "stress"):
         if need not in cols:
-            raise MeasuredDataError(need, f"missing column; the header needs e.g. '{need} [{_QUANTITIES[need].si}]' (header: {', '.join(c.strip() for c in header)})", row=i + 1)
+            raise MeasuredDataError(
+                need,
+                f"missing column; the header needs e.g. '{need} [{_QUANTITIES[need].si}]' (header: {', '.join(c.strip() for c in header)})",
+                row=i + 1,
+            )
     conds = [k for k in _CONDITIONS if k in cols]
 
     groups: dict[str, dict[str, list]] = {}
@@ -502,10 +557,27 @@ def _parse_csv(text: str) -> list[MeasuredTest]:
             r0, v0 = g[k][0]
             for r, v in g[k]:
                 if not math.isclose(v, v0, rel_tol=1e-12, abs_tol=0.0):
-                    hint = " (the one stress at which the test starts: a shear test's varying normal stress is not this)" if k == "seating_stress" else ""
-                    raise MeasuredDataError(k, f"not constant within the test ({v0:g} at row {r0}, {v:g} at row {r}){hint}", test_id=tid, row=r)
+                    hint = (
+                        " (the one stress at which the test starts: a shear test's varying normal stress is not this)"
+                        if k == "seating_stress"
+                        else ""
+                    )
+                    raise MeasuredDataError(
+                        k,
+                        f"not constant within the test ({v0:g} at row {r0}, {v:g} at row {r}){hint}",
+                        test_id=tid,
+                        row=r,
+                    )
             conditions[k] = float(_to_si(v0, factors[k]))
-        tests.append(MeasuredTest(tid, _to_si(strain, factors["strain"]), _to_si(stress, factors["stress"]), np.array(g["path"]), conditions))
+        tests.append(
+            MeasuredTest(
+                tid,
+                _to_si(strain, factors["strain"]),
+                _to_si(stress, factors["stress"]),
+                np.array(g["path"]),
+                conditions,
+            )
+        )
     return tests
 
 
@@ -517,7 +589,7 @@ def _json_units(obj: Any, test_id: str | None) -> dict[str, str]:
     if obj is None:
         return {}
     if not isinstance(obj, dict):
-        raise MeasuredDataError("units", "not an object (expected e.g. {\"stress\": \"kPa\"})", test_id=test_id)
+        raise MeasuredDataError("units", 'not an object (expected e.g. {"stress": "kPa"})', test_id=test_id)
     out = {}
     for k, v in obj.items():
         known = _NAMES.get(_norm_name(str(k)))
@@ -573,7 +645,7 @@ def _json_test(t: Any, index: int, top_units: dict[str, str]) -> MeasuredTest:
     if c is None:
         c = {}
     if not isinstance(c, dict):
-        raise MeasuredDataError("conditions", "not an object (expected e.g. {\"platen_speed\": 0.1})", test_id=tid)
+        raise MeasuredDataError("conditions", 'not an object (expected e.g. {"platen_speed": 0.1})', test_id=tid)
     conditions: dict[str, float] = {}
     for key, v in c.items():
         known = _NAMES.get(_norm_name(str(key)))
@@ -586,7 +658,9 @@ def _json_test(t: Any, index: int, top_units: dict[str, str]) -> MeasuredTest:
         unit = units.get(name, known[1])
         f = _with_test(lambda name=name, unit=unit: _factor(name, unit), tid)
         conditions[name] = float(_to_si(x, f))
-    return MeasuredTest(tid, _to_si(values["strain"], f_strain), _to_si(values["stress"], f_stress), np.array(path), conditions)
+    return MeasuredTest(
+        tid, _to_si(values["strain"], f_strain), _to_si(values["stress"], f_stress), np.array(path), conditions
+    )
 
 
 def _with_test(fn, test_id: str):
@@ -595,7 +669,7 @@ def _with_test(fn, test_id: str):
     except MeasuredDataError as e:
         e.test_id = test_id
         if e.reason.startswith("no unit given"):
-            e.reason = f"no unit; give it in \"units\", e.g. {{\"{e.field}\": \"{_QUANTITIES[e.field].si}\"}}"
+            e.reason = f'no unit; give it in "units", e.g. {{"{e.field}": "{_QUANTITIES[e.field].si}"}}'
         raise
 
 
@@ -609,13 +683,13 @@ def _parse_json(text: str) -> list[MeasuredTest]:
     top_units: dict[str, str] = {}
     if isinstance(doc, dict):
         if "tests" not in doc:
-            raise MeasuredDataError("tests", "missing; expected {\"tests\": [...]} or a list of tests")
+            raise MeasuredDataError("tests", 'missing; expected {"tests": [...]} or a list of tests')
         top_units = _json_units(doc.get("units"), None)
         entries = doc["tests"]
     elif isinstance(doc, list):
         entries = doc
     else:
-        raise MeasuredDataError("file", "expected an object with \"tests\" or a list of tests")
+        raise MeasuredDataError("file", 'expected an object with "tests" or a list of tests')
     if not isinstance(entries, list):
         raise MeasuredDataError("tests", "not a list")
     if not entries:
@@ -693,7 +767,9 @@ def write_measured_csv(ms: MeasuredSet, path: str | Path) -> Path:
     for t in ms.tests:
         for k in t.conditions:
             if k not in _CONDITIONS:
-                raise MeasuredDataError(k, f"unknown condition, cannot be written; accepted: {', '.join(_CONDITIONS)}", test_id=t.id)
+                raise MeasuredDataError(
+                    k, f"unknown condition, cannot be written; accepted: {', '.join(_CONDITIONS)}", test_id=t.id
+                )
     with p.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["test_id", "path", "strain [-]", "stress [Pa]"] + [f"{k} [{CONDITION_UNITS[k]}]" for k in used])

@@ -29,48 +29,85 @@ def report_markdown(result: dict, plots: list[str]) -> str:
     b = result["baseline"]
     lines = ["# Diagnosis", ""]
     if result["cause"]:
-        lines += [f"**Cause named: {result['cause']}** — {result['mechanism']}.", "",
-                  "Parameters of the extended model: " + ", ".join(f"`{k}` = {_fmt(v)}" for k, v in result["parameters"].items()) + ".", "",
-                  f"Held-out error: {_pct(result['baseline_error'])} (baseline) → {_pct(result['extended_error'])} (extended), "
-                  f"a gain of {_pct(result['heldout_gain'])} on data the fits never saw.", ""]
+        lines += [
+            f"**Cause named: {result['cause']}** — {result['mechanism']}.",
+            "",
+            "Parameters of the extended model: "
+            + ", ".join(f"`{k}` = {_fmt(v)}" for k, v in result["parameters"].items())
+            + ".",
+            "",
+            f"Held-out error: {_pct(result['baseline_error'])} (baseline) → {_pct(result['extended_error'])} (extended), "
+            f"a gain of {_pct(result['heldout_gain'])} on data the fits never saw.",
+            "",
+        ]
     else:
-        lines += ["**No extension is justified**: none of the candidates lowered the held-out error by "
-                  f"{_pct(result['criteria']['min_heldout_gain'])} with ΔBIC ≥ {result['criteria']['min_delta_bic']:g}. "
-                  "The baseline's misfit is within what its parameters and the packing noise explain.", "",
-                  f"Baseline held-out error: {_pct(result['baseline_error'])}.", ""]
+        lines += [
+            "**No extension is justified**: none of the candidates lowered the held-out error by "
+            f"{_pct(result['criteria']['min_heldout_gain'])} with ΔBIC ≥ {result['criteria']['min_delta_bic']:g}. "
+            "The baseline's misfit is within what its parameters and the packing noise explain.",
+            "",
+            f"Baseline held-out error: {_pct(result['baseline_error'])}.",
+            "",
+        ]
     ps = result.get("packing_spread")
     if ps is not None and isinstance(ps, float) and math.isfinite(ps):
-        lines += [f"Packing noise: one packing's curve deviates from the mean over the verification packings by "
-                  f"{_pct(ps)} (RMS, of the measured stress level). The measured specimen is one more packing, so errors "
-                  "near this level are what the specimen size allows; a larger specimen or more `--seeds` lowers it."
-                  + (f" A candidate must lower the held-out error by more than {result['packing_noise'] * 100:.1f} percentage points, this spread over the square root of the "
-                     "number of verification packings: every error is that of the mean curve over the same packings."
-                     if isinstance(result.get("packing_noise"), float) and math.isfinite(result["packing_noise"]) else ""), ""]
+        lines += [
+            f"Packing noise: one packing's curve deviates from the mean over the verification packings by "
+            f"{_pct(ps)} (RMS, of the measured stress level). The measured specimen is one more packing, so errors "
+            "near this level are what the specimen size allows; a larger specimen or more `--seeds` lowers it."
+            + (
+                f" A candidate must lower the held-out error by more than {result['packing_noise'] * 100:.1f} percentage points, this spread over the square root of the "
+                "number of verification packings: every error is that of the mean curve over the same packings."
+                if isinstance(result.get("packing_noise"), float) and math.isfinite(result["packing_noise"])
+                else ""
+            ),
+            "",
+        ]
     lines += ["## Calibrated baseline", "", "| parameter | best | posterior mean | 1σ range |", "|---|---|---|---|"]
     for k, v in b["parameters"].items():
         u = b["uncertainty"].get(k, {})
         lines.append(f"| `{k}` | {_fmt(v)} | {_fmt(u.get('mean'))} | {_fmt(u.get('low'))} – {_fmt(u.get('high'))} |")
     vs = result.get("verification_seeds") or []
-    lines += ["", f"Training error {_pct(b['train_error'])}, held-out error {_pct(b['heldout_error'])} "
-              f"({b['samples']} samples; error = {result['criteria']['error']}). Every error here is that of the "
-              f"model's best parameters re-run on {len(vs)} packings the calibration never used (seeds {', '.join(map(str, vs))}), "
-              "the same for every model: the best of many noisy samples would look better than it is.", ""]
+    lines += [
+        "",
+        f"Training error {_pct(b['train_error'])}, held-out error {_pct(b['heldout_error'])} "
+        f"({b['samples']} samples; error = {result['criteria']['error']}). Every error here is that of the "
+        f"model's best parameters re-run on {len(vs)} packings the calibration never used (seeds {', '.join(map(str, vs))}), "
+        "the same for every model: the best of many noisy samples would look better than it is.",
+        "",
+    ]
     lines += ["## Where the baseline misses", ""]
     for p in result["patterns"]:
         mark = "**found**" if p["detected"] else "not found"
         lines.append(f"- `{p['name']}`: {mark}. {p['evidence']}")
-    lines += ["", "## Candidate causes", "",
-              "Each calibrated with the baseline's parameters (a candidate whose parameter can be switched off also "
-              "counts the baseline's samples as its own); ΔBIC uses "
-              f"{result['criteria']['effective_points']:.1f} effective independent points.", "",
-              "| candidate | added parameters | train error | held-out error | held-out gain | ΔBIC | justified |", "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Candidate causes",
+        "",
+        "Each calibrated with the baseline's parameters (a candidate whose parameter can be switched off also "
+        "counts the baseline's samples as its own); ΔBIC uses "
+        f"{result['criteria']['effective_points']:.1f} effective independent points.",
+        "",
+        "| candidate | added parameters | train error | held-out error | held-out gain | ΔBIC | justified |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for c in sorted(result["candidates"], key=lambda c: -c["heldout_gain"]):
         added = ", ".join(f"`{k}` = {_fmt(c['parameters'].get(k))}" for k in c["added"])
-        lines.append(f"| {c['name']} | {added} | {_pct(c['train_error'])} | {_pct(c['heldout_error'])} | {_pct(c['heldout_gain'])} | {c['delta_bic']:.1f} | {'yes' if c['justified'] else 'no'} |")
-    lines += ["", "## Tests", "", "| test | conditions | strain rate [1/s] | held out | train points | held-out points |", "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {c['name']} | {added} | {_pct(c['train_error'])} | {_pct(c['heldout_error'])} | {_pct(c['heldout_gain'])} | {c['delta_bic']:.1f} | {'yes' if c['justified'] else 'no'} |"
+        )
+    lines += [
+        "",
+        "## Tests",
+        "",
+        "| test | conditions | strain rate [1/s] | held out | train points | held-out points |",
+        "|---|---|---|---|---|---|",
+    ]
     for t in result["tests"]:
         cond = ", ".join(f"{k} = {_fmt(v)}" for k, v in t["conditions"].items()) or "–"
-        lines.append(f"| {t['id']} | {cond} | {_fmt(t['strain_rate_per_s'])} | {'whole test' if t['held_out_test'] else 'upper strain'} | {t['train_points']} | {t['heldout_points']} |")
+        lines.append(
+            f"| {t['id']} | {cond} | {_fmt(t['strain_rate_per_s'])} | {'whole test' if t['held_out_test'] else 'upper strain'} | {t['train_points']} | {t['heldout_points']} |"
+        )
     lines += ["", f"{result['simulations']} simulations in {result['wall_time_s']:.0f} s.", ""]
     for p in plots:
         lines.append(f"![{p}]({p})")
@@ -100,12 +137,24 @@ def _plots(result: dict, out: Path) -> list[str]:
         axes[0].plot(e, bl, "--", color=col, lw=1)
         if result["cause"]:
             axes[0].plot(e, ex, "-", color=col, lw=1.5)
-        axes[1].plot(e, (np.array(c["measured_Pa"]) / 1e3 - bl), ".-", color=col, lw=0.8, label=f"{c['test_id']} baseline")
+        axes[1].plot(
+            e, (np.array(c["measured_Pa"]) / 1e3 - bl), ".-", color=col, lw=0.8, label=f"{c['test_id']} baseline"
+        )
         if result["cause"]:
-            axes[1].plot(e, (np.array(c["measured_Pa"]) / 1e3 - ex), "-", color=col, lw=1.5, alpha=0.6, label=f"{c['test_id']} extended")
+            axes[1].plot(
+                e,
+                (np.array(c["measured_Pa"]) / 1e3 - ex),
+                "-",
+                color=col,
+                lw=1.5,
+                alpha=0.6,
+                label=f"{c['test_id']} extended",
+            )
     axes[0].set_xlabel("strain [-]")
     axes[0].set_ylabel("stress [kPa]")
-    axes[0].set_title("measured (dots), baseline (dashed)" + (f", {result['cause']} (solid)" if result["cause"] else ""))
+    axes[0].set_title(
+        "measured (dots), baseline (dashed)" + (f", {result['cause']} (solid)" if result["cause"] else "")
+    )
     axes[0].legend(fontsize=6)
     axes[1].axhline(0, color="k", lw=0.5)
     axes[1].set_xlabel("strain [-]")
@@ -119,8 +168,11 @@ def _plots(result: dict, out: Path) -> list[str]:
     cands = sorted(result["candidates"], key=lambda c: -c["heldout_gain"])
     if cands:
         fig, ax = plt.subplots(figsize=(7, 3.2))
-        ax.barh([c["name"] for c in cands], [100 * c["heldout_gain"] for c in cands],
-                color=["tab:green" if c["justified"] else "tab:gray" for c in cands])
+        ax.barh(
+            [c["name"] for c in cands],
+            [100 * c["heldout_gain"] for c in cands],
+            color=["tab:green" if c["justified"] else "tab:gray" for c in cands],
+        )
         ax.axvline(100 * result["criteria"]["min_heldout_gain"], color="k", ls=":", lw=1)
         ax.set_xlabel("held-out gain over the baseline [%]")
         ax.invert_yaxis()
@@ -144,7 +196,13 @@ def write_report(result: dict, out_dir) -> list[Path]:
         f.write("test_id,strain,measured_Pa,baseline_Pa,extended_Pa,held_out\n")
         for c in result["curves"]:
             for row in zip(c["strain"], c["measured_Pa"], c["baseline_Pa"], c["extended_Pa"], c["held_out"]):
-                f.write(",".join([c["test_id"]] + ["" if v is None else (str(int(v)) if isinstance(v, bool) else f"{v:.6g}") for v in row]) + "\n")
+                f.write(
+                    ",".join(
+                        [c["test_id"]]
+                        + ["" if v is None else (str(int(v)) if isinstance(v, bool) else f"{v:.6g}") for v in row]
+                    )
+                    + "\n"
+                )
     written.append(p)
     plots = _plots(result, out)
     written += [out / n for n in plots]
@@ -152,4 +210,3 @@ def write_report(result: dict, out_dir) -> list[Path]:
     p.write_text(report_markdown(result, plots))
     written.append(p)
     return written
-

@@ -14,9 +14,18 @@ from .measured import MeasuredSet, MeasuredTest
 __all__ = ["synthesize"]
 
 
-def synthesize(fixed: dict, truth: dict, tests: list[dict], max_strain: float = 0.12, points: int = 30,
-               seeds: tuple[int, ...] = (1000,), noise: float = 0.03, rng_seed: int = 7, device: str = "cpu",
-               simulate=None) -> MeasuredSet:
+def synthesize(
+    fixed: dict,
+    truth: dict,
+    tests: list[dict],
+    max_strain: float = 0.12,
+    points: int = 30,
+    seeds: tuple[int, ...] = (1000,),
+    noise: float = 0.03,
+    rng_seed: int = 7,
+    device: str = "cpu",
+    simulate=None,
+) -> MeasuredSet:
     """Measured curves from the engine.
 
     ``fixed``: scenario parameters (SI) shared by every test; ``truth``: the hidden effect's
@@ -44,7 +53,9 @@ def synthesize(fixed: dict, truth: dict, tests: list[dict], max_strain: float = 
         for q in range(k * len(seeds), (k + 1) * len(seeds)):
             r = runs[q]
             if r is None:
-                raise RuntimeError(f"synthetic test {tid}, seed {jobs[q][1]}: the simulation failed ({errors[q] or 'no reason given'})")
+                raise RuntimeError(
+                    f"synthetic test {tid}, seed {jobs[q][1]}: the simulation failed ({errors[q] or 'no reason given'})"
+                )
             vals.append(np.interp(strain, r[0], r[1], right=np.nan))
         stress = np.mean(vals, axis=0)
         if not np.all(np.isfinite(stress)):

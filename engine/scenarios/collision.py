@@ -22,7 +22,16 @@ PARAMS = with_overrides(material_params(), cor=0.5, gravity=0.0, local_damping=0
     Param("radius_a", 0.2e-3, "m", "radius of disc a", float, low=0.0, low_open=True),
     Param("radius_b", 0.2e-3, "m", "radius of disc b", float, low=0.0, low_open=True),
     Param("speed", 0.01, "m/s", "relative approach speed", float, low=0.0, low_open=True),
-    Param("angle", 0.0, "deg", "impact angle between the velocity and the line of centres", float, low=0.0, high=90.0, high_open=True),
+    Param(
+        "angle",
+        0.0,
+        "deg",
+        "impact angle between the velocity and the line of centres",
+        float,
+        low=0.0,
+        high=90.0,
+        high_open=True,
+    ),
 )
 
 
@@ -79,8 +88,16 @@ def _build(case: Case):
     # collision verifies restitution: overlap is large for soft fast discs, not a failure
     # the contact lasts ~π·sqrt(m_c/k) and starts after gap/speed: the step limit bounds both
     approach = float(np.linalg.norm(x[1] - x[0])) - (ra + rb)
-    limit = int(10 * (approach / abs(v[0, 0] - v[1, 0])) / dt + 20 * math.pi / dt * critical_timestep(mat, min(ra, rb), max(ra, rb))) + 1000
-    return WorldSpec(mat, x, np.array([ra, rb]), lo=(-span, -span), hi=(span, span), dt=dt, v=v, overlap_limit=2.0, max_steps=limit)
+    limit = (
+        int(
+            10 * (approach / abs(v[0, 0] - v[1, 0])) / dt
+            + 20 * math.pi / dt * critical_timestep(mat, min(ra, rb), max(ra, rb))
+        )
+        + 1000
+    )
+    return WorldSpec(
+        mat, x, np.array([ra, rb]), lo=(-span, -span), hi=(span, span), dt=dt, v=v, overlap_limit=2.0, max_steps=limit
+    )
 
 
 def _simulate(specs, device, progress):
@@ -104,7 +121,11 @@ def _simulate(specs, device, progress):
         )
 
     sim = Simulator(batch, update)
-    wall = sim.run(max(s.max_steps for s in specs), chunk=500, progress=(lambda st: progress(float(np.mean(st != 0)), "collision")) if progress else None)
+    wall = sim.run(
+        max(s.max_steps for s in specs),
+        chunk=500,
+        progress=(lambda st: progress(float(np.mean(st != 0)), "collision")) if progress else None,
+    )
     status = batch.world_status.numpy()
     reasons = sim.failure_reasons()
     vn_np, tt_np, steps = vn.numpy(), tt.numpy(), batch.world_step.numpy()

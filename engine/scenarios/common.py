@@ -19,7 +19,9 @@ def time_steps(factor: float, mat, r_min: float, r_max: float) -> tuple[float, f
     Genesis runs dry and frictionless, so only the normal contact mode bounds its step;
     the test's friction adds the shear mode, the tighter one at strong damping.
     """
-    return factor * critical_timestep(mat, r_min, r_max, frictionless=True), factor * critical_timestep(mat, r_min, r_max)
+    return factor * critical_timestep(mat, r_min, r_max, frictionless=True), factor * critical_timestep(
+        mat, r_min, r_max
+    )
 
 
 def with_overrides(params, **defaults):
@@ -62,7 +64,9 @@ def run_batch(
             metrics = dict(out.get("metrics", {}))
             metrics.setdefault("batch_wall_time_s", wall)
             metrics.setdefault("batch_size", len(built))
-            results[k] = CaseResult(case.id, case.params, case.seed, out["status"], out.get("error"), metrics, out.get("series", {}))
+            results[k] = CaseResult(
+                case.id, case.params, case.seed, out["status"], out.get("error"), metrics, out.get("series", {})
+            )
     return results  # type: ignore[return-value]
 
 

@@ -40,24 +40,102 @@ GENESIS_DAMPING = 0.7  # strong local damping while the specimen is made: only i
 FLOATER_GROWTH_STEP = 1.01  # radius factor per floater round (PFC-style radius expansion)
 MAX_GROWTH = 1.05  # a floater grows at most 5 %, so the size distribution stays as asked
 
-PARAMS = material_params() + cohesion_params() + (
-    Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
-    Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
-    Param("porosity", 0.35, "-", "target porosity for the particle count N = 4A(1-n)/(π<d²>) (seed §3.2)", float, low=0.05, high=0.9),
-    Param("particles", 0, "-", "number of particles; 0 = from the target porosity", int, low=0, high=200000),
-    Param("width", 20e-3, "m", "specimen width L (box)", float, low=0.0, low_open=True),
-    Param("height", 10e-3, "m", "box height H for genesis", float, low=0.0, low_open=True),
-    Param("platen_speed", 1e-4, "m/s", "top platen speed (seed: 0.1 mm/s)", float, low=0.0, low_open=True),
-    Param("max_inertial_number", 0.0, "-", "if > 0, raise the platen speed up to the value whose inertial number at the seating stress equals this (quasi-static below 1e-3); reported as platen_speedup", float, low=0.0, high=1e-3),
-    Param("mode", "confined", "-", "confined (side walls stay) or unconfined (side walls removed after genesis)", str, choices=("confined", "unconfined")),
-    Param("max_strain", 0.1, "-", "strain at which the test stops: by default the end of the modulus fit (0-0.1); further on, a confined specimen's linear contacts overlap towards the failure limit of half a radius (frictionless, 20 mm × 10 mm: failed at 0.15-0.18); contact_law=tatara holds to 1.2 radii (docs/large-strain.md)", float, low=0.0, high=0.9, low_open=True),
-    Param("strain_increment", 1e-3, "-", "strain between curve samples", float, low=1e-5, high=0.1),
-    Param("seating_stress", 0.0, "Pa", "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2", float, low=0.0),
-    Param("settle_tolerance", 1e-3, "-", "mean unbalanced force / mean weight that ends settling", float, low=0.0, low_open=True),
-    Param("platen_friction", -1.0, "-", "friction coefficient of the two platens during the test; < 0: same as wall_friction", float, low=-1.0),
-    Param("loading", "compression", "-", "compression: the top platen moves down at platen_speed and the curve is axial strain against axial stress; shear: once seated, the top platen holds its height and moves sideways at platen_speed, and the curve is shear strain (platen displacement / H0) against the shear stress on it (so modulus_Pa is a shear modulus, peak_stress_Pa a shear strength), with the platen's normal stress reported as normal_stress_Pa", str, choices=("compression", "shear")),
-    Param("trim", 0.0, "m", "cut the specimen flat after genesis: discs reaching above its highest point minus this depth are removed, as a gel specimen is cut flat for a test, so the platen meets a level surface; 0 = off", float, low=0.0),
-    Param("packing", "", "-", "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law (its friction, local damping and cohesion) and time step, for at most 5 fall times or 20 000 steps, whichever is more; resettle_unbalanced, resettle_capped and resettle_steps report how far it got", str),
+PARAMS = (
+    material_params()
+    + cohesion_params()
+    + (
+        Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
+        Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
+        Param(
+            "porosity",
+            0.35,
+            "-",
+            "target porosity for the particle count N = 4A(1-n)/(π<d²>) (seed §3.2)",
+            float,
+            low=0.05,
+            high=0.9,
+        ),
+        Param("particles", 0, "-", "number of particles; 0 = from the target porosity", int, low=0, high=200000),
+        Param("width", 20e-3, "m", "specimen width L (box)", float, low=0.0, low_open=True),
+        Param("height", 10e-3, "m", "box height H for genesis", float, low=0.0, low_open=True),
+        Param("platen_speed", 1e-4, "m/s", "top platen speed (seed: 0.1 mm/s)", float, low=0.0, low_open=True),
+        Param(
+            "max_inertial_number",
+            0.0,
+            "-",
+            "if > 0, raise the platen speed up to the value whose inertial number at the seating stress equals this (quasi-static below 1e-3); reported as platen_speedup",
+            float,
+            low=0.0,
+            high=1e-3,
+        ),
+        Param(
+            "mode",
+            "confined",
+            "-",
+            "confined (side walls stay) or unconfined (side walls removed after genesis)",
+            str,
+            choices=("confined", "unconfined"),
+        ),
+        Param(
+            "max_strain",
+            0.1,
+            "-",
+            "strain at which the test stops: by default the end of the modulus fit (0-0.1); further on, a confined specimen's linear contacts overlap towards the failure limit of half a radius (frictionless, 20 mm × 10 mm: failed at 0.15-0.18); contact_law=tatara holds to 1.2 radii (docs/large-strain.md)",
+            float,
+            low=0.0,
+            high=0.9,
+            low_open=True,
+        ),
+        Param("strain_increment", 1e-3, "-", "strain between curve samples", float, low=1e-5, high=0.1),
+        Param(
+            "seating_stress",
+            0.0,
+            "Pa",
+            "platen stress at which strain counting starts; 0 = the specimen's mean gravity stress ρg(1-n)H0/2",
+            float,
+            low=0.0,
+        ),
+        Param(
+            "settle_tolerance",
+            1e-3,
+            "-",
+            "mean unbalanced force / mean weight that ends settling",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param(
+            "platen_friction",
+            -1.0,
+            "-",
+            "friction coefficient of the two platens during the test; < 0: same as wall_friction",
+            float,
+            low=-1.0,
+        ),
+        Param(
+            "loading",
+            "compression",
+            "-",
+            "compression: the top platen moves down at platen_speed and the curve is axial strain against axial stress; shear: once seated, the top platen holds its height and moves sideways at platen_speed, and the curve is shear strain (platen displacement / H0) against the shear stress on it (so modulus_Pa is a shear modulus, peak_stress_Pa a shear strength), with the platen's normal stress reported as normal_stress_Pa",
+            str,
+            choices=("compression", "shear"),
+        ),
+        Param(
+            "trim",
+            0.0,
+            "m",
+            "cut the specimen flat after genesis: discs reaching above its highest point minus this depth are removed, as a gel specimen is cut flat for a test, so the platen meets a level surface; 0 = off",
+            float,
+            low=0.0,
+        ),
+        Param(
+            "packing",
+            "",
+            "-",
+            "CSV of x,y,r [m] to start from instead of genesis (empty: generate); re-settled under gravity at this run's contact law (its friction, local damping and cohesion) and time step, for at most 5 fall times or 20 000 steps, whichever is more; resettle_unbalanced, resettle_capped and resettle_steps report how far it got",
+            str,
+        ),
+    )
 )
 
 
@@ -76,7 +154,9 @@ def is_quasi_static(inertial_numbers) -> bool:
 
 
 @wp.func
-def quasi_static_speed(nominal: float, target_inertial: float, height: float, mean_radius: float, density: float, pressure: float):
+def quasi_static_speed(
+    nominal: float, target_inertial: float, height: float, mean_radius: float, density: float, pressure: float
+):
     """Fastest platen speed [m/s] whose inertial number I = (v/H) d sqrt(ρ/p) equals the target (never below nominal)."""
     if target_inertial <= 0.0 or pressure <= 0.0:
         return nominal
@@ -102,8 +182,12 @@ def update_compression_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only, shear, re-settle at the test's law
-    cfg_f: wp.array2d(dtype=float),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt, trim depth
+    cfg_i: wp.array2d(
+        dtype=int
+    ),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only, shear, re-settle at the test's law
+    cfg_f: wp.array2d(
+        dtype=float
+    ),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt, trim depth
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -126,7 +210,9 @@ def update_compression_worlds(
     wall_mu: wp.array(dtype=float),
     world_dt: wp.array(dtype=float),
     state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated, settle steps
-    state_f: wp.array2d(dtype=float),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed, normal stress in shear
+    state_f: wp.array2d(
+        dtype=float
+    ),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed, normal stress in shear
     curve: wp.array2d(dtype=wp.vec2),
 ):
     w = wp.tid()
@@ -145,15 +231,53 @@ def update_compression_worlds(
     if phase < 2:
         # made dry and frictionless; cohesion and friction belong to the test's contact law
         gen = genesis_phase(
-            w, phase, ps, start, count, cfg_i[w, 0], cfg_i[w, 1], cfg_i[w, 2], cfg_i[w, 3], cfg_i[w, 4],
-            cfg_f[w, 0], cfg_f[w, 1], cfg_f[w, 8], g, rho, th, mm,
-            particle_active, particle_radius0, particle_growth, particle_f,
-            world_radius_scale, world_gravity_now, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw,
+            w,
+            phase,
+            ps,
+            start,
+            count,
+            cfg_i[w, 0],
+            cfg_i[w, 1],
+            cfg_i[w, 2],
+            cfg_i[w, 3],
+            cfg_i[w, 4],
+            cfg_f[w, 0],
+            cfg_f[w, 1],
+            cfg_f[w, 8],
+            g,
+            rho,
+            th,
+            mm,
+            particle_active,
+            particle_radius0,
+            particle_growth,
+            particle_f,
+            world_radius_scale,
+            world_gravity_now,
+            world_mu_now,
+            world_mu_wall_now,
+            world_alpha_now,
+            world_capillary,
+            world_vdw,
         )
         if cfg_i[w, 17] != 0:
             # a packing read from CSV re-settles at the test's friction, damping, cohesion and
             # step: a frictional packing, settled frictionless, would collapse into a denser one
-            start_test_law(w, cfg_f[w, 14], cfg_i[w, 12], cfg_i[w, 13], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
+            start_test_law(
+                w,
+                cfg_f[w, 14],
+                cfg_i[w, 12],
+                cfg_i[w, 13],
+                world_mu,
+                world_mu_wall,
+                world_alpha,
+                world_dt,
+                world_mu_now,
+                world_mu_wall_now,
+                world_alpha_now,
+                world_capillary,
+                world_vdw,
+            )
             world_ext_on[w] = 1
         if gen[1] >= 0.0:
             state_f[w, 4] = gen[1]
@@ -168,7 +292,9 @@ def update_compression_worlds(
             # a floater round (and the end of genesis) waits for the last round's growth to
             # settle, for at most one fall time: grown discs push their neighbours apart and,
             # with stiff contacts, launch some, and a disc in flight must not set the top
-            ratio = unbalanced_force_ratio(start, count, particle_active, particle_radius0, particle_growth, particle_f, rho, th, mm, g)
+            ratio = unbalanced_force_ratio(
+                start, count, particle_active, particle_radius0, particle_growth, particle_f, rho, th, mm, g
+            )
             state_f[w, 4] = ratio
             if ratio >= cfg_f[w, 1] and ps < cfg_i[w, 3]:
                 quiet = 0
@@ -229,11 +355,36 @@ def update_compression_worlds(
                 # whose inertial number I = (v/H0) d sqrt(ρ/p) at the seating stress p equals
                 # the target (approaching at a slow nominal speed could take longer than the test)
                 speed = quasi_static_speed(cfg_f[w, 4], cfg_f[w, 11], h0, cfg_f[w, 12], rho, seat)
-                restart_wall_at_height(tw, top, world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
+                restart_wall_at_height(
+                    tw,
+                    top,
+                    world_time[w],
+                    wp.vec2(0.0, -speed),
+                    wall_anchor0,
+                    wall_anchor1,
+                    wall_t0,
+                    wall_v,
+                    wall_p0,
+                    wall_p1,
+                )
                 state_f[w, 7] = speed
                 # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
                 world_time_scale[w] = cfg_f[w, 4] / speed
-                start_test_law(w, cfg_f[w, 14], cfg_i[w, 12], cfg_i[w, 13], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
+                start_test_law(
+                    w,
+                    cfg_f[w, 14],
+                    cfg_i[w, 12],
+                    cfg_i[w, 13],
+                    world_mu,
+                    world_mu_wall,
+                    world_alpha,
+                    world_dt,
+                    world_mu_now,
+                    world_mu_wall_now,
+                    world_alpha_now,
+                    world_capillary,
+                    world_vdw,
+                )
                 world_ext_on[w] = 1
                 if cfg_f[w, 13] >= 0.0:
                     wall_mu[tw] = cfg_f[w, 13]
@@ -264,9 +415,31 @@ def update_compression_worlds(
             if cfg_i[w, 16] != 0:
                 # shear: the platen holds the seated height and moves sideways; the shear
                 # strain counts from here (the anchor is the platen's x at this moment)
-                restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(speed, 0.0), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
+                restart_wall_at_height(
+                    tw,
+                    wall_p0[tw][1],
+                    world_time[w],
+                    wp.vec2(speed, 0.0),
+                    wall_anchor0,
+                    wall_anchor1,
+                    wall_t0,
+                    wall_v,
+                    wall_p0,
+                    wall_p1,
+                )
             elif rescale:
-                restart_wall_at_height(tw, wall_p0[tw][1], world_time[w], wp.vec2(0.0, -speed), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
+                restart_wall_at_height(
+                    tw,
+                    wall_p0[tw][1],
+                    world_time[w],
+                    wp.vec2(0.0, -speed),
+                    wall_anchor0,
+                    wall_anchor1,
+                    wall_t0,
+                    wall_v,
+                    wall_p0,
+                    wall_p1,
+                )
         h0 = state_f[w, 0]
         strain = (h0 - h) / h0
         if cfg_i[w, 16] != 0:
@@ -299,7 +472,9 @@ def _build(case: Case) -> _World:
         x, radii = parse_packing(text) if text is not None else read_packing(p["packing"])
         s0, grow, relax = 1.0, 0, 1
         if x[:, 0].min() < 0 or x[:, 0].max() > L or x[:, 1].min() < 0 or x[:, 1].max() > H:
-            raise ValueError(f"packing: particle centres must lie inside the box 0 <= x <= width ({L} m), 0 <= y <= height ({H} m)")
+            raise ValueError(
+                f"packing: particle centres must lie inside the box 0 <= x <= width ({L} m), 0 <= y <= height ({H} m)"
+            )
     else:
         r, s = p["radius"], p["radius_spread"]
         n = p["particles"] or particle_count(L * H, p["porosity"], r, s)
@@ -337,9 +512,57 @@ def _build(case: Case) -> _World:
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [grow, relax, check, min_settle, max_settle, 10 if not p["packing"] else 0, 200, 3, 1, 2, int(unconfined), samples, int(coh.capillary), int(coh.vdw), 0, 0, int(p["loading"] == "shear"), int(bool(p["packing"]))]
-    cfg_f = [s0, p["settle_tolerance"], L, 0.0, p["platen_speed"], p["max_strain"], p["strain_increment"], MAX_GROWTH, GENESIS_DAMPING, FLOATER_GROWTH_STEP, p["seating_stress"], p["max_inertial_number"], float(radii.mean()), p["platen_friction"], dt, p["trim"]]
-    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_settle, walls=walls, radius_scale=s0, max_growth=MAX_GROWTH, escape_remove=unconfined, cohesion=coh)
+    cfg_i = [
+        grow,
+        relax,
+        check,
+        min_settle,
+        max_settle,
+        10 if not p["packing"] else 0,
+        200,
+        3,
+        1,
+        2,
+        int(unconfined),
+        samples,
+        int(coh.capillary),
+        int(coh.vdw),
+        0,
+        0,
+        int(p["loading"] == "shear"),
+        int(bool(p["packing"])),
+    ]
+    cfg_f = [
+        s0,
+        p["settle_tolerance"],
+        L,
+        0.0,
+        p["platen_speed"],
+        p["max_strain"],
+        p["strain_increment"],
+        MAX_GROWTH,
+        GENESIS_DAMPING,
+        FLOATER_GROWTH_STEP,
+        p["seating_stress"],
+        p["max_inertial_number"],
+        float(radii.mean()),
+        p["platen_friction"],
+        dt,
+        p["trim"],
+    ]
+    spec = WorldSpec(
+        mat,
+        x,
+        radii,
+        lo=lo,
+        hi=hi,
+        dt=dt_settle,
+        walls=walls,
+        radius_scale=s0,
+        max_growth=MAX_GROWTH,
+        escape_remove=unconfined,
+        cohesion=coh,
+    )
     wd = _World(spec, cfg_i, cfg_f, p, case)
     # seating may take the platen down the whole box: unconfined and near frictionless, a
     # specimen spreads to a few grains' height once its side walls go
@@ -390,16 +613,50 @@ class CompressionBatch:
             update_compression_worlds,
             b.world_count,
             inputs=[
-                b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_x, b.particle_radius,
-                b.particle_radius0, b.particle_f, b.particle_ncontact, b.world_density, b.world_thickness,
-                b.world_mass_model, b.world_gravity, b.world_mu, b.world_mu_wall, b.world_alpha, b.world_time,
-                b.wall_f, self.cfg_i_d, self.cfg_f_d,
+                b.world_particle_start,
+                b.world_particle_count,
+                b.particle_active,
+                b.particle_x,
+                b.particle_radius,
+                b.particle_radius0,
+                b.particle_f,
+                b.particle_ncontact,
+                b.world_density,
+                b.world_thickness,
+                b.world_mass_model,
+                b.world_gravity,
+                b.world_mu,
+                b.world_mu_wall,
+                b.world_alpha,
+                b.world_time,
+                b.wall_f,
+                self.cfg_i_d,
+                self.cfg_f_d,
             ],
             outputs=[
-                b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
-                b.world_radius_scale, b.particle_growth, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v,
-                b.wall_p0, b.wall_p1, b.wall_active, b.world_capillary, b.world_vdw, b.world_ext_on, b.world_time_scale,
-                b.wall_mu, b.world_dt, self.state_i, self.state_f, self.curve,
+                b.world_status,
+                b.world_gravity_now,
+                b.world_mu_now,
+                b.world_mu_wall_now,
+                b.world_alpha_now,
+                b.world_radius_scale,
+                b.particle_growth,
+                b.wall_anchor0,
+                b.wall_anchor1,
+                b.wall_t0,
+                b.wall_v,
+                b.wall_p0,
+                b.wall_p1,
+                b.wall_active,
+                b.world_capillary,
+                b.world_vdw,
+                b.world_ext_on,
+                b.world_time_scale,
+                b.wall_mu,
+                b.world_dt,
+                self.state_i,
+                self.state_f,
+                self.curve,
             ],
             device=self.device,
         )
@@ -434,11 +691,17 @@ class CompressionBatch:
             if progress is None:
                 return
             st = self.state_i.numpy()
-            frac = np.where(status != 0, 1.0, np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD))
+            frac = np.where(
+                status != 0,
+                1.0,
+                np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD),
+            )
             progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
 
         chunk = 200 if self.device == "cpu" else 1000
-        wall = self.sim.run(self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None)
+        wall = self.sim.run(
+            self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None
+        )
         self.track_overlap()  # and the state each world stopped in
         if snap is not None:
             snap.finish()
@@ -451,8 +714,18 @@ class CompressionBatch:
             track_largest_overlap,
             b.particle_count,
             inputs=[
-                b.particle_world, b.particle_active, b.particle_x, b.particle_radius, self.seated, b.nbr_count, b.nbr_index,
-                b.world_wall_start, b.world_wall_count, b.wall_p0, b.wall_p1, b.wall_active,
+                b.particle_world,
+                b.particle_active,
+                b.particle_x,
+                b.particle_radius,
+                self.seated,
+                b.nbr_count,
+                b.nbr_index,
+                b.world_wall_start,
+                b.world_wall_count,
+                b.wall_p0,
+                b.wall_p1,
+                b.wall_active,
             ],
             outputs=[self.overlap_max],
             device=self.device,
@@ -605,7 +878,11 @@ MODULUS_FITS = (("modulus_Pa", 0.1), ("modulus_1pct_Pa", 0.01))
 def curve_metrics(strain: np.ndarray, stress: np.ndarray) -> dict:
     """Modulus (0-0.1 and 0-0.01), peak and residual strength from a stress-strain curve."""
     if len(strain) == 0:
-        return {**{key: float("nan") for key, _ in MODULUS_FITS}, "peak_stress_Pa": float("nan"), "residual_stress_Pa": float("nan")}
+        return {
+            **{key: float("nan") for key, _ in MODULUS_FITS},
+            "peak_stress_Pa": float("nan"),
+            "residual_stress_Pa": float("nan"),
+        }
     peak = int(np.argmax(stress))
     tail = strain >= strain[-1] - 0.05 * max(strain[-1], 1e-12)
     return {
@@ -631,19 +908,33 @@ def partial_curve_metrics(strain: np.ndarray) -> dict:
 class CompressionScenario(Scenario):
     name = "compression"
     takes_snapshots = True
-    description = "Uniaxial compression of a 2D hydrogel specimen (seed §3.3-3.6): stress-strain curve, modulus, strength."
+    description = (
+        "Uniaxial compression of a 2D hydrogel specimen (seed §3.3-3.6): stress-strain curve, modulus, strength."
+    )
     params = PARAMS
     series_columns = {"stress_strain": ("strain", "stress_Pa")}
 
     def check(self, p):
-        require(p["radius"] * (1 + p["radius_spread"]) * 4 < min(p["width"], p["height"]), "radius", f"particles of radius {p['radius']:g} m do not fit a box of {p['width']:g} m × {p['height']:g} m (need at least 4 diameters)")
+        require(
+            p["radius"] * (1 + p["radius_spread"]) * 4 < min(p["width"], p["height"]),
+            "radius",
+            f"particles of radius {p['radius']:g} m do not fit a box of {p['width']:g} m × {p['height']:g} m (need at least 4 diameters)",
+        )
         if not p["packing"]:  # a packing brings its own particles
             check_fill(p, p["width"] * p["height"], f"{p['width']:g} m × {p['height']:g} m box (width × height)")
         require(p["strain_increment"] < p["max_strain"], "strain_increment", "must be smaller than max_strain")
-        require(p["trim"] < p["height"] / 2, "trim", f"a cut {p['trim']:g} m deep would remove half the {p['height']:g} m box's specimen or more")
+        require(
+            p["trim"] < p["height"] / 2,
+            "trim",
+            f"a cut {p['trim']:g} m deep would remove half the {p['height']:g} m box's specimen or more",
+        )
         # the top platen overhangs the box by width/2 on each side: in shear it must still cover
         # the specimen at the end (its displacement is at most max_strain × the box height)
-        require(p["loading"] != "shear" or p["max_strain"] * p["height"] < 0.5 * p["width"], "max_strain", f"in shear the top platen would move {p['max_strain'] * p['height']:g} m, past its {0.5 * p['width']:g} m overhang, and uncover the specimen")
+        require(
+            p["loading"] != "shear" or p["max_strain"] * p["height"] < 0.5 * p["width"],
+            "max_strain",
+            f"in shear the top platen would move {p['max_strain'] * p['height']:g} m, past its {0.5 * p['width']:g} m overhang, and uncover the specimen",
+        )
 
     def implied_particles(self, p):
         return implied_particles(p, p["width"] * p["height"])  # a packing's own count is its number of rows

@@ -65,26 +65,113 @@ FIELD_BIN_DIAMETERS = 2.0  # contour field bin size in mean diameters [-]
 FIELD_MAX_BINS = 160  # per axis
 DENSE_2D = 0.82  # random dense packing fraction of 2D discs [-]
 MAX_CELLS = 4_000_000  # cell-grid size of one world, so a mistyped length fails fast
-SERIES_COLUMNS = ("time_s", "piston_y_m", "piston_force_N", "barrel_mass_kg", "needle_mass_kg", "in_flight_mass_kg", "deposited_mass_kg", "lost_mass_kg")
+SERIES_COLUMNS = (
+    "time_s",
+    "piston_y_m",
+    "piston_force_N",
+    "barrel_mass_kg",
+    "needle_mass_kg",
+    "in_flight_mass_kg",
+    "deposited_mass_kg",
+    "lost_mass_kg",
+)
 
-PARAMS = material_params() + cohesion_params() + (
-    Param("radius", 10e-6, "m", "mean particle radius (seed §5.2: 10 µm)", float, low=0.0, low_open=True),
-    Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
-    Param("porosity", 0.25, "-", "target porosity of the generation box, for N = 4A(1-n)/(π<d²>) (seed §3.2)", float, low=0.05, high=0.9),
-    Param("particles", 0, "-", "number of particles; 0 = from porosity and the generation box", int, low=0, high=500000),
-    Param("nozzle_diameter", 200e-6, "m", "needle inner diameter d", float, low=0.0, low_open=True),
-    Param("needle_length", 0.25e-3, "m", "needle length L", float, low=0.0, low_open=True),
-    Param("barrel_width", 1.0e-3, "m", "barrel inner width B (seed gives none: 2× the widest needle swept)", float, low=0.0, low_open=True),
-    Param("cone_angle", 45.0, "deg", "nozzle half-angle between cone wall and needle axis", float, low=5.0, high=85.0),
-    Param("fill_height", 1.0e-3, "m", "height of the barrel box filled with particles at genesis", float, low=0.0, low_open=True),
-    Param("standoff", 0.3e-3, "m", "gap between needle exit and substrate", float, low=0.0, low_open=True),
-    Param("substrate_width", 2.0e-3, "m", "substrate width; material rolling off its ends is lost", float, low=0.0, low_open=True),
-    Param("piston_speed", 1e-3, "m/s", "piston speed (seed: 1 mm/s)", float, low=0.0, low_open=True),
-    Param("piston_travel", 0.3e-3, "m", "piston travel after the outlet opens; duration = travel/speed", float, low=0.0, low_open=True),
-    Param("sample_interval", 1e-3, "s", "time between samples of forces and masses", float, low=0.0, low_open=True),
-    Param("steady_fraction", 0.5, "-", "last fraction of the travel averaged for the steady-state metrics", float, low=0.0, high=1.0, low_open=True),
-    Param("settle_tolerance", 1e-2, "-", "mean unbalanced force / mean weight that ends settling (the fill is disturbed at once by the opening: no strict equilibrium needed)", float, low=0.0, low_open=True),
-    Param("domain_height", 0.0, "m", "largest allowed height substrate→barrel top; 0 = as the geometry needs", float, low=0.0),
+PARAMS = (
+    material_params()
+    + cohesion_params()
+    + (
+        Param("radius", 10e-6, "m", "mean particle radius (seed §5.2: 10 µm)", float, low=0.0, low_open=True),
+        Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
+        Param(
+            "porosity",
+            0.25,
+            "-",
+            "target porosity of the generation box, for N = 4A(1-n)/(π<d²>) (seed §3.2)",
+            float,
+            low=0.05,
+            high=0.9,
+        ),
+        Param(
+            "particles",
+            0,
+            "-",
+            "number of particles; 0 = from porosity and the generation box",
+            int,
+            low=0,
+            high=500000,
+        ),
+        Param("nozzle_diameter", 200e-6, "m", "needle inner diameter d", float, low=0.0, low_open=True),
+        Param("needle_length", 0.25e-3, "m", "needle length L", float, low=0.0, low_open=True),
+        Param(
+            "barrel_width",
+            1.0e-3,
+            "m",
+            "barrel inner width B (seed gives none: 2× the widest needle swept)",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param(
+            "cone_angle", 45.0, "deg", "nozzle half-angle between cone wall and needle axis", float, low=5.0, high=85.0
+        ),
+        Param(
+            "fill_height",
+            1.0e-3,
+            "m",
+            "height of the barrel box filled with particles at genesis",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param("standoff", 0.3e-3, "m", "gap between needle exit and substrate", float, low=0.0, low_open=True),
+        Param(
+            "substrate_width",
+            2.0e-3,
+            "m",
+            "substrate width; material rolling off its ends is lost",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param("piston_speed", 1e-3, "m/s", "piston speed (seed: 1 mm/s)", float, low=0.0, low_open=True),
+        Param(
+            "piston_travel",
+            0.3e-3,
+            "m",
+            "piston travel after the outlet opens; duration = travel/speed",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param("sample_interval", 1e-3, "s", "time between samples of forces and masses", float, low=0.0, low_open=True),
+        Param(
+            "steady_fraction",
+            0.5,
+            "-",
+            "last fraction of the travel averaged for the steady-state metrics",
+            float,
+            low=0.0,
+            high=1.0,
+            low_open=True,
+        ),
+        Param(
+            "settle_tolerance",
+            1e-2,
+            "-",
+            "mean unbalanced force / mean weight that ends settling (the fill is disturbed at once by the opening: no strict equilibrium needed)",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param(
+            "domain_height",
+            0.0,
+            "m",
+            "largest allowed height substrate→barrel top; 0 = as the geometry needs",
+            float,
+            low=0.0,
+        ),
+    )
 )
 
 
@@ -122,8 +209,12 @@ def update_extrusion_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw
-    cfg_f: wp.array2d(dtype=float),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt
+    cfg_i: wp.array2d(
+        dtype=int
+    ),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw
+    cfg_f: wp.array2d(
+        dtype=float
+    ),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -163,10 +254,34 @@ def update_extrusion_worlds(
 
     if phase < 2:
         gen = genesis_phase(
-            w, phase, ps, start, count, cfg_i[w, 0], cfg_i[w, 1], cfg_i[w, 2], cfg_i[w, 3], cfg_i[w, 4],
-            cfg_f[w, 0], cfg_f[w, 1], cfg_f[w, 2], g, rho, th, mm,
-            particle_active, particle_radius0, particle_growth, particle_f,
-            world_radius_scale, world_gravity_now, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw,
+            w,
+            phase,
+            ps,
+            start,
+            count,
+            cfg_i[w, 0],
+            cfg_i[w, 1],
+            cfg_i[w, 2],
+            cfg_i[w, 3],
+            cfg_i[w, 4],
+            cfg_f[w, 0],
+            cfg_f[w, 1],
+            cfg_f[w, 2],
+            g,
+            rho,
+            th,
+            mm,
+            particle_active,
+            particle_radius0,
+            particle_growth,
+            particle_f,
+            world_radius_scale,
+            world_gravity_now,
+            world_mu_now,
+            world_mu_wall_now,
+            world_alpha_now,
+            world_capillary,
+            world_vdw,
         )
         if gen[1] >= 0.0:
             state_f[w, 2] = gen[1]
@@ -187,9 +302,34 @@ def update_extrusion_worlds(
                     nc += particle_ncontact[i]
                     na += 1
             yp = top + cfg_f[w, 4]
-            restart_wall_at_height(pw, yp, world_time[w], wp.vec2(0.0, -cfg_f[w, 3]), wall_anchor0, wall_anchor1, wall_t0, wall_v, wall_p0, wall_p1)
+            restart_wall_at_height(
+                pw,
+                yp,
+                world_time[w],
+                wp.vec2(0.0, -cfg_f[w, 3]),
+                wall_anchor0,
+                wall_anchor1,
+                wall_t0,
+                wall_v,
+                wall_p0,
+                wall_p1,
+            )
             wall_active[cfg_i[w, 8]] = 0
-            start_test_law(w, cfg_f[w, 8], cfg_i[w, 10], cfg_i[w, 11], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
+            start_test_law(
+                w,
+                cfg_f[w, 8],
+                cfg_i[w, 10],
+                cfg_i[w, 11],
+                world_mu,
+                world_mu_wall,
+                world_alpha,
+                world_dt,
+                world_mu_now,
+                world_mu_wall_now,
+                world_alpha_now,
+                world_capillary,
+                world_vdw,
+            )
             state_f[w, 0] = float(world_time[w])
             state_f[w, 1] = mass
             state_f[w, 3] = float(nc) / float(wp.max(na, 1))
@@ -236,7 +376,9 @@ def accumulate_sample_masses(
     k = world_sample_slot[w]
     if k < 0:
         return
-    m = particle_mass(particle_radius0[i] * particle_growth[i], world_density[w], world_thickness[w], world_mass_model[w])
+    m = particle_mass(
+        particle_radius0[i] * particle_growth[i], world_density[w], world_thickness[w], world_mass_model[w]
+    )
     y = particle_x[i][1]
     col = 7  # lost: left the domain
     if particle_active[i] != 0:
@@ -283,12 +425,44 @@ def _build(case: Case) -> _World:
     samples = extrude_steps // every + 2
     walls = sy.walls()
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [grow, relax, check, min_settle, max_settle, every, samples, sy.wall_index("piston"), sy.wall_index("outlet"), extrude_steps, int(coh.capillary), int(coh.vdw)]
-    cfg_f = [s0, p["settle_tolerance"], GENESIS_DAMPING, p["piston_speed"], PISTON_GAP * r, sy.y_needle_top, sy.y_barrel_bottom, rmax, dt]
-    spec = WorldSpec(mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
+    cfg_i = [
+        grow,
+        relax,
+        check,
+        min_settle,
+        max_settle,
+        every,
+        samples,
+        sy.wall_index("piston"),
+        sy.wall_index("outlet"),
+        extrude_steps,
+        int(coh.capillary),
+        int(coh.vdw),
+    ]
+    cfg_f = [
+        s0,
+        p["settle_tolerance"],
+        GENESIS_DAMPING,
+        p["piston_speed"],
+        PISTON_GAP * r,
+        sy.y_needle_top,
+        sy.y_barrel_bottom,
+        rmax,
+        dt,
+    ]
+    spec = WorldSpec(
+        mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh
+    )
     (fx0, fy0), (fx1, fy1) = sy.field_box()
     bin_ = FIELD_BIN_DIAMETERS * 2.0 * r
-    field = ((fx0, fy0), (fx1, fy1), (min(FIELD_MAX_BINS, max(1, int(round((fx1 - fx0) / bin_)))), min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_))))))
+    field = (
+        (fx0, fy0),
+        (fx1, fy1),
+        (
+            min(FIELD_MAX_BINS, max(1, int(round((fx1 - fx0) / bin_)))),
+            min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_)))),
+        ),
+    )
     spec.max_steps = grow + relax + max_settle + extrude_steps + 1000
     return _World(spec, cfg_i, cfg_f, p, case, sy, field)
 
@@ -315,7 +489,9 @@ class ExtrusionBatch:
         self.state_f = wp.zeros((W, 5), dtype=float, device=device)
         self.series = wp.zeros((W, S, len(SERIES_COLUMNS)), dtype=float, device=device)
         self.sample_slot = wp.array(np.full(W, -1, np.int32), dtype=int, device=device)
-        self.field_from = np.array([int(math.floor((w.cfg_i[6] - 1) * (1.0 - w.params["steady_fraction"]))) for w in worlds], dtype=np.int32)
+        self.field_from = np.array(
+            [int(math.floor((w.cfg_i[6] - 1) * (1.0 - w.params["steady_fraction"]))) for w in worlds], dtype=np.int32
+        )
         regions = np.stack([w.syringe.regions() for w in worlds])
         self.sampler = ContactSampler(batch, regions, S, [w.field for w in worlds], self.field_from)
         self.sim = Simulator(batch, self.update)
@@ -327,15 +503,48 @@ class ExtrusionBatch:
             update_extrusion_worlds,
             b.world_count,
             inputs=[
-                b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_x, b.particle_radius,
-                b.particle_radius0, b.particle_growth, b.particle_f, b.particle_ncontact, b.world_density,
-                b.world_thickness, b.world_mass_model, b.world_gravity, b.world_mu, b.world_mu_wall, b.world_alpha,
-                b.world_time, b.wall_f, self.cfg_i_d, self.cfg_f_d,
+                b.world_particle_start,
+                b.world_particle_count,
+                b.particle_active,
+                b.particle_x,
+                b.particle_radius,
+                b.particle_radius0,
+                b.particle_growth,
+                b.particle_f,
+                b.particle_ncontact,
+                b.world_density,
+                b.world_thickness,
+                b.world_mass_model,
+                b.world_gravity,
+                b.world_mu,
+                b.world_mu_wall,
+                b.world_alpha,
+                b.world_time,
+                b.wall_f,
+                self.cfg_i_d,
+                self.cfg_f_d,
             ],
             outputs=[
-                b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
-                b.world_radius_scale, b.wall_anchor0, b.wall_anchor1, b.wall_t0, b.wall_v, b.wall_p0, b.wall_p1,
-                b.wall_active, b.world_capillary, b.world_vdw, b.world_dt, self.sample_slot, self.state_i, self.state_f, self.series,
+                b.world_status,
+                b.world_gravity_now,
+                b.world_mu_now,
+                b.world_mu_wall_now,
+                b.world_alpha_now,
+                b.world_radius_scale,
+                b.wall_anchor0,
+                b.wall_anchor1,
+                b.wall_t0,
+                b.wall_v,
+                b.wall_p0,
+                b.wall_p1,
+                b.wall_active,
+                b.world_capillary,
+                b.world_vdw,
+                b.world_dt,
+                self.sample_slot,
+                self.state_i,
+                self.state_f,
+                self.series,
             ],
             device=self.device,
         )
@@ -344,8 +553,17 @@ class ExtrusionBatch:
                 accumulate_sample_masses,
                 b.particle_count,
                 inputs=[
-                    b.particle_world, b.particle_active, b.particle_x, b.particle_radius0, b.particle_growth,
-                    b.particle_ncontact, b.world_density, b.world_thickness, b.world_mass_model, self.sample_slot, self.cfg_f_d,
+                    b.particle_world,
+                    b.particle_active,
+                    b.particle_x,
+                    b.particle_radius0,
+                    b.particle_growth,
+                    b.particle_ncontact,
+                    b.world_density,
+                    b.world_thickness,
+                    b.world_mass_model,
+                    self.sample_slot,
+                    self.cfg_f_d,
                 ],
                 outputs=[self.series],
                 device=self.device,
@@ -365,11 +583,17 @@ class ExtrusionBatch:
             if progress is None:
                 return
             st = self.state_i.numpy()
-            frac = np.where(status != 0, 1.0, np.where(st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.1 * st[:, 0]))
+            frac = np.where(
+                status != 0,
+                1.0,
+                np.where(st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.1 * st[:, 0]),
+            )
             progress(float(frac.mean()), f"extrusion: {int(np.count_nonzero(status))}/{W} worlds finished")
 
         chunk = 200 if self.device == "cpu" else 1000
-        wall = self.sim.run(self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None)
+        wall = self.sim.run(
+            self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None
+        )
         if snap is not None:
             snap.finish()
         return wall
@@ -427,7 +651,9 @@ class ExtrusionBatch:
                     "gravity_drained": bool(contact < 0.5 or rate > 1.5 * expected),
                     "piston_force_mean_N": float(fp[first:].mean()) if n_s > first else float("nan"),
                     "piston_force_max_N": float(fp.max()) if n_s else float("nan"),
-                    "piston_pressure_mean_Pa": float(fp[first:].mean() / (p["barrel_width"] * p["thickness"])) if n_s > first else float("nan"),
+                    "piston_pressure_mean_Pa": float(fp[first:].mean() / (p["barrel_width"] * p["thickness"]))
+                    if n_s > first
+                    else float("nan"),
                     "initial_mass_kg": mass0,
                     "extruded_mass_kg": float(ext[-1]) if n_s else 0.0,
                     "deposited_mass_kg": float(cols["deposited_mass_kg"][-1]) if n_s else 0.0,
@@ -460,11 +686,28 @@ class ExtrusionBatch:
             n_win = max(1, n_s - first)
             with np.errstate(invalid="ignore", divide="ignore"):
                 mean = np.where(f[..., 1] > 0, f[..., 0] / np.maximum(f[..., 1], 1), np.nan)
-                prof = np.where(f[..., 1].sum(axis=1) > 0, f[..., 0].sum(axis=1) / np.maximum(f[..., 1].sum(axis=1), 1), np.nan)
+                prof = np.where(
+                    f[..., 1].sum(axis=1) > 0, f[..., 0].sum(axis=1) / np.maximum(f[..., 1].sum(axis=1), 1), np.nan
+                )
             metrics["field_nx"], metrics["field_ny"] = nx, ny
-            field = {"x_m": X.ravel().tolist(), "y_m": Y.ravel().tolist(), "mean_force_N": mean.ravel().tolist(), "contacts_per_sample": (f[..., 1] / n_win).ravel().tolist()}
-            profile = {"y_m": yc.tolist(), "mean_force_N": prof.tolist(), "contacts_per_sample": (f[..., 1].sum(axis=1) / n_win).tolist()}
-            outs.append({"status": "done", "metrics": metrics, "series": {"extrusion": series, "force_field": field, "force_profile": profile}})
+            field = {
+                "x_m": X.ravel().tolist(),
+                "y_m": Y.ravel().tolist(),
+                "mean_force_N": mean.ravel().tolist(),
+                "contacts_per_sample": (f[..., 1] / n_win).ravel().tolist(),
+            }
+            profile = {
+                "y_m": yc.tolist(),
+                "mean_force_N": prof.tolist(),
+                "contacts_per_sample": (f[..., 1].sum(axis=1) / n_win).tolist(),
+            }
+            outs.append(
+                {
+                    "status": "done",
+                    "metrics": metrics,
+                    "series": {"extrusion": series, "force_field": field, "force_profile": profile},
+                }
+            )
         return outs
 
 
@@ -498,13 +741,41 @@ class ExtrusionScenario(Scenario):
     def check(self, p):
         r, s = p["radius"], p["radius_spread"]
         dmax = 2.0 * r * (1.0 + s)
-        require(p["nozzle_diameter"] / dmax >= 3.0, "nozzle_diameter", f"a needle of {p['nozzle_diameter']:g} m passes fewer than 3 of the largest particles (diameter {dmax:g} m); widen it or use smaller radius")
-        require(p["barrel_width"] > p["nozzle_diameter"] + dmax, "barrel_width", f"must exceed nozzle_diameter ({p['nozzle_diameter']:g} m) by a particle diameter; got {p['barrel_width']:g} m")
-        require(p["needle_length"] >= dmax, "needle_length", f"must be at least one particle diameter ({dmax:g} m); got {p['needle_length']:g} m")
-        require(p["fill_height"] >= 4.0 * dmax, "fill_height", f"must hold at least 4 particle diameters ({4 * dmax:g} m); got {p['fill_height']:g} m")
-        require(p["standoff"] >= 3.0 * dmax, "standoff", f"must be at least 3 particle diameters ({3 * dmax:g} m) so material can leave the needle; got {p['standoff']:g} m")
-        require(p["substrate_width"] > p["nozzle_diameter"], "substrate_width", f"must be wider than the needle ({p['nozzle_diameter']:g} m); got {p['substrate_width']:g} m")
-        require(p["piston_travel"] <= 0.6 * p["fill_height"], "piston_travel", f"must be at most 0.6·fill_height ({0.6 * p['fill_height']:g} m): the settled material is lower than the fill box; got {p['piston_travel']:g} m")
+        require(
+            p["nozzle_diameter"] / dmax >= 3.0,
+            "nozzle_diameter",
+            f"a needle of {p['nozzle_diameter']:g} m passes fewer than 3 of the largest particles (diameter {dmax:g} m); widen it or use smaller radius",
+        )
+        require(
+            p["barrel_width"] > p["nozzle_diameter"] + dmax,
+            "barrel_width",
+            f"must exceed nozzle_diameter ({p['nozzle_diameter']:g} m) by a particle diameter; got {p['barrel_width']:g} m",
+        )
+        require(
+            p["needle_length"] >= dmax,
+            "needle_length",
+            f"must be at least one particle diameter ({dmax:g} m); got {p['needle_length']:g} m",
+        )
+        require(
+            p["fill_height"] >= 4.0 * dmax,
+            "fill_height",
+            f"must hold at least 4 particle diameters ({4 * dmax:g} m); got {p['fill_height']:g} m",
+        )
+        require(
+            p["standoff"] >= 3.0 * dmax,
+            "standoff",
+            f"must be at least 3 particle diameters ({3 * dmax:g} m) so material can leave the needle; got {p['standoff']:g} m",
+        )
+        require(
+            p["substrate_width"] > p["nozzle_diameter"],
+            "substrate_width",
+            f"must be wider than the needle ({p['nozzle_diameter']:g} m); got {p['substrate_width']:g} m",
+        )
+        require(
+            p["piston_travel"] <= 0.6 * p["fill_height"],
+            "piston_travel",
+            f"must be at most 0.6·fill_height ({0.6 * p['fill_height']:g} m): the settled material is lower than the fill box; got {p['piston_travel']:g} m",
+        )
         sy = syringe_from(p)
         (x0, y0), (x1, y1) = sy.fill_box()
         check_fill(p, (x1 - x0) * (y1 - y0), f"{x1 - x0:g} m × {y1 - y0:g} m fill box (barrel_width × fill_height)")
@@ -513,14 +784,30 @@ class ExtrusionScenario(Scenario):
         n = p["particles"] or particle_count(p["barrel_width"] * p["fill_height"], p["porosity"], r, s)
         column = n * math.pi * r * r * (1.0 + s * s / 3.0) / DENSE_2D
         need = sy.interior_area(sy.y_barrel_bottom + dmax)
-        require(column >= need, "fill_height", f"{n} particles fill {column:.3g} m² packed, less than the {need:.3g} m² of needle, cone and a piston margin; raise fill_height or particles")
+        require(
+            column >= need,
+            "fill_height",
+            f"{n} particles fill {column:.3g} m² packed, less than the {need:.3g} m² of needle, cone and a piston margin; raise fill_height or particles",
+        )
         if p["domain_height"] > 0:
-            require(sy.height <= p["domain_height"], "needle_length", f"the syringe (needle {p['needle_length']:g} m + cone {sy.cone_height:g} m + fill {p['fill_height']:g} m + stand-off {p['standoff']:g} m) is {sy.height:g} m tall, more than domain_height {p['domain_height']:g} m")
+            require(
+                sy.height <= p["domain_height"],
+                "needle_length",
+                f"the syringe (needle {p['needle_length']:g} m + cone {sy.cone_height:g} m + fill {p['fill_height']:g} m + stand-off {p['standoff']:g} m) is {sy.height:g} m tall, more than domain_height {p['domain_height']:g} m",
+            )
         lo, hi = sy.lo(), sy.hi()
         cell = 2.2 * dmax
         cells = math.ceil((hi[0] - lo[0]) / cell) * math.ceil((hi[1] - lo[1]) / cell)
-        require(cells <= MAX_CELLS, "radius", f"the domain is {cells} cells of {cell:g} m: too fine for its {hi[0] - lo[0]:g} m × {hi[1] - lo[1]:g} m size")
-        require(p["sample_interval"] < p["piston_travel"] / p["piston_speed"], "sample_interval", "must be shorter than the extrusion, piston_travel/piston_speed")
+        require(
+            cells <= MAX_CELLS,
+            "radius",
+            f"the domain is {cells} cells of {cell:g} m: too fine for its {hi[0] - lo[0]:g} m × {hi[1] - lo[1]:g} m size",
+        )
+        require(
+            p["sample_interval"] < p["piston_travel"] / p["piston_speed"],
+            "sample_interval",
+            "must be shorter than the extrusion, piston_travel/piston_speed",
+        )
 
     def implied_particles(self, p):
         (x0, y0), (x1, y1) = syringe_from(p).fill_box()

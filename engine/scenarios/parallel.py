@@ -44,7 +44,14 @@ def deal(n_cases: int, jobs: int) -> list[list[int]]:
     return [list(range(k, n_cases, n)) for k in range(n)]
 
 
-def run_split(scenario: str, cases: list[Case], device: str, jobs: int = 1, progress: ProgressFn | None = None, poll_s: float = 0.2) -> list[CaseResult]:
+def run_split(
+    scenario: str,
+    cases: list[Case],
+    device: str,
+    jobs: int = 1,
+    progress: ProgressFn | None = None,
+    poll_s: float = 0.2,
+) -> list[CaseResult]:
     """Run ``cases`` of ``scenario``; on CPU in ``jobs`` processes; one result per case, in order.
 
     On CUDA, or with ``jobs`` = 1 (or a single case), they run as one batch in this process.
@@ -64,7 +71,10 @@ def run_split(scenario: str, cases: list[Case], device: str, jobs: int = 1, prog
     results: list[CaseResult | None] = [None] * len(cases)
     pool = ProcessPoolExecutor(len(groups), mp_context=ctx, initializer=_init, initargs=(share,))
     try:
-        futures = {pool.submit(_run_group, scenario, k, [cases[i] for i in g], snapshots.active()): k for k, g in enumerate(groups)}
+        futures = {
+            pool.submit(_run_group, scenario, k, [cases[i] for i in g], snapshots.active()): k
+            for k, g in enumerate(groups)
+        }
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
@@ -74,12 +84,17 @@ def run_split(scenario: str, cases: list[Case], device: str, jobs: int = 1, prog
                     out = f.result()
                 except Exception as e:
                     ids = ", ".join(cases[i].id for i in g)
-                    raise RuntimeError(f"sub-batch {futures[f] + 1}/{len(groups)} (cases {ids}) failed: {type(e).__name__}: {e}") from e
+                    raise RuntimeError(
+                        f"sub-batch {futures[f] + 1}/{len(groups)} (cases {ids}) failed: {type(e).__name__}: {e}"
+                    ) from e
                 assert len(out) == len(g), "a sub-batch returned a result per case"
                 for i, r in zip(g, out):
                     results[i] = r
             if progress is not None:
-                progress(sum(share[k] * len(g) for k, g in enumerate(groups)) / len(cases), f"{len(groups) - len(pending)}/{len(groups)} sub-batches finished")
+                progress(
+                    sum(share[k] * len(g) for k, g in enumerate(groups)) / len(cases),
+                    f"{len(groups) - len(pending)}/{len(groups)} sub-batches finished",
+                )
     except BaseException:
         # no waiting for the other sub-batches (they may run for hours): stop them now
         procs = list((getattr(pool, "_processes", None) or {}).values())

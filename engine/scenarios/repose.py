@@ -26,16 +26,38 @@ wp.set_module_options({"enable_backward": False})  # no gradients are taken: ski
 GROW, SETTLE, COLLAPSE = 0, 1, 2
 GENESIS_DAMPING = 0.7
 
-PARAMS = with_overrides(material_params(), friction=0.5, wall_friction=0.5) + cohesion_params() + (
-    Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
-    Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
-    Param("porosity", 0.35, "-", "target porosity for the particle count", float, low=0.05, high=0.9),
-    Param("particles", 0, "-", "number of particles; 0 = from the column size and porosity", int, low=0, high=200000),
-    Param("column_width", 4e-3, "m", "width of the released column", float, low=0.0, low_open=True),
-    Param("column_height", 8e-3, "m", "height of the box the column is made in", float, low=0.0, low_open=True),
-    Param("floor_width", 40e-3, "m", "length of the floor (particles beyond its ends are lost)", float, low=0.0, low_open=True),
-    Param("still_speed", 1e-3, "-", "the heap is still when the mean speed is below this × sqrt(g r)", float, low=0.0, low_open=True),
-    Param("max_time", 3.0, "s", "longest collapse time simulated", float, low=0.0, low_open=True),
+PARAMS = (
+    with_overrides(material_params(), friction=0.5, wall_friction=0.5)
+    + cohesion_params()
+    + (
+        Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
+        Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
+        Param("porosity", 0.35, "-", "target porosity for the particle count", float, low=0.05, high=0.9),
+        Param(
+            "particles", 0, "-", "number of particles; 0 = from the column size and porosity", int, low=0, high=200000
+        ),
+        Param("column_width", 4e-3, "m", "width of the released column", float, low=0.0, low_open=True),
+        Param("column_height", 8e-3, "m", "height of the box the column is made in", float, low=0.0, low_open=True),
+        Param(
+            "floor_width",
+            40e-3,
+            "m",
+            "length of the floor (particles beyond its ends are lost)",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param(
+            "still_speed",
+            1e-3,
+            "-",
+            "the heap is still when the mean speed is below this × sqrt(g r)",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
+        Param("max_time", 3.0, "s", "longest collapse time simulated", float, low=0.0, low_open=True),
+    )
 )
 
 
@@ -55,7 +77,9 @@ def update_repose_worlds(
     world_mu: wp.array(dtype=float),
     world_mu_wall: wp.array(dtype=float),
     world_alpha: wp.array(dtype=float),
-    cfg_i: wp.array2d(dtype=int),  # grow, relax, check, min_settle, max_settle, left wall, right wall, min_collapse, max_collapse, capillary, vdw
+    cfg_i: wp.array2d(
+        dtype=int
+    ),  # grow, relax, check, min_settle, max_settle, left wall, right wall, min_collapse, max_collapse, capillary, vdw
     cfg_f: wp.array2d(dtype=float),  # s0, settle tolerance, still speed [m/s], genesis damping, test dt [s]
     # outputs
     world_status: wp.array(dtype=int),
@@ -82,10 +106,34 @@ def update_repose_worlds(
     g = world_gravity[w]
     if phase < 2:
         gen = genesis_phase(
-            w, phase, ps, start, count, cfg_i[w, 0], cfg_i[w, 1], cfg_i[w, 2], cfg_i[w, 3], cfg_i[w, 4],
-            cfg_f[w, 0], cfg_f[w, 1], cfg_f[w, 3], g, world_density[w], world_thickness[w], world_mass_model[w],
-            particle_active, particle_radius0, particle_growth, particle_f,
-            world_radius_scale, world_gravity_now, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw,
+            w,
+            phase,
+            ps,
+            start,
+            count,
+            cfg_i[w, 0],
+            cfg_i[w, 1],
+            cfg_i[w, 2],
+            cfg_i[w, 3],
+            cfg_i[w, 4],
+            cfg_f[w, 0],
+            cfg_f[w, 1],
+            cfg_f[w, 3],
+            g,
+            world_density[w],
+            world_thickness[w],
+            world_mass_model[w],
+            particle_active,
+            particle_radius0,
+            particle_growth,
+            particle_f,
+            world_radius_scale,
+            world_gravity_now,
+            world_mu_now,
+            world_mu_wall_now,
+            world_alpha_now,
+            world_capillary,
+            world_vdw,
         )
         if phase == 0 and gen[0] > 0.0:
             state_i[w, 0] = 1
@@ -94,7 +142,21 @@ def update_repose_worlds(
             # release: the column walls go, the test's contact law comes on
             wall_active[cfg_i[w, 5]] = 0
             wall_active[cfg_i[w, 6]] = 0
-            start_test_law(w, cfg_f[w, 4], cfg_i[w, 9], cfg_i[w, 10], world_mu, world_mu_wall, world_alpha, world_dt, world_mu_now, world_mu_wall_now, world_alpha_now, world_capillary, world_vdw)
+            start_test_law(
+                w,
+                cfg_f[w, 4],
+                cfg_i[w, 9],
+                cfg_i[w, 10],
+                world_mu,
+                world_mu_wall,
+                world_alpha,
+                world_dt,
+                world_mu_now,
+                world_mu_wall_now,
+                world_alpha_now,
+                world_capillary,
+                world_vdw,
+            )
             state_i[w, 0] = 2
             state_i[w, 1] = 0
     else:
@@ -128,7 +190,9 @@ def _build(case: Case) -> _World:
     radii = random_radii(rng, n, r, s)
     x, s0 = jittered_positions(rng, radii, (-0.5 * Wc, 0.0), (0.5 * Wc, Hc))
     dt_gen, dt = time_steps(p["timestep_factor"], mat, float(radii.min()), float(radii.max()))
-    walls = np.array([[-0.5 * F, 0.0, 0.5 * F, 0.0], [-0.5 * Wc, 0.0, -0.5 * Wc, 1.5 * Hc], [0.5 * Wc, 0.0, 0.5 * Wc, 1.5 * Hc]])
+    walls = np.array(
+        [[-0.5 * F, 0.0, 0.5 * F, 0.0], [-0.5 * Wc, 0.0, -0.5 * Wc, 1.5 * Hc], [0.5 * Wc, 0.0, 0.5 * Wc, 1.5 * Hc]]
+    )
     lo, hi = (-0.5 * F - 4 * r, -2.0 * Hc), (0.5 * F + 4 * r, 1.6 * Hc)
     g = max(mat.gravity, 1e-12)
     fall = math.sqrt(2.0 * Hc / g)
@@ -138,9 +202,23 @@ def _build(case: Case) -> _World:
     min_collapse = int(5 * fall / dt)
     max_collapse = int(p["max_time"] / dt)
     still = p["still_speed"] * math.sqrt(g * r)
-    cfg_i = [2000, 1000, check, min_settle, max_settle, 1, 2, min_collapse, max_collapse, int(coh.capillary), int(coh.vdw)]
+    cfg_i = [
+        2000,
+        1000,
+        check,
+        min_settle,
+        max_settle,
+        1,
+        2,
+        min_collapse,
+        max_collapse,
+        int(coh.capillary),
+        int(coh.vdw),
+    ]
     cfg_f = [s0, 1e-3, still, GENESIS_DAMPING, dt]
-    spec = WorldSpec(mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh)
+    spec = WorldSpec(
+        mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh
+    )
     spec.max_steps = 3000 + max_settle + max_collapse + 2 * check
     return _World(spec, cfg_i, cfg_f, p, case)
 
@@ -191,7 +269,13 @@ def free_surface_angle(x: np.ndarray, y: np.ndarray, r: np.ndarray, bin_width: f
             slope = np.polyfit(xs[sel], hs[sel], 1)[0]
             angles.append(math.degrees(math.atan(abs(slope))))
     angle = float(np.mean(angles)) if angles else float("nan")
-    return {"repose_angle_deg": angle, "repose_angle_left_deg": angles[0] if angles else float("nan"), "heap_height_m": float(H), "surface_x_m": xs.tolist(), "surface_h_m": hs.tolist()}
+    return {
+        "repose_angle_deg": angle,
+        "repose_angle_left_deg": angles[0] if angles else float("nan"),
+        "heap_height_m": float(H),
+        "surface_x_m": xs.tolist(),
+        "surface_h_m": hs.tolist(),
+    }
 
 
 class ReposeBatch:
@@ -217,13 +301,36 @@ class ReposeBatch:
             update_repose_worlds,
             b.world_count,
             inputs=[
-                b.world_particle_start, b.world_particle_count, b.particle_active, b.particle_v, b.particle_radius0,
-                b.particle_growth, b.particle_f, b.world_density, b.world_thickness, b.world_mass_model, b.world_gravity, b.world_mu,
-                b.world_mu_wall, b.world_alpha, self.cfg_i, self.cfg_f,
+                b.world_particle_start,
+                b.world_particle_count,
+                b.particle_active,
+                b.particle_v,
+                b.particle_radius0,
+                b.particle_growth,
+                b.particle_f,
+                b.world_density,
+                b.world_thickness,
+                b.world_mass_model,
+                b.world_gravity,
+                b.world_mu,
+                b.world_mu_wall,
+                b.world_alpha,
+                self.cfg_i,
+                self.cfg_f,
             ],
             outputs=[
-                b.world_status, b.world_gravity_now, b.world_mu_now, b.world_mu_wall_now, b.world_alpha_now,
-                b.world_radius_scale, b.world_capillary, b.world_vdw, b.wall_active, b.world_dt, self.state_i, self.state_f,
+                b.world_status,
+                b.world_gravity_now,
+                b.world_mu_now,
+                b.world_mu_wall_now,
+                b.world_alpha_now,
+                b.world_radius_scale,
+                b.world_capillary,
+                b.world_vdw,
+                b.wall_active,
+                b.world_dt,
+                self.state_i,
+                self.state_f,
             ],
             device=self.device,
         )
@@ -278,7 +385,12 @@ class ReposeBatch:
             }
             series = {
                 "surface": {"x_m": m["surface_x_m"], "height_m": m["surface_h_m"]},
-                "particles": {"x_m": xs.tolist(), "y_m": ys.tolist(), "r_m": rs.tolist(), "contact_force_N": fsum[sl][on].tolist()},
+                "particles": {
+                    "x_m": xs.tolist(),
+                    "y_m": ys.tolist(),
+                    "r_m": rs.tolist(),
+                    "contact_force_N": fsum[sl][on].tolist(),
+                },
             }
             outs.append({"status": "done", "metrics": metrics, "series": series})
         return outs
@@ -297,10 +409,17 @@ class ReposeScenario(Scenario):
     series_columns = {"surface": ("x_m", "height_m")}
 
     def check(self, p):
-        require(p["radius"] * (1 + p["radius_spread"]) * 4 < p["column_width"], "radius", "a column must be at least 4 diameters wide")
+        require(
+            p["radius"] * (1 + p["radius_spread"]) * 4 < p["column_width"],
+            "radius",
+            "a column must be at least 4 diameters wide",
+        )
         require(p["floor_width"] > p["column_width"], "floor_width", "must be wider than the column")
-        check_fill(p, p["column_width"] * p["column_height"],
-                   f"{p['column_width']:g} m × {p['column_height']:g} m column (column_width × column_height)")
+        check_fill(
+            p,
+            p["column_width"] * p["column_height"],
+            f"{p['column_width']:g} m × {p['column_height']:g} m column (column_width × column_height)",
+        )
 
     def implied_particles(self, p):
         return implied_particles(p, p["column_width"] * p["column_height"])
@@ -330,7 +449,12 @@ class ReposeScenario(Scenario):
             col = PatchCollection(circles, cmap="inferno", linewidths=0)
             col.set_array(np.array(p["contact_force_N"]))
             ax.add_collection(col)
-            ax.plot(np.array(r.series["surface"]["x_m"]) * 1e3, np.array(r.series["surface"]["height_m"]) * 1e3, "c-", lw=0.8)
+            ax.plot(
+                np.array(r.series["surface"]["x_m"]) * 1e3,
+                np.array(r.series["surface"]["height_m"]) * 1e3,
+                "c-",
+                lw=0.8,
+            )
             ax.set_aspect("equal")
             ax.autoscale_view()
             label = ", ".join(f"{n}={r.params[n]}" for n in swept) or f"case {r.id}"
@@ -338,7 +462,9 @@ class ReposeScenario(Scenario):
             if r.params["vdw"]:
                 # under the seed law resting contacts overlap, where it gives no attraction: no
                 # cohesive clump at any z0, whatever the Bond number (SPEC §4, erratum 12)
-                note = "no vdW in overlap, no clump at any z0" if r.params["vdw_law"] == "seed" else "vdW held in contact"
+                note = (
+                    "no vdW in overlap, no clump at any z0" if r.params["vdw_law"] == "seed" else "vdW held in contact"
+                )
                 title += f", Bo = {r.metrics['bond_number']:.3g} ({r.params['vdw_law']} law: {note})"
             ax.set_title(title, fontsize=9)
             ax.set_xlabel("x [mm]")

@@ -15,8 +15,16 @@ def fake():
 
 @pytest.fixture
 def settings(tmp_path):
-    return Settings(database_url=f"sqlite:///{tmp_path / 'test.db'}", max_cases=100, lease_s=5, heartbeat_s=0.05, poll_s=0.05,
-                    worker=False, worker_id="test-worker", engine_process=False)
+    return Settings(
+        database_url=f"sqlite:///{tmp_path / 'test.db'}",
+        max_cases=100,
+        lease_s=5,
+        heartbeat_s=0.05,
+        poll_s=0.05,
+        worker=False,
+        worker_id="test-worker",
+        engine_process=False,
+    )
 
 
 @pytest.fixture

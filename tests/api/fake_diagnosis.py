@@ -37,8 +37,12 @@ class MeasuredSet:
     tests: dict[str, dict[str, list[float]]] = field(default_factory=dict)
 
     def to_json(self) -> dict:
-        return {"source": self.source, "tests": [{"test_id": k, "strain": v["strain"], "stress_Pa": v["stress_Pa"]}
-                                                  for k, v in self.tests.items()]}
+        return {
+            "source": self.source,
+            "tests": [
+                {"test_id": k, "strain": v["strain"], "stress_Pa": v["stress_Pa"]} for k, v in self.tests.items()
+            ],
+        }
 
 
 def _number(text, column: str) -> float:
@@ -56,8 +60,10 @@ def parse_measured(text: str, fmt: str, source: str = "") -> MeasuredSet:
         except ValueError as e:
             raise MeasuredDataError("text", f"not JSON: {e}") from None
         for t in data.get("tests", []):
-            m.tests[str(t["id"])] = {"strain": [_number(x, "strain") for x in t["strain"]],
-                                     "stress_Pa": [_number(x, "stress_Pa") for x in t["stress_Pa"]]}
+            m.tests[str(t["id"])] = {
+                "strain": [_number(x, "strain") for x in t["strain"]],
+                "stress_Pa": [_number(x, "stress_Pa") for x in t["stress_Pa"]],
+            }
     else:
         rows = list(csv.DictReader(io.StringIO(text)))
         for col in ("test_id", "strain", "stress_kPa"):
@@ -73,8 +79,9 @@ def parse_measured(text: str, fmt: str, source: str = "") -> MeasuredSet:
 
 
 def run_diagnosis(measured, options, device="cpu", progress=None) -> dict:
-    CALLS.append({"tests": list(measured.tests), "seeds": options.seeds, "calibrate": dict(options.calibrate),
-                  "device": device})
+    CALLS.append(
+        {"tests": list(measured.tests), "seeds": options.seeds, "calibrate": dict(options.calibrate), "device": device}
+    )
     if progress:
         progress(0.25, "calibrating the baseline")
         progress(0.75, "trying candidates")
@@ -86,12 +93,31 @@ def run_diagnosis(measured, options, device="cpu", progress=None) -> dict:
         y = np.asarray(t["stress_Pa"])
         curves.append({"test_id": tid, "strain": s, "measured_Pa": y, "baseline_Pa": 0.9 * y, "extended_Pa": 0.99 * y})
     return {
-        "cause": "strain_stiffening", "parameters": {"modulus": np.float64(2.5e4), "stiffening": 3.0},
-        "baseline_error": 0.12, "extended_error": np.float64(0.03), "heldout_gain": 0.6,
-        "candidates": [{"name": "strain_stiffening", "parameters": {"stiffening": 3.0}, "train_error": 0.03,
-                        "heldout_error": 0.04, "heldout_gain": 0.6, "delta_bic": -12.5, "justified": True},
-                       {"name": "adhesion", "parameters": {}, "train_error": 0.11, "heldout_error": float("nan"),
-                        "heldout_gain": 0.01, "delta_bic": 3.0, "justified": False}],
+        "cause": "strain_stiffening",
+        "parameters": {"modulus": np.float64(2.5e4), "stiffening": 3.0},
+        "baseline_error": 0.12,
+        "extended_error": np.float64(0.03),
+        "heldout_gain": 0.6,
+        "candidates": [
+            {
+                "name": "strain_stiffening",
+                "parameters": {"stiffening": 3.0},
+                "train_error": 0.03,
+                "heldout_error": 0.04,
+                "heldout_gain": 0.6,
+                "delta_bic": -12.5,
+                "justified": True,
+            },
+            {
+                "name": "adhesion",
+                "parameters": {},
+                "train_error": 0.11,
+                "heldout_error": float("nan"),
+                "heldout_gain": 0.01,
+                "delta_bic": 3.0,
+                "justified": False,
+            },
+        ],
         "baseline": {"parameters": {"modulus": 2.4e4}, "error": 0.12},
         "patterns": [{"name": "stiffens_late", "evidence": "residual grows with strain"}],
         "curves": curves,
@@ -102,8 +128,12 @@ def tiny_png() -> bytes:
     def chunk(kind, data):
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(b"\x00\x80")) + chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(b"\x00\x80"))
+        + chunk(b"IEND", b"")
+    )
 
 
 def write_report(result: dict, out_dir) -> list[Path]:
@@ -113,9 +143,10 @@ def write_report(result: dict, out_dir) -> list[Path]:
     (out / "diagnosis.json").write_text(json.dumps({k: v for k, v in result.items() if k != "curves"}, default=str))
     (out / "report.md").write_text(
         f"# Diagnosis\n\nCause: **{result['cause']}** <b>raw html</b>\n\n"
-        "| candidate | justified |\n|---|---|\n" + "".join(
-            f"| {c['name']} | {c['justified']} |\n" for c in result["candidates"])
-        + "\n![fit of every test](plots/fit.png)\n\n[the JSON](diagnosis.json)\n")
+        "| candidate | justified |\n|---|---|\n"
+        + "".join(f"| {c['name']} | {c['justified']} |\n" for c in result["candidates"])
+        + "\n![fit of every test](plots/fit.png)\n\n[the JSON](diagnosis.json)\n"
+    )
     (out / "plots" / "fit.png").write_bytes(tiny_png())
     return [out / "diagnosis.json", out / "report.md", out / "plots" / "fit.png"]
 

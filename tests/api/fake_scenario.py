@@ -24,7 +24,11 @@ class FakeScenario(Scenario):
         self.fail_cor = fail_cor
 
     def check(self, p):
-        require(2 * p["radius"] < p["container"], "radius", f"a particle of radius {p['radius']:g} m cannot fit the container")
+        require(
+            2 * p["radius"] < p["container"],
+            "radius",
+            f"a particle of radius {p['radius']:g} m cannot fit the container",
+        )
 
     def batch_key(self, p):
         return f"fake:{p['particles']}"
@@ -37,14 +41,31 @@ class FakeScenario(Scenario):
                 progress((k + 1) / len(cases), "fake")
             if self.fail_cor is not None and c.params["cor"] == self.fail_cor:
                 # like a compression case failing while loading: its curve to the failure
-                out.append(CaseResult(c.id, c.params, c.seed, "failed", "blew up (fake)", {"failed_at_strain": 0.01},
-                                      {"stress_strain": {"strain": [0.0, 0.01], "stress_Pa": [0.0, 7.0]}}))
+                out.append(
+                    CaseResult(
+                        c.id,
+                        c.params,
+                        c.seed,
+                        "failed",
+                        "blew up (fake)",
+                        {"failed_at_strain": 0.01},
+                        {"stress_strain": {"strain": [0.0, 0.01], "stress_Pa": [0.0, 7.0]}},
+                    )
+                )
                 continue
             e = 1000.0 * c.params["cor"] * (1 + c.seed)
             strain = [0.0, 0.01, 0.02]
-            out.append(CaseResult(c.id, c.params, c.seed, "done", None,
-                                  {"modulus_Pa": e, "peak_stress_Pa": 0.02 * e, "porosity": 0.2, "wall_time_s": 0.001},
-                                  {"stress_strain": {"strain": strain, "stress_Pa": [e * s for s in strain]}}))
+            out.append(
+                CaseResult(
+                    c.id,
+                    c.params,
+                    c.seed,
+                    "done",
+                    None,
+                    {"modulus_Pa": e, "peak_stress_Pa": 0.02 * e, "porosity": 0.2, "wall_time_s": 0.001},
+                    {"stress_strain": {"strain": strain, "stress_Pa": [e * s for s in strain]}},
+                )
+            )
         return out
 
 

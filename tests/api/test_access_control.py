@@ -30,8 +30,12 @@ def auth(token=TOKEN):
 
 
 def test_writes_without_or_with_a_wrong_token_are_401(locked):
-    for headers, why in (({}, "need an API token"), (auth("wrong"), "invalid API token"),
-                         ({"Authorization": TOKEN}, "must be 'Bearer <token>'"), (auth(""), "must be 'Bearer <token>'")):
+    for headers, why in (
+        ({}, "need an API token"),
+        (auth("wrong"), "invalid API token"),
+        ({"Authorization": TOKEN}, "must be 'Bearer <token>'"),
+        (auth(""), "must be 'Bearer <token>'"),
+    ):
         r = locked.post("/studies", json=SPEC, headers=headers)
         assert r.status_code == 401 and why in r.json()["detail"], (headers, r.text)
         assert r.headers["www-authenticate"].startswith("Bearer")
@@ -46,7 +50,15 @@ def test_writes_with_the_token_are_accepted_and_reads_stay_open(locked):
     sid = r.json()["id"]
     assert locked.post(f"/studies/{sid}/cancel").status_code == 401
     assert locked.post(f"/studies/{sid}/cancel", headers=auth()).json()["cancelled"] == 2
-    for path in ("/studies", f"/studies/{sid}", f"/studies/{sid}/results", "/scenarios", "/health", "/", "/openapi.json"):
+    for path in (
+        "/studies",
+        f"/studies/{sid}",
+        f"/studies/{sid}/results",
+        "/scenarios",
+        "/health",
+        "/",
+        "/openapi.json",
+    ):
         assert locked.get(path).status_code == 200, path
     schema = locked.get("/openapi.json").json()
     assert schema["components"]["securitySchemes"]["bearer"]["scheme"] == "bearer"
@@ -164,5 +176,7 @@ def test_wait_for_db_returns_when_the_store_answers_and_fails_after_its_timeout(
     ok = runner.invoke(cli.main, ["wait-for-db", "--database-url", f"sqlite:///{tmp_path / 'x.db'}"])
     assert ok.exit_code == 0 and "is up" in ok.output, ok.output
     t0 = time.monotonic()  # a directory that does not exist: never reachable
-    bad = runner.invoke(cli.main, ["wait-for-db", "--timeout", "1", "--database-url", f"sqlite:///{tmp_path / 'no' / 'x.db'}"])
+    bad = runner.invoke(
+        cli.main, ["wait-for-db", "--timeout", "1", "--database-url", f"sqlite:///{tmp_path / 'no' / 'x.db'}"]
+    )
     assert bad.exit_code == 1 and "not reachable after 1 s" in bad.output and time.monotonic() - t0 < 5

@@ -41,9 +41,13 @@ def test_submit_is_201_with_links_and_stores_checked_options_and_si_curves(clien
     out = r.json()
     did = out["id"]
     assert out["status"] == "queued" and r.headers["location"] == f"/diagnoses/{did}"
-    assert out["links"] == {"self": f"/diagnoses/{did}", "page": f"/ui/diagnoses/{did}",
-                            "report": f"/diagnoses/{did}/report", "curves": f"/diagnoses/{did}/curves.csv",
-                            "measured": f"/diagnoses/{did}/measured"}
+    assert out["links"] == {
+        "self": f"/diagnoses/{did}",
+        "page": f"/ui/diagnoses/{did}",
+        "report": f"/diagnoses/{did}/report",
+        "curves": f"/diagnoses/{did}/curves.csv",
+        "measured": f"/diagnoses/{did}/measured",
+    }
     d = client.get(f"/diagnoses/{did}").json()
     assert d["status"] == "queued" and d["progress"] == 0.0 and d["result"] is None and d["error"] is None
     assert d["options"]["seeds"] == 3 and d["options"]["calibrate"] == {"modulus": [2e3, 9e4]}
@@ -56,17 +60,20 @@ def test_submit_is_201_with_links_and_stores_checked_options_and_si_curves(clien
     assert client.get("/diagnoses", params={"status": "done"}).json()["count"] == 0
 
 
-@pytest.mark.parametrize("options, loc", [
-    ({"seeds": 0}, ["body", "options", "seeds"]),
-    ({"nope": 1}, ["body", "options", "nope"]),
-    ({"calibrate": {"modulus": [5.0, 1.0]}}, ["body", "options", "calibrate"]),
-    ({"scenario": "extrusion"}, ["body", "options", "scenario"]),
-    ({"holdout": 5}, ["body", "options"]),
-    ({"candidates": ["adhesion", "gravity"]}, ["body", "options", "candidates"]),
-    ({"fixed": {"widht": 0.02}}, ["body", "options", "fixed"]),
-    ({"fixed": {"friction": -1}}, ["body", "options", "fixed"]),
-    ({"calibrate": {"gravitas": [1, 2]}}, ["body", "options", "calibrate"]),
-])
+@pytest.mark.parametrize(
+    "options, loc",
+    [
+        ({"seeds": 0}, ["body", "options", "seeds"]),
+        ({"nope": 1}, ["body", "options", "nope"]),
+        ({"calibrate": {"modulus": [5.0, 1.0]}}, ["body", "options", "calibrate"]),
+        ({"scenario": "extrusion"}, ["body", "options", "scenario"]),
+        ({"holdout": 5}, ["body", "options"]),
+        ({"candidates": ["adhesion", "gravity"]}, ["body", "options", "candidates"]),
+        ({"fixed": {"widht": 0.02}}, ["body", "options", "fixed"]),
+        ({"fixed": {"friction": -1}}, ["body", "options", "fixed"]),
+        ({"calibrate": {"gravitas": [1, 2]}}, ["body", "options", "calibrate"]),
+    ],
+)
 def test_bad_options_are_422_naming_the_option(client, options, loc):
     r = client.post("/diagnoses", json=body(**options))
     assert r.status_code == 422, r.text
@@ -85,8 +92,13 @@ def test_bad_measured_data_is_422_naming_the_field(client):
     assert r.json()["detail"][0]["loc"] == ["body", "measured", "text"]
     r = client.post("/diagnoses", json=body(text='{"tests": 5}', fmt="json"))  # the parser's own TypeError
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "measured", "text"]
-    for bad in ({"measured": {"format": "xml", "text": CSV}}, {"measured": {"format": "csv"}},
-                {**body(), "device": "tpu"}, {**body(), "extra": 1}, {"options": {}}):
+    for bad in (
+        {"measured": {"format": "xml", "text": CSV}},
+        {"measured": {"format": "csv"}},
+        {**body(), "device": "tpu"},
+        {**body(), "extra": 1},
+        {"options": {}},
+    ):
         r = client.post("/diagnoses", json=bad)
         assert r.status_code == 422, (bad, r.text)
 
@@ -98,8 +110,15 @@ def test_without_the_diagnosis_engine_submissions_are_503(client, monkeypatch):
 
 
 def test_unknown_ids_are_404(client):
-    for path in ("/diagnoses/nope", "/diagnoses/nope/report", "/diagnoses/nope/curves.csv", "/diagnoses/nope/measured",
-                 "/diagnoses/nope/files/report.md", "/ui/diagnoses/nope", "/ui/diagnoses/nope/curves.svg"):
+    for path in (
+        "/diagnoses/nope",
+        "/diagnoses/nope/report",
+        "/diagnoses/nope/curves.csv",
+        "/diagnoses/nope/measured",
+        "/diagnoses/nope/files/report.md",
+        "/ui/diagnoses/nope",
+        "/ui/diagnoses/nope/curves.svg",
+    ):
         r = client.get(path)
         assert r.status_code == 404 and "nope" in r.json()["detail"], path
 
@@ -122,8 +141,9 @@ def test_worker_runs_a_queued_diagnosis_and_stores_result_report_and_progress(cl
     running = seen["row"]
     assert running["status"] == "running" and running["lease_owner"] == "test-worker" and running["attempts"] == 1
     assert running["progress"] == 0.75 and running["progress_message"] == "trying candidates"
-    assert fake_diagnosis.CALLS == [{"tests": ["A", "B"], "seeds": 3, "calibrate": {"modulus": (1e3, 1e5)},
-                                     "device": "cpu"}]
+    assert fake_diagnosis.CALLS == [
+        {"tests": ["A", "B"], "seeds": 3, "calibrate": {"modulus": (1e3, 1e5)}, "device": "cpu"}
+    ]
     d = client.get(f"/diagnoses/{did}").json()
     assert d["status"] == "done" and d["progress"] == 1.0 and d["cause"] == "strain_stiffening"
     assert d["lease_owner"] is None and d["finished_at"] and d["wall_time_s"] >= 0 and d["error"] is None
@@ -316,8 +336,9 @@ def test_writes_need_the_token_reads_follow_the_setting_and_bodies_are_bounded(s
     from api.main import create_app
 
     token = {"Authorization": "Bearer tok"}
-    with TestClient(create_app(settings.model_copy(update={"api_token": SecretStr("tok")}),
-                               Registry({"fake": fake}))) as c:
+    with TestClient(
+        create_app(settings.model_copy(update={"api_token": SecretStr("tok")}), Registry({"fake": fake}))
+    ) as c:
         assert c.post("/diagnoses", json=body()).status_code == 401
         assert c.post("/diagnoses", json=body(), headers={"Authorization": "Bearer wrong"}).status_code == 401
         r = c.post("/diagnoses", json=body(), headers=token)
@@ -327,11 +348,17 @@ def test_writes_need_the_token_reads_follow_the_setting_and_bodies_are_bounded(s
             assert c.get(path).status_code == 200, path
         schema = c.get("/openapi.json").json()
         assert schema["paths"]["/diagnoses"]["post"]["security"] == [{"bearer": []}]
-    closed = settings.model_copy(update={"api_token": SecretStr("tok"), "read_requires_token": True,
-                                         "max_body_bytes": 2000})
+    closed = settings.model_copy(
+        update={"api_token": SecretStr("tok"), "read_requires_token": True, "max_body_bytes": 2000}
+    )
     with TestClient(create_app(closed, Registry({"fake": fake}))) as c:
-        for path in ("/diagnoses", f"/diagnoses/{did}", f"/diagnoses/{did}/report", f"/diagnoses/{did}/curves.csv",
-                     f"/ui/diagnoses/{did}"):
+        for path in (
+            "/diagnoses",
+            f"/diagnoses/{did}",
+            f"/diagnoses/{did}/report",
+            f"/diagnoses/{did}/curves.csv",
+            f"/ui/diagnoses/{did}",
+        ):
             assert c.get(path).status_code == 401, path
         assert c.get(f"/diagnoses/{did}", headers=token).status_code == 200
         big = body(text=CSV + "A,0.2,3.0\n" * 300)
@@ -341,8 +368,12 @@ def test_writes_need_the_token_reads_follow_the_setting_and_bodies_are_bounded(s
 
 def test_the_engine_child_process_runs_a_diagnosis(client, app, settings, fake):
     """engine_process on: the runner runs in the spawned child; progress and the result come back over the pipe."""
-    w = Worker(app.state.db, settings.model_copy(update={"engine_process": True}), Registry({"fake": fake}),
-               diagnosis_runner="fake_diagnosis:execute_in_child")
+    w = Worker(
+        app.state.db,
+        settings.model_copy(update={"engine_process": True}),
+        Registry({"fake": fake}),
+        diagnosis_runner="fake_diagnosis:execute_in_child",
+    )
     try:
         did = submit(client)
         messages = []
@@ -360,7 +391,8 @@ def test_the_engine_child_process_runs_a_diagnosis(client, app, settings, fake):
         w.stop(timeout=0)
     with app.state.db.session() as s:
         assert s.scalar(select(DiagnosisFile.size).where(DiagnosisFile.name == "plots/fit.png")) == len(
-            fake_diagnosis.tiny_png())
+            fake_diagnosis.tiny_png()
+        )
 
 
 @pytest.fixture
@@ -411,13 +443,31 @@ def test_cli_submit_diagnosis_and_status(api, worker, tmp_path, monkeypatch):
     path = tmp_path / "gel.csv"
     path.write_text(CSV)
     run = CliRunner().invoke
-    r = run(cli.main, ["submit-diagnosis", str(path), "--option", "seeds=3", "--option", "holdout=B",
-                       "--option", "fixed.particles=120", "--option", "candidates=adhesion,viscous",
-                       "--calibrate", "modulus=2e3,8e4", "--calibrate", "friction=0.1,0.9"])
+    r = run(
+        cli.main,
+        [
+            "submit-diagnosis",
+            str(path),
+            "--option",
+            "seeds=3",
+            "--option",
+            "holdout=B",
+            "--option",
+            "fixed.particles=120",
+            "--option",
+            "candidates=adhesion,viscous",
+            "--calibrate",
+            "modulus=2e3,8e4",
+            "--calibrate",
+            "friction=0.1,0.9",
+        ],
+    )
     assert r.exit_code == 0, r.output
     did = r.output.strip()
     d = api.diagnosis(did)
-    assert d["options"]["seeds"] == 3 and d["options"]["holdout"] == ["B"] and d["options"]["fixed"] == {"particles": 120}
+    assert (
+        d["options"]["seeds"] == 3 and d["options"]["holdout"] == ["B"] and d["options"]["fixed"] == {"particles": 120}
+    )
     assert d["options"]["calibrate"] == {"modulus": [2e3, 8e4], "friction": [0.1, 0.9]}
     assert d["options"]["candidates"] == ["adhesion", "viscous"]
     status = json.loads(run(cli.main, ["diagnosis-status", did]).output)

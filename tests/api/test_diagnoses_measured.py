@@ -4,13 +4,15 @@ import pytest
 
 pytest.importorskip("engine.diagnosis.measured")
 
-CSV = ("test_id,strain [%],stress [kPa]\n"
-       + "".join(f"{t},{e},{k * e / 10}\n" for t, k in (("A", 1.0), ("B", 1.2)) for e in (0, 2, 4, 6, 8)))
+CSV = "test_id,strain [%],stress [kPa]\n" + "".join(
+    f"{t},{e},{k * e / 10}\n" for t, k in (("A", 1.0), ("B", 1.2)) for e in (0, 2, 4, 6, 8)
+)
 
 
 def post(client, text, fmt="csv", **options):
-    return client.post("/diagnoses", json={"measured": {"format": fmt, "text": text, "source": "lab.csv"},
-                                           "options": options})
+    return client.post(
+        "/diagnoses", json={"measured": {"format": fmt, "text": text, "source": "lab.csv"}, "options": options}
+    )
 
 
 def test_real_parser_accepts_lab_units_and_the_store_keeps_si(client):

@@ -102,8 +102,14 @@ def test_a_split_batch_stores_what_one_batch_stores(tmp_path):
     # metrics, to the bit, as one child running it whole; only the batch bookkeeping differs
     stored = {}
     for jobs in (1, 2):
-        settings = Settings(database_url=f"sqlite:///{tmp_path / f'j{jobs}.db'}", worker=False, worker_id=f"w{jobs}",
-                            engine_process=True, engine_jobs=jobs, heartbeat_s=0.05)
+        settings = Settings(
+            database_url=f"sqlite:///{tmp_path / f'j{jobs}.db'}",
+            worker=False,
+            worker_id=f"w{jobs}",
+            engine_process=True,
+            engine_jobs=jobs,
+            heartbeat_s=0.05,
+        )
         app = create_app(settings, Registry(dict(scenarios.registry())))
         with TestClient(app) as client:
             w = Worker(app.state.db, settings)

@@ -59,8 +59,14 @@ def test_parquet_export_matches_the_frames(api, client, study):
 def test_a_null_metric_is_nan_and_a_duplicated_header_is_refused():
     from api.frames import table_frame
 
-    t = {"table": "cases", "columns": [{"name": "case_id", "unit": "-", "header": "case_id"}, {"name": "modulus_Pa", "unit": "Pa", "header": "modulus_Pa"}],
-         "rows": [{"case_id": "a", "modulus_Pa": 1.5}, {"case_id": "b", "modulus_Pa": None}]}
+    t = {
+        "table": "cases",
+        "columns": [
+            {"name": "case_id", "unit": "-", "header": "case_id"},
+            {"name": "modulus_Pa", "unit": "Pa", "header": "modulus_Pa"},
+        ],
+        "rows": [{"case_id": "a", "modulus_Pa": 1.5}, {"case_id": "b", "modulus_Pa": None}],
+    }
     df = table_frame(t)
     assert df["modulus_Pa"].dtype.kind == "f" and df["modulus_Pa"].isna().tolist() == [False, True]
     t["columns"].append({"name": "modulus_Pa_2", "unit": "Pa", "header": "modulus_Pa"})

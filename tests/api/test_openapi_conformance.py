@@ -23,8 +23,15 @@ def test_timestamps_are_rfc3339_with_a_zone(client, worker):
     study = client.get(f"/studies/{sid}").json()
     case = client.get(f"/cases/{sid}-0000").json()
     listed = client.get("/studies").json()["data"][0]
-    stamps = [study["created_at"], study["finished_at"], case["created_at"], case["started_at"], case["finished_at"],
-              case["heartbeat_at"], listed["created_at"]]
+    stamps = [
+        study["created_at"],
+        study["finished_at"],
+        case["created_at"],
+        case["started_at"],
+        case["finished_at"],
+        case["heartbeat_at"],
+        listed["created_at"],
+    ]
     assert all(t and zoned(t) for t in stamps), stamps
     assert study["created_at"].endswith("Z")
 
@@ -52,12 +59,20 @@ def test_the_schema_names_the_scenarios_and_an_empty_one_is_refused_as_it_says(c
 
 
 @pytest.mark.parametrize("token", [None, "t0ken"])
-@pytest.mark.parametrize("method,path,allow", [
-    ("PUT", "/studies", "GET, POST"), ("TRACE", "/studies", "GET, POST"), ("PATCH", "/studies/x", "DELETE, GET"),  # DELETE is served since studies can be deleted
-    ("PUT", "/health", "GET"), ("GET", "/studies/x/cancel", "POST"),
-])
+@pytest.mark.parametrize(
+    "method,path,allow",
+    [
+        ("PUT", "/studies", "GET, POST"),
+        ("TRACE", "/studies", "GET, POST"),
+        ("PATCH", "/studies/x", "DELETE, GET"),  # DELETE is served since studies can be deleted
+        ("PUT", "/health", "GET"),
+        ("GET", "/studies/x/cancel", "POST"),
+    ],
+)
 def test_a_method_the_path_does_not_serve_is_a_405_listing_the_ones_it_does(settings, fake, token, method, path, allow):
-    app = create_app(settings.model_copy(update={"api_token": SecretStr(token) if token else None}), Registry({"fake": fake}))
+    app = create_app(
+        settings.model_copy(update={"api_token": SecretStr(token) if token else None}), Registry({"fake": fake})
+    )
     with TestClient(app) as c:
         r = c.request(method, path, headers={"Authorization": "Bearer t0ken"} if token else {})
         assert r.status_code == 405, r.text

@@ -64,8 +64,14 @@ def test_a_server_path_is_never_read_and_its_existence_never_told(settings, fold
     over = {"packing_dir": folder} if with_folder else {}
     with make_client(settings, **over) as c:
         answers = []
-        for value in (str(tmp_path / "secret.csv"), str(tmp_path / "missing.csv"), "../secret.csv", "/etc/passwd",
-                      "escape.csv", "nope.csv"):
+        for value in (
+            str(tmp_path / "secret.csv"),
+            str(tmp_path / "missing.csv"),
+            "../secret.csv",
+            "/etc/passwd",
+            "escape.csv",
+            "nope.csv",
+        ):
             r = post(c, {"scenario": "compression", "base": {**TINY, "packing": value}})
             assert r.status_code == 422, r.text
             assert SECRET not in r.text
@@ -86,17 +92,28 @@ def test_an_uploaded_packing_is_parsed_stored_with_the_study_and_labelled_by_its
         assert study["spec"]["packings"] == {"mine": PACKING}
         (case,) = c.get(f"{r.json()['url']}/cases").json()["data"]
         assert case["params"]["packing"].startswith("mine@sha256:")
-        other = post(c, {"scenario": "compression", "base": {**TINY, "packing": "mine"},
-                         "packings": {"mine": PACKING.replace("3e-3", "3.5e-3")}}).json()
+        other = post(
+            c,
+            {
+                "scenario": "compression",
+                "base": {**TINY, "packing": "mine"},
+                "packings": {"mine": PACKING.replace("3e-3", "3.5e-3")},
+            },
+        ).json()
         (case2,) = c.get(f"{other['url']}/cases").json()["data"]
         assert case2["params"]["packing"] != case["params"]["packing"]  # the cache tells contents apart
         hashes = [c.get(f"/cases/{x['id']}").json()["params_hash"] for x in (case, case2)]
         assert hashes[0] != hashes[1]
 
 
-@pytest.mark.parametrize("text,words", [
-    (f"x,y,r\n{SECRET},1,1\n", "row 2"), (f"{SECRET}\n", "missing column"), ("x,y,r\n1,1,1\n", "outside the box"),
-])
+@pytest.mark.parametrize(
+    "text,words",
+    [
+        (f"x,y,r\n{SECRET},1,1\n", "row 2"),
+        (f"{SECRET}\n", "missing column"),
+        ("x,y,r\n1,1,1\n", "outside the box"),
+    ],
+)
 def test_a_bad_upload_is_a_422_naming_it_without_its_content(settings, text, words):
     with make_client(settings) as c:
         r = post(c, {"scenario": "compression", "base": {**TINY, "packing": "p"}, "packings": {"p": text}})
@@ -106,7 +123,9 @@ def test_a_bad_upload_is_a_422_naming_it_without_its_content(settings, text, wor
 
 def test_packings_over_the_size_limit_are_refused(settings):
     with make_client(settings, max_packing_bytes=len(PACKING) + 10) as c:
-        r = post(c, {"scenario": "compression", "base": {**TINY, "packing": "a"}, "packings": {"a": PACKING, "b": PACKING}})
+        r = post(
+            c, {"scenario": "compression", "base": {**TINY, "packing": "a"}, "packings": {"a": PACKING, "b": PACKING}}
+        )
         assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "packings", "b"], r.text
         assert stored(c) == 0
 
@@ -128,12 +147,13 @@ def test_the_worker_hands_the_stored_text_to_the_engine_and_never_a_path(setting
         sid = post(c, {"scenario": "fakepack", "base": {"packing": "p"}, "packings": {"p": PACKING}}).json()["id"]
         w = Worker(app.state.db, settings, app.state.registry)
         assert w.run_once()
-        (label, inputs), = fake.inputs
+        ((label, inputs),) = fake.inputs
         assert label.startswith("p@sha256:") and inputs == {"packing": PACKING}
         assert c.get(f"/cases/{sid}-0000").json()["status"] == "done"
         # a case whose parameter is a path (stored before packings were checked): failed, never run
-        sid2 = post(c, {"scenario": "fakepack", "base": {"packing": "p", "particles": 60},
-                        "packings": {"p": PACKING}}).json()["id"]
+        sid2 = post(
+            c, {"scenario": "fakepack", "base": {"packing": "p", "particles": 60}, "packings": {"p": PACKING}}
+        ).json()["id"]
         with app.state.db.session() as s:
             case = s.get(Case, f"{sid2}-0000")
             case.params = {**case.params, "packing": str(tmp_path / "secret.csv")}
@@ -187,16 +207,24 @@ def test_the_worker_splits_a_batch_over_its_memory_budget_and_fails_a_case_alone
 
 def test_a_diagnosis_may_not_name_a_packing_path(client, tmp_path):
     (tmp_path / "secret.csv").write_text(f"x,y,r\n{SECRET},1,1\n")
-    r = client.post("/diagnoses", json={"measured": {"format": "csv", "text": "strain [-],stress [Pa]\n0,0\n0.01,10\n"},
-                                        "options": {"fixed": {"packing": str(tmp_path / "secret.csv")}}})
+    r = client.post(
+        "/diagnoses",
+        json={
+            "measured": {"format": "csv", "text": "strain [-],stress [Pa]\n0,0\n0.01,10\n"},
+            "options": {"fixed": {"packing": str(tmp_path / "secret.csv")}},
+        },
+    )
     assert r.status_code == 422 and SECRET not in r.text, r.text
     assert ["body", "options", "fixed", "packing"] in [e["loc"] for e in r.json()["detail"]]
 
 
-@pytest.mark.parametrize("base,loc,words", [
-    ({"particles": 1.5}, ["body", "base", "particles"], "whole number"),
-    ({"particles": 2400}, ["body", "base", "particles"], "153 % of the"),  # discs covering 153 % of the box
-])
+@pytest.mark.parametrize(
+    "base,loc,words",
+    [
+        ({"particles": 1.5}, ["body", "base", "particles"], "whole number"),
+        ({"particles": 2400}, ["body", "base", "particles"], "153 % of the"),  # discs covering 153 % of the box
+    ],
+)
 def test_nonsense_counts_are_a_422_naming_the_parameter(settings, base, loc, words):
     with make_client(settings) as c:
         r = post(c, {"scenario": "compression", "base": base})

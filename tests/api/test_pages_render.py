@@ -60,7 +60,9 @@ def test_demo_button_submits_the_cor_sweep(settings):
         s = c.get(f"/studies/{sid}").json()
         assert s["case_count"] == len(DEMO_SPEC["sweep"]["cor"]) * DEMO_SPEC["seeds"] == 15 and s["swept"] == ["cor"]
         cases = c.get(f"/studies/{sid}/cases").json()["data"]
-        assert [(x["params"]["cor"], x["seed"]) for x in cases] == [(e, k) for e in (0.2, 0.4, 0.6, 0.8, 1.0) for k in range(3)]
+        assert [(x["params"]["cor"], x["seed"]) for x in cases] == [
+            (e, k) for e in (0.2, 0.4, 0.6, 0.8, 1.0) for k in range(3)
+        ]
         assert "19 grains tall" in c.get("/").text
 
 
@@ -73,7 +75,9 @@ def test_cancel_button_cancels_and_returns_to_the_page(client):
 
 
 def test_metric_plot_draws_one_line_per_value_of_the_other_axis(client, worker):
-    sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0], "friction": [0.1, 0.3]}}).json()["id"]
+    sid = client.post(
+        "/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0], "friction": [0.1, 0.3]}}
+    ).json()["id"]
     worker.run_once()
     svg = client.get(f"/ui/studies/{sid}/metrics.svg").text
     assert "friction=0.1" in svg and "friction=0.3" in svg  # the legend names both groups
@@ -97,8 +101,12 @@ def test_a_failed_case_curve_is_plotted_dashed_and_exported(client, app, setting
 
 
 def test_comparison_data_has_one_line_per_study_and_group_with_the_seed_spread(client, worker):
-    a = client.post("/studies", json={"scenario": "fake", "name": "A", "sweep": {"cor": [0.2, 0.6]}, "seeds": 3}).json()["id"]
-    b = client.post("/studies", json={"scenario": "fake", "name": "B", "sweep": {"cor": [0.2], "friction": [0.1, 0.3]}}).json()["id"]
+    a = client.post(
+        "/studies", json={"scenario": "fake", "name": "A", "sweep": {"cor": [0.2, 0.6]}, "seeds": 3}
+    ).json()["id"]
+    b = client.post(
+        "/studies", json={"scenario": "fake", "name": "B", "sweep": {"cor": [0.2], "friction": [0.1, 0.3]}}
+    ).json()["id"]
     while worker.run_once():
         pass
     d = client.get("/ui/compare/data.json", params={"study": [a, b], "metric": "modulus_Pa", "param": "cor"}).json()
@@ -110,7 +118,7 @@ def test_comparison_data_has_one_line_per_study_and_group_with_the_seed_spread(c
     assert [g["label"] for g in d["studies"][1]["lines"]] == ["friction=0.1", "friction=0.3"]
     assert d["studies"][1]["lines"][0]["sd"] == [0.0]  # one seed: no spread
     html = client.get("/ui/compare", params={"study": [a, b]}).text
-    assert '<option selected>modulus_Pa</option>' in html and '<option selected>cor</option>' in html
+    assert "<option selected>modulus_Pa</option>" in html and "<option selected>cor</option>" in html
     assert html.count('<tr><td><a href="/ui/studies/') == 6 + 2 and 'class="sortable"' in html
     assert 'src="/static/vendor/plotly/plotly.min.js"' in html
     assert client.get("/static/vendor/plotly/plotly.min.js").status_code == 200

@@ -13,8 +13,12 @@ class FailsInGenesis(FakeScenario):
     """Every case fails before it has a curve, as a compression case that cannot carry its weight."""
 
     def run(self, cases, device="cpu", progress=None):
-        return [CaseResult(c.id, c.params, c.seed, "failed", f"runaway overlap (fake, cor {c.params['cor']:g})", {"steps": 10})
-                for c in cases]
+        return [
+            CaseResult(
+                c.id, c.params, c.seed, "failed", f"runaway overlap (fake, cor {c.params['cor']:g})", {"steps": 10}
+            )
+            for c in cases
+        ]
 
 
 class Rates(FakeScenario):
@@ -90,6 +94,7 @@ def test_plot_axes_are_symbols_with_units(client, worker):
 def test_shear_curves_are_gamma_and_tau():
     from api import plots
 
-    svg = plots.curves_svg([("a", {"strain": [0, 0.1], "stress_Pa": [0, 50]})], "strain", "stress_Pa", "-", "Pa", "t",
-                           loading="shear").decode()
+    svg = plots.curves_svg(
+        [("a", {"strain": [0, 0.1], "stress_Pa": [0, 50]})], "strain", "stress_Pa", "-", "Pa", "t", loading="shear"
+    ).decode()
     assert "γ [-]" in _comments(svg) and "τ [kPa]" in _comments(svg)

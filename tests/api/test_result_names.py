@@ -82,10 +82,21 @@ def test_a_metric_named_as_a_parameter_gets_its_own_column(client, app, settings
     assert row["particles"] == 40 and row["particles_metric"] == 7
 
 
-@pytest.mark.parametrize("name,unit", [
-    ("strain_rate_per_s", "1/s"), ("platen_speed_used_m_per_s", "m/s"), ("extrusion_rate_kg_per_s", "kg/s"),
-    ("final_mean_speed_m_per_s", "m/s"), ("modulus_Pa", "Pa"), ("wall_time_s", "s"), ("flow_m3_s", "m3/s"),
-    ("repose_angle_deg", "deg"), ("contacts_per_sample", "-"), ("porosity_reached", "-"), ("platen_speedup", "-"),
-])
+@pytest.mark.parametrize(
+    "name,unit",
+    [
+        ("strain_rate_per_s", "1/s"),
+        ("platen_speed_used_m_per_s", "m/s"),
+        ("extrusion_rate_kg_per_s", "kg/s"),
+        ("final_mean_speed_m_per_s", "m/s"),
+        ("modulus_Pa", "Pa"),
+        ("wall_time_s", "s"),
+        ("flow_m3_s", "m3/s"),
+        ("repose_angle_deg", "deg"),
+        ("contacts_per_sample", "-"),
+        ("porosity_reached", "-"),
+        ("platen_speedup", "-"),
+    ],
+)
 def test_unit_of_reads_rates_from_names(name, unit):
     assert unit_of(name) == unit

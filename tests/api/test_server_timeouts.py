@@ -55,7 +55,7 @@ def closed_after(sock: socket.socket, limit_s: float, trickle: bytes = b"") -> f
             return time.monotonic() - t0
         if k < len(trickle):
             try:
-                sock.send(trickle[k:k + 1])
+                sock.send(trickle[k : k + 1])
             except (BrokenPipeError, ConnectionResetError):
                 return time.monotonic() - t0
             k += 1

@@ -51,9 +51,18 @@ class SnapFake(FakeScenario):
 
 @pytest.fixture
 def snap_settings(tmp_path):
-    return Settings(database_url=f"sqlite:///{tmp_path / 'test.db'}", max_cases=100, lease_s=5, heartbeat_s=0.05,
-                    poll_s=0.05, worker=False, worker_id="test-worker", engine_process=False,
-                    snapshot_dir=tmp_path / "snaps", max_snapshot_bytes=10_000)
+    return Settings(
+        database_url=f"sqlite:///{tmp_path / 'test.db'}",
+        max_cases=100,
+        lease_s=5,
+        heartbeat_s=0.05,
+        poll_s=0.05,
+        worker=False,
+        worker_id="test-worker",
+        engine_process=False,
+        snapshot_dir=tmp_path / "snaps",
+        max_snapshot_bytes=10_000,
+    )
 
 
 class make:
@@ -68,7 +77,9 @@ class make:
 
     def run_once(self):
         if not hasattr(self, "_w"):
-            self._w = Worker(self.app.state.db, self.settings, Registry({"fake": FakeScenario(), "snapfake": self.scen}))
+            self._w = Worker(
+                self.app.state.db, self.settings, Registry({"fake": FakeScenario(), "snapfake": self.scen})
+            )
         return self._w.run_once()
 
 
@@ -84,8 +95,16 @@ def drain(w):
         pass
 
 
-@pytest.mark.parametrize("value, words", [(-1, "greater than or equal to 0"), (1.5, "integer"), (True, "integer"),
-                                          (10**7, "less than or equal to 1000000"), ("2", "integer")])
+@pytest.mark.parametrize(
+    "value, words",
+    [
+        (-1, "greater than or equal to 0"),
+        (1.5, "integer"),
+        (True, "integer"),
+        (10**7, "less than or equal to 1000000"),
+        ("2", "integer"),
+    ],
+)
 def test_a_bad_snapshots_value_is_a_422_naming_the_field_and_nothing_is_stored(snap_settings, value, words):
     app, _ = make(snap_settings, SnapFake())
     with TestClient(app) as c:

@@ -35,13 +35,18 @@ STUDY_BODIES = {
 DIAGNOSIS_BODIES = {
     ("measured", "text"): f'{{"measured": {{"format": "csv", "text": "{SURROGATE}"}}}}',
     ("measured", "source"): f'{{"measured": {{"format": "csv", "text": "a", "source": "{SURROGATE}"}}}}',
-    ("options", "holdout"): f'{{"measured": {{"format": "csv", "text": "a"}}, "options": {{"holdout": "{SURROGATE}"}}}}',
+    (
+        "options",
+        "holdout",
+    ): f'{{"measured": {{"format": "csv", "text": "a"}}, "options": {{"holdout": "{SURROGATE}"}}}}',
     ("<key>",): f'{{"measured": {{"format": "csv", "text": "a"}}, "{SURROGATE}": 1}}',
 }
 
 
-@pytest.mark.parametrize("path,body", [("/studies", b) for b in STUDY_BODIES.values()]
-                         + [("/diagnoses", b) for b in DIAGNOSIS_BODIES.values()])
+@pytest.mark.parametrize(
+    "path,body",
+    [("/studies", b) for b in STUDY_BODIES.values()] + [("/diagnoses", b) for b in DIAGNOSIS_BODIES.values()],
+)
 def test_a_lone_surrogate_in_any_free_text_field_is_a_422_naming_it(client, path, body):
     loc = {**{v: k for k, v in STUDY_BODIES.items()}, **{v: k for k, v in DIAGNOSIS_BODIES.items()}}[body]
     r = client.post(path, content=body.encode(), headers={"content-type": "application/json"})

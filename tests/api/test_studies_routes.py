@@ -29,23 +29,29 @@ def test_submit_returns_202_with_location_and_queued_cases(client):
     assert cases["count"] == 3 and [c["params"]["cor"] for c in cases["data"]] == [0.2, 0.6, 1.0]
 
 
-@pytest.mark.parametrize("body, loc", [
-    ({"scenario": "nope"}, ["body", "scenario"]),
-    ({"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.5]}}, ["body", "sweep", "cor", 2]),
-    ({"scenario": "fake", "base": {"cor": 1.5}}, ["body", "base", "cor"]),
-    ({"scenario": "fake", "sweep": {"stiffness_ratio": [0]}}, ["body", "sweep", "stiffness_ratio", 0]),
-    ({"scenario": "fake", "sweep": {"cor": []}}, ["body", "sweep", "cor"]),
-    ({"scenario": "fake", "sweep": {"cor": {"start": 0.2, "stop": 1, "num": 0}}}, ["body", "sweep", "cor", "num"]),
-    ({"scenario": "fake", "sweep": {"cor": {"start": 0.1, "stop": 1, "num": 11}, "friction": [0.1] * 10}}, ["body", "sweep"]),
-    ({"scenario": "fake", "seeds": "two"}, ["body", "seeds"]),
-    ({"scenario": "fake", "seeds": 0}, ["body", "seeds"]),
-    ({"scenario": "fake", "combine": "cross"}, ["body", "combine"]),
-    ({"scenario": "fake", "base": [1, 2]}, ["body", "base"]),
-    ({"scenario": "fake", "tags": "a"}, ["body", "tags"]),
-    ({"scenario": 3}, ["body", "scenario"]),
-    ({"scenario": "fake", "colour": "red"}, ["body", "colour"]),
-    ({}, ["body", "scenario"]),
-])
+@pytest.mark.parametrize(
+    "body, loc",
+    [
+        ({"scenario": "nope"}, ["body", "scenario"]),
+        ({"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.5]}}, ["body", "sweep", "cor", 2]),
+        ({"scenario": "fake", "base": {"cor": 1.5}}, ["body", "base", "cor"]),
+        ({"scenario": "fake", "sweep": {"stiffness_ratio": [0]}}, ["body", "sweep", "stiffness_ratio", 0]),
+        ({"scenario": "fake", "sweep": {"cor": []}}, ["body", "sweep", "cor"]),
+        ({"scenario": "fake", "sweep": {"cor": {"start": 0.2, "stop": 1, "num": 0}}}, ["body", "sweep", "cor", "num"]),
+        (
+            {"scenario": "fake", "sweep": {"cor": {"start": 0.1, "stop": 1, "num": 11}, "friction": [0.1] * 10}},
+            ["body", "sweep"],
+        ),
+        ({"scenario": "fake", "seeds": "two"}, ["body", "seeds"]),
+        ({"scenario": "fake", "seeds": 0}, ["body", "seeds"]),
+        ({"scenario": "fake", "combine": "cross"}, ["body", "combine"]),
+        ({"scenario": "fake", "base": [1, 2]}, ["body", "base"]),
+        ({"scenario": "fake", "tags": "a"}, ["body", "tags"]),
+        ({"scenario": 3}, ["body", "scenario"]),
+        ({"scenario": "fake", "colour": "red"}, ["body", "colour"]),
+        ({}, ["body", "scenario"]),
+    ],
+)
 def test_bad_spec_is_422_with_field_path_and_nothing_stored(client, app, body, loc):
     r = client.post("/studies", json=body)
     assert r.status_code == 422, r.text
@@ -55,15 +61,24 @@ def test_bad_spec_is_422_with_field_path_and_nothing_stored(client, app, body, l
 
 
 def test_malformed_json_is_422(client, app):
-    r = client.post("/studies", content=b'{"scenario": "fake", "seeds": }', headers={"content-type": "application/json"})
+    r = client.post(
+        "/studies", content=b'{"scenario": "fake", "seeds": }', headers={"content-type": "application/json"}
+    )
     assert r.status_code == 422 and r.json()["detail"][0]["type"] == "json_invalid"
     assert n_studies(client) == 0 and n_cases(app) == 0
 
 
 def test_limit_comes_from_settings(client, settings):
     assert settings.max_cases == 100
-    assert client.post("/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.1, "stop": 1, "num": 50}}, "seeds": 2}).status_code == 202
-    r = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.1, "stop": 1, "num": 51}}, "seeds": 2})
+    assert (
+        client.post(
+            "/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.1, "stop": 1, "num": 50}}, "seeds": 2}
+        ).status_code
+        == 202
+    )
+    r = client.post(
+        "/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.1, "stop": 1, "num": 51}}, "seeds": 2}
+    )
     assert r.status_code == 422 and "102 cases" in r.json()["detail"][0]["msg"]
 
 
@@ -132,10 +147,17 @@ def test_scenarios_and_health(client):
 
 def test_openapi_lists_every_route_with_a_response_model(client):
     spec = client.get("/openapi.json").json()
-    for path, method in [("/studies", "post"), ("/studies", "get"), ("/studies/{study_id}", "get"),
-                         ("/studies/{study_id}/cancel", "post"), ("/studies/{study_id}/cases", "get"),
-                         ("/studies/{study_id}/results", "get"), ("/cases/{case_id}", "get"),
-                         ("/scenarios", "get"), ("/health", "get")]:
+    for path, method in [
+        ("/studies", "post"),
+        ("/studies", "get"),
+        ("/studies/{study_id}", "get"),
+        ("/studies/{study_id}/cancel", "post"),
+        ("/studies/{study_id}/cases", "get"),
+        ("/studies/{study_id}/results", "get"),
+        ("/cases/{case_id}", "get"),
+        ("/scenarios", "get"),
+        ("/health", "get"),
+    ]:
         ok = spec["paths"][path][method]["responses"]["202" if method == "post" and path == "/studies" else "200"]
         assert "$ref" in str(ok["content"]["application/json"]["schema"]), (path, method)
     assert client.get("/docs").status_code == 200

@@ -39,7 +39,9 @@ def test_delete_removes_the_study_its_cases_results_and_tags(client, app, settin
     assert r.status_code == 200 and r.json() == {"id": sid, "deleted_cases": 6}
     assert client.get(f"/studies/{sid}").status_code == 404
     assert rows(app, Case, study_id=sid) == 0 and rows(app, StudyTag, study_id=sid) == 0
-    assert rows(app, Result) == 6 and client.get(f"/studies/{other}").json()["counts"]["done"] == 6  # the other is intact
+    assert (
+        rows(app, Result) == 6 and client.get(f"/studies/{other}").json()["counts"]["done"] == 6
+    )  # the other is intact
     assert client.delete(f"/studies/{sid}").status_code == 404
 
 
@@ -97,9 +99,13 @@ def test_management_routes_need_the_token_when_one_is_set(settings):
     ok = {"Authorization": f"Bearer {TOKEN}"}
     with TestClient(app) as c:
         sid = c.post("/studies", json=SPEC, headers=ok).json()["id"]
-        for method, path in (("POST", f"/studies/{sid}/cancel"), ("POST", f"/studies/{sid}/rerun"),
-                             ("DELETE", f"/studies/{sid}"), ("POST", f"/ui/studies/{sid}/rerun"),
-                             ("POST", f"/ui/studies/{sid}/delete")):
+        for method, path in (
+            ("POST", f"/studies/{sid}/cancel"),
+            ("POST", f"/studies/{sid}/rerun"),
+            ("DELETE", f"/studies/{sid}"),
+            ("POST", f"/ui/studies/{sid}/rerun"),
+            ("POST", f"/ui/studies/{sid}/delete"),
+        ):
             for headers in ({}, {"Authorization": "Bearer wrong"}):
                 r = c.request(method, path, headers=headers)
                 assert r.status_code == 401, (method, path, headers, r.text)

@@ -67,7 +67,13 @@ def test_failed_case_does_not_sink_its_batch(client, app, settings):
     assert [c.status for c in cases(app, sid)] == ["done", "failed", "done"]
     assert cases(app, sid)[1].error == "blew up (fake)"
     s = client.get(f"/studies/{sid}").json()
-    assert s["status"] == "failed" and s["counts"] == {"queued": 0, "running": 0, "done": 2, "failed": 1, "cancelled": 0}
+    assert s["status"] == "failed" and s["counts"] == {
+        "queued": 0,
+        "running": 0,
+        "done": 2,
+        "failed": 1,
+        "cancelled": 0,
+    }
 
 
 def test_engine_exception_fails_the_batch_with_the_reason(client, app, settings, fake):
@@ -192,7 +198,10 @@ def test_start_requeues_cases_of_dead_local_processes_at_once(client, app, setti
             claim_batch(s, owner, limit)
         assert requeue_orphans(s, f"{host}:12345") == 1
     assert [(c.status, c.lease_owner) for c in cases(app, sid)] == [
-        ("queued", None), ("running", f"{host}:1"), ("running", "elsewhere:5")]
+        ("queued", None),
+        ("running", f"{host}:1"),
+        ("running", "elsewhere:5"),
+    ]
     with app.state.db.session() as s:  # our own id found running at start-up is a previous life's
         assert requeue_orphans(s, "elsewhere:5") == 1
 
@@ -215,8 +224,10 @@ def test_two_workers_on_one_store_never_run_a_case_twice(client, app, settings):
 
     sid = submit(client, sweep={"cor": {"start": 0.05, "stop": 1.0, "num": 40}})
     fakes = [slowed(FakeScenario(), 0.01), slowed(FakeScenario(), 0.01)]
-    workers = [Worker(app.state.db, settings.model_copy(update={"batch_size": 3, "worker_id": f"w{k}"}),
-                      Registry({"fake": f})) for k, f in enumerate(fakes)]
+    workers = [
+        Worker(app.state.db, settings.model_copy(update={"batch_size": 3, "worker_id": f"w{k}"}), Registry({"fake": f}))
+        for k, f in enumerate(fakes)
+    ]
     drain_concurrently(workers)
     ran = [cid for f in fakes for batch in f.runs for cid in batch]
     assert sorted(ran) == sorted(f"{sid}-{i:04d}" for i in range(40))  # each case exactly once

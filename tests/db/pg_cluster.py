@@ -57,8 +57,17 @@ class Cluster:
             for p in (self.root, self.sock):
                 os.chown(p, uid, -1)
         self._run(_bin("initdb"), "-D", str(self.data), "-A", "trust", "-U", "gelsweep", "--no-sync")
-        self._run(_bin("pg_ctl"), "-D", str(self.data), "-w", "-l", str(self.root / "pg.log"), "-o",
-                  f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off", "start")
+        self._run(
+            _bin("pg_ctl"),
+            "-D",
+            str(self.data),
+            "-w",
+            "-l",
+            str(self.root / "pg.log"),
+            "-o",
+            f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off",
+            "start",
+        )
         return f"postgresql+psycopg://gelsweep@/postgres?host={self.sock}"
 
     def restart(self, down_s: float = 0.0) -> None:
@@ -69,8 +78,17 @@ class Cluster:
             raise RuntimeError("cannot restart an external server (GELSWEEP_TEST_POSTGRES_URL)")
         self._run(_bin("pg_ctl"), "-D", str(self.data), "-m", "immediate", "-w", "stop")
         time.sleep(down_s)
-        self._run(_bin("pg_ctl"), "-D", str(self.data), "-w", "-l", str(self.root / "pg.log"), "-o",
-                  f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off", "start")
+        self._run(
+            _bin("pg_ctl"),
+            "-D",
+            str(self.data),
+            "-w",
+            "-l",
+            str(self.root / "pg.log"),
+            "-o",
+            f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off",
+            "start",
+        )
 
     def down(self) -> None:
         """Stop the server at once (clients lose their connections) until :meth:`up`."""
@@ -79,8 +97,17 @@ class Cluster:
         self._run(_bin("pg_ctl"), "-D", str(self.data), "-m", "immediate", "-w", "stop")
 
     def up(self) -> None:
-        self._run(_bin("pg_ctl"), "-D", str(self.data), "-w", "-l", str(self.root / "pg.log"), "-o",
-                  f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off", "start")
+        self._run(
+            _bin("pg_ctl"),
+            "-D",
+            str(self.data),
+            "-w",
+            "-l",
+            str(self.root / "pg.log"),
+            "-o",
+            f"-c listen_addresses='' -c unix_socket_directories={self.sock} -c fsync=off",
+            "start",
+        )
 
     def stop(self) -> None:
         if self.data.exists():

@@ -53,9 +53,15 @@ def main() -> None:
     sleep_s = float(sys.argv[4]) if len(sys.argv) > 4 else 0.02
     hang = len(sys.argv) > 5 and sys.argv[5] == "1"
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {worker_id} %(levelname)s %(message)s")
-    settings = Settings(database_url=url, worker_id=worker_id, engine_process=False,
-                        batch_size=int(os.environ.get("GELSWEEP_BATCH_SIZE", "10")),
-                        lease_s=float(os.environ.get("GELSWEEP_LEASE_S", "3")), heartbeat_s=0.3, poll_s=0.1)
+    settings = Settings(
+        database_url=url,
+        worker_id=worker_id,
+        engine_process=False,
+        batch_size=int(os.environ.get("GELSWEEP_BATCH_SIZE", "10")),
+        lease_s=float(os.environ.get("GELSWEEP_LEASE_S", "3")),
+        heartbeat_s=0.3,
+        poll_s=0.1,
+    )
     w = Worker(Database(url), settings, Registry({"fake": LoggedFake(log, sleep_s, hang)}))
     signal.signal(signal.SIGTERM, lambda *_: w.stop(timeout=0))
     w.loop()

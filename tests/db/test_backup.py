@@ -27,9 +27,19 @@ def rows(path: Path) -> dict[str, dict]:
 
 
 def gelsweep(*args, env=None):
-    return subprocess.run([sys.executable, "-c", "from engine.cli import main; from api.cli import register; "
-                           "register(main); main()", *args], capture_output=True, text=True, timeout=120, cwd=ROOT,
-                          env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})
+    return subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from engine.cli import main; from api.cli import register; register(main); main()",
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})},
+    )
 
 
 def test_backup_of_a_running_store_restores_every_row(tmp_path):
@@ -48,8 +58,11 @@ def test_backup_of_a_running_store_restores_every_row(tmp_path):
     stop, submitted = threading.Event(), []
     with TestClient(app) as c:
         for k in range(5):  # finished studies: studies, cases, results and tags in the store
-            submitted.append(c.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.1 * (k + 1), 0.9]},
-                                                      "tags": ["a"]}).json()["id"])
+            submitted.append(
+                c.post(
+                    "/studies", json={"scenario": "fake", "sweep": {"cor": [0.1 * (k + 1), 0.9]}, "tags": ["a"]}
+                ).json()["id"]
+            )
         w = Worker(app.state.db, settings, Registry({"fake": fake}))
         while w.run_once():
             pass
@@ -58,8 +71,11 @@ def test_backup_of_a_running_store_restores_every_row(tmp_path):
         def write():  # the server keeps taking studies while the backup runs (inserts only: no row changes)
             k = 0
             while not stop.is_set() and k < 2000:
-                submitted.append(c.post("/studies", json={"scenario": "fake", "name": f"n{k}",
-                                                          "sweep": {"cor": [0.5, 0.6]}}).json()["id"])
+                submitted.append(
+                    c.post("/studies", json={"scenario": "fake", "name": f"n{k}", "sweep": {"cor": [0.5, 0.6]}}).json()[
+                        "id"
+                    ]
+                )
                 k += 1
 
         t = threading.Thread(target=write)

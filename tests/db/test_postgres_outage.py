@@ -48,8 +48,11 @@ def test_a_stopped_postgresql_is_a_503_with_its_cause_and_health_reports_it(clus
             h = client.get("/health")
             assert h.status_code == 503 and h.headers["retry-after"] == "5", h.text
             assert h.json()["store"] == {"state": "unavailable", "cause": "the store cannot be reached"}
-            for r in (client.post("/studies", json={"scenario": "fake"}), client.get(f"/studies/{sid}"),
-                      client.get("/studies")):
+            for r in (
+                client.post("/studies", json={"scenario": "fake"}),
+                client.get(f"/studies/{sid}"),
+                client.get("/studies"),
+            ):
                 assert r.status_code == 503 and r.headers["retry-after"] == "5", r.text
                 assert r.json() == {"detail": "store unavailable: the store cannot be reached"}
                 assert str(cluster.sock) not in r.text  # the driver's message (socket path) is not passed on

@@ -23,6 +23,7 @@ def _head() -> str:
     cfg.set_main_option("script_location", str(MIGRATIONS))
     return ScriptDirectory.from_config(cfg).get_current_head()
 
+
 REASON = available()
 # skipped where PostgreSQL or psycopg is missing, except in CI (CI=true): there the cluster fixture fails
 pytestmark = pytest.mark.skipif(REASON is not None and not os.environ.get("CI"), reason=REASON or "")
@@ -73,10 +74,14 @@ def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
     settings = Settings(database_url=pg_url, worker=False, engine_process=False, batch_size=3)
     app = create_app(settings, Registry({"fake": FakeScenario()}))
     with TestClient(app) as client:
-        sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.05, "stop": 1, "num": 30}}}).json()["id"]
+        sid = client.post(
+            "/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.05, "stop": 1, "num": 30}}}
+        ).json()["id"]
         fakes = [slowed(FakeScenario(), 0.01), slowed(FakeScenario(), 0.01)]
-        workers = [Worker(app.state.db, settings.model_copy(update={"worker_id": f"pg{k}"}), Registry({"fake": f}))
-                   for k, f in enumerate(fakes)]
+        workers = [
+            Worker(app.state.db, settings.model_copy(update={"worker_id": f"pg{k}"}), Registry({"fake": f}))
+            for k, f in enumerate(fakes)
+        ]
         drain_concurrently(workers)
         ran = sorted(cid for f in fakes for b in f.runs for cid in b)
         assert ran == sorted(f"{sid}-{i:04d}" for i in range(30)) and all(f.runs for f in fakes)
@@ -84,15 +89,29 @@ def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
         assert s["status"] == "done" and s["counts"]["done"] == 30
         rows = client.get(f"/studies/{sid}/results").json()["rows"]
         assert rows[0]["modulus_Pa"] == pytest.approx(50.0)
-        assert client.get(f"/studies/{sid}/results", params={"format": "csv", "table": "stress_strain"}).text.count("\n") == 1 + 90
+        assert (
+            client.get(f"/studies/{sid}/results", params={"format": "csv", "table": "stress_strain"}).text.count("\n")
+            == 1 + 90
+        )
 
 
 def _queued_diagnoses(db, n: int) -> list[str]:
     from api.store import create_diagnosis
 
     with db.session() as s:
-        return [create_diagnosis(s, options={}, measured={"tests": []}, fmt="csv", text=f"t{k}", source="pg",
-                                 device=None, engine_version="0").id for k in range(n)]
+        return [
+            create_diagnosis(
+                s,
+                options={},
+                measured={"tests": []},
+                fmt="csv",
+                text=f"t{k}",
+                source="pg",
+                device=None,
+                engine_version="0",
+            ).id
+            for k in range(n)
+        ]
 
 
 def test_a_diagnosis_locked_by_one_claim_is_skipped_by_another(db):

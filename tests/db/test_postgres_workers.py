@@ -60,9 +60,13 @@ def submit(db, cluster):
     from api.settings import Settings
 
     def go(n: int = N) -> str:
-        app = create_app(Settings(database_url=cluster.url, worker=False, max_cases=10_000), Registry({"fake": FakeScenario()}))
+        app = create_app(
+            Settings(database_url=cluster.url, worker=False, max_cases=10_000), Registry({"fake": FakeScenario()})
+        )
         with TestClient(app) as client:
-            r = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.01, "stop": 1, "num": n}}})
+            r = client.post(
+                "/studies", json={"scenario": "fake", "sweep": {"cor": {"start": 0.01, "stop": 1, "num": n}}}
+            )
             assert r.status_code == 202, r.text
             return r.json()["id"]
 
@@ -76,9 +80,12 @@ class Workers:
     def start(self, wid: str, sleep_s: float = 0.05, hang: bool = False, **env) -> subprocess.Popen:
         log = self.tmp / f"{wid}.runs"
         out = open(self.tmp / f"{wid}.out", "ab")
-        p = subprocess.Popen([sys.executable, str(HERE / "pg_worker.py"), self.url, wid, str(log), str(sleep_s),
-                              "1" if hang else "0"], stdout=out, stderr=subprocess.STDOUT,
-                             env={**os.environ, **{k: str(v) for k, v in env.items()}})
+        p = subprocess.Popen(
+            [sys.executable, str(HERE / "pg_worker.py"), self.url, wid, str(log), str(sleep_s), "1" if hang else "0"],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **{k: str(v) for k, v in env.items()}},
+        )
         self.procs[wid] = p
         return p
 
@@ -113,7 +120,9 @@ def counts(db, sid) -> dict[str, int]:
     from db.models import Case
 
     with db.session() as s:
-        return dict(s.execute(select(Case.status, func.count()).where(Case.study_id == sid).group_by(Case.status)).all())
+        return dict(
+            s.execute(select(Case.status, func.count()).where(Case.study_id == sid).group_by(Case.status)).all()
+        )
 
 
 def wait_done(db, sid, workers, timeout_s: float) -> dict[str, int]:
@@ -215,4 +224,6 @@ def test_workers_reconnect_after_the_database_restarts_and_finish(db, submit, wo
     assert set(ran) == set(all_ids(sid))  # a batch whose write the restart broke may have run twice; none lost
     assert all(p.returncode == 0 for p in workers.procs.values()), workers.output()
     out = workers.output(tail=10**7)
-    assert "worker cycle failed" in out or "heartbeat failed" in out or "batch failed" in out, "the restart went unnoticed"
+    assert "worker cycle failed" in out or "heartbeat failed" in out or "batch failed" in out, (
+        "the restart went unnoticed"
+    )

@@ -13,12 +13,20 @@ from pathlib import Path
 import httpx
 
 ROOT = Path(__file__).resolve().parents[2]
-COLLISION_SWEEP = {"scenario": "collision", "name": "e2e collision COR sweep", "sweep": {"cor": [0.2, 0.5, 0.8, 1.0]},
-                   "tags": ["e2e"]}
+COLLISION_SWEEP = {
+    "scenario": "collision",
+    "name": "e2e collision COR sweep",
+    "sweep": {"cor": [0.2, 0.5, 0.8, 1.0]},
+    "tags": ["e2e"],
+}
 # two tiny compression cases (60 particles, 6 mm wide box, 10 mm/s platen): ~10 s as one CPU batch
-TINY_COMPRESSION = {"scenario": "compression", "name": "e2e tiny compression",
-                    "base": {"particles": 60, "width": 6e-3, "platen_speed": 1e-2, "strain_increment": 5e-3},
-                    "sweep": {"cor": [0.2, 1.0]}, "tags": ["e2e"]}
+TINY_COMPRESSION = {
+    "scenario": "compression",
+    "name": "e2e tiny compression",
+    "base": {"particles": 60, "width": 6e-3, "platen_speed": 1e-2, "strain_increment": 5e-3},
+    "sweep": {"cor": [0.2, 1.0]},
+    "tags": ["e2e"],
+}
 TIMING = {"wall_time_s", "batch_wall_time_s", "batch_size"}  # metrics that depend on the batch and the clock
 
 
@@ -40,10 +48,25 @@ class Server:
 
     def start(self, timeout_s: float = 60.0) -> Server:
         self.port = free_port()
-        env = {**os.environ, "DATABASE_URL": f"sqlite:///{self.db_path}", "GELSWEEP_HEARTBEAT_S": "0.5",
-               "GELSWEEP_POLL_S": "0.2", "PYTHONPATH": str(ROOT), **self.extra_env}
-        cmd = [sys.executable, "-m", "api", "serve", "--host", "127.0.0.1", "--port", str(self.port),
-               "--worker" if self.worker else "--no-worker"]
+        env = {
+            **os.environ,
+            "DATABASE_URL": f"sqlite:///{self.db_path}",
+            "GELSWEEP_HEARTBEAT_S": "0.5",
+            "GELSWEEP_POLL_S": "0.2",
+            "PYTHONPATH": str(ROOT),
+            **self.extra_env,
+        }
+        cmd = [
+            sys.executable,
+            "-m",
+            "api",
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(self.port),
+            "--worker" if self.worker else "--no-worker",
+        ]
         self.log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT)
         t0 = time.monotonic()

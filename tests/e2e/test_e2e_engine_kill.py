@@ -52,8 +52,15 @@ def store(tmp_path, engine_runs):
     from fastapi.testclient import TestClient
 
     def make(**over):
-        settings = Settings(database_url=f"sqlite:///{tmp_path / 'kill.db'}", worker=False, engine_process=True,
-                            worker_id="kill-test", batch_size=200, heartbeat_s=0.05, **over)
+        settings = Settings(
+            database_url=f"sqlite:///{tmp_path / 'kill.db'}",
+            worker=False,
+            engine_process=True,
+            worker_id="kill-test",
+            batch_size=200,
+            heartbeat_s=0.05,
+            **over,
+        )
         app = create_app(settings, Registry())
         return settings, app, TestClient(app)
 
@@ -63,8 +70,10 @@ def store(tmp_path, engine_runs):
 def test_a_killed_engine_process_runs_its_cases_again_and_each_is_done_once(store):
     settings, app, client = store(max_attempts=3)
     with client:
-        sid = client.post("/studies", json={"scenario": "collision", "sweep": {
-            "cor": {"start": 0.3, "stop": 0.9, "num": 60}}, "seeds": 2}).json()["id"]
+        sid = client.post(
+            "/studies",
+            json={"scenario": "collision", "sweep": {"cor": {"start": 0.3, "stop": 0.9, "num": 60}}, "seeds": 2},
+        ).json()["id"]
         w = Worker(app.state.db, settings, app.state.registry)
         try:
             kill_child_mid_batch(w)
@@ -86,8 +95,9 @@ def test_a_killed_engine_process_runs_its_cases_again_and_each_is_done_once(stor
 def test_cases_whose_engine_dies_at_every_attempt_fail_at_the_limit(store):
     settings, app, client = store(max_attempts=1)
     with client:
-        sid = client.post("/studies", json={"scenario": "collision", "sweep": {
-            "cor": {"start": 0.3, "stop": 0.9, "num": 100}}}).json()["id"]
+        sid = client.post(
+            "/studies", json={"scenario": "collision", "sweep": {"cor": {"start": 0.3, "stop": 0.9, "num": 100}}}
+        ).json()["id"]
         w = Worker(app.state.db, settings, app.state.registry)
         try:
             kill_child_mid_batch(w)
@@ -112,8 +122,13 @@ p.run("compression", cases, "cpu", lambda f, m="": None)
 
 
 def test_the_engine_process_ends_with_its_parent_mid_batch(engine_runs):
-    parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True, cwd=ROOT,
-                              env={**os.environ, "PYTHONPATH": str(ROOT)})
+    parent = subprocess.Popen(
+        [sys.executable, "-c", PARENT],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     try:
         child = int(parent.stdout.readline())
         time.sleep(3)  # the child is at work on its batch (importing, compiling or stepping)

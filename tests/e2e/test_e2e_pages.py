@@ -18,17 +18,27 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 if CHROMIUM is None and not os.environ.get("CI"):
     pytest.skip("chromium is not installed (apt-get install chromium)", allow_module_level=True)
 
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--disable-dev-shm-usage", "--hide-scrollbars"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+    "--hide-scrollbars",
+]
 
 
 def chromium(tmp_path, *args: str) -> subprocess.CompletedProcess:
     assert CHROMIUM, "chromium is required in CI: apt-get install chromium"
     profile = tmp_path / "profile"
     profile.mkdir(exist_ok=True)
-    return subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={profile}", *args],
-                          capture_output=True, text=True, timeout=90)
+    return subprocess.run(
+        [CHROMIUM, *FLAGS, f"--user-data-dir={profile}", *args], capture_output=True, text=True, timeout=90
+    )
 
 
 def test_study_page_renders_plots_and_table(server, compression_study, tmp_path):
@@ -85,7 +95,8 @@ def seeded_study(api):
 def band_paths(html: str) -> list[str]:
     """The d attributes of plotly's filled areas (fill: tonexty traces are drawn as path.js-fill)."""
     return re.findall(r'<path[^>]*class="js-fill"[^>]*d="([^"]+)"', html) + re.findall(
-        r'<path[^>]*d="([^"]+)"[^>]*class="js-fill"', html)
+        r'<path[^>]*d="([^"]+)"[^>]*class="js-fill"', html
+    )
 
 
 def test_comparison_page_draws_seed_bands(server, compression_study, seeded_study, tmp_path):
@@ -106,7 +117,9 @@ def test_comparison_page_draws_seed_bands(server, compression_study, seeded_stud
     assert table.count("<tr") == 1 + 4 + 2  # header, four seeded cases, two of the other study
     assert "modulus_Pa [Pa]" in table and 'class="sortable"' in html
 
-    page = chromium(tmp_path, OFFLINE, "--virtual-time-budget=15000", "--dump-dom", f"{server.url}/ui/studies/{seeded_study}")
+    page = chromium(
+        tmp_path, OFFLINE, "--virtual-time-budget=15000", "--dump-dom", f"{server.url}/ui/studies/{seeded_study}"
+    )
     metrics = re.search(r'<div[^>]*id="metrics"[^>]*>', page.stdout)
     assert metrics and 'data-loaded="2"' in metrics.group(0) and len(band_paths(page.stdout)) >= 2
 
@@ -155,9 +168,15 @@ def test_a_running_study_page_is_updated_by_server_sent_events(tmp_path):
     from api.settings import Settings
     from api.worker import Worker
 
-    settings = Settings(database_url=f"sqlite:///{tmp_path / 'live.db'}", worker=False, engine_process=False,
-                        worker_id="live", events_poll_s=0.1, batch_size=1,
-                        events_max_s=1.0)  # a stream open at the end would hold headless Chromium's virtual time
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path / 'live.db'}",
+        worker=False,
+        engine_process=False,
+        worker_id="live",
+        events_poll_s=0.1,
+        batch_size=1,
+        events_max_s=1.0,
+    )  # a stream open at the end would hold headless Chromium's virtual time
     registry = Registry({"fake": FakeScenario()})
     app = create_app(settings, registry)
     served, connected = [], threading.Event()
@@ -187,8 +206,9 @@ def test_a_running_study_page_is_updated_by_server_sent_events(tmp_path):
         dom = chromium(tmp_path, "--virtual-time-budget=8000", "--dump-dom", f"{url}/ui/studies/{sid}")
         t.join(10)
         assert dom.returncode == 0, dom.stderr[-2000:]
-        assert re.search(r'id="counts">1 done, 2 queued<|id="counts">2 queued, 1 done<', dom.stdout), \
-            re.findall(r'id="counts">[^<]*<', dom.stdout)
+        assert re.search(r'id="counts">1 done, 2 queued<|id="counts">2 queued, 1 done<', dom.stdout), re.findall(
+            r'id="counts">[^<]*<', dom.stdout
+        )
         assert re.search(r'id="study-status">running<', dom.stdout)
         assert served.count(f"/ui/studies/{sid}") == 1  # updated in place, not reloaded
     finally:

@@ -23,8 +23,11 @@ def test_restart_resumes_queued_and_dead_running_cases(engine_runs, tmp_path):
     # a worker elsewhere had claimed case 0 and died with it: its heartbeat is old
     stale = (datetime.now(UTC) - timedelta(seconds=30)).replace(tzinfo=None).isoformat(sep=" ")
     with sqlite3.connect(db) as conn:
-        conn.execute("update cases set status='running', lease_owner='dead-host:1', claim_token='t', attempts=1,"
-                     " heartbeat_at=? where id=?", (stale, f"{sid}-0000"))
+        conn.execute(
+            "update cases set status='running', lease_owner='dead-host:1', claim_token='t', attempts=1,"
+            " heartbeat_at=? where id=?",
+            (stale, f"{sid}-0000"),
+        )
 
     second = Server(db, tmp_path / "b.log", GELSWEEP_LEASE_S="5").start()
     try:

@@ -20,9 +20,12 @@ from e2e_support import Server
 
 from api.client import Client, ServiceError
 
-SPEC = {"scenario": "compression", "name": "e2e snapshots",
-        "base": {"particles": 60, "width": 6e-3, "platen_speed": 1e-2, "strain_increment": 5e-3, "cor": 0.5},
-        "tags": ["e2e"]}
+SPEC = {
+    "scenario": "compression",
+    "name": "e2e snapshots",
+    "base": {"particles": 60, "width": 6e-3, "platen_speed": 1e-2, "strain_increment": 5e-3, "cor": 0.5},
+    "tags": ["e2e"],
+}
 EVERY = 4  # curve samples between snapshots [-]
 
 
@@ -98,12 +101,20 @@ def test_a_batch_split_over_engine_processes_keeps_every_case_s_snapshots(engine
     """GELSWEEP_ENGINE_JOBS=2: each child writes its own cases' files into the batch's folder."""
     from engine.snapshots import read_series
 
-    s = Server(tmp_path / "gelsweep.db", tmp_path / "server.log", GELSWEEP_ENGINE_JOBS="2",
-               GELSWEEP_SNAPSHOT_DIR=str(tmp_path / "snaps")).start()
+    s = Server(
+        tmp_path / "gelsweep.db",
+        tmp_path / "server.log",
+        GELSWEEP_ENGINE_JOBS="2",
+        GELSWEEP_SNAPSHOT_DIR=str(tmp_path / "snaps"),
+    ).start()
     try:
         with Client(s.url) as c:
-            spec = {**SPEC, "base": {k: v for k, v in SPEC["base"].items() if k != "cor"},
-                    "sweep": {"cor": [0.3, 0.9]}, "snapshots": EVERY}
+            spec = {
+                **SPEC,
+                "base": {k: v for k, v in SPEC["base"].items() if k != "cor"},
+                "sweep": {"cor": [0.3, 0.9]},
+                "snapshots": EVERY,
+            }
             sid = c.submit(spec)
             assert c.wait(sid, progress=False, poll_s=0.2, timeout_s=300)["status"] == "done"
             cases = c.http.get(f"/studies/{sid}/cases").json()["data"]

@@ -37,7 +37,12 @@ def test_csv_matches_json_and_carries_units(api, collision_study):
     reader = list(csv.reader(io.StringIO(text)))
     header, body = reader[0], reader[1:]
     assert header == [c["header"] for c in table["columns"]]
-    assert "speed [m/s]" in header and "radius_a [m]" in header and "angle [deg]" in header and "contact_duration_s" in header
+    assert (
+        "speed [m/s]" in header
+        and "radius_a [m]" in header
+        and "angle [deg]" in header
+        and "contact_duration_s" in header
+    )
     col = header.index("measured_cor [-]")
     assert [float(r[col]) for r in body] == [r["measured_cor"] for r in table["rows"]]
 
@@ -70,8 +75,16 @@ def test_resubmitting_is_served_from_the_store(server, api, collision_study):
 def test_cli_submit_wait_status_results(server, tmp_path, collision_study):
     spec = tmp_path / "spec.yaml"
     spec.write_text("scenario: collision\nsweep:\n  cor: [0.2, 0.5]\n")
-    run = lambda *a: subprocess.run([sys.executable, "-m", "api", *a, "--url", server.url], cwd=ROOT,  # noqa: E731
-                                    capture_output=True, text=True, timeout=120)
+
+    def run(*a):
+        return subprocess.run(
+            [sys.executable, "-m", "api", *a, "--url", server.url],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+
     sub = run("submit", str(spec), "--wait")
     assert sub.returncode == 0, sub.stderr
     sid = sub.stdout.strip()

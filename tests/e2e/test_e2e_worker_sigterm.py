@@ -25,10 +25,20 @@ def test_sigterm_releases_the_batch_in_flight(engine_runs, tmp_path):
     with TestClient(create_app(Settings(database_url=f"sqlite:///{db}", worker=False))) as c:
         assert c.post("/studies", json=TINY_COMPRESSION).status_code == 202
     log = open(tmp_path / "worker.log", "wb")
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "GELSWEEP_POLL_S": "0.1", "GELSWEEP_HEARTBEAT_S": "0.3",
-           "GELSWEEP_WORKER_ID": "sigterm-test"}
-    p = subprocess.Popen([sys.executable, "-m", "api", "worker", "--database-url", f"sqlite:///{db}"], cwd=ROOT, env=env,
-                         stdout=log, stderr=subprocess.STDOUT)
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(ROOT),
+        "GELSWEEP_POLL_S": "0.1",
+        "GELSWEEP_HEARTBEAT_S": "0.3",
+        "GELSWEEP_WORKER_ID": "sigterm-test",
+    }
+    p = subprocess.Popen(
+        [sys.executable, "-m", "api", "worker", "--database-url", f"sqlite:///{db}"],
+        cwd=ROOT,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     try:
         t0 = time.monotonic()
         while [r[0] for r in rows(db)] != ["running", "running"]:

@@ -47,7 +47,9 @@ def test_cuda_without_a_gpu_is_one_line(command, tmp_path, monkeypatch):
     monkeypatch.setattr(wp, "is_cuda_available", lambda: False)  # whatever this machine has
     measured = tmp_path / "m.csv"
     measured.write_text("strain [-],stress [Pa]\n0.01,1\n0.02,2\n0.03,3\n0.04,4\n")
-    args = ["run", "collision"] if command == "run" else ["diagnose", str(measured), "--samples", "2", "--iterations", "1"]
+    args = (
+        ["run", "collision"] if command == "run" else ["diagnose", str(measured), "--samples", "2", "--iterations", "1"]
+    )
     r = CliRunner().invoke(main, [*args, "--device", "cuda", "--quiet", "--out", str(tmp_path / "out")])
     assert r.exit_code == EXIT_BAD_INPUT, r.output
     assert "device" in _one_line(r.output) and "CUDA" in r.output

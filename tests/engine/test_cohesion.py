@@ -47,7 +47,9 @@ def test_vdw_hand_values(law):
     # from z0 to z_max both laws are A R_eq/(6 z²), zero beyond
     assert vdw_force(z0, R, R, A, z0, law) == pytest.approx(6.6667e-6, rel=1e-4)  # A R_eq/(6 z0²)
     assert vdw_force(10 * z0, R, R, A, z0, law) == pytest.approx(6.6667e-8, rel=1e-4)  # A R_eq/(6·(10 z0)²)
-    assert vdw_force(0.999 * req / 4, R, R, A, z0, law) == pytest.approx(A * req / (6 * (0.999 * req / 4) ** 2), rel=1e-4)
+    assert vdw_force(0.999 * req / 4, R, R, A, z0, law) == pytest.approx(
+        A * req / (6 * (0.999 * req / 4) ** 2), rel=1e-4
+    )
     assert vdw_force(1.001 * req / 4, R, R, A, z0, law) == 0.0
     below = [vdw_force(z, R, R, A, z0, law) for z in (0.5 * z0, 0.0, -1e-7)]
     if law == VDW_SEED:
@@ -68,7 +70,15 @@ def pair_world(wc=0.01, capillary=True, vdw=False):
     mat = Material(gravity=0.0, local_damping=0.0, cor=0.5)
     coh = Cohesion(capillary=capillary, water_content=wc, vdw=vdw)
     x = np.array([[0.0, 0.0], [3 * R, 0.0]])
-    return WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=0.01 * critical_timestep(mat, R, R), cohesion=coh)
+    return WorldSpec(
+        mat,
+        x,
+        np.array([R, R]),
+        lo=(-0.01, -0.01),
+        hi=(0.01, 0.01),
+        dt=0.01 * critical_timestep(mat, R, R),
+        cohesion=coh,
+    )
 
 
 def force_at_gaps(spec, gaps, device):
@@ -99,7 +109,15 @@ def test_vdw_laws_between_discs_and_on_walls(device, law):
     kn = mat.modulus * mat.thickness
     coh = Cohesion(vdw=True, hamaker=A, z0=z0, vdw_law=law)
     delta = 1e-7
-    pair = WorldSpec(mat, np.array([[0.0, 0.0], [3 * R, 0.0]]), np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=1e-6, cohesion=coh)
+    pair = WorldSpec(
+        mat,
+        np.array([[0.0, 0.0], [3 * R, 0.0]]),
+        np.array([R, R]),
+        lo=(-0.01, -0.01),
+        hi=(0.01, 0.01),
+        dt=1e-6,
+        cohesion=coh,
+    )
     f = force_at_gaps(pair, [0.5 * z0, -delta, 2 * z0], device)
     ramp = 0.5 * f0 if law == "seed" else f0
     in_overlap = f0 if law == "cutoff" else 0.0
@@ -108,7 +126,16 @@ def test_vdw_laws_between_discs_and_on_walls(device, law):
     assert f[2] == pytest.approx(f0 / 4, rel=1e-3)  # A R_eq/(6 (2 z0)²), either law
     # a wall at x = 0: the disc at x = R + gap feels the pull towards it (-x)
     for gap, expect in ((0.5 * z0, ramp), (-delta, in_overlap - kn * delta)):
-        spec = WorldSpec(mat, np.array([[R + gap, 0.0]]), np.array([R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=1e-6, walls=np.array([[0.0, -0.005, 0.0, 0.005]]), cohesion=coh)
+        spec = WorldSpec(
+            mat,
+            np.array([[R + gap, 0.0]]),
+            np.array([R]),
+            lo=(-0.01, -0.01),
+            hi=(0.01, 0.01),
+            dt=1e-6,
+            walls=np.array([[0.0, -0.005, 0.0, 0.005]]),
+            cohesion=coh,
+        )
         b = Batch([spec], device=device)
         Simulator(b).step()
         assert -b.particle_f.numpy()[0, 0] == pytest.approx(expect, rel=1e-3), (gap, expect)
@@ -143,7 +170,16 @@ def test_liquid_is_conserved_over_bridges(device):
     x, s0 = jittered_positions(rng, radii, (R, R), (21 * R, 40 * R))
     walls = np.array([[0, 0, 22 * R, 0], [0, 0, 0, 60 * R], [22 * R, 0, 22 * R, 60 * R]])
     wc = 0.02
-    spec = WorldSpec(mat, x, radii * s0, lo=(-R, -R), hi=(23 * R, 61 * R), dt=0.3 * critical_timestep(mat, 0.4 * R, R), walls=walls, cohesion=Cohesion(capillary=True, water_content=wc))
+    spec = WorldSpec(
+        mat,
+        x,
+        radii * s0,
+        lo=(-R, -R),
+        hi=(23 * R, 61 * R),
+        dt=0.3 * critical_timestep(mat, 0.4 * R, R),
+        walls=walls,
+        cohesion=Cohesion(capillary=True, water_content=wc),
+    )
     b = Batch([spec], device=device)
     sim = Simulator(b)
     sim.steps(int(0.2 / spec.dt))  # 0.2 s: the pile has fallen and bridged
@@ -185,8 +221,18 @@ def test_compression_strength_grows_with_water_content(device):
     from engine.scenarios import Case
 
     sc = scenarios.get("compression")
-    base = dict(width=8e-3, height=4e-3, thickness=4e-4, modulus=1e6, mode="unconfined", friction=0.5,
-                max_inertial_number=1e-3, max_strain=0.1, strain_increment=0.005, capillary=True)
+    base = dict(
+        width=8e-3,
+        height=4e-3,
+        thickness=4e-4,
+        modulus=1e6,
+        mode="unconfined",
+        friction=0.5,
+        max_inertial_number=1e-3,
+        max_strain=0.1,
+        strain_increment=0.005,
+        capillary=True,
+    )
     contents = (0.001, 0.01, 0.05)
     cases = [Case(f"w{w}-s{s}", sc.validate(dict(base, water_content=w)), s) for w in contents for s in range(3)]
     rs = sc.run(cases, device=device)

@@ -88,7 +88,14 @@ def test_metrics_and_curve_shape(device):
     r = SC.run([case("one", cor=0.5)], device=device)[0]
     assert r.status == "done", r.error
     m = r.metrics
-    for key in ("modulus_Pa", "modulus_1pct_Pa", "peak_stress_Pa", "residual_stress_Pa", "porosity_reached", "coordination"):
+    for key in (
+        "modulus_Pa",
+        "modulus_1pct_Pa",
+        "peak_stress_Pa",
+        "residual_stress_Pa",
+        "porosity_reached",
+        "coordination",
+    ):
         assert key in m and np.isfinite(m[key]), key
     e, s = curve(r)
     assert e[0] == pytest.approx(0.0, abs=1e-3) and e[-1] >= TINY["max_strain"] - 1e-6
@@ -236,10 +243,21 @@ def test_shear_platen_slides_at_its_friction_and_a_rough_one_shears_the_specimen
     # a τ/σ_n above the smooth 0.1 (by half at least) and below 0.8.
     over = dict(loading="shear", max_strain=0.1, strain_increment=5e-3, friction=0.5, wall_friction=0.1)
     # one batch with a compression case: each world shears or compresses by its own flag
-    smooth, rough, axial = SC.run([case("smooth", seed=1, platen_friction=0.1, **over), case("rough", seed=1, platen_friction=0.8, **over), case("axial", seed=1)], device=device)
+    smooth, rough, axial = SC.run(
+        [
+            case("smooth", seed=1, platen_friction=0.1, **over),
+            case("rough", seed=1, platen_friction=0.8, **over),
+            case("axial", seed=1),
+        ],
+        device=device,
+    )
     assert smooth.status == rough.status == axial.status == "done", (smooth.error, rough.error, axial.error)
     (alone,) = SC.run([case("smooth", seed=1, platen_friction=0.1, **over)], device=device)
-    assert_same_stress(device, np.array(alone.series["stress_strain"]["stress_Pa"]), np.array(smooth.series["stress_strain"]["stress_Pa"]))
+    assert_same_stress(
+        device,
+        np.array(alone.series["stress_strain"]["stress_Pa"]),
+        np.array(smooth.series["stress_strain"]["stress_Pa"]),
+    )
     ratios = []
     for r, mu in ((smooth, 0.1), (rough, 0.8)):
         g, tau = curve(r)
@@ -313,10 +331,15 @@ def test_a_frictional_packing_from_csv_keeps_its_porosity(tmp_path):
     settled = {}
     for mu in (0.5, 0.0):
         (tmp_path / f"mu{mu}").mkdir()
-        (path,) = make_packings([case(f"mu{mu}", packing=str(rain), friction=mu, wall_friction=mu, **box)], "cpu", tmp_path / f"mu{mu}")
+        (path,) = make_packings(
+            [case(f"mu{mu}", packing=str(rain), friction=mu, wall_friction=mu, **box)], "cpu", tmp_path / f"mu{mu}"
+        )
         settled[mu] = path
     frictional = _porosity_of(settled[0.5], box["width"])
-    assert frictional > _porosity_of(settled[0.0], box["width"]) + 0.03, (frictional, _porosity_of(settled[0.0], box["width"]))
+    assert frictional > _porosity_of(settled[0.0], box["width"]) + 0.03, (
+        frictional,
+        _porosity_of(settled[0.0], box["width"]),
+    )
     r = SC.run([case("again", packing=settled[0.5], friction=0.5, wall_friction=0.5, **box)], device="cpu")[0]
     assert r.status == "done", r.error
     assert r.metrics["porosity_reached"] == pytest.approx(frictional, abs=2e-3)
@@ -335,7 +358,15 @@ def test_genesis_leaves_no_disc_in_flight():
     # force to settle, for at most one fall time.
     from engine.scenarios.compression import CompressionBatch, _build
 
-    w = _build(Case("stiff", SC.validate(dict(stiffness_law="seed", modulus=9.75e7, radius=0.4e-3, width=8e-3, height=6e-3, friction=0.3)), 1))
+    w = _build(
+        Case(
+            "stiff",
+            SC.validate(
+                dict(stiffness_law="seed", modulus=9.75e7, radius=0.4e-3, width=8e-3, height=6e-3, friction=0.3)
+            ),
+            1,
+        )
+    )
     w.cfg_i[15] = 1  # stop when the specimen is made
     cb = CompressionBatch([w], "cpu")
     cb.run_genesis(cb.max_steps, 500)

@@ -19,8 +19,15 @@ from engine.solver import Simulator
 def resting_disc(mat: Material, device: str, t_end: float = 0.03):
     """One disc dropped from touching height onto a floor; returns its overlap at rest [m]."""
     dt = 0.1 * critical_timestep(mat, R, R)
-    spec = WorldSpec(mat, np.array([[0.0, R]]), np.array([R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=dt,
-                     walls=np.array([[-0.005, 0.0, 0.005, 0.0]]))
+    spec = WorldSpec(
+        mat,
+        np.array([[0.0, R]]),
+        np.array([R]),
+        lo=(-0.01, -0.01),
+        hi=(0.01, 0.01),
+        dt=dt,
+        walls=np.array([[-0.005, 0.0, 0.005, 0.0]]),
+    )
     b = Batch([spec], device=device)
     Simulator(b).steps(int(t_end / dt))
     return R - float(b.particle_x.numpy()[0, 1]), spec
@@ -137,7 +144,12 @@ def test_per_wall_friction_overrides_the_world(device):
 
 
 def test_extension_parameters_are_checked():
-    for field, value in (("stiffness_exponent", 5.0), ("relaxation_time", -1.0), ("rolling_friction", -0.1), ("adhesion", -1.0)):
+    for field, value in (
+        ("stiffness_exponent", 5.0),
+        ("relaxation_time", -1.0),
+        ("rolling_friction", -0.1),
+        ("adhesion", -1.0),
+    ):
         with pytest.raises(ParamError) as e:
             Material(**{field: value}).check()
         assert e.value.field == field
@@ -150,5 +162,9 @@ def test_stiffer_extensions_shorten_the_time_step():
     # so that the limit is the undamped 2/ω and scales as 1/sqrt(k))
     base = Material(stiffness_ratio=4.0, cor=1.0)
     dt0 = critical_timestep(base, R, R)
-    assert critical_timestep(replace(base, stiffness_exponent=1.5), R, R) == pytest.approx(dt0 / math.sqrt(1.5 * 5**0.5))
-    assert critical_timestep(replace(base, relaxation_time=1.0, relaxing_ratio=1.0), R, R) == pytest.approx(dt0 / math.sqrt(2.0))
+    assert critical_timestep(replace(base, stiffness_exponent=1.5), R, R) == pytest.approx(
+        dt0 / math.sqrt(1.5 * 5**0.5)
+    )
+    assert critical_timestep(replace(base, relaxation_time=1.0, relaxing_ratio=1.0), R, R) == pytest.approx(
+        dt0 / math.sqrt(2.0)
+    )

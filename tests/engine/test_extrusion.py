@@ -79,7 +79,9 @@ def test_mass_is_conserved_and_material_is_extruded(tiny_run):
     _, _, _, out = tiny_run
     s = {k: np.array(v, float) for k, v in out["series"]["extrusion"].items()}
     m0 = out["metrics"]["initial_mass_kg"]
-    total = s["barrel_mass_kg"] + s["needle_mass_kg"] + s["in_flight_mass_kg"] + s["deposited_mass_kg"] + s["lost_mass_kg"]
+    total = (
+        s["barrel_mass_kg"] + s["needle_mass_kg"] + s["in_flight_mass_kg"] + s["deposited_mass_kg"] + s["lost_mass_kg"]
+    )
     # every particle is in exactly one category; the float32 sums of ~200 masses of
     # relative rounding 6e-8 each stay within 1e-5 of the initial mass
     np.testing.assert_allclose(total, m0, rtol=1e-5)
@@ -126,7 +128,9 @@ def test_region_series_and_metrics_are_filled(tiny_run):
     assert len(f["x_m"]) == m["field_nx"] * m["field_ny"]
     assert np.nanmax(np.array(f["mean_force_N"], float)) > 0.0
     # a metric named as a parameter would replace the input in the results tables
-    assert m["particle_count"] > 0 and not {p.name for p in SC.params} & set(m), sorted({p.name for p in SC.params} & set(m))
+    assert m["particle_count"] > 0 and not {p.name for p in SC.params} & set(m), sorted(
+        {p.name for p in SC.params} & set(m)
+    )
 
 
 def test_validation_names_the_field():
@@ -140,7 +144,15 @@ def test_validation_names_the_field():
         # 1 mm of fill cannot fill a 5 mm needle of 200 µm (1 mm²) plus the cone (0.24 mm²)
         SC.validate({"needle_length": 5e-3, "fill_height": 1e-3})
     assert e.value.field == "fill_height"
-    for name in ("radius", "needle_length", "barrel_width", "piston_speed", "standoff", "fill_height", "sample_interval"):
+    for name in (
+        "radius",
+        "needle_length",
+        "barrel_width",
+        "piston_speed",
+        "standoff",
+        "fill_height",
+        "sample_interval",
+    ):
         for bad in (0.0, -1e-3):
             with pytest.raises(ParamError) as e:
                 SC.validate({name: bad})

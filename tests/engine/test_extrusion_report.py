@@ -33,7 +33,12 @@ def fake_results():
                 m = {f"{r}_force_N": e / 2**j for j, r in enumerate(REGIONS)}
                 m.update({f"{r}_mu_c": 0.1 * j for j, r in enumerate(REGIONS)})
                 m.update({"piston_force_mean_N": 0.05, "field_nx": 2, "field_ny": 3})
-                field = {"x_m": [0, 1, 0, 1, 0, 1], "y_m": [0, 0, 1, 1, 2, 2], "mean_force_N": [1e-3] * 6, "contacts_per_sample": [1.0] * 6}
+                field = {
+                    "x_m": [0, 1, 0, 1, 0, 1],
+                    "y_m": [0, 0, 1, 1, 2, 2],
+                    "mean_force_N": [1e-3] * 6,
+                    "contacts_per_sample": [1.0] * 6,
+                }
                 series = {
                     "extrusion": {"time_s": [0.0, 0.1], "piston_force_N": [0.0, 0.05], "extruded_mass_kg": [0.0, 1e-6]},
                     "force_field": field,
@@ -73,7 +78,15 @@ def test_percentages_are_against_the_shortest_needle_entry_of_each_diameter():
 def test_report_writes_tables_comparison_and_figures(tmp_path):
     written = write_report(SC, fake_results(), tmp_path, SWEPT)
     names = {p.name for p in written}
-    for f in ("force_table.csv", "force_table.md", "seed_comparison.md", "summary.png", "extrusion_time.png", "contour_d200um_L0p25mm.png", "force_position_d300um_L0p5mm.png"):
+    for f in (
+        "force_table.csv",
+        "force_table.md",
+        "seed_comparison.md",
+        "summary.png",
+        "extrusion_time.png",
+        "contour_d200um_L0p25mm.png",
+        "force_position_d300um_L0p5mm.png",
+    ):
         assert f in names and (tmp_path / f).stat().st_size > 0, f
     rows = list(csv.DictReader((tmp_path / "force_table.csv").open()))
     assert len(rows) == 4 and float(rows[0]["entry_N"]) == pytest.approx(0.01)
@@ -97,7 +110,18 @@ def test_report_on_a_real_tiny_run(tmp_path):
 
 def test_seed_comparison_names_the_runs_own_radius_law_and_cohesion(tmp_path):
     # the page said "r = 10 µm" whatever radius the run used: it prints the runs' own values
-    res = [CaseResult(r.id, {**r.params, "radius": 25e-6, "stiffness_law": "seed", "vdw": True}, r.seed, r.status, r.error, r.metrics, r.series) for r in fake_results()]
+    res = [
+        CaseResult(
+            r.id,
+            {**r.params, "radius": 25e-6, "stiffness_law": "seed", "vdw": True},
+            r.seed,
+            r.status,
+            r.error,
+            r.metrics,
+            r.series,
+        )
+        for r in fake_results()
+    ]
     write_report(SC, res, tmp_path, SWEPT)
     cmp = (tmp_path / "seed_comparison.md").read_text()
     assert "seed stiffness law, r = 25 µm, cohesion: vdw" in cmp

@@ -48,7 +48,17 @@ def sample_once(x, regions, device="cpu", field=None):
 
 
 def test_contacts_land_in_the_region_of_their_contact_point(device):
-    sy = Syringe(nozzle_diameter=200e-6, needle_length=0.5e-3, barrel_width=1e-3, cone_angle=45.0, fill_height=1e-3, standoff=0.3e-3, substrate_width=2e-3, radius=R, radius_max=1.2 * R)
+    sy = Syringe(
+        nozzle_diameter=200e-6,
+        needle_length=0.5e-3,
+        barrel_width=1e-3,
+        cone_angle=45.0,
+        fill_height=1e-3,
+        standoff=0.3e-3,
+        substrate_width=2e-3,
+        radius=R,
+        radius_max=1.2 * R,
+    )
     boxes = sy.regions()
     centres = [0.5 * (b[:2] + b[2:]) for b in boxes]
     # one pair at each region's centre, one in the barrel (in no region)
@@ -65,7 +75,9 @@ def test_force_chain_ratio_sign_follows_the_chain_direction(device):
     # μ_c = (Σ|f_y| - Σ|f_x|)/(Σ|f_y| + Σ|f_x|): a contact along angle a has |f_x| ∝ |cos a|,
     # |f_y| ∝ |sin a|, so vertical → +1, horizontal → -1, 45° → 0, and for a single
     # contact μ_c = (|sin a| - |cos a|)/(|sin a| + |cos a|)
-    boxes = np.array([[-1e-3, -1e-3, 1e-3, 1e-3], [2e-3, -1e-3, 4e-3, 1e-3], [5e-3, -1e-3, 7e-3, 1e-3], [8e-3, -1e-3, 10e-3, 1e-3]])
+    boxes = np.array(
+        [[-1e-3, -1e-3, 1e-3, 1e-3], [2e-3, -1e-3, 4e-3, 1e-3], [5e-3, -1e-3, 7e-3, 1e-3], [8e-3, -1e-3, 10e-3, 1e-3]]
+    )
     angles = (90.0, 0.0, 45.0, 70.0)
     x = sum((pair((0.5 * (b[0] + b[2]), 0.0), a) for b, a in zip(boxes, angles)), [])
     rs, _, _ = sample_once(x, boxes, device)
@@ -87,10 +99,26 @@ def test_vertical_chain_under_a_loaded_piston_has_positive_ratio(device):
     n = 8
     x = np.array([[0.0, R + k * (2 * R - 0.01 * R)] for k in range(n)])
     top = x[-1, 1] + R
-    walls = np.array([[-R * 1.001, 0.0, -R * 1.001, top + 4 * R], [R * 1.001, 0.0, R * 1.001, top + 4 * R], [-2 * R, 0.0, 2 * R, 0.0], [-2 * R, top, 2 * R, top]])
+    walls = np.array(
+        [
+            [-R * 1.001, 0.0, -R * 1.001, top + 4 * R],
+            [R * 1.001, 0.0, R * 1.001, top + 4 * R],
+            [-2 * R, 0.0, 2 * R, 0.0],
+            [-2 * R, top, 2 * R, top],
+        ]
+    )
     mat = Material(friction=0.5)
     dt = 1e-7
-    spec = WorldSpec(mat, x, np.full(n, R), lo=(-5 * R, -5 * R), hi=(5 * R, top + 10 * R), dt=dt, walls=walls, wall_v=np.array([[0, 0], [0, 0], [0, 0], [0, -1e-3]]))
+    spec = WorldSpec(
+        mat,
+        x,
+        np.full(n, R),
+        lo=(-5 * R, -5 * R),
+        hi=(5 * R, top + 10 * R),
+        dt=dt,
+        walls=walls,
+        wall_v=np.array([[0, 0], [0, 0], [0, 0], [0, -1e-3]]),
+    )
     b = Batch([spec], device=device)
     sim = Simulator(b)
     sim.steps(200)

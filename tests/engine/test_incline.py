@@ -20,7 +20,17 @@ def incline_world(theta_deg, mu, rotation, mass_model="disc"):
     # a sphere of r = 0.2 mm is ~4000× lighter than a disc of t = 1 m: soften its
     # contact by the same factor so that both take the same number of steps
     modulus = 3.9e3 if mass_model == "disc" else 3.9e3 * (4.0 / 3.0 * R)
-    mat = Material(modulus=modulus, cor=0.3, friction=mu, wall_friction=mu, local_damping=0.0, gravity=G, rotation=rotation, mass_model=mass_model, stiffness_ratio=1.0)
+    mat = Material(
+        modulus=modulus,
+        cor=0.3,
+        friction=mu,
+        wall_friction=mu,
+        local_damping=0.0,
+        gravity=G,
+        rotation=rotation,
+        mass_model=mass_model,
+        stiffness_ratio=1.0,
+    )
     down = np.array([math.cos(th), -math.sin(th)])
     up_normal = np.array([math.sin(th), math.cos(th)])
     L = 0.05

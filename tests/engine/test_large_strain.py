@@ -49,14 +49,33 @@ def test_host_closed_form_is_hertz_at_small_load_and_stiffer_beyond():
 
 def _chain(radii, speed, dt, alpha=0.7):
     """Discs stacked on a fixed floor under a platen moving down at ``speed`` [m/s], just touching."""
-    mat = Material(modulus=E, poisson_ratio=NU, contact_law="tatara", gravity=0.0, cor=1.0, local_damping=alpha, friction=0.0, wall_friction=0.0, rotation=False)
+    mat = Material(
+        modulus=E,
+        poisson_ratio=NU,
+        contact_law="tatara",
+        gravity=0.0,
+        cor=1.0,
+        local_damping=alpha,
+        friction=0.0,
+        wall_friction=0.0,
+        rotation=False,
+    )
     radii = np.asarray(radii, float)
     ys = np.cumsum(np.concatenate([[0.0], radii[:-1] + radii[1:]])) + radii[0]
     top = ys[-1] + radii[-1]
     L = 4 * radii.max()
     walls = np.array([[-L, 0.0, L, 0.0], [L, top, -L, top]])
     x = np.column_stack([np.zeros(len(radii)), ys])
-    spec = WorldSpec(mat, x, radii, lo=(-2 * L, -2 * L), hi=(2 * L, top + 2 * L), dt=dt, walls=walls, wall_v=np.array([[0.0, 0.0], [0.0, -speed]]))
+    spec = WorldSpec(
+        mat,
+        x,
+        radii,
+        lo=(-2 * L, -2 * L),
+        hi=(2 * L, top + 2 * L),
+        dt=dt,
+        walls=walls,
+        wall_v=np.array([[0.0, 0.0], [0.0, -speed]]),
+    )
     return mat, spec, top
 
 
@@ -68,8 +87,13 @@ def test_two_grains_to_half_compression_follow_the_closed_form(device, radii):
     ra, rb = radii
     mat = Material(modulus=E, poisson_ratio=NU, contact_law="tatara", cor=1.0, rotation=False)
     dt = 0.2 * critical_timestep(mat, min(radii), max(radii), frictionless=True)
+
     def travel(F):
-        return tatara_overlap(F, ra, None, E, NU, T) + tatara_overlap(F, ra, rb, E, NU, T) + tatara_overlap(F, rb, None, E, NU, T)
+        return (
+            tatara_overlap(F, ra, None, E, NU, T)
+            + tatara_overlap(F, ra, rb, E, NU, T)
+            + tatara_overlap(F, rb, None, E, NU, T)
+        )
 
     f_end = tatara_force(0.5 * rb, rb, None, E, NU, T)[0]  # the smaller grain's wall pole at R/2: 50 % compression
     d_end = travel(f_end)
@@ -94,7 +118,10 @@ def test_two_grains_to_half_compression_follow_the_closed_form(device, radii):
     # period of ~1e2, so the grains' inertia (~m v²/D) is ~1e-8 of the load.
     sel = D >= 0.25 * min(radii)
     f0 = F[sel][0]
-    k_series = 1.0 / sum(1.0 / tatara_force(tatara_overlap(f0, *c, E, NU, T), *c, E, NU, T)[1] for c in ((ra, None), (ra, rb), (rb, None)))
+    k_series = 1.0 / sum(
+        1.0 / tatara_force(tatara_overlap(f0, *c, E, NU, T), *c, E, NU, T)[1]
+        for c in ((ra, None), (ra, rb), (rb, None))
+    )
     m_max = mat.density * math.pi * max(radii) ** 2 * T
     omega = math.sqrt(k_series / m_max)
     tol = max(k_series * 2 * speed / omega / f0, 2e-3)  # 2e-3: float32 positions and the device's Newton iteration
@@ -131,7 +158,17 @@ def test_time_step_covers_the_stiffening_at_the_overlap_limit(device):
     # linear law would take (k_n = E t) does not, since k_t ≈ 2.2 E t at this compression
     R = 2e-4
     w0 = 0.58 * R
-    mat = Material(modulus=E, poisson_ratio=NU, contact_law="tatara", gravity=0.0, local_damping=0.0, cor=1.0, friction=0.0, wall_friction=0.0, stiffness_ratio=4.0)
+    mat = Material(
+        modulus=E,
+        poisson_ratio=NU,
+        contact_law="tatara",
+        gravity=0.0,
+        local_damping=0.0,
+        cor=1.0,
+        friction=0.0,
+        wall_friction=0.0,
+        stiffness_ratio=4.0,
+    )
     lin = Material(modulus=E, gravity=0.0, local_damping=0.0, cor=1.0, stiffness_ratio=4.0)
     m = mat.density * math.pi * R * R * T
     kt = tatara_force(w0, R, None, E, NU, T)[1]
@@ -193,7 +230,11 @@ def test_tatara_and_linear_cases_are_batch_invariant():
 
     lin = case("lin", 1, friction=0.2)
     tat = case("tat", 2, contact_law="tatara", friction=0.2)
-    mates = [case("m0", 5, contact_law="tatara", modulus=6e3), case("m1", 6, cor=0.5), case("m2", 7, contact_law="tatara", poisson_ratio=0.3)]
+    mates = [
+        case("m0", 5, contact_law="tatara", modulus=6e3),
+        case("m1", 6, cor=0.5),
+        case("m2", 7, contact_law="tatara", poisson_ratio=0.3),
+    ]
     alone = {r.id: r for r in sc.run([lin], device="cpu") + sc.run([tat], device="cpu")}
     batch = {r.id: r for r in sc.run([mates[0], lin, mates[1], tat, mates[2]], device="cpu")}
     assert all(r.status == "done" for r in batch.values()), [r.error for r in batch.values()]
@@ -201,7 +242,9 @@ def test_tatara_and_linear_cases_are_batch_invariant():
         a, b = alone[cid], batch[cid]
         assert a.status == "done", a.error
         for key in ("strain", "stress_Pa"):
-            np.testing.assert_array_equal(np.array(a.series["stress_strain"][key]), np.array(b.series["stress_strain"][key]))
+            np.testing.assert_array_equal(
+                np.array(a.series["stress_strain"][key]), np.array(b.series["stress_strain"][key])
+            )
         assert a.metrics["steps"] == b.metrics["steps"]
     # the two laws differ (the test could not pass by ignoring contact_law)
     assert alone["tat"].metrics["dt_s"] < alone["lin"].metrics["dt_s"]
@@ -258,7 +301,10 @@ def test_a_confined_specimen_compresses_to_half_strain_under_tatara_and_not_line
 
     sc = scenarios.get("compression")
     tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.5, strain_increment=1e-2)
-    lin, tat = sc.run([Case("lin", sc.validate(tiny), 1), Case("tat", sc.validate({**tiny, "contact_law": "tatara"}), 1)], device="cpu")
+    lin, tat = sc.run(
+        [Case("lin", sc.validate(tiny), 1), Case("tat", sc.validate({**tiny, "contact_law": "tatara"}), 1)],
+        device="cpu",
+    )
     assert lin.status == "failed" and "runaway overlap" in lin.error and "contact_law=tatara" in lin.error
     assert lin.metrics["failed_at_strain"] < 0.5
     assert tat.status == "done", tat.error

@@ -34,7 +34,9 @@ def test_a_disc_crossing_many_skins_still_meets_its_target(device):
     v0 = 0.1
     x = np.array([[-40 * R, 0.0], [0.0, 0.0]])
     dt = 0.05 * critical_timestep(mat, R, R)
-    spec = WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=dt, v=np.array([[v0, 0.0], [0.0, 0.0]]))
+    spec = WorldSpec(
+        mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=dt, v=np.array([[v0, 0.0], [0.0, 0.0]])
+    )
     travel_steps = int(38 * R / v0 / dt)
     _, xs, vs, _, _, _ = run_free([spec], 2 * travel_steps, travel_steps, device=device)
     assert vs[-1][1][0] == pytest.approx(0.75 * v0, rel=0.02)
@@ -50,7 +52,9 @@ def test_a_teleported_disc_is_in_its_partners_row_at_the_next_step():
     # inside 1e-3.
     mat = Material(gravity=0.0, local_damping=0.0, cor=1.0)
     x = np.array([[-40 * R, 0.0], [0.0, 0.0]])
-    spec = WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=0.02 * critical_timestep(mat, R, R))
+    spec = WorldSpec(
+        mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=0.02 * critical_timestep(mat, R, R)
+    )
     b = Batch([spec])
     sim = Simulator(b)
     sim.step()

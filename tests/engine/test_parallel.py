@@ -14,7 +14,10 @@ from engine.scenarios.parallel import deal, run_split
 
 def _physics(case: dict) -> dict:
     # batch_size and the wall times are the only metrics a split may change
-    return {**case, "metrics": {k: v for k, v in case["metrics"].items() if not k.startswith("batch_") and "wall_time" not in k}}
+    return {
+        **case,
+        "metrics": {k: v for k, v in case["metrics"].items() if not k.startswith("batch_") and "wall_time" not in k},
+    }
 
 
 def test_cases_are_dealt_round_robin():
@@ -23,16 +26,39 @@ def test_cases_are_dealt_round_robin():
     assert deal(5, 1) == [[0, 1, 2, 3, 4]]
 
 
-SMALL = {"width": 4e-3, "height": 3e-3, "platen_speed": 2e-3, "max_strain": 0.03, "strain_increment": 2e-3}  # ~60 discs, fast platen
+SMALL = {
+    "width": 4e-3,
+    "height": 3e-3,
+    "platen_speed": 2e-3,
+    "max_strain": 0.03,
+    "strain_increment": 2e-3,
+}  # ~60 discs, fast platen
 
 
 @pytest.mark.parametrize(
     "scenario,variants",
     [
-        ("collision", [{"speed": 0.1, "cor": 0.5}, {"speed": 0.3, "cor": 0.5}, {"speed": 0.2, "cor": 0.9}, {"speed": 0.4, "cor": 0.1}, {"speed": 0.5, "cor": 0.7}]),
+        (
+            "collision",
+            [
+                {"speed": 0.1, "cor": 0.5},
+                {"speed": 0.3, "cor": 0.5},
+                {"speed": 0.2, "cor": 0.9},
+                {"speed": 0.4, "cor": 0.1},
+                {"speed": 0.5, "cor": 0.7},
+            ],
+        ),
         # dealt into {0, 2} and {1, 3}: the first sub-batch runs the contact kernel without the
         # model extensions, the second and the whole batch the one with them
-        ("compression", [dict(SMALL, cor=0.3), dict(SMALL, stiffness_exponent=1.5), dict(SMALL, friction=0.2), dict(SMALL, stiffness_exponent=1.2)]),
+        (
+            "compression",
+            [
+                dict(SMALL, cor=0.3),
+                dict(SMALL, stiffness_exponent=1.5),
+                dict(SMALL, friction=0.2),
+                dict(SMALL, stiffness_exponent=1.2),
+            ],
+        ),
     ],
 )
 def test_sub_batches_equal_one_batch(scenario, variants):

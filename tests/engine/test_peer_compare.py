@@ -16,7 +16,11 @@ def curve(h_seat: float, h_ref: float, modulus: float) -> dict:
     """σ = modulus·(h_ref - h)/h_ref against the platen height h, recorded from the seating at h_seat
     (3997 samples, ~2.5e-5 apart, none on the edge of a ±0.005 window)."""
     h = h_seat * (1 - np.linspace(0, 0.1, 3997))
-    return {"height_m": h_seat, "strain": ((h_seat - h) / h_seat).tolist(), "stress_Pa": (modulus * (h_ref - h) / h_ref).tolist()}
+    return {
+        "height_m": h_seat,
+        "strain": ((h_seat - h) / h_seat).tolist(),
+        "stress_Pa": (modulus * (h_ref - h) / h_ref).tolist(),
+    }
 
 
 def test_common_origin_removes_a_seating_offset():

@@ -26,7 +26,9 @@ def peers_run(tmp_path_factory):
     folder = tmp_path_factory.mktemp("peers")
     codes = ",".join(["gelsweep"] + [c for c, ok in HAVE.items() if ok])
     out = folder / "peers.json"
-    peers.main(["--particles", "600", "--maker", "gelsweep", "--codes", codes, "--json", str(out), "--keep", str(folder)])
+    peers.main(
+        ["--particles", "600", "--maker", "gelsweep", "--codes", codes, "--json", str(out), "--keep", str(folder)]
+    )
     return json.loads(out.read_text()), peers
 
 

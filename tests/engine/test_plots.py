@@ -40,7 +40,7 @@ def labels(monkeypatch):
 def test_cli_plots_use_symbols_with_units(tmp_path, labels):
     results = [_result("0", 0.2), _result("1", 0.6), _result("2", 1.0, failed=True)]
     plot_results(SC, results, tmp_path, ["cor"])
-    (x, y, top), = labels["curves.png"]
+    ((x, y, top),) = labels["curves.png"]
     assert (x, y) == ("ε [-]", "σ [kPa]") and top < 1  # 200 Pa drawn as 0.2 kPa
     (x, y, top), (_, y2, _) = labels["modulus_Pa_vs_cor.png"]
     assert (x, y, y2) == ("e [-]", "E [kPa]", "σ_peak [kPa]") and top < 2
@@ -52,10 +52,17 @@ def test_cli_shear_plots_are_gamma_tau(tmp_path, labels):
     assert labels["modulus_Pa_vs_cor.png"][0][1] == "G [kPa]"
 
 
-@pytest.mark.parametrize("name,unit,label", [
-    ("stress_Pa", "Pa", "σ [kPa]"), ("strain", "-", "ε [-]"), ("platen_speed", "m/s", "v_platen [m/s]"),
-    ("piston_force_N", "N", "F_piston [N]"), ("flow_rate_kg_per_s", "kg/s", "flow_rate [kg/s]"),
-    ("strain_rate_per_s", "1/s", "strain_rate [1/s]"), ("column_aspect_ratio", "-", "column_aspect_ratio [-]"),
-])
+@pytest.mark.parametrize(
+    "name,unit,label",
+    [
+        ("stress_Pa", "Pa", "σ [kPa]"),
+        ("strain", "-", "ε [-]"),
+        ("platen_speed", "m/s", "v_platen [m/s]"),
+        ("piston_force_N", "N", "F_piston [N]"),
+        ("flow_rate_kg_per_s", "kg/s", "flow_rate [kg/s]"),
+        ("strain_rate_per_s", "1/s", "strain_rate [1/s]"),
+        ("column_aspect_ratio", "-", "column_aspect_ratio [-]"),
+    ],
+)
 def test_axis_label(name, unit, label):
     assert axis_label(name, unit) == label

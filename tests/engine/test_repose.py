@@ -30,7 +30,10 @@ def test_surface_fit_recovers_a_known_slope():
 def test_friction_steepens_the_heap(device):
     # free-rolling discs (no rolling resistance) spread far; Coulomb friction still
     # orders the heaps: μ = 0.5 stands higher and steeper than μ = 0.05
-    cases = [Case("rough", SC.validate({**SMALL}), 1), Case("smooth", SC.validate({**SMALL, "friction": 0.05, "wall_friction": 0.05}), 1)]
+    cases = [
+        Case("rough", SC.validate({**SMALL}), 1),
+        Case("smooth", SC.validate({**SMALL, "friction": 0.05, "wall_friction": 0.05}), 1),
+    ]
     rough, smooth = SC.run(cases, device=device)
     assert rough.status == smooth.status == "done", (rough.error, smooth.error)
     assert rough.metrics["heap_height_m"] > smooth.metrics["heap_height_m"]

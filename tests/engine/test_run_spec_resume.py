@@ -41,7 +41,9 @@ def _same_results(a: list[dict], b: list[dict]) -> None:
     assert [c["id"] for c in a] == [c["id"] for c in b]
     for x, y in zip(a, b):
         assert (x["params"], x["seed"], x["status"]) == (y["params"], y["seed"], y["status"])
-        assert {k: v for k, v in x["metrics"].items() if k not in varies} == {k: v for k, v in y["metrics"].items() if k not in varies}, x["id"]
+        assert {k: v for k, v in x["metrics"].items() if k not in varies} == {
+            k: v for k, v in y["metrics"].items() if k not in varies
+        }, x["id"]
 
 
 def test_spec_runs_as_the_service_expands_it(tmp_path):
@@ -74,7 +76,14 @@ def test_dry_run_lists_cases_with_particles_and_runs_nothing(tmp_path):
     assert [row[0] for row in rows] == [f"{k:04d}" for k in range(6)]
     # N = 4A(1-n)/(π<d²>), <d²> = 4r²(1+s²/3): 4 mm × 3 mm, n 0.35, r 0.2 mm, s 0.2 → 61 discs
     assert {row[2] for row in rows} == {"61"}
-    assert all(int(row[3]) > 0 for row in rows) and [row[4] for row in rows] == ["0.3", "0.3", "0.6", "0.6", "0.9", "0.9"]
+    assert all(int(row[3]) > 0 for row in rows) and [row[4] for row in rows] == [
+        "0.3",
+        "0.3",
+        "0.6",
+        "0.6",
+        "0.9",
+        "0.9",
+    ]
     assert "s on cpu" in lines[-1]
     assert not out.exists()
 
@@ -127,20 +136,29 @@ def test_resume_refuses_a_folder_of_other_inputs(tmp_path):
     out = tmp_path / "out"
     r = CliRunner().invoke(main, ["run", "collision", "--sweep", "cor=0.5,0.9", "--quiet", "--out", str(out)])
     assert r.exit_code == 0, r.output
-    r = CliRunner().invoke(main, ["run", "collision", "--sweep", "cor=0.4,0.9", "--quiet", "--resume", "--out", str(out)])
+    r = CliRunner().invoke(
+        main, ["run", "collision", "--sweep", "cor=0.4,0.9", "--quiet", "--resume", "--out", str(out)]
+    )
     assert r.exit_code == EXIT_BAD_INPUT and "parameter resume: case 0000" in r.output, r.output
-    r = CliRunner().invoke(main, ["run", "collision", "--sweep", "cor=0.5,0.9,0.7", "--quiet", "--resume", "--out", str(out)])
+    r = CliRunner().invoke(
+        main, ["run", "collision", "--sweep", "cor=0.5,0.9,0.7", "--quiet", "--resume", "--out", str(out)]
+    )
     assert r.exit_code == 0 and "(2 kept from" in r.output, r.output
     assert [c["params"]["cor"] for c in _summary(out)] == [0.5, 0.9, 0.7]
 
 
 def test_resume_past_a_line_cut_short(tmp_path):
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["run", "collision", "--sweep", "cor=0.5,0.9,0.7", "--chunk", "1", "--quiet", "--out", str(out)])
+    r = CliRunner().invoke(
+        main, ["run", "collision", "--sweep", "cor=0.5,0.9,0.7", "--chunk", "1", "--quiet", "--out", str(out)]
+    )
     assert r.exit_code == 0, r.output
     lines = (out / "cases.jsonl").read_text().splitlines()
     (out / "cases.jsonl").write_text(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])  # killed while writing case 0001
-    r = CliRunner().invoke(main, ["run", "collision", "--sweep", "cor=0.5,0.9,0.7", "--chunk", "1", "--quiet", "--resume", "--out", str(out)])
+    r = CliRunner().invoke(
+        main,
+        ["run", "collision", "--sweep", "cor=0.5,0.9,0.7", "--chunk", "1", "--quiet", "--resume", "--out", str(out)],
+    )
     assert r.exit_code == 0 and "(1 kept from" in r.output, r.output
     ids = [json.loads(ln)["id"] for ln in (out / "cases.jsonl").read_text().splitlines()]
     assert sorted(ids) == ["0000", "0001", "0002"]
@@ -149,7 +167,18 @@ def test_resume_past_a_line_cut_short(tmp_path):
 def test_ctrl_c_keeps_the_finished_cases_and_says_how_to_resume(tmp_path):
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "engine.cli", "run", str(_spec(tmp_path)), "--chunk", "1", "--quiet", "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "engine.cli",
+        "run",
+        str(_spec(tmp_path)),
+        "--chunk",
+        "1",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
     proc = _start_and_stop(cmd, env, out / "cases.jsonl", signal.SIGINT)
     err = proc.stderr.read().decode()
     assert proc.returncode == 130, err
@@ -165,4 +194,4 @@ def test_dry_run_shows_a_case_that_cannot_be_built(tmp_path):
     r = CliRunner().invoke(main, ["run", str(p), "--dry-run", "--jobs", "2"])
     assert r.exit_code == 0, r.output
     assert "fails: packing: no such file: nope.csv" in r.output
-    assert '0001     0         61' in r.output and r.output.rstrip().endswith("before its step limit)")
+    assert "0001     0         61" in r.output and r.output.rstrip().endswith("before its step limit)")

@@ -48,7 +48,9 @@ def similar_specimen(law: str, r: float, seed: int = 1) -> Case:
 
 
 def test_deformability_modulus_is_size_free_and_seed_law_modulus_grows_with_r():
-    cases = [similar_specimen("deformability", r) for r in RADII] + [similar_specimen("seed", r) for r in (0.1e-3, 0.4e-3)]
+    cases = [similar_specimen("deformability", r) for r in RADII] + [
+        similar_specimen("seed", r) for r in (0.1e-3, 0.4e-3)
+    ]
     res = SC.run(cases)
     assert all(v.status == "done" for v in res), [v.error for v in res]
     assert all(v.metrics["inertial_number_max"] < 1e-3 for v in res)
@@ -71,7 +73,17 @@ STIFF = 10.0
 def fixed_box_specimen(law: str, r: float, seed: int) -> Case:
     # eq 2.8 with k_n at r = 0.1 mm equal to the deformability law's (k_n = 4 E_c r against E_c t)
     modulus = STIFF * (3.9e3 if law == "deformability" else 3.9e3 / (4 * 0.1e-3))
-    p = SC.validate(dict(stiffness_law=law, modulus=modulus, radius=r, max_inertial_number=5e-4, max_strain=0.1, strain_increment=2.5e-3, friction=0.3))
+    p = SC.validate(
+        dict(
+            stiffness_law=law,
+            modulus=modulus,
+            radius=r,
+            max_inertial_number=5e-4,
+            max_strain=0.1,
+            strain_increment=2.5e-3,
+            friction=0.3,
+        )
+    )
     return Case(f"{law}-{r:g}-{seed}", p, seed)
 
 

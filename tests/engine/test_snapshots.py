@@ -45,9 +45,17 @@ def test_snapshots_leave_results_bit_identical_and_open_in_a_reader(tmp_path):
         # the end state holds every disc the case kept, with its fields in SI units
         assert len(last.points) == r.metrics["particle_count"]
         assert last.points.shape[1] == 3 and np.all(last.points[:, 2] == 0)
-        assert set(last.point_data) >= {"radius_m", "velocity_m_per_s", "contact_force_N", "contact_force_magnitude_sum_N", "contacts"}
+        assert set(last.point_data) >= {
+            "radius_m",
+            "velocity_m_per_s",
+            "contact_force_N",
+            "contact_force_magnitude_sum_N",
+            "contacts",
+        }
         radii = last.point_data["radius_m"]
-        assert np.all((radii > 0.2e-3 * 0.8 * 0.99) & (radii < 0.2e-3 * 1.2 * 1.06))  # radius 0.2 mm ± 20 %, floaters grown ≤ 5 %
+        assert np.all(
+            (radii > 0.2e-3 * 0.8 * 0.99) & (radii < 0.2e-3 * 1.2 * 1.06)
+        )  # radius 0.2 mm ± 20 %, floaters grown ≤ 5 %
         assert last.point_data["contact_force_N"].shape == (len(last.points), 3)
         assert np.any(last.point_data["contact_force_magnitude_sum_N"] > 0)  # loaded by the platen
 
@@ -82,8 +90,18 @@ def test_extrusion_snapshots_leave_results_unchanged(tmp_path):
     # the capture is generic: any world's particles are in the batch state; extrusion's
     # sample points are its force samples (a CPU-sized syringe, as in test_extrusion.py)
     ex = scenarios.get("extrusion")
-    tiny = dict(barrel_width=0.3e-3, nozzle_diameter=0.1e-3, needle_length=0.1e-3, fill_height=0.3e-3, standoff=0.1e-3,
-                substrate_width=0.6e-3, piston_speed=5e-3, piston_travel=0.15e-3, sample_interval=2e-4, steady_fraction=0.4)
+    tiny = dict(
+        barrel_width=0.3e-3,
+        nozzle_diameter=0.1e-3,
+        needle_length=0.1e-3,
+        fill_height=0.3e-3,
+        standoff=0.1e-3,
+        substrate_width=0.6e-3,
+        piston_speed=5e-3,
+        piston_travel=0.15e-3,
+        sample_interval=2e-4,
+        steady_fraction=0.4,
+    )
     c = Case("x", ex.validate(tiny), 1)
     plain = ex.run([c])[0]
     with snapshots.recording(snapshots.SnapshotRequest(every=10, folder=tmp_path)):
@@ -103,7 +121,10 @@ def test_run_command_writes_snapshots_and_an_animation(tmp_path):
     from engine.cli import main
 
     sets = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
-    r = CliRunner().invoke(main, ["run", "compression", *sets, "--sweep", "cor=0.3,0.8", "--snapshots", "3", "--quiet", "--out", str(tmp_path)])
+    r = CliRunner().invoke(
+        main,
+        ["run", "compression", *sets, "--sweep", "cor=0.3,0.8", "--snapshots", "3", "--quiet", "--out", str(tmp_path)],
+    )
     assert r.exit_code == 0, r.output
     for cid in ("0000", "0001"):
         series = snapshots.read_series(tmp_path / "snapshots" / f"case_{cid}" / "particles.pvd")

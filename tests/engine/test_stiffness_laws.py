@@ -21,8 +21,17 @@ def test_harmonic_law_static_overlaps_of_unequal_spheres(device):
     # near 5e-4 m resolve to ~1e-10 m; 0.2 s of α = 0.7 damping leaves the ~3 ms oscillation
     # far below 1e-3 of δ: tolerance 0.5 %.
     ra, rb = 1.0e-4, 2.5e-4
-    mat = Material(modulus=300.0, stiffness_law="harmonic", mass_model="sphere", cor=1.0, friction=0.0, wall_friction=0.0,
-                   local_damping=0.7, gravity=G, stiffness_ratio=1.0)
+    mat = Material(
+        modulus=300.0,
+        stiffness_law="harmonic",
+        mass_model="sphere",
+        cor=1.0,
+        friction=0.0,
+        wall_friction=0.0,
+        local_damping=0.7,
+        gravity=G,
+        stiffness_ratio=1.0,
+    )
     ma, mb = (mat.density * 4.0 / 3.0 * math.pi * r**3 for r in (ra, rb))
     k_ab = 2.0 * mat.modulus * ra * rb / (ra + rb)
     k_floor = mat.modulus * rb
@@ -31,8 +40,15 @@ def test_harmonic_law_static_overlaps_of_unequal_spheres(device):
     yb = rb - 1.2 * d_floor
     x0 = np.array([[0.0, yb], [0.0, yb + ra + rb - 1.2 * d_ab]])
     dt = 0.1 * critical_timestep(mat, ra, rb)
-    spec = WorldSpec(mat, x0, np.array([rb, ra]), lo=(-2e-3, -1e-3), hi=(2e-3, 2e-3), dt=dt,
-                     walls=np.array([[-1e-3, 0.0, 1e-3, 0.0]]))
+    spec = WorldSpec(
+        mat,
+        x0,
+        np.array([rb, ra]),
+        lo=(-2e-3, -1e-3),
+        hi=(2e-3, 2e-3),
+        dt=dt,
+        walls=np.array([[-1e-3, 0.0, 1e-3, 0.0]]),
+    )
     _, x, _, _, _, _ = run_free([spec], int(0.2 / dt), int(0.2 / dt) // 4, device)
     y_big, y_small = x[-1, 0, 1], x[-1, 1, 1]
     assert rb - y_big == pytest.approx(d_floor, rel=5e-3)

@@ -59,7 +59,14 @@ def test_leapfrog_goes_unstable_at_the_damped_limit(device, cor, mode):
     beta = cor_to_damping_ratio(cor)
     # stiffness_ratio picks the mode under test: k_s = 0.25 k_n leaves the spin mode soft
     # beside the normal one, and k_s = 4 k_n the other way round
-    mat = Material(gravity=0.0, local_damping=0.0, cor=cor, friction=1e3, wall_friction=1e3, stiffness_ratio=4.0 if mode == "normal" else 0.25)
+    mat = Material(
+        gravity=0.0,
+        local_damping=0.0,
+        cor=cor,
+        friction=1e3,
+        wall_friction=1e3,
+        stiffness_ratio=4.0 if mode == "normal" else 0.25,
+    )
     m = mat.density * math.pi * R * R * mat.thickness
     kn = mat.modulus * mat.thickness
     if mode == "normal":
@@ -106,7 +113,9 @@ def test_rolling_resistance_adds_its_spring_mode():
     m = mat.density * math.pi * R * R * mat.thickness
     kn = mat.modulus * mat.thickness
     assert critical_timestep(mat, R, R) == pytest.approx(2 / math.sqrt(4.5 * kn / m), rel=1e-12)
-    assert critical_timestep(Material(stiffness_ratio=4.5, cor=1.0), R, R) == pytest.approx(2 / math.sqrt(2 * kn / m), rel=1e-12)
+    assert critical_timestep(Material(stiffness_ratio=4.5, cor=1.0), R, R) == pytest.approx(
+        2 / math.sqrt(2 * kn / m), rel=1e-12
+    )
 
 
 def _hanging(A: float, z0: float, dt: float, amp: float) -> WorldSpec:
@@ -119,7 +128,17 @@ def _hanging(A: float, z0: float, dt: float, amp: float) -> WorldSpec:
     gap = m * mat.gravity / k_ramp  # the ramp's pull k_ramp·z balances the weight
     assert 0 < gap < z0
     L = 10 * R
-    return WorldSpec(mat, np.array([[0.0, -(R + gap)]]), np.array([R]), lo=(-L, -L), hi=(L, L), dt=dt, walls=np.array([[L, 0.0, -L, 0.0]]), v=np.array([[0.0, amp * math.sqrt(k_ramp / m)]]), cohesion=Cohesion(vdw=True, hamaker=A, z0=z0))
+    return WorldSpec(
+        mat,
+        np.array([[0.0, -(R + gap)]]),
+        np.array([R]),
+        lo=(-L, -L),
+        hi=(L, L),
+        dt=dt,
+        walls=np.array([[L, 0.0, -L, 0.0]]),
+        v=np.array([[0.0, amp * math.sqrt(k_ramp / m)]]),
+        cohesion=Cohesion(vdw=True, hamaker=A, z0=z0),
+    )
 
 
 def test_the_seed_vdw_ramp_is_a_spring_the_step_must_resolve(device):
@@ -152,7 +171,9 @@ def test_the_seed_vdw_ramp_is_a_spring_the_step_must_resolve(device):
     k_v = 1e-19 / (6 * 0.5e-9**3) * (2 * R / 2)
     assert ramp_mat.vdw_ramp * (2 * R / 2) == pytest.approx(k_v)
     assert critical_timestep(ramp_mat, R, 2 * R) == pytest.approx(2 / math.sqrt(2 * k_v / m), rel=1e-12)
-    assert critical_timestep(ramp_mat, R, 2 * R, frictionless=True) == critical_timestep(material_from({**values, "vdw": False}), R, 2 * R, frictionless=True)
+    assert critical_timestep(ramp_mat, R, 2 * R, frictionless=True) == critical_timestep(
+        material_from({**values, "vdw": False}), R, 2 * R, frictionless=True
+    )
     # the cut-off law has no ramp, vdW off none either
     assert material_from({**values, "vdw_law": "cutoff"}).vdw_ramp == 0.0
     assert material_from({**values, "vdw": False}).vdw_ramp == 0.0

@@ -31,12 +31,15 @@ def test_whole_numbers_given_as_text_or_float_are_accepted():
 
 # coverage = N <πr²> / A with <πr²> = πr²(1 + s²/3); at r = 0.2 mm, s = 0.2 a 20 mm × 10 mm box:
 # 2228 discs cover 142 %, 2400 cover 153 %; a count at 90 % of the hexagonal limit must pass
-@pytest.mark.parametrize("name,over,field", [
-    ("compression", {"particles": 2400}, "particles"),
-    ("compression", {"porosity": 0.05}, "porosity"),  # 95 % of the box from the porosity
-    ("repose", {"particles": 5000}, "particles"),
-    ("extrusion", {"particles": 100000}, "particles"),
-])
+@pytest.mark.parametrize(
+    "name,over,field",
+    [
+        ("compression", {"particles": 2400}, "particles"),
+        ("compression", {"porosity": 0.05}, "porosity"),  # 95 % of the box from the porosity
+        ("repose", {"particles": 5000}, "particles"),
+        ("extrusion", {"particles": 100000}, "particles"),
+    ],
+)
 def test_discs_that_would_cover_more_than_the_box_are_refused_naming_the_parameters(name, over, field):
     sc = scenarios.get(name)
     with pytest.raises(ParamError) as e:
@@ -76,18 +79,22 @@ def test_packing_errors_never_quote_the_content():
     assert x.tolist() == [[1e-3, 2e-3]] and r.tolist() == [1e-4]
 
 
-@pytest.mark.parametrize("sets,field", [
-    (["particles=1.5"], "particles"),
-    (["particles=2400"], "particles"),
-    (["radius=1e-6"], "radius"),  # 4·10⁷ particles: far over any machine's memory at BYTES_PER_PARTICLE
-])
+@pytest.mark.parametrize(
+    "sets,field",
+    [
+        (["particles=1.5"], "particles"),
+        (["particles=2400"], "particles"),
+        (["radius=1e-6"], "radius"),  # 4·10⁷ particles: far over any machine's memory at BYTES_PER_PARTICLE
+    ],
+)
 def test_gelsweep_run_exits_2_naming_the_parameter_and_writes_nothing(tmp_path, sets, field):
     out = tmp_path / "out"
     args = [sys.executable, "-m", "engine.cli", "run", "compression", "--out", str(out), "--quiet"]
     for s in sets:
         args += ["--set", s]
-    r = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=ROOT,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    r = subprocess.run(
+        args, capture_output=True, text=True, timeout=120, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}
+    )
     assert r.returncode == 2, r.stderr
     assert f"parameter {field}:" in r.stderr
     assert not out.exists()

@@ -8,11 +8,12 @@ Revision ID: 0003_metric_names
 Revises: 0002
 Create Date: 2026-12-17 21:40:00
 """
+
 import sqlalchemy as sa
 from alembic import op
 
-revision = '0003_metric_names'
-down_revision = '0002'
+revision = "0003_metric_names"
+down_revision = "0002"
 branch_labels = None
 depends_on = None
 

@@ -49,7 +49,11 @@ def toy_simulate(jobs, progress=None):
 
 # strain rates 1e-3, 3.3e-3, 1e-2 /s: with τ = 3 s the arm's plateau 0.3 E ε̇τ (ε̇τ = 0.003-0.03,
 # well below the strains of 0.1) is what identifies τ; the slow test pins E
-TESTS = [{"id": "slow", "platen_speed": 3e-6}, {"id": "mid", "platen_speed": 1e-5}, {"id": "fast", "platen_speed": 3e-5}]
+TESTS = [
+    {"id": "slow", "platen_speed": 3e-6},
+    {"id": "mid", "platen_speed": 1e-5},
+    {"id": "fast", "platen_speed": 3e-5},
+]
 FIXED = {"height": HEIGHT}
 
 
@@ -73,14 +77,18 @@ def test_hidden_effect_is_named_and_recovered(candidate, param, value):
     # distinguishable from each other - its platen friction mimics the power law - so the
     # per-mechanism checks on engine data are in test_hidden_effects.py.)
     r = diagnose({param: value})
-    assert r["cause"] == candidate, [(c["name"], round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]]
+    assert r["cause"] == candidate, [
+        (c["name"], round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]
+    ]
     assert r["parameters"][param] == pytest.approx(value, rel=0.25)
     assert r["heldout_gain"] > 0 and r["extended_error"] < r["baseline_error"]
 
 
 def test_baseline_data_select_no_extension():
     r = diagnose({})
-    assert r["cause"] is None, [(c["name"], round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]]
+    assert r["cause"] is None, [
+        (c["name"], round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]
+    ]
     assert r["baseline"]["parameters"]["modulus"] == pytest.approx(8e3, rel=0.1)
 
 
@@ -100,7 +108,11 @@ def test_nested_candidates_never_fit_worse_than_the_baseline():
         if c["best_is_baseline"]:  # verified as the baseline (the same simulations)
             assert c["train_error"] == base["train_error"] and c["heldout_error"] == base["heldout_error"]
             assert c["delta_bic"] < 0 and not c["justified"]  # same fit, one parameter more
-    nulls = {"power_law_stiffness": ("stiffness_exponent", 1.0), "rolling_resistance": ("rolling_friction", 0.0), "cohesion": ("adhesion", 0.0)}
+    nulls = {
+        "power_law_stiffness": ("stiffness_exponent", 1.0),
+        "rolling_resistance": ("rolling_friction", 0.0),
+        "cohesion": ("adhesion", 0.0),
+    }
     for c in r["candidates"]:
         if c["best_is_baseline"] and c["name"] in nulls:
             name, v = nulls[c["name"]]
@@ -122,7 +134,10 @@ def test_packing_spread_is_reported():
 
 
 def test_middle_rate_test_is_held_out():
-    r = diagnose({}, candidates=("power_law_stiffness",), )
+    r = diagnose(
+        {},
+        candidates=("power_law_stiffness",),
+    )
     held = {t["id"]: t["held_out_test"] for t in r["tests"]}
     assert held == {"slow": False, "mid": True, "fast": False}
 
@@ -136,7 +151,9 @@ def test_report_files(tmp_path):
 
     d = json.loads((tmp_path / "diagnosis.json").read_text())
     assert {"cause", "parameters", "baseline_error", "extended_error", "heldout_gain", "candidates"} <= set(d)
-    assert (tmp_path / "curves.csv").read_text().splitlines()[0] == "test_id,strain,measured_Pa,baseline_Pa,extended_Pa,held_out"
+    assert (tmp_path / "curves.csv").read_text().splitlines()[
+        0
+    ] == "test_id,strain,measured_Pa,baseline_Pa,extended_Pa,held_out"
     assert "power_law_stiffness" in (tmp_path / "report.md").read_text()
 
 
@@ -180,8 +197,15 @@ class _PackingsFail:
 def test_failed_common_packings_name_the_modulus_they_were_made_at():
     # the packings are made at the calibration box's (geometric) middle: sqrt(1e3 · 1e5) = 1e4 Pa
     ms = synthesize(FIXED, {"modulus": 8e3}, TESTS, simulate=toy_simulate)
-    with pytest.raises(RuntimeError, match=r"runaway overlap; the common packings are made at the middle of the calibration box \(modulus = 1e\+04\)"):
-        run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, calibrate={"modulus": (1e3, 1e5)}, seeds=2, samples=4, iterations=1), simulate=_PackingsFail())
+    with pytest.raises(
+        RuntimeError,
+        match=r"runaway overlap; the common packings are made at the middle of the calibration box \(modulus = 1e\+04\)",
+    ):
+        run_diagnosis(
+            ms,
+            DiagnosisOptions(fixed=FIXED, calibrate={"modulus": (1e3, 1e5)}, seeds=2, samples=4, iterations=1),
+            simulate=_PackingsFail(),
+        )
 
 
 def test_a_gain_must_beat_the_packing_noise_of_the_mean_of_the_verification_packings():

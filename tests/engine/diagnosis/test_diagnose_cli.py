@@ -13,10 +13,29 @@ from engine.cli import main
 # at a coarse step (0.6 of the critical one; near-frictionless discs barely load the shear
 # mode): this tests the command's plumbing, not the physics
 MEASURED = "test_id,strain [%],stress [kPa],platen_speed [mm/min]\n" + "".join(
-    f"{t},{e:.2f},{0.004 * e * (1 + 0.1 * k):.5f},{v}\n" for k, (t, v) in enumerate((("A", 0.06), ("B", 0.6))) for e in (0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4, 4.5, 5)
+    f"{t},{e:.2f},{0.004 * e * (1 + 0.1 * k):.5f},{v}\n"
+    for k, (t, v) in enumerate((("A", 0.06), ("B", 0.6)))
+    for e in (0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4, 4.5, 5)
 )
-TINY = ["--set", "width=4e-3", "--set", "height=3e-3", "--set", "timestep_factor=0.6", "--calibrate", "modulus=2e3,2e4",
-        "--candidates", "power_law_stiffness", "--seeds", "1", "--samples", "2", "--iterations", "1", "--quiet"]
+TINY = [
+    "--set",
+    "width=4e-3",
+    "--set",
+    "height=3e-3",
+    "--set",
+    "timestep_factor=0.6",
+    "--calibrate",
+    "modulus=2e3,2e4",
+    "--candidates",
+    "power_law_stiffness",
+    "--seeds",
+    "1",
+    "--samples",
+    "2",
+    "--iterations",
+    "1",
+    "--quiet",
+]
 
 
 def test_diagnose_writes_the_report(tmp_path):
@@ -26,7 +45,9 @@ def test_diagnose_writes_the_report(tmp_path):
     r = CliRunner().invoke(main, ["diagnose", str(src), *TINY, "--out", str(out)])
     assert r.exit_code == 0, r.output
     d = json.loads((out / "diagnosis.json").read_text())
-    assert {"cause", "parameters", "baseline_error", "extended_error", "heldout_gain", "candidates", "patterns"} <= set(d)
+    assert {"cause", "parameters", "baseline_error", "extended_error", "heldout_gain", "candidates", "patterns"} <= set(
+        d
+    )
     assert [c["name"] for c in d["candidates"]] == ["power_law_stiffness"]
     # calibration: models × samples × tests × seeds; verification: each model's best (unless it
     # is the baseline's own) × tests × 2 fresh packings

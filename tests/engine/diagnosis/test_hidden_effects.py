@@ -52,7 +52,11 @@ FIXED = {"width": 20e-3, "height": HEIGHT, "friction": 0.5, "wall_friction": 0.1
 TRUE_MODULUS = 5e3
 # strain rates 1e-3, 3e-3, 1e-2 /s; with τ = 3 s the Maxwell arm's plateau (ε̇τ = 0.003-0.03)
 # sits below the strains of 0.1 and identifies τ, while the slow test pins E_c
-TESTS = [{"id": "slow", "platen_speed": 1e-3 * HEIGHT}, {"id": "mid", "platen_speed": 3e-3 * HEIGHT}, {"id": "fast", "platen_speed": 1e-2 * HEIGHT}]
+TESTS = [
+    {"id": "slow", "platen_speed": 1e-3 * HEIGHT},
+    {"id": "mid", "platen_speed": 3e-3 * HEIGHT},
+    {"id": "fast", "platen_speed": 1e-2 * HEIGHT},
+]
 OPTIONS = dict(calibrate={"modulus": (1e3, 3e4)}, seeds=2, samples=10, iterations=3)
 # Since the time step resolves the frictional contacts (CPU, fast rate, packing 1000 resettled
 # at E_c 5 kPa), the largest overlap, at a top disc wedged under the flat platen, is ~0.09 r at
@@ -74,11 +78,21 @@ def _keep(name, r):
     folder = os.environ.get("GELSWEEP_DIAGNOSIS_DUMP")
     if folder:
         Path(folder).mkdir(parents=True, exist_ok=True)
-        (Path(folder) / f"{name}.json").write_text(json.dumps(plain({k: v for k, v in r.items() if k != "curves"}), indent=1))
+        (Path(folder) / f"{name}.json").write_text(
+            json.dumps(plain({k: v for k, v in r.items() if k != "curves"}), indent=1)
+        )
 
 
 def _summary(r):
-    return [(c["name"], {k: round(v, 4) for k, v in c["parameters"].items() if isinstance(v, float)}, round(c["heldout_gain"], 3), round(c["delta_bic"], 1)) for c in r["candidates"]]
+    return [
+        (
+            c["name"],
+            {k: round(v, 4) for k, v in c["parameters"].items() if isinstance(v, float)},
+            round(c["heldout_gain"], 3),
+            round(c["delta_bic"], 1),
+        )
+        for c in r["candidates"]
+    ]
 
 
 # Each mechanism is hidden in the test where it acts. Measured on CPU at this size (fast rate,
@@ -136,7 +150,9 @@ def _summary(r):
 # the scan lands inside the band, on another draw it may not.
 UNCONFINED = {"mode": "unconfined"}
 ROUGH_SHEAR = {"loading": "shear", "platen_friction": 0.8}
-NORMAL_STRESS_TESTS = [{"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed": 1e-2 * HEIGHT} for s in (30.0, 60.0, 90.0)]
+NORMAL_STRESS_TESTS = [
+    {"id": f"n{s:.0f}Pa", "seating_stress": s, "platen_speed": 1e-2 * HEIGHT} for s in (30.0, 60.0, 90.0)
+]
 # Platen friction hardly acts in compression (measured on CPU, released engine, strain 0.05:
 # trimmed, unconfined with adhesion 200 Pa and rolling 0.3, platens 0.8 against 0.1 move the
 # stress by 0.2-0.9 %; untrimmed to 0.03 by 1-2 % against 2 % between packings). It carries
@@ -174,7 +190,15 @@ PLATENS_SHEAR = {"loading": "shear"}
 )
 def test_engine_hidden_effect_is_found(device, candidate, param, value, mode, tests, holdout):
     fixed = dict(FIXED, **mode)
-    ms = synthesize(fixed, {"modulus": TRUE_MODULUS, param: value}, tests, max_strain=MAX_STRAIN, seeds=(1000, 1001), noise=0.03, device=device)
+    ms = synthesize(
+        fixed,
+        {"modulus": TRUE_MODULUS, param: value},
+        tests,
+        max_strain=MAX_STRAIN,
+        seeds=(1000, 1001),
+        noise=0.03,
+        device=device,
+    )
     r = run_diagnosis(ms, DiagnosisOptions(fixed=fixed, holdout=holdout, **OPTIONS), device=device)
     _keep(candidate, r)
     print(candidate, r["cause"], r["baseline_error"], r["extended_error"], _summary(r))
@@ -184,7 +208,9 @@ def test_engine_hidden_effect_is_found(device, candidate, param, value, mode, te
 
 
 def test_engine_baseline_data_select_nothing(device):
-    ms = synthesize(FIXED, {"modulus": TRUE_MODULUS}, TESTS, max_strain=MAX_STRAIN, seeds=(1000, 1001), noise=0.03, device=device)
+    ms = synthesize(
+        FIXED, {"modulus": TRUE_MODULUS}, TESTS, max_strain=MAX_STRAIN, seeds=(1000, 1001), noise=0.03, device=device
+    )
     r = run_diagnosis(ms, DiagnosisOptions(fixed=FIXED, **OPTIONS), device=device)
     _keep("baseline", r)
     print("null", r["cause"], r["baseline"]["parameters"], _summary(r))
@@ -198,13 +224,22 @@ def test_engine_grain_size_names_the_stiffness_law(device):
     # the diagnosis must name the stiffness law
     tests = [{"id": f"r{r * 1e3:.1f}mm", "radius": r, "platen_speed": 1e-2 * HEIGHT} for r in (0.1e-3, 0.2e-3, 0.4e-3)]
     fixed = dict(FIXED, stiffness_law="seed")
-    ms = synthesize(dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=MAX_STRAIN, seeds=(1000,), noise=0.03, device=device)
+    ms = synthesize(
+        dict(FIXED), {"modulus": TRUE_MODULUS}, tests, max_strain=MAX_STRAIN, seeds=(1000,), noise=0.03, device=device
+    )
     # the seed law matches the measured k_n = E_c t at E_c t / (4R): 12.5, 6.25 and 3.1 MPa for
     # the three radii. The common packings are made at the box's geometric middle, and must
     # carry their weight there: (1e5, 3e7) put it at 1.7 MPa, where the 0.1 mm grains' column
     # overlapped past the failure limit in genesis (H200); at (1e6, 3e7) it is 5.5 MPa, where
     # a 0.1 mm specimen settles (CPU: porosity 0.17, coordination 4.6)
-    opts = DiagnosisOptions(fixed=fixed, calibrate={"modulus": (1e6, 3e7)}, candidates=("stiffness_law", "power_law_stiffness", "platen_friction"), seeds=OPTIONS["seeds"], samples=OPTIONS["samples"], iterations=3)
+    opts = DiagnosisOptions(
+        fixed=fixed,
+        calibrate={"modulus": (1e6, 3e7)},
+        candidates=("stiffness_law", "power_law_stiffness", "platen_friction"),
+        seeds=OPTIONS["seeds"],
+        samples=OPTIONS["samples"],
+        iterations=3,
+    )
     r = run_diagnosis(ms, opts, device=device)
     _keep("grain_size", r)
     print("grain size", r["cause"], _summary(r))

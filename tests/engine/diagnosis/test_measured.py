@@ -90,7 +90,9 @@ def test_suffix_units_and_single_test():
     np.testing.assert_allclose(t.strain, [0, 0.01, 0.02])
     np.testing.assert_allclose(t.stress, [0, 100, 250])
     # 6 mm/min = 6e-3 m / 60 s → 1e-4 m/s; 500 µm → 5e-4 m; temperature stays in °C
-    assert t.conditions == pytest.approx({"platen_speed": 1e-4, "strain_rate": 0.01, "thickness": 5e-4, "temperature_C": 37.0}, rel=1e-15)
+    assert t.conditions == pytest.approx(
+        {"platen_speed": 1e-4, "strain_rate": 0.01, "thickness": 5e-4, "temperature_C": 37.0}, rel=1e-15
+    )
 
 
 @pytest.mark.parametrize(
@@ -118,7 +120,9 @@ def test_suffix_units_and_single_test():
 def test_unit_table(header, value, key, expected):
     rows = ["strain [mm/mm]," + ("stress [Pa]," if key != "stress" else "") + header]
     for e, s in ((0.0, 1.0), (0.01, 2.0), (0.02, 3.0)):
-        rows.append(f"{e}," + (f"{s}," if key != "stress" else "") + (value if key != "stress" else str(float(value) * s)))
+        rows.append(
+            f"{e}," + (f"{s}," if key != "stress" else "") + (value if key != "stress" else str(float(value) * s))
+        )
     t = parse_measured(csv_text(*rows), "csv").tests[0]
     if key == "stress":
         np.testing.assert_allclose(t.stress, [expected * s for s in (1, 2, 3)], rtol=1e-12)
@@ -168,7 +172,13 @@ def test_json_round_trip():
 
 def test_json_both_shapes_and_unit_override(tmp_path):
     tests = [
-        {"id": "A", "strain": [0, 5, 10, 6], "stress": [0, 1.5, 3.0, 1.0], "path": ["loading", "loading", "loading", "unloading"], "conditions": {"platen_speed": 0.1}},
+        {
+            "id": "A",
+            "strain": [0, 5, 10, 6],
+            "stress": [0, 1.5, 3.0, 1.0],
+            "path": ["loading", "loading", "loading", "unloading"],
+            "conditions": {"platen_speed": 0.1},
+        },
         # overrides the top-level stress unit; id defaults to the position ("2")
         {"units": {"stress": "Pa"}, "strain": [0, 1, 2], "stress": [0, 100, 200], "conditions": {"radius": 0.2}},
     ]
@@ -222,7 +232,11 @@ GOOD = ["0,0", "0.1,10", "0.2,20"]
         (csv_text("strain,stress_psi", *GOOD), "stress", "kPa"),  # lists the accepted units
         (csv_text("strain,stress [mPa]", *GOOD), "stress", "millipascal"),
         (csv_text("strain [mm],stress [Pa]", *GOOD), "strain", "unknown"),
-        (csv_text("strain,stress [Pa],platen_speed [furlong/s]", "0,0,1", "0.1,1,1", "0.2,2,1"), "platen_speed", "unknown"),
+        (
+            csv_text("strain,stress [Pa],platen_speed [furlong/s]", "0,0,1", "0.1,1,1", "0.2,2,1"),
+            "platen_speed",
+            "unknown",
+        ),
         (csv_text("strain,stress [Pa],platen_speed", "0,0,1", "0.1,1,1", "0.2,2,1"), "platen_speed", "no unit"),
         (csv_text("strain,stress [Pa],radius [in]", "0,0,1", "0.1,1,1", "0.2,2,1"), "radius", "unknown"),
         (csv_text("strain,stress [Pa],stress_kPa", "0,0,0", "0.1,1,1", "0.2,2,2"), "stress", "duplicate"),
@@ -232,15 +246,34 @@ GOOD = ["0,0", "0.1,10", "0.2,20"]
         (csv_text("strain,stress [Pa]", "0,0", "inf,1", "0.2,2"), "strain", "not finite"),
         (csv_text("strain,stress [Pa]", "0,0", ",1", "0.2,2"), "strain", "empty"),
         (csv_text("strain,stress [Pa]", "0,0", "0.1,1"), "strain", "at least 3"),
-        (csv_text("strain,stress [Pa],path", "0,0,loading", "0.1,1,loading", "0.2,2,unloading"), "strain", "at least 3"),
+        (
+            csv_text("strain,stress [Pa],path", "0,0,loading", "0.1,1,loading", "0.2,2,unloading"),
+            "strain",
+            "at least 3",
+        ),
         (csv_text("strain,stress [Pa]", "0,0", "0.1,1", "0.1,2"), "strain", "strictly increasing"),
         (csv_text("strain,stress [Pa]", "0,0", "0.2,1", "0.1,2"), "strain", "strictly increasing"),
-        (csv_text("strain,stress [Pa],path", "0,0,loading", "0.1,1,loading", "0.2,2,loading", "0.15,1,unloading", "0.16,1,unloading"), "strain", "unloading strain increases"),
+        (
+            csv_text(
+                "strain,stress [Pa],path",
+                "0,0,loading",
+                "0.1,1,loading",
+                "0.2,2,loading",
+                "0.15,1,unloading",
+                "0.16,1,unloading",
+            ),
+            "strain",
+            "unloading strain increases",
+        ),
         (csv_text("strain,stress [Pa]", "-0.01,0", "0.1,1", "0.2,2"), "strain", "negative"),
         (csv_text("strain,stress [Pa]", "0,0", "0.1,-1", "0.2,-2"), "stress", "positive"),
         (csv_text("strain,stress [Pa],path", "0,0,loading", "0.1,1,up", "0.2,2,loading"), "path", "unknown value"),
         (csv_text("test_id,strain,stress [Pa]", "A,0,0", ",0.1,1", "A,0.2,2"), "test_id", "empty"),
-        (csv_text("test_id,strain,stress [Pa],platen_speed [mm/s]", "A,0,0,0.1", "A,0.1,1,0.1", "A,0.2,2,0.2"), "platen_speed", "not constant"),
+        (
+            csv_text("test_id,strain,stress [Pa],platen_speed [mm/s]", "A,0,0,0.1", "A,0.1,1,0.1", "A,0.2,2,0.2"),
+            "platen_speed",
+            "not constant",
+        ),
     ],
 )
 def test_csv_errors(text, field, word):
@@ -252,13 +285,23 @@ def test_csv_errors(text, field, word):
 
 
 def test_condition_error_names_test_and_row():
-    text = csv_text("test,strain,stress [Pa],radius [mm]", "T1,0,0,0.2", "T1,0.1,1,0.2", "T1,0.2,2,0.2", "T2,0,0,0.3", "T2,0.1,1,0.3", "T2,0.2,2,0.4")
+    text = csv_text(
+        "test,strain,stress [Pa],radius [mm]",
+        "T1,0,0,0.2",
+        "T1,0.1,1,0.2",
+        "T1,0.2,2,0.2",
+        "T2,0,0,0.3",
+        "T2,0.1,1,0.3",
+        "T2,0.2,2,0.4",
+    )
     with pytest.raises(MeasuredDataError, match=r"test 'T2': row 7: radius: not constant"):
         parse_measured(text, "csv")
 
 
 def test_unknown_columns_ignored():
-    t = parse_measured(csv_text("sample,strain,stress [Pa],force [N],comment", "x,0,0,1,a", "x,0.1,1,2,", "x,0.2,2,3,b"), "csv").tests[0]
+    t = parse_measured(
+        csv_text("sample,strain,stress [Pa],force [N],comment", "x,0,0,1,a", "x,0.1,1,2,", "x,0.2,2,3,b"), "csv"
+    ).tests[0]
     assert t.conditions == {}
     np.testing.assert_allclose(t.stress, [0, 1, 2])
 
@@ -294,7 +337,17 @@ OK = {"strain": [0, 0.1, 0.2], "stress": [0, 1, 2]}
         (j({"strain": [0, -0.1, 0.2], "stress": [0, 1, 2]}), "strain", "negative"),
         (j({**OK, "path": ["loading"] * 2}), "path", "one per point"),
         (j({**OK, "path": ["loading", "loading", "sideways"]}), "path", "unknown value"),
-        (j({"strain": [0, 0.1, 0.2, 0.1, 0.15], "stress": [0, 1, 2, 1, 0], "path": ["loading"] * 3 + ["unloading"] * 2}), "strain", "unloading strain increases"),
+        (
+            j(
+                {
+                    "strain": [0, 0.1, 0.2, 0.1, 0.15],
+                    "stress": [0, 1, 2, 1, 0],
+                    "path": ["loading"] * 3 + ["unloading"] * 2,
+                }
+            ),
+            "strain",
+            "unloading strain increases",
+        ),
         (j({**OK, "conditions": {"platen_speed": 0.1}}), "platen_speed", "no unit"),
         (j({**OK, "conditions": {"platen_sped": 0.1}}), "platen_sped", "unknown condition"),
         (j({**OK, "conditions": {"radius": "big"}}, units={"stress": "Pa", "radius": "mm"}), "radius", "not a number"),
