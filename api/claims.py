@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session, undefer
 from db.models import Case, CaseStatus, Diagnosis, DiagnosisFile, DiagnosisStatus, Result, utcnow
 from engine.jsonsafe import plain
 
-from .store import refresh_study_status
+from .store import refresh_study_status, rowcount
 
 log = logging.getLogger("gelsweep.worker")
 
@@ -35,22 +35,26 @@ def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
     study_ids = session.scalars(select(Case.study_id).where(running).distinct()).all()
     if not study_ids:
         return 0
-    failed = session.execute(
-        update(Case)
-        .where(running, Case.attempts >= max_attempts)
-        .values(
-            status=CaseStatus.failed.value,
-            error=f"lease expired {max_attempts} times (worker lost)",
-            lease_owner=None,
-            claim_token=None,
-            finished_at=utcnow(),
+    failed = rowcount(
+        session.execute(
+            update(Case)
+            .where(running, Case.attempts >= max_attempts)
+            .values(
+                status=CaseStatus.failed.value,
+                error=f"lease expired {max_attempts} times (worker lost)",
+                lease_owner=None,
+                claim_token=None,
+                finished_at=utcnow(),
+            )
         )
-    ).rowcount
-    n = session.execute(
-        update(Case)
-        .where(running)
-        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
-    ).rowcount
+    )
+    n = rowcount(
+        session.execute(
+            update(Case)
+            .where(running)
+            .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
+        )
+    )
     refresh_study_status(session, study_ids)
     session.commit()
     if n or failed:
@@ -66,11 +70,13 @@ def requeue_orphans(session: Session, worker_id: str) -> int:
     if not orphans:
         return 0
     study_ids = session.scalars(select(Case.study_id).where(Case.lease_owner.in_(orphans)).distinct()).all()
-    n = session.execute(
-        update(Case)
-        .where(Case.status == CaseStatus.running.value, Case.lease_owner.in_(orphans))
-        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
-    ).rowcount
+    n = rowcount(
+        session.execute(
+            update(Case)
+            .where(Case.status == CaseStatus.running.value, Case.lease_owner.in_(orphans))
+            .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
+        )
+    )
     refresh_study_status(session, study_ids)
     session.commit()
     log.warning("re-queued %d cases left running by %s", n, ", ".join(orphans))
@@ -162,7 +168,7 @@ def serve_from_cache(
     the size limit) leaves it to run.
     """
     hashes = {c.params_hash for c in cases}
-    donors = {}
+    donors: dict = {}
     rows = session.execute(
         select(Case, Result)
         .join(Result, Result.case_id == Case.id)
@@ -184,20 +190,22 @@ def serve_from_cache(
             continue
         served.append((c, donor, result, wants))
     for c, donor, result, wants in served:
-        owned = session.execute(
-            update(Case)
-            .where(Case.id == c.id, Case.claim_token == token)
-            .values(
-                status=CaseStatus.done.value,
-                cached=True,
-                cached_from=donor.cached_from or donor.id,
-                wall_time_s=0.0,
-                particle_steps=0.0,
-                progress=1.0,
-                finished_at=utcnow(),
-                lease_owner=None,
+        owned = rowcount(
+            session.execute(
+                update(Case)
+                .where(Case.id == c.id, Case.claim_token == token)
+                .values(
+                    status=CaseStatus.done.value,
+                    cached=True,
+                    cached_from=donor.cached_from or donor.id,
+                    wall_time_s=0.0,
+                    particle_steps=0.0,
+                    progress=1.0,
+                    finished_at=utcnow(),
+                    lease_owner=None,
+                )
             )
-        ).rowcount
+        )
         if owned:  # a case cancelled (or its study deleted) since the claim gets no result
             session.add(Result(case_id=c.id, metrics=dict(result.metrics), series=dict(result.series)))
         elif wants:
@@ -209,11 +217,13 @@ def serve_from_cache(
 
 
 def heartbeat(session: Session, token: str, progress: float) -> int:
-    n = session.execute(
-        update(Case)
-        .where(Case.claim_token == token, Case.status == CaseStatus.running.value)
-        .values(heartbeat_at=utcnow(), progress=progress)
-    ).rowcount
+    n = rowcount(
+        session.execute(
+            update(Case)
+            .where(Case.claim_token == token, Case.status == CaseStatus.running.value)
+            .values(heartbeat_at=utcnow(), progress=progress)
+        )
+    )
     session.commit()
     return n
 
@@ -237,11 +247,13 @@ def write_results(session: Session, cases: list[Case], results, token: str, batc
                 wall_time_s=_num(metrics.get("wall_time_s"), batch_wall_s),
                 particle_steps=_num(metrics.get("particle_steps"), None),
             )
-        owned = session.execute(
-            update(Case)
-            .where(Case.id == c.id, Case.claim_token == token)
-            .values(progress=1.0, finished_at=now, lease_owner=None, **values)
-        ).rowcount
+        owned = rowcount(
+            session.execute(
+                update(Case)
+                .where(Case.id == c.id, Case.claim_token == token)
+                .values(progress=1.0, finished_at=now, lease_owner=None, **values)
+            )
+        )
         if owned:
             written.add(c.id)
         if owned and r is not None:
@@ -270,22 +282,26 @@ def retry_or_fail(session: Session, cases: list[Case], token: str, error: str, m
     Returns (re-queued, failed)."""
     ids = [c.id for c in cases]
     mine = and_(Case.id.in_(ids), Case.claim_token == token)
-    failed = session.execute(
-        update(Case)
-        .where(mine, Case.attempts >= max_attempts)
-        .values(
-            status=CaseStatus.failed.value,
-            error=f"{error}; {max_attempts} attempts",
-            finished_at=utcnow(),
-            lease_owner=None,
-            claim_token=None,
+    failed = rowcount(
+        session.execute(
+            update(Case)
+            .where(mine, Case.attempts >= max_attempts)
+            .values(
+                status=CaseStatus.failed.value,
+                error=f"{error}; {max_attempts} attempts",
+                finished_at=utcnow(),
+                lease_owner=None,
+                claim_token=None,
+            )
         )
-    ).rowcount
-    n = session.execute(
-        update(Case)
-        .where(mine)
-        .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
-    ).rowcount
+    )
+    n = rowcount(
+        session.execute(
+            update(Case)
+            .where(mine)
+            .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
+        )
+    )
     refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
     return n, failed
@@ -330,22 +346,24 @@ def claim_diagnosis(session: Session, owner: str, device: str, tries: int = 5) -
             session.rollback()
             return None
         token, now = uuid.uuid4().hex, utcnow()
-        n = session.execute(
-            update(Diagnosis)
-            .where(Diagnosis.id == did, Diagnosis.status == DiagnosisStatus.queued.value)
-            .values(
-                status=DiagnosisStatus.running.value,
-                lease_owner=owner,
-                claim_token=token,
-                heartbeat_at=now,
-                started_at=now,
-                attempts=Diagnosis.attempts + 1,
-                progress=0.0,
-                progress_message="claimed",
-                updated_at=now,
-            ),
-            execution_options={"synchronize_session": False},
-        ).rowcount
+        n = rowcount(
+            session.execute(
+                update(Diagnosis)
+                .where(Diagnosis.id == did, Diagnosis.status == DiagnosisStatus.queued.value)
+                .values(
+                    status=DiagnosisStatus.running.value,
+                    lease_owner=owner,
+                    claim_token=token,
+                    heartbeat_at=now,
+                    started_at=now,
+                    attempts=Diagnosis.attempts + 1,
+                    progress=0.0,
+                    progress_message="claimed",
+                    updated_at=now,
+                ),
+                execution_options={"synchronize_session": False},
+            )
+        )
         session.commit()
         if n:  # else another worker took it between our read and our update: try the next one
             return session.scalars(
@@ -359,16 +377,18 @@ def claim_diagnosis(session: Session, owner: str, device: str, tries: int = 5) -
 
 def diagnosis_heartbeat(session: Session, token: str, progress: float, message: str) -> int:
     now = utcnow()
-    n = session.execute(
-        update(Diagnosis)
-        .where(Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value)
-        .values(
-            heartbeat_at=now,
-            updated_at=now,
-            progress=min(max(float(progress), 0.0), 1.0),
-            progress_message=str(message)[:500],
+    n = rowcount(
+        session.execute(
+            update(Diagnosis)
+            .where(Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value)
+            .values(
+                heartbeat_at=now,
+                updated_at=now,
+                progress=min(max(float(progress), 0.0), 1.0),
+                progress_message=str(message)[:500],
+            )
         )
-    ).rowcount
+    )
     session.commit()
     return n
 
@@ -379,27 +399,29 @@ def write_diagnosis(
     """Store the result and report files in one transaction; False (nothing stored) if the lease was lost."""
     now = utcnow()
     cause = result.get("cause")
-    owned = session.execute(
-        update(Diagnosis)
-        .where(
-            Diagnosis.id == diagnosis_id,
-            Diagnosis.claim_token == token,
-            Diagnosis.status == DiagnosisStatus.running.value,
+    owned = rowcount(
+        session.execute(
+            update(Diagnosis)
+            .where(
+                Diagnosis.id == diagnosis_id,
+                Diagnosis.claim_token == token,
+                Diagnosis.status == DiagnosisStatus.running.value,
+            )
+            .values(
+                status=DiagnosisStatus.done.value,
+                result=plain(result),
+                error=None,
+                report_error=report_error,
+                cause=None if cause is None else str(cause)[:200],
+                progress=1.0,
+                progress_message="done",
+                finished_at=now,
+                updated_at=now,
+                lease_owner=None,
+                wall_time_s=wall_s,
+            )
         )
-        .values(
-            status=DiagnosisStatus.done.value,
-            result=plain(result),
-            error=None,
-            report_error=report_error,
-            cause=None if cause is None else str(cause)[:200],
-            progress=1.0,
-            progress_message="done",
-            finished_at=now,
-            updated_at=now,
-            lease_owner=None,
-            wall_time_s=wall_s,
-        )
-    ).rowcount
+    )
     if owned:
         session.execute(delete(DiagnosisFile).where(DiagnosisFile.diagnosis_id == diagnosis_id))
         for name, media_type, content in files:
@@ -441,31 +463,35 @@ def retry_or_fail_diagnosis(
     mine = and_(
         Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value
     )
-    failed = session.execute(
-        update(Diagnosis)
-        .where(mine, Diagnosis.attempts >= max_attempts)
-        .values(
-            status=DiagnosisStatus.failed.value,
-            error=f"{error}; {max_attempts} attempts",
-            finished_at=now,
-            updated_at=now,
-            lease_owner=None,
-            claim_token=None,
-            wall_time_s=wall_s,
+    failed = rowcount(
+        session.execute(
+            update(Diagnosis)
+            .where(mine, Diagnosis.attempts >= max_attempts)
+            .values(
+                status=DiagnosisStatus.failed.value,
+                error=f"{error}; {max_attempts} attempts",
+                finished_at=now,
+                updated_at=now,
+                lease_owner=None,
+                claim_token=None,
+                wall_time_s=wall_s,
+            )
         )
-    ).rowcount
-    again = session.execute(
-        update(Diagnosis)
-        .where(mine)
-        .values(
-            status=DiagnosisStatus.queued.value,
-            lease_owner=None,
-            claim_token=None,
-            progress=0.0,
-            progress_message="engine process died: queued again",
-            updated_at=now,
+    )
+    again = rowcount(
+        session.execute(
+            update(Diagnosis)
+            .where(mine)
+            .values(
+                status=DiagnosisStatus.queued.value,
+                lease_owner=None,
+                claim_token=None,
+                progress=0.0,
+                progress_message="engine process died: queued again",
+                updated_at=now,
+            )
         )
-    ).rowcount
+    )
     session.commit()
     return bool(again) and not failed
 
@@ -500,30 +526,34 @@ def requeue_expired_diagnoses(session: Session, lease_s: float, max_attempts: in
         Diagnosis.status == DiagnosisStatus.running.value,
         or_(Diagnosis.heartbeat_at.is_(None), Diagnosis.heartbeat_at < cutoff),
     )
-    failed = session.execute(
-        update(Diagnosis)
-        .where(running, Diagnosis.attempts >= max_attempts)
-        .values(
-            status=DiagnosisStatus.failed.value,
-            error=f"lease expired {max_attempts} times (worker lost)",
-            lease_owner=None,
-            claim_token=None,
-            finished_at=now,
-            updated_at=now,
+    failed = rowcount(
+        session.execute(
+            update(Diagnosis)
+            .where(running, Diagnosis.attempts >= max_attempts)
+            .values(
+                status=DiagnosisStatus.failed.value,
+                error=f"lease expired {max_attempts} times (worker lost)",
+                lease_owner=None,
+                claim_token=None,
+                finished_at=now,
+                updated_at=now,
+            )
         )
-    ).rowcount
-    n = session.execute(
-        update(Diagnosis)
-        .where(running)
-        .values(
-            status=DiagnosisStatus.queued.value,
-            lease_owner=None,
-            claim_token=None,
-            progress=0.0,
-            progress_message="lease expired: queued again",
-            updated_at=now,
+    )
+    n = rowcount(
+        session.execute(
+            update(Diagnosis)
+            .where(running)
+            .values(
+                status=DiagnosisStatus.queued.value,
+                lease_owner=None,
+                claim_token=None,
+                progress=0.0,
+                progress_message="lease expired: queued again",
+                updated_at=now,
+            )
         )
-    ).rowcount
+    )
     session.commit()
     if n or failed:
         log.warning("re-queued %d diagnoses with expired leases, failed %d", n, failed)
@@ -538,18 +568,20 @@ def requeue_orphan_diagnoses(session: Session, worker_id: str) -> int:
     orphans = _orphaned(owners, worker_id)
     if not orphans:
         return 0
-    n = session.execute(
-        update(Diagnosis)
-        .where(Diagnosis.status == DiagnosisStatus.running.value, Diagnosis.lease_owner.in_(orphans))
-        .values(
-            status=DiagnosisStatus.queued.value,
-            lease_owner=None,
-            claim_token=None,
-            progress=0.0,
-            progress_message="worker restarted: queued again",
-            updated_at=utcnow(),
+    n = rowcount(
+        session.execute(
+            update(Diagnosis)
+            .where(Diagnosis.status == DiagnosisStatus.running.value, Diagnosis.lease_owner.in_(orphans))
+            .values(
+                status=DiagnosisStatus.queued.value,
+                lease_owner=None,
+                claim_token=None,
+                progress=0.0,
+                progress_message="worker restarted: queued again",
+                updated_at=utcnow(),
+            )
         )
-    ).rowcount
+    )
     session.commit()
     log.warning("re-queued %d diagnoses left running by %s", n, ", ".join(orphans))
     return n

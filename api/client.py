@@ -193,7 +193,10 @@ class Client:
         raises ServiceError naming the bad option or measured column on 422.
         """
         text, fmt, source = load_measured(measured, format)
-        body = {"measured": {"format": fmt, "text": text, "source": source[:200]}, "options": dict(options or {})}
+        body: dict[str, Any] = {
+            "measured": {"format": fmt, "text": text, "source": source[:200]},
+            "options": dict(options or {}),
+        }
         if device:
             body["device"] = device
         return self._check(self.http.post("/diagnoses", json=body)).json()["id"]

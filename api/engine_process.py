@@ -25,6 +25,7 @@ import os
 import threading
 import time
 from collections.abc import Callable
+from multiprocessing.context import SpawnProcess
 from typing import Any
 
 log = logging.getLogger("gelsweep.engine")
@@ -108,7 +109,7 @@ class EngineProcess:
     def __init__(self, nice: int = 5, poll_s: float = 0.2):
         self.ctx = mp.get_context("spawn")
         self.nice, self.poll_s = nice, poll_s
-        self.proc = None
+        self.proc: SpawnProcess | None = None
         self._lock = threading.Lock()  # start and close may come from different threads (a pool, Worker.stop)
 
     def _start(self) -> None:
@@ -156,7 +157,7 @@ class EngineProcess:
             conn.send(message)
             while True:
                 if not conn.poll(self.poll_s):
-                    if not proc.is_alive():
+                    if not proc.is_alive():  # type: ignore[union-attr]  # _start() has just set self.proc
                         raise EOFError
                     if shared_progress:
                         progress(shared.value, "")
@@ -168,11 +169,11 @@ class EngineProcess:
                 ok, payload = reply
                 break
         except (EOFError, OSError):
-            proc.join(5)
+            proc.join(5)  # type: ignore[union-attr]  # _start() has just set self.proc
             with self._lock:
                 if self.proc is proc:
                     self.proc = None
-            raise EngineDied(f"engine process died (exit code {proc.exitcode})") from None
+            raise EngineDied(f"engine process died (exit code {proc.exitcode})") from None  # type: ignore[union-attr]  # _start() has just set self.proc
         if not ok:
             raise EngineError(payload)
         return payload

@@ -87,10 +87,10 @@ def create_app(
     )  # no badge from validator.swagger.io
     app.state.settings = settings
     app.state.registry = registry
-    app.add_exception_handler(RequestValidationError, validation_error)
+    app.add_exception_handler(RequestValidationError, validation_error)  # type: ignore[arg-type]  # Starlette types handlers for Exception only; these take its subclasses
     for error in OUTAGES:
         app.add_exception_handler(error, store_outage)
-    app.add_exception_handler(StarletteHTTPException, http_error)
+    app.add_exception_handler(StarletteHTTPException, http_error)  # type: ignore[arg-type]  # Starlette types handlers for Exception only; these take its subclasses
     # 401 without the token (for a method the path serves: others get their 405), 413 over the size limit
     app.add_middleware(AccessControl, settings=settings, methods=lambda scope: allowed_methods(app, scope))
     app.add_middleware(ServerTiming)
@@ -219,4 +219,4 @@ def _document(app: FastAPI, registry: Registry, bearer: bool, reads_too: bool) -
         app.openapi_schema = schema
         return schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to customise the schema

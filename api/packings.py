@@ -138,7 +138,10 @@ def resolve_and_count(spec: StudySpec, scenario, cases: list[CaseSpec], settings
     Returns each case's implied particle count; raises SpecError naming the parameters.
     """
     resolver = Resolver(spec, settings.packing_dir, settings.max_packing_bytes)
-    counts, errors, seen, labelled = [], [], set(), {}
+    counts: list[int] = []
+    errors: list = []
+    seen: set = set()
+    labelled: dict = {}
     for c in cases:
         try:
             counts.append(_case_count(spec, scenario, c, resolver, settings, labelled))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hmac
 import json
+from collections.abc import Sequence
 
 from .settings import Settings
 
@@ -36,7 +37,7 @@ def bearer_token(headers: list[tuple[bytes, bytes]]) -> bytes | None:
     return None
 
 
-async def _send_json(send, status: int, detail: str, extra: list[tuple[bytes, bytes]] = ()) -> None:
+async def _send_json(send, status: int, detail: str, extra: Sequence[tuple[bytes, bytes]] = ()) -> None:
     body = json.dumps({"detail": detail}).encode()
     await send(
         {

@@ -4,13 +4,21 @@ from __future__ import annotations
 
 import uuid
 from datetime import datetime
+from typing import Any, cast
 
 from sqlalchemy import delete, func, select, update
+from sqlalchemy.engine import CursorResult
+from sqlalchemy.engine import Result as SqlResult
 from sqlalchemy.orm import Session
 
 from db.models import FINISHED, Case, CaseStatus, Diagnosis, DiagnosisStatus, Study, StudyStatus, StudyTag, utcnow
 
 from .spec import CaseSpec, StudySpec
+
+
+def rowcount(result: SqlResult[Any]) -> int:
+    """Rows an UPDATE or DELETE matched: session.execute returns a CursorResult for these, typed as Result."""
+    return cast(CursorResult[Any], result).rowcount
 
 
 def new_id(prefix: str) -> str:
@@ -116,7 +124,7 @@ def refresh_study_status(session: Session, study_ids) -> None:
         session.execute(select(Study.id).where(Study.id == sid).with_for_update())
         counts = case_counts(session, sid)
         status = study_status_from(counts)
-        values = {"status": status}
+        values: dict[str, Any] = {"status": status}
         if status in (StudyStatus.done.value, StudyStatus.failed.value, StudyStatus.cancelled.value):
             values["finished_at"] = utcnow()
         session.execute(update(Study).where(Study.id == sid, Study.status != status).values(**values))
@@ -159,11 +167,15 @@ def cancel_study(session: Session, study: Study) -> int:
     now = utcnow()
     n = 0
     for status, why in ((CaseStatus.queued.value, CANCELLED_QUEUED), (CaseStatus.running.value, CANCELLED_RUNNING)):
-        n += session.execute(
-            update(Case)
-            .where(Case.study_id == study.id, Case.status == status)
-            .values(status=CaseStatus.cancelled.value, error=why, finished_at=now, lease_owner=None, claim_token=None)
-        ).rowcount
+        n += rowcount(
+            session.execute(
+                update(Case)
+                .where(Case.study_id == study.id, Case.status == status)
+                .values(
+                    status=CaseStatus.cancelled.value, error=why, finished_at=now, lease_owner=None, claim_token=None
+                )
+            )
+        )
     refresh_study_status(session, [study.id])
     session.commit()
     return n
@@ -214,7 +226,7 @@ def delete_study(session: Session, study: Study) -> int:
     from db.models import Result
 
     cases = select(Case.id).where(Case.study_id == study.id)
-    n = session.scalar(select(func.count()).select_from(cases.subquery()))
+    n = session.scalar(select(func.count()).select_from(cases.subquery())) or 0
     session.execute(delete(Result).where(Result.case_id.in_(cases)))
     session.execute(delete(Case).where(Case.study_id == study.id))
     session.execute(delete(StudyTag).where(StudyTag.study_id == study.id))

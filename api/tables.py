@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import re
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session, joinedload
@@ -101,7 +102,7 @@ def series_table(session: Session, study: Study, name: str, columns_hint: list[s
             continue
         n = max((len(v) for v in s.values()), default=0)
         for i in range(n):
-            row = {"case_id": c.id}
+            row: dict[str, Any] = {"case_id": c.id}
             row.update({col: (s[col][i] if col in s and i < len(s[col]) else None) for col in names})
             rows.append(row)
     cols = [Column(name="case_id", unit="-", header="case_id")]

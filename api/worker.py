@@ -15,6 +15,7 @@ import threading
 import time
 import traceback
 from dataclasses import dataclass, field
+from typing import cast
 
 from db import Database
 from db.models import Case, Diagnosis, Study
@@ -104,16 +105,20 @@ class Worker:
                 if diagnosis is None:
                     return False
             else:
-                token = cases[0].claim_token
+                token = cast(str, cases[0].claim_token)  # a claimed row carries its token
                 every = self._snapshot_intervals(session, cases)
                 todo = serve_from_cache(
-                    session, cases, token, self.snapshots, frozenset(c.id for c in cases if every[c.id])
+                    session,
+                    cases,
+                    token,
+                    self.snapshots,
+                    frozenset(c.id for c in cases if every[c.id]),
                 )
                 self.stats.cases_cached += len(cases) - len(todo)
                 todo, inputs = self._prepare(session, todo, token)
                 todo = self._one_interval(session, todo, every, token)
         if not cases:
-            self._run_diagnosis(diagnosis)
+            self._run_diagnosis(diagnosis)  # type: ignore[arg-type]  # claimed when no case was
         elif todo:
             self._run(todo, token, inputs, every[todo[0].id])
         return True
@@ -178,7 +183,8 @@ class Worker:
                     n = 0
             keep.append(c)
             counts.append(n)
-        budget, run, used = self.settings.worker_memory_bytes, [], 0
+        budget, used = self.settings.worker_memory_bytes, 0
+        run: list = []
         for c, n in zip(keep, counts):
             need = memory_bytes(n)
             if need > budget:
@@ -261,7 +267,7 @@ class Worker:
                 ):  # stopped by _abandon: nothing of it is ours to write
                     log.info("batch %s stopped: its cases were cancelled, deleted or re-leased", token)
                 elif results is None and died:  # not the cases' verdict: they run again, as after a lost lease
-                    again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)
+                    again, failed = retry_or_fail(session, cases, token, error, self.settings.max_attempts)  # type: ignore[arg-type]  # set on every failure path
                     self.stats.requeued += again
                     self.stats.cases_failed += failed
                     self.stats.last_error = error
@@ -272,7 +278,7 @@ class Worker:
                         self.settings.max_attempts,
                     )
                 elif results is None:
-                    fail_batch(session, cases, token, error)
+                    fail_batch(session, cases, token, error)  # type: ignore[arg-type]  # set on every failure path
                     self.stats.cases_failed += len(cases)
                     self.stats.last_error = error
                 else:
@@ -304,7 +310,7 @@ class Worker:
                     self.snapshots.remove(c.study_id, c.id)
 
     def _run_diagnosis(self, d: Diagnosis) -> None:
-        token = d.claim_token
+        token = cast(str, d.claim_token)  # a claimed row carries its token
         if self._stop.is_set():  # stopped between the claim and the run: give it back unrun
             with self.db.session() as session:
                 release_diagnosis(session, d.id, token)
@@ -354,13 +360,13 @@ class Worker:
                 release_diagnosis(session, d.id, token)
                 log.info("released diagnosis %s back to the queue on shutdown", d.id)
             elif result is None and died:  # as for cases: run again under the attempt limit
-                if retry_or_fail_diagnosis(session, d.id, token, error, self.settings.max_attempts, wall):
+                if retry_or_fail_diagnosis(session, d.id, token, error, self.settings.max_attempts, wall):  # type: ignore[arg-type]  # set on every failure path
                     self.stats.requeued += 1
                 else:
                     self.stats.diagnoses_failed += 1
                 self.stats.last_error = error
             elif result is None:
-                fail_diagnosis(session, d.id, token, error, wall)
+                fail_diagnosis(session, d.id, token, error, wall)  # type: ignore[arg-type]  # set on every failure path
                 self.stats.diagnoses_failed += 1
                 self.stats.last_error = error
             elif write_diagnosis(session, d.id, token, result, files, report_error, wall):

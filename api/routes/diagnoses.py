@@ -86,7 +86,7 @@ def submit_diagnosis(body: DiagnosisRequest, response: Response, session: Sessio
         return upload_error(errors)
     d = create_diagnosis(
         session,
-        options=plain(options.to_json()),
+        options=plain(options.to_json()),  # type: ignore[union-attr]  # parsed: no error was collected
         measured=measured_json(measured),
         fmt=body.measured.format,
         text=body.measured.text,
@@ -189,7 +189,7 @@ def curves_csv(result: dict) -> str:
     for curve in result.get("curves") or []:
         if not isinstance(curve, dict):
             continue
-        cols = [curve.get(c) if isinstance(curve.get(c), list) else [] for c in CURVE_COLUMNS]
+        cols: list[list] = [v if isinstance(v := curve.get(c), list) else [] for c in CURVE_COLUMNS]
         for i in range(max((len(c) for c in cols), default=0)):
             w.writerow([curve.get("test_id", ""), *("" if i >= len(c) or c[i] is None else c[i] for c in cols)])
     return buf.getvalue()
@@ -206,7 +206,7 @@ def curves_csv(result: dict) -> str:
 async def curves(diagnosis_id: str, session: SessionDep):
     d = finished_result(session, diagnosis_id)
     return PlainTextResponse(
-        curves_csv(d.result),
+        curves_csv(d.result),  # type: ignore[arg-type]  # finished_result refuses a missing result
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="{d.id}-curves.csv"'},
     )

@@ -46,7 +46,8 @@ class _PlotCache:
     """Rendered plots by (study, what, finished-case count): a finished study renders once."""
 
     def __init__(self, size: int = 256):
-        self.size, self.items, self.lock = size, OrderedDict(), threading.Lock()
+        self.size, self.lock = size, threading.Lock()
+        self.items: OrderedDict = OrderedDict()
 
     def get(self, key, render):
         with self.lock:
@@ -526,7 +527,7 @@ async def case_page(case_id: str, request: Request, session: SessionDep, registr
 def case_plot(case_id: str, series: str, session: SessionDep):
     c = session.get(Case, case_id)
     s = (c.result.series or {}).get(series) if c is not None and c.result else None
-    if not s or len(s) < 2:
+    if c is None or not s or len(s) < 2:
         raise HTTPException(404, f"no series {series!r} for case {case_id!r}")
     x, y = list(s)[:2]
     loading = "shear" if c.params.get("loading") == "shear" else None
