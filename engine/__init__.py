@@ -4,7 +4,7 @@ Pure functions of parameters → results; no web or SQL code here. Warp is impor
 lazily (by the solver), so importing this package or the scenario registry is cheap.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = ["__version__", "run_cases"]
 
