@@ -27,6 +27,20 @@ from .store import refresh_study_status, rowcount
 log = logging.getLogger("gelsweep.worker")
 
 
+def _fail_spent_else_requeue(
+    session: Session, model, where, max_attempts: int, failed: dict, queued: dict
+) -> tuple[int, int]:
+    """Rows of ``model`` matching ``where`` leave their lease: those that have had ``max_attempts``
+    fail (``failed`` values), the rest go back to the queue (``queued``). Returns (re-queued,
+    failed); the caller commits."""
+    released = {"lease_owner": None, "claim_token": None}
+    n_failed = rowcount(
+        session.execute(update(model).where(where, model.attempts >= max_attempts).values(**failed, **released))
+    )
+    n_queued = rowcount(session.execute(update(model).where(where).values(**queued, **released)))
+    return n_queued, n_failed
+
+
 def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
     """Return running cases whose heartbeat is older than ``lease_s`` to the queue (or fail them)."""
     cutoff = utcnow() - timedelta(seconds=lease_s)
@@ -35,25 +49,17 @@ def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
     study_ids = session.scalars(select(Case.study_id).where(running).distinct()).all()
     if not study_ids:
         return 0
-    failed = rowcount(
-        session.execute(
-            update(Case)
-            .where(running, Case.attempts >= max_attempts)
-            .values(
-                status=CaseStatus.failed.value,
-                error=f"lease expired {max_attempts} times (worker lost)",
-                lease_owner=None,
-                claim_token=None,
-                finished_at=utcnow(),
-            )
-        )
-    )
-    n = rowcount(
-        session.execute(
-            update(Case)
-            .where(running)
-            .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
-        )
+    n, failed = _fail_spent_else_requeue(
+        session,
+        Case,
+        running,
+        max_attempts,
+        failed=dict(
+            status=CaseStatus.failed.value,
+            error=f"lease expired {max_attempts} times (worker lost)",
+            finished_at=utcnow(),
+        ),
+        queued=dict(status=CaseStatus.queued.value, progress=0.0),
     )
     refresh_study_status(session, study_ids)
     session.commit()
@@ -282,25 +288,13 @@ def retry_or_fail(session: Session, cases: list[Case], token: str, error: str, m
     Returns (re-queued, failed)."""
     ids = [c.id for c in cases]
     mine = and_(Case.id.in_(ids), Case.claim_token == token)
-    failed = rowcount(
-        session.execute(
-            update(Case)
-            .where(mine, Case.attempts >= max_attempts)
-            .values(
-                status=CaseStatus.failed.value,
-                error=f"{error}; {max_attempts} attempts",
-                finished_at=utcnow(),
-                lease_owner=None,
-                claim_token=None,
-            )
-        )
-    )
-    n = rowcount(
-        session.execute(
-            update(Case)
-            .where(mine)
-            .values(status=CaseStatus.queued.value, lease_owner=None, claim_token=None, progress=0.0)
-        )
+    n, failed = _fail_spent_else_requeue(
+        session,
+        Case,
+        mine,
+        max_attempts,
+        failed=dict(status=CaseStatus.failed.value, error=f"{error}; {max_attempts} attempts", finished_at=utcnow()),
+        queued=dict(status=CaseStatus.queued.value, progress=0.0),
     )
     refresh_study_status(session, {c.study_id for c in cases})
     session.commit()
@@ -463,34 +457,24 @@ def retry_or_fail_diagnosis(
     mine = and_(
         Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value
     )
-    failed = rowcount(
-        session.execute(
-            update(Diagnosis)
-            .where(mine, Diagnosis.attempts >= max_attempts)
-            .values(
-                status=DiagnosisStatus.failed.value,
-                error=f"{error}; {max_attempts} attempts",
-                finished_at=now,
-                updated_at=now,
-                lease_owner=None,
-                claim_token=None,
-                wall_time_s=wall_s,
-            )
-        )
-    )
-    again = rowcount(
-        session.execute(
-            update(Diagnosis)
-            .where(mine)
-            .values(
-                status=DiagnosisStatus.queued.value,
-                lease_owner=None,
-                claim_token=None,
-                progress=0.0,
-                progress_message="engine process died: queued again",
-                updated_at=now,
-            )
-        )
+    again, failed = _fail_spent_else_requeue(
+        session,
+        Diagnosis,
+        mine,
+        max_attempts,
+        failed=dict(
+            status=DiagnosisStatus.failed.value,
+            error=f"{error}; {max_attempts} attempts",
+            finished_at=now,
+            updated_at=now,
+            wall_time_s=wall_s,
+        ),
+        queued=dict(
+            status=DiagnosisStatus.queued.value,
+            progress=0.0,
+            progress_message="engine process died: queued again",
+            updated_at=now,
+        ),
     )
     session.commit()
     return bool(again) and not failed
@@ -526,33 +510,23 @@ def requeue_expired_diagnoses(session: Session, lease_s: float, max_attempts: in
         Diagnosis.status == DiagnosisStatus.running.value,
         or_(Diagnosis.heartbeat_at.is_(None), Diagnosis.heartbeat_at < cutoff),
     )
-    failed = rowcount(
-        session.execute(
-            update(Diagnosis)
-            .where(running, Diagnosis.attempts >= max_attempts)
-            .values(
-                status=DiagnosisStatus.failed.value,
-                error=f"lease expired {max_attempts} times (worker lost)",
-                lease_owner=None,
-                claim_token=None,
-                finished_at=now,
-                updated_at=now,
-            )
-        )
-    )
-    n = rowcount(
-        session.execute(
-            update(Diagnosis)
-            .where(running)
-            .values(
-                status=DiagnosisStatus.queued.value,
-                lease_owner=None,
-                claim_token=None,
-                progress=0.0,
-                progress_message="lease expired: queued again",
-                updated_at=now,
-            )
-        )
+    n, failed = _fail_spent_else_requeue(
+        session,
+        Diagnosis,
+        running,
+        max_attempts,
+        failed=dict(
+            status=DiagnosisStatus.failed.value,
+            error=f"lease expired {max_attempts} times (worker lost)",
+            finished_at=now,
+            updated_at=now,
+        ),
+        queued=dict(
+            status=DiagnosisStatus.queued.value,
+            progress=0.0,
+            progress_message="lease expired: queued again",
+            updated_at=now,
+        ),
     )
     session.commit()
     if n or failed:
