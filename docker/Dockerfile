@@ -8,7 +8,7 @@ COPY engine engine
 COPY api api
 COPY db db
 COPY examples examples
-RUN pip install --no-cache-dir '.[postgres]'
+RUN pip install --no-cache-dir '.[service,postgres]'
 ENV DATABASE_URL=sqlite:////data/gelsweep.db
 VOLUME /data
 EXPOSE 8000

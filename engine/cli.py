@@ -1,7 +1,7 @@
-"""``gelsweep`` command line: run a sweep as one batch, list a scenario's parameters.
+"""The engine's commands: run a sweep in batches, list a scenario's parameters, diagnose measured curves.
 
-The service commands (serve, worker, submit, status, results) are added by
-``api.cli`` when the service is installed; the engine itself needs none of it.
+``gelsweep`` (api/console.py) adds the service's commands (serve, worker, submit, status, ...) to
+these; the engine imports nothing of the service. ``python -m engine.cli`` runs these alone.
 """
 
 from __future__ import annotations
@@ -82,10 +82,28 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
         report(results, out, swept)
 
 
-@click.group()
+SERVICE_NOTE = (
+    "The service's commands (serve, worker, submit, status, results, ...) are in `gelsweep`, "
+    "with the service's dependencies installed: pip install 'gelsweep[service]'."
+)
+
+
+class EngineGroup(click.Group):
+    """The engine's command group; a command it lacks is answered with where the service's are."""
+
+    def resolve_command(self, ctx, args):
+        try:
+            return super().resolve_command(ctx, args)
+        except click.UsageError as e:
+            if args and not args[0].startswith("-") and args[0] not in self.commands:
+                raise click.UsageError(f"{e.message} {SERVICE_NOTE}", ctx) from None
+            raise
+
+
+@click.group(cls=EngineGroup, epilog=SERVICE_NOTE)
 @click.version_option(package_name="gelsweep")
 def main() -> None:
-    """gelsweep: batched 2D DEM of hydrogel bioinks, and a sweep service."""
+    """gelsweep engine: batched 2D DEM of hydrogel bioinks (run, params, diagnose)."""
 
 
 @main.command("params")
@@ -587,16 +605,6 @@ def diagnose_cmd(
         err=True,
     )
 
-
-def _register_service() -> None:
-    try:
-        from api.cli import register
-    except ImportError:
-        return
-    register(main)
-
-
-_register_service()
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -90,7 +90,7 @@ def test_engine_jobs_is_for_the_cpu_device_only():
         Settings(engine_jobs=2, device="cuda")
     with pytest.raises(ValueError, match="engine_jobs: more than 1 needs engine_process"):
         Settings(engine_jobs=2, engine_process=False)
-    from engine.cli import main
+    from api.console import main
 
     r = CliRunner().invoke(main, ["worker", "--jobs", "0"])
     assert r.exit_code == 2 and "engine_jobs" in r.output

@@ -30,8 +30,8 @@ def gelsweep(*args, env=None):
     return subprocess.run(
         [
             sys.executable,
-            "-c",
-            "from engine.cli import main; from api.cli import register; register(main); main()",
+            "-m",
+            "api.console",
             *args,
         ],
         capture_output=True,

@@ -63,24 +63,24 @@ def _closed_port() -> int:
 
 
 def test_submit_of_malformed_yaml_is_one_line(tmp_path):
-    pytest.importorskip("api.cli")
+    gelsweep = pytest.importorskip("api.console").main  # the service's commands are the service's
     spec = tmp_path / "bad.yaml"
     spec.write_text("scenario: compression\nsweep: {cor: [0.2,\n")
-    r = CliRunner().invoke(main, ["submit", str(spec), "--url", f"http://127.0.0.1:{_closed_port()}"])
+    r = CliRunner().invoke(gelsweep, ["submit", str(spec), "--url", f"http://127.0.0.1:{_closed_port()}"])
     assert r.exit_code == 1 and "not valid YAML" in _one_line(r.output) and "line" in r.output
     spec.write_text("- a list\n- not a spec\n")
-    r = CliRunner().invoke(main, ["submit", str(spec), "--url", f"http://127.0.0.1:{_closed_port()}"])
+    r = CliRunner().invoke(gelsweep, ["submit", str(spec), "--url", f"http://127.0.0.1:{_closed_port()}"])
     assert r.exit_code == 1 and "mapping" in _one_line(r.output)
 
 
 @pytest.mark.parametrize("command", ["status", "submit", "results", "submit-diagnosis", "diagnosis-status"])
 def test_no_server_is_one_line(command, tmp_path):
-    pytest.importorskip("api.cli")
+    gelsweep = pytest.importorskip("api.console").main
     spec = tmp_path / "ok.yaml"
     spec.write_text("scenario: collision\n")
     measured = tmp_path / "measured.csv"
     measured.write_text("strain [-],stress [Pa]\n0.01,10\n")
     arg = {"submit": spec, "submit-diagnosis": measured}.get(command, "s0123")
     url = f"http://127.0.0.1:{_closed_port()}"
-    r = CliRunner().invoke(main, [command, str(arg), "--url", url])
+    r = CliRunner().invoke(gelsweep, [command, str(arg), "--url", url])
     assert r.exit_code == 1 and f"no gelsweep service at {url}" in _one_line(r.output)
