@@ -43,7 +43,9 @@ def _ours(module: str) -> bool:
     return module.split(".")[0] in OURS
 
 
-@pytest.mark.parametrize(("importer", "imported"), [("engine", "api"), ("engine", "db"), ("db", "api"), ("db", "engine")])
+@pytest.mark.parametrize(
+    ("importer", "imported"), [("engine", "api"), ("engine", "db"), ("db", "api"), ("db", "engine")]
+)
 def test_dependencies_point_one_way(graph, importer, imported):
     chains = graph.find_shortest_chains(importer=importer, imported=imported, as_packages=True)
     assert not chains, f"{importer} must not import {imported}: " + "; ".join(" -> ".join(c) for c in chains)
@@ -82,7 +84,9 @@ def _name(requirement: str) -> str:
 
 def _declared() -> tuple[set[str], dict[str, set[str]]]:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    extras = {k: {_name(r) for r in v if not r.startswith("gelsweep")} for k, v in project["optional-dependencies"].items()}
+    extras = {
+        k: {_name(r) for r in v if not r.startswith("gelsweep")} for k, v in project["optional-dependencies"].items()
+    }
     return {_name(r) for r in project["dependencies"]}, extras
 
 
