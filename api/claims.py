@@ -41,6 +41,23 @@ def _fail_spent_else_requeue(
     return n_queued, n_failed
 
 
+def _held(diagnosis_id: str, token: str):
+    """Diagnosis ``diagnosis_id`` while it runs under the claim ``token`` (not after another worker reclaimed it)."""
+    return and_(
+        Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value
+    )
+
+
+def _diagnosis_failed(now, error: str, **more) -> dict:
+    """The values of a diagnosis that failed at ``now`` with ``error``."""
+    return dict(status=DiagnosisStatus.failed.value, error=error, finished_at=now, updated_at=now, **more)
+
+
+def _diagnosis_queued(now, message: str, **more) -> dict:
+    """The values of a diagnosis back in the queue at ``now``; ``message`` says why on its page."""
+    return dict(status=DiagnosisStatus.queued.value, progress=0.0, progress_message=message, updated_at=now, **more)
+
+
 def requeue_expired(session: Session, lease_s: float, max_attempts: int) -> int:
     """Return running cases whose heartbeat is older than ``lease_s`` to the queue (or fail them)."""
     cutoff = utcnow() - timedelta(seconds=lease_s)
@@ -111,6 +128,19 @@ def _pid_alive(owner: str) -> bool:
     return True
 
 
+def _claimed(model, running: str, owner: str, token: str, now) -> dict:
+    """The values of a row of ``model`` (a case or a diagnosis) that ``owner`` claims at ``now``."""
+    return dict(
+        status=running,
+        lease_owner=owner,
+        claim_token=token,
+        heartbeat_at=now,
+        started_at=now,
+        attempts=model.attempts + 1,
+        progress=0.0,
+    )
+
+
 def claim_batch(session: Session, owner: str, limit: int, tries: int = 5) -> list[Case]:
     """Claim up to ``limit`` queued cases sharing the oldest case's scenario and batch key.
 
@@ -145,15 +175,7 @@ def claim_batch(session: Session, owner: str, limit: int, tries: int = 5) -> lis
         session.execute(
             update(Case)
             .where(Case.id.in_(ids), Case.status == CaseStatus.queued.value)
-            .values(
-                status=CaseStatus.running.value,
-                lease_owner=owner,
-                claim_token=token,
-                heartbeat_at=now,
-                started_at=now,
-                attempts=Case.attempts + 1,
-                progress=0.0,
-            ),
+            .values(**_claimed(Case, CaseStatus.running.value, owner, token, now)),
             execution_options={"synchronize_session": False},
         )
         cases = session.scalars(select(Case).where(Case.claim_token == token).order_by(Case.index)).all()
@@ -345,13 +367,7 @@ def claim_diagnosis(session: Session, owner: str, device: str, tries: int = 5) -
                 update(Diagnosis)
                 .where(Diagnosis.id == did, Diagnosis.status == DiagnosisStatus.queued.value)
                 .values(
-                    status=DiagnosisStatus.running.value,
-                    lease_owner=owner,
-                    claim_token=token,
-                    heartbeat_at=now,
-                    started_at=now,
-                    attempts=Diagnosis.attempts + 1,
-                    progress=0.0,
+                    **_claimed(Diagnosis, DiagnosisStatus.running.value, owner, token, now),
                     progress_message="claimed",
                     updated_at=now,
                 ),
@@ -396,11 +412,7 @@ def write_diagnosis(
     owned = rowcount(
         session.execute(
             update(Diagnosis)
-            .where(
-                Diagnosis.id == diagnosis_id,
-                Diagnosis.claim_token == token,
-                Diagnosis.status == DiagnosisStatus.running.value,
-            )
+            .where(_held(diagnosis_id, token))
             .values(
                 status=DiagnosisStatus.done.value,
                 result=plain(result),
@@ -432,19 +444,8 @@ def fail_diagnosis(session: Session, diagnosis_id: str, token: str, error: str, 
     now = utcnow()
     session.execute(
         update(Diagnosis)
-        .where(
-            Diagnosis.id == diagnosis_id,
-            Diagnosis.claim_token == token,
-            Diagnosis.status == DiagnosisStatus.running.value,
-        )
-        .values(
-            status=DiagnosisStatus.failed.value,
-            error=error,
-            finished_at=now,
-            updated_at=now,
-            lease_owner=None,
-            wall_time_s=wall_s,
-        )
+        .where(_held(diagnosis_id, token))
+        .values(**_diagnosis_failed(now, error, lease_owner=None, wall_time_s=wall_s))
     )
     session.commit()
 
@@ -454,27 +455,14 @@ def retry_or_fail_diagnosis(
 ) -> bool:
     """A diagnosis whose engine process died: queued again (True) or, after ``max_attempts``, failed."""
     now = utcnow()
-    mine = and_(
-        Diagnosis.id == diagnosis_id, Diagnosis.claim_token == token, Diagnosis.status == DiagnosisStatus.running.value
-    )
+    mine = _held(diagnosis_id, token)
     again, failed = _fail_spent_else_requeue(
         session,
         Diagnosis,
         mine,
         max_attempts,
-        failed=dict(
-            status=DiagnosisStatus.failed.value,
-            error=f"{error}; {max_attempts} attempts",
-            finished_at=now,
-            updated_at=now,
-            wall_time_s=wall_s,
-        ),
-        queued=dict(
-            status=DiagnosisStatus.queued.value,
-            progress=0.0,
-            progress_message="engine process died: queued again",
-            updated_at=now,
-        ),
+        failed=_diagnosis_failed(now, f"{error}; {max_attempts} attempts", wall_time_s=wall_s),
+        queued=_diagnosis_queued(now, "engine process died: queued again"),
     )
     session.commit()
     return bool(again) and not failed
@@ -484,19 +472,15 @@ def release_diagnosis(session: Session, diagnosis_id: str, token: str) -> None:
     """Give a claimed diagnosis back to the queue (a worker shutting down), its attempt not counted."""
     session.execute(
         update(Diagnosis)
-        .where(
-            Diagnosis.id == diagnosis_id,
-            Diagnosis.claim_token == token,
-            Diagnosis.status == DiagnosisStatus.running.value,
-        )
+        .where(_held(diagnosis_id, token))
         .values(
-            status=DiagnosisStatus.queued.value,
-            lease_owner=None,
-            claim_token=None,
-            progress=0.0,
-            progress_message="released by a stopping worker",
-            attempts=Diagnosis.attempts - 1,
-            updated_at=utcnow(),
+            **_diagnosis_queued(
+                utcnow(),
+                "released by a stopping worker",
+                lease_owner=None,
+                claim_token=None,
+                attempts=Diagnosis.attempts - 1,
+            )
         )
     )
     session.commit()
@@ -515,18 +499,8 @@ def requeue_expired_diagnoses(session: Session, lease_s: float, max_attempts: in
         Diagnosis,
         running,
         max_attempts,
-        failed=dict(
-            status=DiagnosisStatus.failed.value,
-            error=f"lease expired {max_attempts} times (worker lost)",
-            finished_at=now,
-            updated_at=now,
-        ),
-        queued=dict(
-            status=DiagnosisStatus.queued.value,
-            progress=0.0,
-            progress_message="lease expired: queued again",
-            updated_at=now,
-        ),
+        failed=_diagnosis_failed(now, f"lease expired {max_attempts} times (worker lost)"),
+        queued=_diagnosis_queued(now, "lease expired: queued again"),
     )
     session.commit()
     if n or failed:
@@ -546,14 +520,7 @@ def requeue_orphan_diagnoses(session: Session, worker_id: str) -> int:
         session.execute(
             update(Diagnosis)
             .where(Diagnosis.status == DiagnosisStatus.running.value, Diagnosis.lease_owner.in_(orphans))
-            .values(
-                status=DiagnosisStatus.queued.value,
-                lease_owner=None,
-                claim_token=None,
-                progress=0.0,
-                progress_message="worker restarted: queued again",
-                updated_at=utcnow(),
-            )
+            .values(**_diagnosis_queued(utcnow(), "worker restarted: queued again", lease_owner=None, claim_token=None))
         )
     )
     session.commit()

@@ -119,22 +119,36 @@ class Client:
 
     def wait(self, study_id: str, progress: bool = True, poll_s: float = 1.0, timeout_s: float | None = None) -> dict:
         """Poll until the study is done, failed or cancelled; returns the final study record."""
+        return self._poll(
+            "study",
+            study_id,
+            self.study,
+            FINISHED,
+            lambda s: ", ".join(f"{n} {k}" for k, n in s["counts"].items() if n),
+            progress,
+            poll_s,
+            timeout_s,
+        )
+
+    def _poll(self, kind: str, rid: str, fetch, finished, postfix, progress: bool, poll_s: float, timeout_s) -> dict:
+        """``fetch(rid)`` every ``poll_s`` s until its status is one of ``finished``; with ``progress``
+        a bar of its progress, ``postfix(record)`` beside it; TimeoutError after ``timeout_s`` s."""
         bar = None
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=100, unit="%", desc=study_id, bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
+            bar = tqdm(total=100, unit="%", desc=rid, bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
         t0 = time.monotonic()
         try:
             while True:
-                s = self.study(study_id)
+                rec = fetch(rid)
                 if bar is not None:
-                    bar.n = round(100 * s["progress"], 1)
-                    bar.set_postfix_str(", ".join(f"{n} {k}" for k, n in s["counts"].items() if n), refresh=True)
-                if s["status"] in FINISHED:
-                    return s
+                    bar.n = round(100 * rec["progress"], 1)
+                    bar.set_postfix_str(postfix(rec), refresh=True)
+                if rec["status"] in finished:
+                    return rec
                 if timeout_s is not None and time.monotonic() - t0 > timeout_s:
-                    raise TimeoutError(f"study {study_id} not finished after {timeout_s} s (status {s['status']})")
+                    raise TimeoutError(f"{kind} {rid} not finished after {timeout_s} s (status {rec['status']})")
                 time.sleep(poll_s)
         finally:
             if bar is not None:
@@ -212,28 +226,16 @@ class Client:
         self, diagnosis_id: str, timeout: float | None = None, poll_s: float = 2.0, progress: bool = False
     ) -> dict:
         """Poll until the diagnosis is done or failed; returns its record. TimeoutError after ``timeout`` s."""
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=100, unit="%", desc=diagnosis_id, bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
-        t0 = time.monotonic()
-        try:
-            while True:
-                d = self.diagnosis(diagnosis_id)
-                if bar is not None:
-                    bar.n = round(100 * d["progress"], 1)
-                    bar.set_postfix_str(d.get("progress_message") or d["status"], refresh=True)
-                if d["status"] in DIAGNOSIS_FINISHED:
-                    return d
-                if timeout is not None and time.monotonic() - t0 > timeout:
-                    raise TimeoutError(
-                        f"diagnosis {diagnosis_id} not finished after {timeout} s (status {d['status']})"
-                    )
-                time.sleep(poll_s)
-        finally:
-            if bar is not None:
-                bar.close()
+        return self._poll(
+            "diagnosis",
+            diagnosis_id,
+            self.diagnosis,
+            DIAGNOSIS_FINISHED,
+            lambda d: d.get("progress_message") or d["status"],
+            progress,
+            poll_s,
+            timeout,
+        )
 
     def diagnosis_curves(self, diagnosis_id: str) -> str:
         """CSV of the measured, baseline and extended curves (units in the header)."""
