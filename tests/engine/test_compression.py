@@ -281,10 +281,10 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     # at or after 5 × min_settle, where min_settle = fall time sqrt(2H/g) / dt; the floater
     # phase then checks once, 200 steps on, and the world is done. Stiff enough that 5 fall
     # times exceed the 20 000-step floor, so the 5× branch is the one tested.
-    from engine.scenarios.compression import CompressionBatch, _build, make_packings
+    from engine.scenarios.compression import CompressionBatch, make_packings
 
     (path,) = make_packings([case("p")], "cpu", tmp_path)
-    w = _build(case("stiff", packing=path, modulus=2e5, settle_tolerance=1e-12))
+    w = SC.build(case("stiff", packing=path, modulus=2e5, settle_tolerance=1e-12))
     min_settle, max_settle = w.cfg_i[3], w.cfg_i[4]
     assert 5 * min_settle > 20000 and max_settle == 5 * min_settle
     w.cfg_i[15] = 1  # stop when the specimen is made
@@ -297,7 +297,7 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     (r,) = SC.run([case("stiff", packing=path, modulus=2e5, settle_tolerance=1e-12)], device="cpu")
     assert r.metrics["resettle_capped"] is True and r.metrics["resettle_steps"] == settle_end
     assert r.metrics["resettle_unbalanced"] > 1e-12
-    fresh = _build(case("fresh", modulus=2e5))
+    fresh = SC.build(case("fresh", modulus=2e5))
     assert fresh.cfg_i[4] == max(20 * fresh.cfg_i[3], 20000)
 
 
@@ -356,9 +356,9 @@ def test_genesis_leaves_no_disc_in_flight():
     # has no disc without a contact, and none moving at more than 1 % of sqrt(2 g r) (the
     # speed of a fall through one radius, 0.089 m/s): each round waits for the unbalanced
     # force to settle, for at most one fall time.
-    from engine.scenarios.compression import CompressionBatch, _build
+    from engine.scenarios.compression import CompressionBatch
 
-    w = _build(
+    w = SC.build(
         Case(
             "stiff",
             SC.validate(
@@ -408,10 +408,10 @@ def test_max_overlap_is_the_largest_overlap_of_the_test(device):
     # the step sees the walls before they move that step, the reference after: the platen
     # moves v·dt, which shifts δ/R by v·dt/R_min; the float32 |x_b - x_a| (coordinates
     # ~1e-2 m, a few ulps ≈ 1e-9 m) by ~5e-6 more: tolerance 1e-4 + v·dt/R_min.
-    from engine.scenarios.compression import OVERLAP_EVERY, CompressionBatch, _build
+    from engine.scenarios.compression import OVERLAP_EVERY, CompressionBatch
 
     def make():
-        return [_build(case("soft", modulus=2e3, max_strain=0.04)), _build(case("stiff", seed=2, modulus=2e4))]
+        return [SC.build(case("soft", modulus=2e3, max_strain=0.04)), SC.build(case("stiff", seed=2, modulus=2e4))]
 
     cb = CompressionBatch(make(), device)
     out = cb.collect(cb.run())

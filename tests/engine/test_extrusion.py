@@ -9,7 +9,7 @@ from engine import scenarios
 from engine.geometry import REGIONS
 from engine.params import ParamError
 from engine.scenarios import Case
-from engine.scenarios.extrusion import EXTRUDE, PISTON_GAP, ExtrusionBatch, _build, syringe_from
+from engine.scenarios.extrusion import EXTRUDE, PISTON_GAP, ExtrusionBatch, syringe_from
 
 SC = scenarios.get("extrusion")
 # a CPU-sized syringe: ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke
@@ -34,7 +34,7 @@ def tiny_case(cid="tiny", seed=1, **over):
 @pytest.fixture(scope="module")
 def tiny_run():
     """One tiny world run step by step, with snapshots of genesis and extrusion."""
-    eb = ExtrusionBatch([_build(tiny_case())], "cpu")
+    eb = ExtrusionBatch([SC.build(tiny_case())], "cpu")
     b, sim = eb.batch, eb.sim
     sy = eb.worlds[0].syringe
     snaps = {"genesis": [], "extrude": []}
