@@ -1,6 +1,5 @@
-"""CLI commands added to the engine's ``gelsweep`` group: serve, worker, wait-for-db, submit, status, results,
-cancel, rerun, delete,
-submit-diagnosis, diagnosis-status, backup."""
+"""The service's commands, which api/console.py adds to the engine's in ``gelsweep``: serve, worker,
+wait-for-db, submit, status, results, cancel, rerun, delete, submit-diagnosis, diagnosis-status, backup."""
 
 from __future__ import annotations
 
