@@ -19,9 +19,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import grimp  # the test extra's: a missing one fails here rather than skipping the checks
 import pytest
-
-grimp = pytest.importorskip("grimp")
 
 ROOT = Path(__file__).resolve().parents[1]
 OURS = ("engine", "api", "db")
