@@ -94,6 +94,101 @@ def eval_bridges(
     particle_nbridge_next[i] = cnt
 
 
+_PAIR_FORCES: dict = {}
+
+
+def make_pair_force(extensions: bool):
+    """The force law of one particle pair in contact (δ > 0), as a ``wp.func``.
+
+    Shared by the walled contact kernel and the periodic cell's, so both apply one law.
+    For the pair (a, b): ``n`` points from a to b, ``t = perp(n)``, ``vrel`` is the
+    velocity of b's contact point relative to a's. Returns (force on a [N], shear force
+    along t [N], new shear spring [N], new extension history (rolling moment on a [N m],
+    Maxwell arm force [N])). ``extensions`` compiles in the model extensions
+    (power-law spring, Maxwell arm, rolling resistance, adhesion, the tatara law).
+    """
+    if extensions in _PAIR_FORCES:
+        return _PAIR_FORCES[extensions]
+
+    @wp.func
+    def pair_force(
+        law: int,
+        E: float,
+        th: float,
+        claw: int,
+        nu: float,
+        kn_ks: float,
+        bn: float,
+        bs: float,
+        mu: float,
+        dt: float,
+        dashpot: int,
+        expo: float,
+        chi: float,
+        tau: float,
+        mu_r: float,
+        adh: float,
+        hist: bool,
+        ra: float,
+        rb: float,
+        mc: float,
+        delta: float,
+        n: wp.vec2,
+        t: wp.vec2,
+        vrel: wp.vec2,
+        wa: float,
+        wb: float,
+        shear_old: float,
+        aux: wp.vec2,
+    ):
+        kn = normal_stiffness(law, E, ra, rb, th)
+        tat = wp.vec3(0.0, 0.0, 0.0)
+        if wp.static(extensions):
+            if claw == CONTACT_TATARA:
+                tat = tatara_contact(delta, ra, rb, 0, E, nu, th)
+                kn = tat[1]  # the tangent: the dashpot and the shear spring follow it
+        ks = kn / kn_ks
+        rate = -wp.dot(vrel, n)
+        rr = ra * rb / (ra + rb)
+        fel = kn * delta
+        f1 = float(0.0)
+        if wp.static(extensions):
+            fel = power_law_spring(kn, delta, expo, wp.min(ra, rb))
+            if claw == CONTACT_TATARA:
+                fel = tat[0]
+            # the Maxwell arm may relax to zero but never pulls a contact into tension
+            f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
+        r = linear_contact(
+            fel + f1,
+            rate,
+            wp.dot(vrel, t),
+            shear_old,
+            kn,
+            ks,
+            dashpot_coefficient(bn, mc, kn),
+            dashpot_coefficient(bs, mc, ks),
+            mu,
+            dt,
+            dashpot,
+        )
+        fa = -r[0] * n + r[1] * t
+        aux_new = wp.vec2(0.0, 0.0)
+        if wp.static(extensions):
+            if hist:
+                mr = float(0.0)
+                if mu_r > 0.0:
+                    mr = rolling_moment(
+                        aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0)
+                    )
+                aux_new = wp.vec2(mr, f1)
+            if adh > 0.0:
+                fa += (adh * 2.0 * rr * th) * n
+        return fa, r[1], r[2], aux_new
+
+    _PAIR_FORCES[extensions] = pair_force
+    return pair_force
+
+
 def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | None = None):
     """The contact kernel, compiled with or without the model extensions and cohesion.
 
@@ -102,6 +197,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
     an H100. The kernel is bound by the latency of its neighbour gathers, so it gains from
     more resident threads: ``max_registers`` caps the registers per thread on CUDA.
     """
+    pair_force = make_pair_force(extensions)
 
     @wp.kernel(module="unique", enable_backward=False, cuda_max_registers=max_registers)
     def eval_contacts(
@@ -289,56 +385,23 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                     mb = mi
                 vrel = vbb - va - (wa * ra + wb * rb) * t
                 mc = ma * mb / (ma + mb)
-                kn = normal_stiffness(law, E, ra, rb, th)
-                tat = wp.vec3(0.0, 0.0, 0.0)
-                if wp.static(extensions):
-                    if claw == CONTACT_TATARA:
-                        tat = tatara_contact(delta, ra, rb, 0, E, nu, th)
-                        kn = tat[1]  # the tangent: the dashpot and the shear spring follow it
-                ks = kn / kn_ks
-                rate = -wp.dot(vrel, n)
-                rr = ra * rb / (ra + rb)
-                fel = kn * delta
-                f1 = float(0.0)
                 aux = wp.vec2(0.0, 0.0)
                 if wp.static(extensions):
-                    fel = power_law_spring(kn, delta, expo, wp.min(ra, rb))
-                    if claw == CONTACT_TATARA:
-                        fel = tat[0]
                     if hist:
                         aux = nbr_aux[slot]
-                    # the Maxwell arm may relax to zero but never pulls a contact into tension
-                    f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
-                r = linear_contact(
-                    fel + f1,
-                    rate,
-                    wp.dot(vrel, t),
-                    nbr_shear[slot],
-                    kn,
-                    ks,
-                    dashpot_coefficient(bn, mc, kn),
-                    dashpot_coefficient(bs, mc, ks),
-                    mu,
-                    dt,
-                    dashpot,
-                )
-                nbr_shear[slot] = r[2]
-                fa = -r[0] * n + r[1] * t
-                tq += ri * r[1]
+                fa, fs, spring, aux_new = pair_force(
+                    law, E, th, claw, nu, kn_ks, bn, bs, mu, dt, dashpot, expo, chi, tau, mu_r, adh, hist,
+                    ra, rb, mc, delta, n, t, vrel, wa, wb, nbr_shear[slot], aux,
+                )  # fmt: skip
+                nbr_shear[slot] = spring
+                tq += ri * fs
                 if wp.static(extensions):
                     if hist:
-                        mr = float(0.0)
-                        if mu_r > 0.0:
-                            mr = rolling_moment(
-                                aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0)
-                            )
-                        nbr_aux[slot] = wp.vec2(mr, f1)
+                        nbr_aux[slot] = aux_new
                         if i < j:
-                            tq += mr
+                            tq += aux_new[0]
                         else:
-                            tq -= mr
-                    if adh > 0.0:
-                        fa += (adh * 2.0 * rr * th) * n
+                            tq -= aux_new[0]
                 nc += 1
                 if delta > olim * wp.min(ra, rb):
                     wp.atomic_max(world_fail, w, FAIL_OVERLAP)
