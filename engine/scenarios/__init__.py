@@ -23,9 +23,13 @@ def _registry() -> dict[str, Scenario]:
     from .collision import CollisionScenario
     from .compression import CompressionScenario
     from .extrusion import ExtrusionScenario
+    from .periodic import PeriodicScenario
     from .repose import ReposeScenario
 
-    return {s.name: s for s in (CollisionScenario(), CompressionScenario(), ExtrusionScenario(), ReposeScenario())}
+    return {
+        s.name: s
+        for s in (CollisionScenario(), CompressionScenario(), ExtrusionScenario(), PeriodicScenario(), ReposeScenario())
+    }
 
 
 _REG: dict[str, Scenario] | None = None
