@@ -14,6 +14,7 @@ increments. Platen friction needs the walled test (scenario ``compression``).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
@@ -97,27 +98,46 @@ PARAMS = material_params() + (
 )
 
 
-class _World:
-    """Host-side description of one periodic world."""
+@dataclass
+class Layout:
+    """Particles placed by hand instead of genesis: the test starts on them as they are."""
 
-    def __init__(self, case: Case):
+    s: np.ndarray
+    """Reduced coordinates in [0, 1)², shape (n, 2) [-]."""
+    radii: np.ndarray
+    """Radii [m], shape (n,)."""
+    cell: tuple[float, float, float]
+    """Cell (L_x, L_y, tilt xy) [m]: h = [[L_x, xy], [0, L_y]]."""
+
+
+class PeriodicWorld:
+    """Host-side description of one periodic world: genesis from the case's seed, or a ``layout``."""
+
+    def __init__(self, case: Case, layout: Layout | None = None):
         p = case.params
         self.case, self.params = case, p
         self.mat = mat = material_from(p)
-        rng = np.random.default_rng(case.seed)
-        n = p["particles"]
-        self.radii = radii = random_radii(rng, n, p["radius"], p["radius_spread"])
-        area = n * mean_disc_area(p["radius"], p["radius_spread"]) / (1.0 - GENESIS_POROSITY)
-        lx = math.sqrt(area / p["aspect"])
-        ly = area / lx
-        if min(lx, ly) < 5 * 2 * radii.max():
+        self.layout = layout
+        if layout is not None:
+            self.radii = radii = np.asarray(layout.radii, float)
+            self.s = np.asarray(layout.s, float)
+            self.cell = tuple(layout.cell)
+            self.s0 = 1.0
+        else:
+            rng = np.random.default_rng(case.seed)
+            n = p["particles"]
+            self.radii = radii = random_radii(rng, n, p["radius"], p["radius_spread"])
+            area = n * mean_disc_area(p["radius"], p["radius_spread"]) / (1.0 - GENESIS_POROSITY)
+            lx = math.sqrt(area / p["aspect"])
+            ly = area / lx
+            x, s0 = jittered_positions(rng, radii, (0.0, 0.0), (lx, ly))
+            self.s = x / np.array([lx, ly])
+            self.cell = (lx, ly, 0.0)
+            self.s0 = s0
+        if min(self.cell[0], self.cell[1]) < 5 * 2 * radii.max():
             raise ValueError(
-                f"particles: a cell of {n} discs is {lx:.3g} m × {ly:.3g} m, under 5 diameters across: an image would touch its own disc"
+                f"particles: a cell of {len(radii)} discs is {self.cell[0]:.3g} m × {self.cell[1]:.3g} m, under 5 diameters across: a disc's image would come within reach of its neighbours' rows"
             )
-        x, s0 = jittered_positions(rng, radii, (0.0, 0.0), (lx, ly))
-        self.s = x / np.array([lx, ly])
-        self.cell = (lx, ly)
-        self.s0 = s0
         rmin, rmax = float(radii.min()), float(radii.max())
         self.dt_gen, self.dt = time_steps(p["timestep_factor"], mat, rmin, rmax)
         d = 2.0 * float(radii.mean())
@@ -182,7 +202,7 @@ def _affine_stiffness(mat, r: float) -> float:
     return kn / mat.thickness
 
 
-def _config(w: _World, first: int) -> kp.PeriodicConfig:
+def _config(w: PeriodicWorld, first: int) -> kp.PeriodicConfig:
     p = w.params
     c = kp.PeriodicConfig()
     c.loading = LOADINGS[p["loading"]]
@@ -211,22 +231,31 @@ def _config(w: _World, first: int) -> kp.PeriodicConfig:
     return c
 
 
-def _control(w: _World) -> kp.CellControl:
+def _control(w: PeriodicWorld) -> kp.CellControl:
     c = kp.CellControl()
     c.L = wp.mat22d(0.0, 0.0, 0.0, 0.0)
-    c.mu = 0.0  # made frictionless; the test's friction comes after genesis
-    c.alpha = GENESIS_DAMPING
-    c.dt = w.dt_gen
-    c.ext_on = 0
+    genesis = w.layout is None
+    c.mu = 0.0 if genesis else w.mat.friction  # made frictionless; the test's friction comes after genesis
+    c.alpha = GENESIS_DAMPING if genesis else w.mat.local_damping
+    c.dt = w.dt_gen if genesis else w.dt
+    c.ext_on = 0 if genesis else 1
     c.radius_scale = w.s0
     c.time_scale = w.params["strain_rate"] / w.rate
     return c
 
 
+def _progress(w: PeriodicWorld, h) -> kp.PeriodicProgress:
+    pr = kp.PeriodicProgress()
+    if w.layout is not None:
+        pr.phase = kp.LOAD  # a layout is tested as placed
+        pr.h0 = h
+    return pr
+
+
 class PeriodicBatch:
     """The device side of a batch of periodic cells: arrays, one step's launches, collection."""
 
-    def __init__(self, worlds: list[_World], device: str):
+    def __init__(self, worlds: list[PeriodicWorld], device: str):
         self.worlds, self.device = worlds, device
         W = len(worlds)
         counts = np.array([w.n for w in worlds], np.int32)
@@ -259,10 +288,10 @@ class PeriodicBatch:
         self.tmp_index = wp.zeros(N * K, dtype=int, device=device)
         self.tmp_shear = wp.zeros(N * K, dtype=float, device=device)
         self.tmp_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
-        h = [wp.mat22d(w.cell[0], 0.0, 0.0, w.cell[1]) for w in worlds]
+        h = [wp.mat22d(w.cell[0], w.cell[2], 0.0, w.cell[1]) for w in worlds]
         self.cell_h = arr(h, wp.mat22d)
         self.cell_h_ref = arr(h, wp.mat22d)
-        self.progress = arr([kp.PeriodicProgress() for _ in worlds], kp.PeriodicProgress)
+        self.progress = arr([_progress(w, hw) for w, hw in zip(worlds, h)], kp.PeriodicProgress)
         self.world_status = wp.zeros(W, dtype=int, device=device)
         self.world_fail = wp.zeros(W, dtype=int, device=device)
         self.world_rebuild = arr(np.ones(W, np.int32), int)
@@ -549,7 +578,7 @@ class PeriodicBatch:
 _CONTACT_KERNELS = {False: kp.make_periodic_contacts(False), True: kp.make_periodic_contacts(True)}
 
 
-def _simulate(worlds: list[_World], device: str, progress):
+def _simulate(worlds: list[PeriodicWorld], device: str, progress):
     pb = PeriodicBatch(worlds, device)
     wall = pb.run(progress)
     return pb.collect(wall)
@@ -588,10 +617,10 @@ class PeriodicScenario(Scenario):
         return int(p["particles"])
 
     def build(self, case):
-        return _World(case)
+        return PeriodicWorld(case)
 
     def run(self, cases, device="cpu", progress=None):
-        return run_batch(cases, _World, _simulate, device, progress)
+        return run_batch(cases, PeriodicWorld, _simulate, device, progress)
 
 
-__all__ = ["PeriodicScenario", "PeriodicBatch", "QUASI_STATIC_INERTIAL"]
+__all__ = ["PeriodicScenario", "PeriodicBatch", "PeriodicWorld", "Layout", "QUASI_STATIC_INERTIAL"]
