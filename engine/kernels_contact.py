@@ -102,10 +102,12 @@ def make_pair_force(extensions: bool):
 
     Shared by the walled contact kernel and the periodic cell's, so both apply one law.
     For the pair (a, b): ``n`` points from a to b, ``t = perp(n)``, ``vrel`` is the
-    velocity of b's contact point relative to a's. Returns (force on a [N], shear force
-    along t [N], new shear spring [N], new extension history (rolling moment on a [N m],
-    Maxwell arm force [N])). ``extensions`` compiles in the model extensions
-    (power-law spring, Maxwell arm, rolling resistance, adhesion, the tatara law).
+    velocity of b's contact point relative to a's. The contact's history lives at ``slot``:
+    its shear spring in ``nbr_shear`` [N], and, with the extensions, (rolling moment on a
+    [N m], Maxwell arm force [N]) in ``nbr_aux``, read and updated here in the order the
+    contact kernel always had (the register allocation follows it). Returns (force on a [N],
+    shear force along t [N], rolling moment on a [N m]). ``extensions`` compiles in the
+    model extensions (power-law spring, Maxwell arm, rolling resistance, adhesion, tatara).
     """
     if extensions in _PAIR_FORCES:
         return _PAIR_FORCES[extensions]
@@ -138,8 +140,9 @@ def make_pair_force(extensions: bool):
         vrel: wp.vec2,
         wa: float,
         wb: float,
-        shear_old: float,
-        aux: wp.vec2,
+        slot: int,
+        nbr_shear: wp.array(dtype=float),
+        nbr_aux: wp.array(dtype=wp.vec2),
     ):
         kn = normal_stiffness(law, E, ra, rb, th)
         tat = wp.vec3(0.0, 0.0, 0.0)
@@ -152,17 +155,20 @@ def make_pair_force(extensions: bool):
         rr = ra * rb / (ra + rb)
         fel = kn * delta
         f1 = float(0.0)
+        aux = wp.vec2(0.0, 0.0)
         if wp.static(extensions):
             fel = power_law_spring(kn, delta, expo, wp.min(ra, rb))
             if claw == CONTACT_TATARA:
                 fel = tat[0]
+            if hist:
+                aux = nbr_aux[slot]
             # the Maxwell arm may relax to zero but never pulls a contact into tension
             f1 = wp.max(maxwell_arm(aux[1], chi * kn, rate, dt, tau), -fel)
         r = linear_contact(
             fel + f1,
             rate,
             wp.dot(vrel, t),
-            shear_old,
+            nbr_shear[slot],
             kn,
             ks,
             dashpot_coefficient(bn, mc, kn),
@@ -171,19 +177,19 @@ def make_pair_force(extensions: bool):
             dt,
             dashpot,
         )
+        nbr_shear[slot] = r[2]
         fa = -r[0] * n + r[1] * t
-        aux_new = wp.vec2(0.0, 0.0)
+        mr = float(0.0)
         if wp.static(extensions):
             if hist:
-                mr = float(0.0)
                 if mu_r > 0.0:
                     mr = rolling_moment(
                         aux[0], 2.25 * kn * mu_r * mu_r * rr * rr, (wa - wb) * dt, mu_r * rr * wp.max(r[0], 0.0)
                     )
-                aux_new = wp.vec2(mr, f1)
+                nbr_aux[slot] = wp.vec2(mr, f1)
             if adh > 0.0:
                 fa += (adh * 2.0 * rr * th) * n
-        return fa, r[1], r[2], aux_new
+        return fa, r[1], mr
 
     _PAIR_FORCES[extensions] = pair_force
     return pair_force
@@ -385,23 +391,17 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                     mb = mi
                 vrel = vbb - va - (wa * ra + wb * rb) * t
                 mc = ma * mb / (ma + mb)
-                aux = wp.vec2(0.0, 0.0)
-                if wp.static(extensions):
-                    if hist:
-                        aux = nbr_aux[slot]
-                fa, fs, spring, aux_new = pair_force(
+                fa, fs, mr = pair_force(
                     law, E, th, claw, nu, kn_ks, bn, bs, mu, dt, dashpot, expo, chi, tau, mu_r, adh, hist,
-                    ra, rb, mc, delta, n, t, vrel, wa, wb, nbr_shear[slot], aux,
+                    ra, rb, mc, delta, n, t, vrel, wa, wb, slot, nbr_shear, nbr_aux,
                 )  # fmt: skip
-                nbr_shear[slot] = spring
                 tq += ri * fs
                 if wp.static(extensions):
                     if hist:
-                        nbr_aux[slot] = aux_new
                         if i < j:
-                            tq += aux_new[0]
+                            tq += mr
                         else:
-                            tq -= aux_new[0]
+                            tq -= mr
                 nc += 1
                 if delta > olim * wp.min(ra, rb):
                     wp.atomic_max(world_fail, w, FAIL_OVERLAP)

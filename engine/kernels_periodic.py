@@ -327,24 +327,18 @@ def make_periodic_contacts(extensions: bool):
             ma = particle_mass(particle_radius0[a], m.density, th, m.mass_model)
             mb = particle_mass(particle_radius0[b], m.density, th, m.mass_model)
             mc = ma * mb / (ma + mb)
-            aux = wp.vec2(0.0, 0.0)
-            if hist:
-                aux = nbr_aux[slot]
-            fa, fs, spring, aux_new = pair_force(
+            fa, fs, mr = pair_force(
                 m.law, m.modulus, th, m.contact_law, m.poisson, m.kn_ks, m.beta_n, m.beta_s, c.mu, c.dt,
                 m.dashpot, expo, m.relax_ratio, tau, mu_r, adh, hist,
-                ra, rb, mc, delta, n, t, vrel, wa, wb, nbr_shear[slot], aux,
+                ra, rb, mc, delta, n, t, vrel, wa, wb, slot, nbr_shear, nbr_aux,
             )  # fmt: skip
-            nbr_shear[slot] = spring
-            if hist:
-                nbr_aux[slot] = aux_new
             tq += particle_radius[i] * fs
             if i == a:
                 f += fa
-                tq += aux_new[0]
+                tq += mr
             else:
                 f -= fa
-                tq -= aux_new[0]
+                tq -= mr
             # half the pair's f_b ⊗ l on each of its particles (f_b = -fa, the force on b)
             sig += 0.5 * wp.outer(-fa, d)
             fsum += wp.length(fa)
