@@ -27,7 +27,7 @@ wp.set_module_options({"enable_backward": False})  # no gradients are taken: ski
 RUNNING = wp.constant(0)
 FAIL_NAN = wp.constant(1)
 FAIL_OVERLAP = wp.constant(2)
-FAIL_ROW_OVERFLOW = wp.constant(4)
+FAIL_ROW_OVERFLOW = wp.constant(4)  # model.FAIL_REASONS[4]
 FAIL_STEP_LIMIT = wp.constant(6)
 
 GROW = wp.constant(0)
@@ -123,6 +123,7 @@ class PeriodicProgress:
     porosity: float
     coordination: float
     overlap_max: float  # largest overlap / smaller radius while loading
+    rebuilds: int  # neighbour row rebuilds so far
 
 
 @wp.struct
@@ -147,8 +148,13 @@ def to_f32(d: wp.vec2d):
     return wp.vec2(float(d[0]), float(d[1]))
 
 
+ROW_CAPACITY = wp.constant(16)  # the most partners a disc's row holds
+row_int = wp.types.vector(length=16, dtype=int)
+row_float = wp.types.vector(length=16, dtype=float)
+
+
 @wp.kernel
-def build_periodic_rows(
+def rebuild_periodic_rows(
     particle_world: wp.array(dtype=int),
     particle_s: wp.array(dtype=wp.vec2d),
     particle_radius: wp.array(dtype=float),
@@ -156,21 +162,20 @@ def build_periodic_rows(
     world_rebuild: wp.array(dtype=int),
     cfg: wp.array(dtype=PeriodicConfig),
     cell_h: wp.array(dtype=wp.mat22d),
-    row_capacity: int,
+    # outputs
     nbr_count: wp.array(dtype=int),
     nbr_index: wp.array(dtype=int),
     nbr_shear: wp.array(dtype=float),
     nbr_aux: wp.array(dtype=wp.vec2),
-    # outputs
-    tmp_count: wp.array(dtype=int),
-    tmp_index: wp.array(dtype=int),
-    tmp_shear: wp.array(dtype=float),
-    tmp_aux: wp.array(dtype=wp.vec2),
+    particle_s_ref: wp.array(dtype=wp.vec2d),
+    particle_r_ref: wp.array(dtype=float),
+    cell_h_ref: wp.array(dtype=wp.mat22d),
     world_fail: wp.array(dtype=int),
 ):
     # all pairs of the world within r_i + r_j + skin (a few hundred discs a world: the
     # O(n²) scan of a rebuild costs less than a grid's binning at this size), in index
-    # order, so the force sum's order depends on the world's own particles only
+    # order, so the force sum's order depends on the world's own particles only. A disc
+    # reads only its own old row and the others' positions, so it rewrites its row in place.
     i = wp.tid()
     w = particle_world[i]
     if world_status[w] != RUNNING or world_rebuild[w] == 0:
@@ -180,16 +185,19 @@ def build_periodic_rows(
     N = particle_world.shape[0]
     si = particle_s[i]
     ri = particle_radius[i]
+    idx = row_int()
+    shear = row_float()
+    aux0 = row_float()
+    aux1 = row_float()
     cnt = int(0)
     old = nbr_count[i]
     for k in range(c.count):
         j = c.first + k
         if j == i:
             continue
-        d = min_image(particle_s[j] - si, h)
-        gap = wp.length(to_f32(d)) - ri - particle_radius[j]
+        gap = wp.length(to_f32(min_image(particle_s[j] - si, h))) - ri - particle_radius[j]
         if gap < c.skin:
-            if cnt >= row_capacity:
+            if cnt >= ROW_CAPACITY:
                 wp.atomic_max(world_fail, w, FAIL_ROW_OVERFLOW)
                 break
             # a pair kept across the rebuild keeps its contact history
@@ -199,50 +207,20 @@ def build_periodic_rows(
                 if nbr_index[i + q * N] == j:
                     sh = nbr_shear[i + q * N]
                     ax = nbr_aux[i + q * N]
-            tmp_index[i + cnt * N] = j
-            tmp_shear[i + cnt * N] = sh
-            tmp_aux[i + cnt * N] = ax
+            idx[cnt] = j
+            shear[cnt] = sh
+            aux0[cnt] = ax[0]
+            aux1[cnt] = ax[1]
             cnt += 1
-    tmp_count[i] = cnt
-
-
-@wp.kernel
-def commit_periodic_rows(
-    particle_world: wp.array(dtype=int),
-    particle_s: wp.array(dtype=wp.vec2d),
-    particle_radius: wp.array(dtype=float),
-    world_status: wp.array(dtype=int),
-    world_rebuild: wp.array(dtype=int),
-    cfg: wp.array(dtype=PeriodicConfig),
-    cell_h: wp.array(dtype=wp.mat22d),
-    tmp_count: wp.array(dtype=int),
-    tmp_index: wp.array(dtype=int),
-    tmp_shear: wp.array(dtype=float),
-    tmp_aux: wp.array(dtype=wp.vec2),
-    # outputs
-    nbr_count: wp.array(dtype=int),
-    nbr_index: wp.array(dtype=int),
-    nbr_shear: wp.array(dtype=float),
-    nbr_aux: wp.array(dtype=wp.vec2),
-    particle_s_ref: wp.array(dtype=wp.vec2d),
-    particle_r_ref: wp.array(dtype=float),
-    cell_h_ref: wp.array(dtype=wp.mat22d),
-):
-    i = wp.tid()
-    w = particle_world[i]
-    if world_status[w] != RUNNING or world_rebuild[w] == 0:
-        return
-    N = particle_world.shape[0]
-    cnt = tmp_count[i]
     for q in range(cnt):
-        nbr_index[i + q * N] = tmp_index[i + q * N]
-        nbr_shear[i + q * N] = tmp_shear[i + q * N]
-        nbr_aux[i + q * N] = tmp_aux[i + q * N]
+        nbr_index[i + q * N] = idx[q]
+        nbr_shear[i + q * N] = shear[q]
+        nbr_aux[i + q * N] = wp.vec2(aux0[q], aux1[q])
     nbr_count[i] = cnt
-    particle_s_ref[i] = particle_s[i]
-    particle_r_ref[i] = particle_radius[i]
-    if i == cfg[w].first:
-        cell_h_ref[w] = cell_h[w]
+    particle_s_ref[i] = si
+    particle_r_ref[i] = ri
+    if i == c.first:
+        cell_h_ref[w] = h
 
 
 def make_periodic_contacts(extensions: bool):
@@ -571,5 +549,7 @@ def update_periodic_worlds(
     e11 = float(F[1, 1]) - 1.0
     if wp.sqrt(e00 * e00 + e01 * e01 + e11 * e11) * (c.reach + 1.5 * c.skin) > 0.5 * c.skin:
         world_rebuild[w] = 1
+    if world_rebuild[w] != 0:
+        pr.rebuilds = pr.rebuilds + 1
     control[w] = ctl
     progress[w] = pr

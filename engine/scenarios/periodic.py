@@ -40,7 +40,7 @@ SERVO_DASHPOT_TIMES = 4  # and at least this many dashpot times η/k_n (the affi
 SERVO_STRAIN_PER_STEP = 1e-4  # the servo's largest strain a genesis step
 MIN_PHASE_STEPS = 500
 MAX_PHASE_STEPS = 40000
-ROW_CAPACITY = 16
+ROW_CAPACITY = int(kp.ROW_CAPACITY)
 GRAPH_STEPS = 1000
 
 PARAMS = material_params() + (
@@ -284,10 +284,6 @@ class PeriodicBatch:
         self.nbr_index = wp.zeros(N * K, dtype=int, device=device)
         self.nbr_shear = wp.zeros(N * K, dtype=float, device=device)
         self.nbr_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
-        self.tmp_count = wp.zeros(N, dtype=int, device=device)
-        self.tmp_index = wp.zeros(N * K, dtype=int, device=device)
-        self.tmp_shear = wp.zeros(N * K, dtype=float, device=device)
-        self.tmp_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
         h = [wp.mat22d(w.cell[0], w.cell[2], 0.0, w.cell[1]) for w in worlds]
         self.cell_h = arr(h, wp.mat22d)
         self.cell_h_ref = arr(h, wp.mat22d)
@@ -325,7 +321,7 @@ class PeriodicBatch:
         d = self.device
         N, W = self.N, len(self.worlds)
         wp.launch(
-            kp.build_periodic_rows,
+            kp.rebuild_periodic_rows,
             N,
             inputs=[
                 self.particle_world,
@@ -335,30 +331,6 @@ class PeriodicBatch:
                 self.world_rebuild,
                 self.cfg,
                 self.cell_h,
-                ROW_CAPACITY,
-                self.nbr_count,
-                self.nbr_index,
-                self.nbr_shear,
-                self.nbr_aux,
-            ],
-            outputs=[self.tmp_count, self.tmp_index, self.tmp_shear, self.tmp_aux, self.world_fail],
-            device=d,
-        )
-        wp.launch(
-            kp.commit_periodic_rows,
-            N,
-            inputs=[
-                self.particle_world,
-                self.particle_s,
-                self.particle_radius,
-                self.world_status,
-                self.world_rebuild,
-                self.cfg,
-                self.cell_h,
-                self.tmp_count,
-                self.tmp_index,
-                self.tmp_shear,
-                self.tmp_aux,
             ],
             outputs=[
                 self.nbr_count,
@@ -368,6 +340,7 @@ class PeriodicBatch:
                 self.particle_s_ref,
                 self.particle_r_ref,
                 self.cell_h_ref,
+                self.world_fail,
             ],
             device=d,
         )
@@ -552,6 +525,7 @@ class PeriodicBatch:
                     "quasi_static": is_quasi_static(inertial),
                     "max_overlap": float(pr["overlap_max"][k]),
                     "final_cell_tilt_m": float(h[k][0, 1]),
+                    "neighbour_rebuilds": int(pr["rebuilds"][k]),
                 }
             )
             lateral = c["syy"] if shear else c["sxx"]
