@@ -195,3 +195,16 @@ def test_validation_names_the_field():
         SC.validate({"loading": "triaxial"})
     r = SC.run([Case("a", params(particles=16, radius=0.5e-3), 0)])[0]
     assert r.status == "failed" and "particles" in r.error
+
+
+def test_diagnosis_engine_simulator_runs_periodic():
+    # the diagnosis's simulator takes scenario="periodic" as it is: curves as compression's
+    from engine.diagnosis.analysis import EngineSimulator
+
+    sim = EngineSimulator(scenario="periodic")
+    good = {"particles": 64, "max_strain": 0.01, "max_inertial_number": 1e-3, "friction": 0.3}
+    out = sim([(good, 1), ({**good, "loading": "triaxial"}, 1)])
+    strain, stress = out[0]
+    assert strain[0] == 0.0 and strain[-1] >= 0.01 and np.all(np.diff(strain) > 0)
+    assert stress[0] == pytest.approx(SC.validate({})["confining_stress"], rel=0.02)
+    assert out[1] is None and "loading" in sim.errors[1]
