@@ -14,7 +14,7 @@ increments. Platen friction needs the walled test (scenario ``compression``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import warp as wp
@@ -43,7 +43,12 @@ MAX_PHASE_STEPS = 40000
 ROW_CAPACITY = int(kp.ROW_CAPACITY)
 GRAPH_STEPS = 1000
 
-PARAMS = material_params() + (
+UNUSED = {
+    "wall_friction": "unused here: the cell has no walls (kept so that a diagnosis's fixed parameters apply to either scenario)",
+    "gravity": "unused here: the cell has no gravity (kept so that a diagnosis's fixed parameters apply to either scenario)",
+}
+
+PARAMS = tuple(replace(p, doc=UNUSED[p.name]) if p.name in UNUSED else p for p in material_params()) + (
     Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
     Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
     Param("particles", 400, "-", "discs in the cell", int, low=16, high=20000),
