@@ -208,3 +208,26 @@ def test_diagnosis_engine_simulator_runs_periodic():
     assert strain[0] == 0.0 and strain[-1] >= 0.01 and np.all(np.diff(strain) > 0)
     assert stress[0] == pytest.approx(SC.validate({})["confining_stress"], rel=0.02)
     assert out[1] is None and "loading" in sim.errors[1]
+
+
+@pytest.mark.slow
+def test_periodic_cell_less_noise_per_particle_step_than_walled():
+    # The claim of docs/periodic-cell.md, on packings the table did not use (seeds 200-207):
+    # averaging k packings divides the noise by √k, so CV²·(particle-steps per curve) compares
+    # the two at equal cost. Measured 11× (ε = 0.05) and ~150× (ε = 0.01) in favour of a
+    # 256-disc oedometric cell against the 442-disc 14 mm × 7 mm box; with 8 packings a CV is
+    # uncertain by ±27 %, CV² by ±55 %, so the test asks for 3× and 10×.
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "bench" / "periodic_noise.py"
+    spec = importlib.util.spec_from_file_location("periodic_noise", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    cell = bench.measure("periodic", bench.periodic(256, "oedometric"), 8, 200)
+    box = bench.measure("compression", bench.walled(7e-3), 8, 200)
+    assert cell["done"] == 8 and box["done"] == 8
+    for e, factor in ((0.05, 3.0), (0.01, 10.0)):
+        merit_cell = cell[f"cv_rise@{e}"] ** 2 * cell["particle_steps_per_curve"]
+        merit_box = box[f"cv_rise@{e}"] ** 2 * box["particle_steps_per_curve"]
+        assert merit_box > factor * merit_cell, (e, merit_cell, merit_box)
