@@ -80,8 +80,6 @@ class PeriodicConfig:
     grow_steps: int
     min_phase_steps: int  # a servo phase lasts at least this many steps
     max_phase_steps: int  # and at most this many (then the test starts as it stands)
-    genesis_damping: float
-    dt_genesis: float
     dt_test: float
     tolerance: float  # servo's relative stress error that ends a servo phase
     unbalanced: float  # unbalanced force ratio that ends a servo phase

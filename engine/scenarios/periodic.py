@@ -27,7 +27,7 @@ from ..model import FAIL_REASONS
 from ..params import Param, material_from, material_params
 from .base import Case, Scenario, require
 from .common import run_batch, time_steps
-from .compression import QUASI_STATIC_INERTIAL, curve_metrics, is_quasi_static, partial_curve_metrics
+from .compression import curve_metrics, is_quasi_static, partial_curve_metrics
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -51,7 +51,15 @@ UNUSED = {
 PARAMS = tuple(replace(p, doc=UNUSED[p.name]) if p.name in UNUSED else p for p in material_params()) + (
     Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
     Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
-    Param("particles", 400, "-", "discs in the cell", int, low=16, high=20000),
+    Param(
+        "particles",
+        400,
+        "-",
+        "discs in the cell; at most 4000: a neighbour rebuild scans every pair of the cell (14 % of the run's time at 1024 discs, docs/periodic-cell.md)",
+        int,
+        low=16,
+        high=4000,
+    ),
     Param("aspect", 1.0, "-", "cell height over width L_y/L_x at genesis", float, low=0.25, high=4.0),
     Param(
         "confining_stress",
@@ -220,8 +228,6 @@ def _config(w: PeriodicWorld, first: int) -> kp.PeriodicConfig:
     c.grow_steps = GROW_STEPS
     c.min_phase_steps = MIN_PHASE_STEPS
     c.max_phase_steps = MAX_PHASE_STEPS
-    c.genesis_damping = GENESIS_DAMPING
-    c.dt_genesis = w.dt_gen
     c.dt_test = w.dt
     c.tolerance = p["servo_tolerance"]
     c.unbalanced = p["settle_tolerance"]
@@ -602,4 +608,4 @@ class PeriodicScenario(Scenario):
         return run_batch(cases, PeriodicWorld, _simulate, device, progress)
 
 
-__all__ = ["PeriodicScenario", "PeriodicBatch", "PeriodicWorld", "Layout", "QUASI_STATIC_INERTIAL"]
+__all__ = ["PeriodicScenario", "PeriodicBatch", "PeriodicWorld", "Layout"]

@@ -164,10 +164,10 @@ def test_batch_invariance_and_common_packings():
 
 
 def test_rolling_resistance_raises_biaxial_strength():
-    # rolling resistance (Ai et al. 2011) stops the grains' rolling, the mechanism by which a
-    # disc packing shears at low stress: the biaxial peak deviator rises (at μ = 0.3, μ_r = 0.3
-    # by ~30 % in YADE-type 2D studies; asked here: by more than 5 %, well above the seeds'
-    # packing noise at equal seeds, which is zero: both worlds start from one packing)
+    # rolling resistance (Ai et al. 2011) resists the grains' rolling, the mechanism by which
+    # a disc packing shears at low stress, so the biaxial peak deviator rises (measured at
+    # μ = 0.3, μ_r = 0.3, 100 discs: +25 to +47 % for three seeds). Asked: more than 5 %; both
+    # worlds start from one packing (same seed), so packing noise does not enter.
     kw = dict(particles=100, max_strain=0.06, max_inertial_number=1e-3, friction=0.3, loading="biaxial")
     base, roll = SC.run([Case("a", params(**kw), 1), Case("b", params(**kw, rolling_friction=0.3), 1)])
     assert base.status == "done" and roll.status == "done"
