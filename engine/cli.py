@@ -63,8 +63,12 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
         ],
     }
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2, allow_nan=False))  # NaN → null: strict JSON
-    for name, cols in scenario.series_columns.items():
+    for name, declared in scenario.series_columns.items():
         fname = "curves.csv" if name == "stress_strain" else f"{name}.csv"
+        # a column some cases add to a series (a bonded compression's bonds_broken) follows the declared ones
+        cols = list(declared)
+        for r in results:
+            cols += [c for c in r.series.get(name, {}) if c not in cols]
         with (out / fname).open("w", newline="") as f:
             wtr = csv.writer(f)
             wtr.writerow(["case_id", *cols])
@@ -72,8 +76,9 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
                 s = r.series.get(name)
                 if not s:
                     continue
-                for row in zip(*[s[c] for c in cols]):
-                    wtr.writerow([r.id, *row])
+                n = min(len(s[c]) for c in cols if c in s)
+                for i in range(n):
+                    wtr.writerow([r.id, *[s[c][i] if c in s else "" for c in cols]])
     from .plots import plot_results
 
     plot_results(scenario, results, out, swept)

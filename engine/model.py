@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .bonds import BondArrays, Bonds
 from .params import Cohesion, Material
 
 __all__ = ["WorldSpec", "Batch", "critical_timestep", "FAIL_REASONS"]
@@ -24,6 +25,7 @@ FAIL_REASONS = {
     4: "neighbour row overflow (too many neighbours within the interaction range)",
     5: "cell overflow (particles far too densely packed)",
     6: "step limit reached before the scenario finished",
+    7: "bond row overflow (a grain within bond_gap of more grains than it can hold bonds: lower bond_gap)",
 }
 # a tatara world past its own limit: the advice to switch laws would be no help there
 TATARA_OVERLAP_REASON = "runaway overlap (above the tatara law's limit: a pair past 1.2 radii or a wall contact past 0.6, 60 % compression of a grain, beyond the law's ~50 % range; or time step unstable)"
@@ -37,6 +39,25 @@ def _damped_limit(omega: float, zeta: float) -> float:
     h = 2(sqrt(1+ζ²) - ζ): the undamped 2/ω, cut to 0.41 of it at ζ = 1.
     """
     return 2.0 / omega * (math.sqrt(1.0 + zeta * zeta) - zeta)
+
+
+def peak_normal_stiffness(mat: Material, r_min: float, r_max: float) -> float:
+    """Largest normal contact stiffness [N/m] of grains with radii in [r_min, r_max] (before
+    ``stiffness_peak_factor``): the stiffness law's largest k_n, or the tatara law's tangent
+    at the largest overlap a world can reach before it fails."""
+    from .contact import LAW_CODES
+
+    if LAW_CODES[mat.stiffness_law] == 1:
+        kn = 2.0 * mat.modulus * 2.0 * r_max
+    elif LAW_CODES[mat.stiffness_law] == 2:
+        kn = mat.modulus * r_max  # 2E R_a R_b/(R_a+R_b) grows with both radii
+    else:
+        kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
+    if mat.contact_law == "tatara":
+        from .large_strain import tatara_peak_stiffness
+
+        kn = tatara_peak_stiffness(mat.modulus, mat.poisson_ratio, mat.thickness, r_min, r_max, mat.overlap_limit)
+    return kn
 
 
 def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: bool = False) -> float:
@@ -59,19 +80,7 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
     ``frictionless`` (genesis, dry and with μ = 0, so no shear force and no cohesion) keeps
     the normal mode only.
     """
-    from .contact import LAW_CODES
-
-    if LAW_CODES[mat.stiffness_law] == 1:
-        kn = 2.0 * mat.modulus * 2.0 * r_max
-    elif LAW_CODES[mat.stiffness_law] == 2:
-        kn = mat.modulus * r_max  # 2E R_a R_b/(R_a+R_b) grows with both radii
-    else:
-        kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
-    if mat.contact_law == "tatara":
-        # the law's tangent at the largest overlap a world can reach before it fails
-        from .large_strain import tatara_peak_stiffness
-
-        kn = tatara_peak_stiffness(mat.modulus, mat.poisson_ratio, mat.thickness, r_min, r_max, mat.overlap_limit)
+    kn = peak_normal_stiffness(mat, r_min, r_max)
     ks = kn / mat.stiffness_ratio
     if mat.mass_model == "sphere":
         m_min = mat.density * 4.0 / 3.0 * math.pi * r_min**3
@@ -138,10 +147,18 @@ class WorldSpec:
     """Largest floater growth factor the scenario may apply [-]."""
     cohesion: Cohesion | None = None
     """Capillary bridges and van der Waals attraction (None: dry, cohesionless)."""
+    bonds: Bonds | None = None
+    """Parallel bonds (engine/bonds.py; None: none). They form when the scenario asks, or at
+    the first step with ``bond_at_start``."""
+    bond_at_start: bool = False
+    """Form the bonds at the first step, from the initial positions [-] (tests)."""
 
     def reach(self) -> float:
-        """Gap [m] within which forces act: the larger of ``interaction_range`` and cohesion's."""
+        """Gap [m] within which forces act: the larger of ``interaction_range`` and cohesion's
+        (and the gap within which bonds form: the neighbour rows they form from must hold it)."""
         coh = self.cohesion.interaction_range(float(self.radius.max()) * self.max_growth) if self.cohesion else 0.0
+        if self.bonds is not None:
+            coh = max(coh, self.bonds.gap)
         return max(self.interaction_range, coh)
 
     @property
@@ -333,6 +350,9 @@ class Batch:
         self.world_grid_n = arr(np.array(gn, i32), wp.vec2i)
         self.world_cell_size = per_world(csize, float)
         self.world_cell_start = per_world(cstart, int)
+
+        # parallel bonds: arrays only where a world has them (the solver launches their kernels then)
+        self.bonds = BondArrays(worlds, N, device) if any(s.bonds is not None for s in worlds) else None
 
         self.world_status = wp.zeros(W, dtype=int, device=device)
         self.world_fail = wp.zeros(W, dtype=int, device=device)

@@ -14,6 +14,7 @@ import warp as wp
 from . import kernels_contact as kc
 from . import kernels_integrate as ki
 from . import kernels_neighbors as kn
+from .kernels_bonds import launch_bonds
 from .large_strain import CONTACT_LAW_CODES
 from .model import FAIL_REASONS, TATARA_OVERLAP_REASON, Batch
 
@@ -331,6 +332,8 @@ class Simulator:
                 ],
                 device=d,
             )
+            if b.bonds is not None:
+                launch_bonds(b, d)  # bond forces add to the contacts' before the integrator reads them
             wp.launch(
                 ki.integrate_particles,
                 N,

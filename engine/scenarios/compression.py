@@ -15,6 +15,7 @@ import warp as wp
 
 from .. import kernels_contact as kc
 from .. import snapshots
+from ..bonds import bond_params, bonded_timestep, bonds_from
 from ..genesis import (
     check_fill,
     implied_particles,
@@ -35,6 +36,7 @@ from .common import run_batch, time_steps
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
 GROW, SETTLE, FLOAT, LOAD = 0, 1, 2, 3
+LOAD_PHASE = wp.constant(LOAD)
 OVERLAP_EVERY = 20  # steps between checks of the largest overlap (max_overlap)
 GENESIS_DAMPING = 0.7  # strong local damping while the specimen is made: only its end state matters
 FLOATER_GROWTH_STEP = 1.01  # radius factor per floater round (PFC-style radius expansion)
@@ -43,6 +45,7 @@ MAX_GROWTH = 1.05  # a floater grows at most 5 %, so the size distribution stays
 PARAMS = (
     material_params()
     + cohesion_params()
+    + bond_params()
     + (
         Param("radius", 0.2e-3, "m", "mean particle radius", float, low=0.0, low_open=True),
         Param("radius_spread", 0.2, "-", "radii uniform in [r(1-s), r(1+s)]", float, low=0.0, high=0.9),
@@ -455,6 +458,27 @@ def update_compression_worlds(
             world_status[w] = 1
 
 
+@wp.kernel
+def track_bonds(
+    state_i: wp.array2d(dtype=int),
+    world_bonds_broken: wp.array(dtype=int),
+    # outputs
+    world_bond_form: wp.array(dtype=int),
+    sampled: wp.array(dtype=int),
+    curve_bonds: wp.array2d(dtype=int),
+):
+    # bond a specimen once it is made (the step genesis ends in: the next step forms them from
+    # its neighbour rows, before the platen has moved a step), as PFC bonds an assembly; and
+    # record the broken count with each curve sample the scenario takes
+    w = wp.tid()
+    if state_i[w, 0] == LOAD_PHASE and world_bond_form[w] == 0:
+        world_bond_form[w] = 1
+    k = state_i[w, 2]
+    if k > sampled[w]:
+        curve_bonds[w, k - 1] = world_bonds_broken[w]
+        sampled[w] = k
+
+
 class _World:
     """Host-side description of one compression world."""
 
@@ -483,6 +507,10 @@ def _build(case: Case) -> _World:
         grow, relax = 2000, 1000
     rmin, rmax = float(radii.min()), float(radii.max())
     dt_gen, dt = time_steps(p["timestep_factor"], mat, rmin, rmax)
+    bonds = bonds_from(p)
+    if bonds is not None:
+        # bonds form at the end of genesis: only the test's step carries their stiffness
+        dt = p["timestep_factor"] * bonded_timestep(mat, bonds, rmin, rmax)
     ext = 0.5 * L
     walls = np.array(
         [
@@ -562,6 +590,7 @@ def _build(case: Case) -> _World:
         max_growth=MAX_GROWTH,
         escape_remove=unconfined,
         cohesion=coh,
+        bonds=bonds,
     )
     wd = _World(spec, cfg_i, cfg_f, p, case)
     # seating may take the platen down the whole box: unconfined and near frictionless, a
@@ -601,6 +630,9 @@ class CompressionBatch:
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
         self.overlap_max = wp.zeros(W, dtype=float, device=device)
         self.seated = self.state_i[:, 4]  # a view: 1 once the platen carries the seating stress
+        if batch.bonds is not None:
+            self.bond_sampled = wp.zeros(W, dtype=int, device=device)
+            self.curve_bonds = wp.zeros((W, S), dtype=int, device=device)
         self._updates = 0
         self.sim = Simulator(batch, self.update)
         if any(w.params["platen_friction"] >= 0 for w in worlds):
@@ -660,6 +692,14 @@ class CompressionBatch:
             ],
             device=self.device,
         )
+        if b.bonds is not None:
+            wp.launch(
+                track_bonds,
+                b.world_count,
+                inputs=[self.state_i, b.bonds.world_broken],
+                outputs=[b.bonds.world_form, self.bond_sampled, self.curve_bonds],
+                device=self.device,
+            )
         # inside the captured step, every OVERLAP_EVERY steps: chunk ends (200 steps on CPU,
         # 1000 on CUDA) would miss a peak in between, and per step would cost the step
         self._updates += 1
@@ -742,6 +782,9 @@ class CompressionBatch:
         om = self.overlap_max.numpy()
         active = batch.particle_active.numpy()
         wall_p0, wall_a0 = batch.wall_p0.numpy(), batch.wall_anchor0.numpy()
+        if batch.bonds is not None:
+            cb_all = self.curve_bonds.numpy()
+            formed, broken = batch.bonds.world_formed.numpy(), batch.bonds.world_broken.numpy()
         outs = []
         for k, w in enumerate(worlds):
             n_s = int(si[k, 2])
@@ -807,6 +850,9 @@ class CompressionBatch:
                 m["resettle_capped"] = bool(sf[k, 4] >= p["settle_tolerance"])
                 m["resettle_steps"] = int(si[k, 5])
             series = {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}
+            if w.spec.bonds is not None:
+                m.update(bond_metrics(strain, stress, int(formed[k]), int(broken[k])))
+                series["stress_strain"]["bonds_broken"] = cb_all[k, :n_s].astype(int).tolist()
             if status[k] == 1:
                 outs.append({"status": "done", "metrics": m, "series": series})
             else:
@@ -891,6 +937,26 @@ def curve_metrics(strain: np.ndarray, stress: np.ndarray) -> dict:
         "peak_strain": float(strain[peak]),
         "residual_stress_Pa": float(stress[tail].mean()),
         "final_strain": float(strain[-1]),
+    }
+
+
+SOFTENING = 0.2  # a peak is a failure once the stress after it falls below (1 - 0.2) of it
+
+
+def bond_metrics(strain: np.ndarray, stress: np.ndarray, formed: int, broken: int) -> dict:
+    """A bonded specimen's failure: bonds formed and broken, and ``failure_strain``, the strain
+    at the peak (the UCS is ``peak_stress_Pa``) where the curve softens after it, by more than
+    ``SOFTENING`` of the peak; NaN where it does not (no failure within the test)."""
+    fail = float("nan")
+    if len(stress):
+        peak = int(np.argmax(stress))
+        if stress[peak] > 0 and np.any(stress[peak:] < (1.0 - SOFTENING) * stress[peak]):
+            fail = float(strain[peak])
+    return {
+        "bonds_formed": formed,
+        "bonds_broken": broken,
+        "bonds_broken_fraction": broken / formed if formed else float("nan"),
+        "failure_strain": fail,
     }
 
 
