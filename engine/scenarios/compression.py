@@ -944,19 +944,28 @@ SOFTENING = 0.2  # a peak is a failure once the stress after it falls below (1 -
 
 
 def bond_metrics(strain: np.ndarray, stress: np.ndarray, formed: int, broken: int) -> dict:
-    """A bonded specimen's failure: bonds formed and broken, and ``failure_strain``, the strain
-    at the peak (the UCS is ``peak_stress_Pa``) where the curve softens after it, by more than
-    ``SOFTENING`` of the peak; NaN where it does not (no failure within the test)."""
-    fail = float("nan")
-    if len(stress):
-        peak = int(np.argmax(stress))
-        if stress[peak] > 0 and np.any(stress[peak:] < (1.0 - SOFTENING) * stress[peak]):
-            fail = float(strain[peak])
+    """A bonded specimen's failure: bonds formed and broken, and its first failure.
+
+    The failure is the first peak the curve softens from: the largest stress before the
+    first sample that falls below (1 - ``SOFTENING``) of the stress reached so far.
+    ``failure_strain`` is its strain, ``failure_stress_Pa`` its stress, the UCS of an
+    unconfined specimen (``peak_stress_Pa`` too, unless the debris is compacted past it
+    later in the test); NaN where the curve never softens (no failure within the test).
+    """
+    fail_strain = fail_stress = float("nan")
+    s = np.asarray(stress, dtype=float)
+    if len(s):
+        reached = np.maximum.accumulate(s)
+        soft = np.nonzero((reached > 0) & (s < (1.0 - SOFTENING) * reached))[0]
+        if len(soft):
+            peak = int(np.argmax(s[: soft[0]]))
+            fail_strain, fail_stress = float(strain[peak]), float(s[peak])
     return {
         "bonds_formed": formed,
         "bonds_broken": broken,
         "bonds_broken_fraction": broken / formed if formed else float("nan"),
-        "failure_strain": fail,
+        "failure_strain": fail_strain,
+        "failure_stress_Pa": fail_stress,
     }
 
 

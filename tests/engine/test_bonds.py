@@ -217,3 +217,56 @@ def test_no_bonds_no_bond_arrays():
     mat = _material()
     spec = _pair(mat, None, dt=1e-6)
     assert Batch([spec], device="cpu").bonds is None
+
+
+def _tiny_cases(**over):
+    from engine import scenarios
+    from engine.scenarios import Case
+
+    sc = scenarios.get("compression")
+    tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.1, strain_increment=2e-3, mode="unconfined")
+    tiny.update(over)
+    return sc, lambda cid, seed, **more: Case(cid, sc.validate({**tiny, **more}), seed)
+
+
+BONDED = dict(bond_modulus=3.9e3, bond_tensile_strength=100.0, bond_shear_strength=100.0)
+
+
+def test_an_unconfined_bonded_specimen_has_a_peak_and_softens_as_its_bonds_break():
+    # without bonds an unconfined specimen has no strength of its own: it spreads under the
+    # platen. Bonded at the end of genesis it carries load to a peak (its UCS), then its bonds
+    # break and the stress falls: bonds_broken is flat before the peak's neighbourhood and
+    # rises after it. A CPU-sized specimen (~60 discs) at a fast platen: the point is the
+    # peak, not quasi-statics
+    sc, case = _tiny_cases()
+    bonded, loose = sc.run([case("b", 1, **BONDED), case("u", 1)], device="cpu")
+    assert bonded.status == "done", bonded.error
+    m = bonded.metrics
+    s = np.array(bonded.series["stress_strain"]["stress_Pa"])
+    e = np.array(bonded.series["stress_strain"]["strain"])
+    nb = np.array(bonded.series["stress_strain"]["bonds_broken"])
+    # the first failure: the peak before the stress first drops below 80 % of its running maximum
+    drop = int(np.argmax(s < 0.8 * np.maximum.accumulate(s)))
+    assert drop > 0, "the curve softens"
+    peak = int(np.argmax(s[:drop]))
+    assert m["failure_stress_Pa"] == pytest.approx(s[peak]) and m["failure_strain"] == pytest.approx(e[peak])
+    assert m["peak_stress_Pa"] >= m["failure_stress_Pa"] > 2 * s[0]  # it carried load well above the seating stress
+    assert m["bonds_formed"] > 50 and 0 < m["bonds_broken"] <= m["bonds_formed"]
+    assert nb[-1] == m["bonds_broken"] and np.all(np.diff(nb) >= 0)
+    # bonds break at the failure: few before the peak, many between it and the drop
+    assert nb[peak] < 0.2 * m["bonds_formed"] and nb[drop] - nb[peak] >= 3 * max(nb[peak], 1)
+    assert "bonds_broken" not in loose.metrics and "bonds_broken" not in loose.series.get("stress_strain", {})
+
+
+def test_a_bonded_specimen_alone_and_in_a_batch_is_bit_identical():
+    sc, case = _tiny_cases(max_strain=0.05)
+    target = case("t", 3, **BONDED)
+    mates = [case("m0", 4), case("m1", 5, **{**BONDED, "bond_tensile_strength": 50.0}), case("m2", 6, cor=0.5)]
+    (alone,) = sc.run([target], device="cpu")
+    batch = {r.id: r for r in sc.run([mates[0], target, mates[1], mates[2]], device="cpu")}
+    assert alone.status == "done" and batch["t"].status == "done", (alone.error, batch["t"].error)
+    for key in ("strain", "stress_Pa", "bonds_broken"):
+        np.testing.assert_array_equal(
+            np.array(alone.series["stress_strain"][key]), np.array(batch["t"].series["stress_strain"][key])
+        )
+    assert alone.metrics["bonds_formed"] == batch["t"].metrics["bonds_formed"]
