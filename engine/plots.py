@@ -133,6 +133,14 @@ def plot_results(scenario, results, out: Path, swept: list[str]) -> list[Path]:
             )
             if failed:
                 ax.plot(s["strain"][-1], s["stress_Pa"][-1] / 1e3, "x", color="C3")
+        bonded = [(k, r) for k, r in enumerate(drawn) if "bonds_broken" in r.series["stress_strain"]]
+        if bonded:
+            # a bonded specimen's breakage beside its stress: the softening follows the bonds
+            ax_b = ax.twinx()
+            for k, r in bonded:
+                s = r.series["stress_strain"]
+                ax_b.plot(s["strain"], s["bonds_broken"], color=cmap(k / max(1, len(drawn) - 1)), lw=0.8, ls=":")
+            ax_b.set_ylabel("bonds broken [-] (dotted)")
         loading = _loading(drawn)
         if loading == "mixed":
             ax.set_xlabel("ε (compression) or γ (shear) [-]")

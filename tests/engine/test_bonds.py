@@ -270,3 +270,27 @@ def test_a_bonded_specimen_alone_and_in_a_batch_is_bit_identical():
             np.array(alone.series["stress_strain"][key]), np.array(batch["t"].series["stress_strain"][key])
         )
     assert alone.metrics["bonds_formed"] == batch["t"].metrics["bonds_formed"]
+
+
+def test_curves_csv_carries_bonds_broken_beside_the_stress(tmp_path):
+    # the CLI's curves.csv: the declared columns, then a column some cases add (blank for the rest)
+    from engine import scenarios
+    from engine.cli import write_outputs
+    from engine.scenarios.base import CaseResult
+
+    sc = scenarios.get("compression")
+    p = sc.validate({})
+    curve = {"strain": [0.0, 0.01], "stress_Pa": [1.0, 2.0]}
+    results = [
+        CaseResult("0000", p, 0, "done", None, {}, {"stress_strain": {**curve, "bonds_broken": [0, 3]}}),
+        CaseResult("0001", p, 0, "done", None, {}, {"stress_strain": dict(curve)}),
+    ]
+    write_outputs(sc, results, tmp_path, [])
+    lines = (tmp_path / "curves.csv").read_text().splitlines()
+    assert lines == [
+        "case_id,strain,stress_Pa,bonds_broken",
+        "0000,0.0,1.0,0",
+        "0000,0.01,2.0,3",
+        "0001,0.0,1.0,",
+        "0001,0.01,2.0,",
+    ]
