@@ -586,6 +586,8 @@ def diagnose_cmd(
         sys.exit(EXIT_BAD_INPUT)
     bar.close()
     write_report(result, out)
+    for note in result.get("limits") or []:
+        click.echo(f"limit: {note['message']}", err=True)  # what the model cannot follow, before the verdict
     cause = result["cause"] or "none (no extension justified)"
     click.echo(
         f"cause: {cause}; held-out error {result['baseline_error']:.1%} -> {result['extended_error']:.1%}; wrote {out}/report.md",

@@ -7,7 +7,8 @@ Public interface (used by the CLI ``gelsweep diagnose`` and the API's ``POST /di
 - :class:`DiagnosisOptions`: what to calibrate, which candidates to try, budget.
 - :func:`run_diagnosis` ``(measured, options, device, progress) -> dict``: the content of
   ``diagnosis.json`` (``cause``, ``parameters``, ``baseline_error``, ``extended_error``,
-  ``heldout_gain``, ``candidates``, plus ``baseline``, ``patterns``, ``curves``).
+  ``heldout_gain``, ``candidates``, plus ``baseline``, ``patterns``, ``curves``, and ``limits``:
+  what the model cannot follow, engine/diagnosis/limits.py).
 - :func:`write_report` ``(result, out_dir) -> list[Path]``: ``diagnosis.json``,
   ``report.md`` and its plots.
 """
@@ -23,8 +24,14 @@ def run_diagnosis(measured, options: DiagnosisOptions, device: str = "cpu", prog
     ``simulate`` replaces the engine (a callable of a job list, see analysis.Simulate).
     """
     from .analysis import run_diagnosis as _run
+    from .limits import fit_within_reach, unreached
 
-    return _run(measured, options, device=device, progress=progress, simulate=simulate)
+    # a measured curve past what the model can follow is fitted over the range it can, and
+    # the result says what was left out and where the simulations fell short (``limits``)
+    measured, notes = fit_within_reach(measured, options)
+    result = _run(measured, options, device=device, progress=progress, simulate=simulate)
+    result["limits"] = notes + unreached(result)
+    return result
 
 
 def write_report(result: dict, out_dir):

@@ -49,6 +49,9 @@ def report_markdown(result: dict, plots: list[str]) -> str:
             f"Baseline held-out error: {_pct(result['baseline_error'])}.",
             "",
         ]
+    from .limits import limits_markdown
+
+    lines += limits_markdown(result)
     ps = result.get("packing_spread")
     if ps is not None and isinstance(ps, float) and math.isfinite(ps):
         lines += [
