@@ -111,12 +111,11 @@ def bond_params() -> tuple[Param, ...]:
         ),
         Param(
             "bond_shear_strength",
-            100.0,
+            0.0,
             "Pa",
-            "bond shear strength τ̄_c: a bond breaks for good when |F̄_s|/A reaches it",
+            "bond shear strength τ̄_c: a bond breaks for good when |F̄_s|/A reaches it; 0 = the tensile strength",
             float,
             low=0.0,
-            low_open=True,
         ),
         Param(
             "bond_radius_factor",
@@ -147,7 +146,7 @@ def bonds_from(values: dict[str, Any]) -> Bonds | None:
         modulus=values["bond_modulus"],
         stiffness_ratio=values["bond_stiffness_ratio"],
         tensile_strength=values["bond_tensile_strength"],
-        shear_strength=values["bond_shear_strength"],
+        shear_strength=values["bond_shear_strength"] or values["bond_tensile_strength"],
         radius_factor=values["bond_radius_factor"],
         gap=values["bond_gap"],
     )

@@ -68,7 +68,18 @@ CANDIDATES: dict[str, tuple[str, str | None]] = {
     "cohesion": ("cohesion: a contact adhesion stress σ_a between touching particles", "adhesion"),
     "platen_friction": ("friction between the specimen and the platens", "platen_friction"),
     "stiffness_law": ("the other normal-stiffness law (seed eq 2.8 ↔ size-free deformability)", None),
+    "large_deformation": (
+        "a large-deformation contact law for soft grains (Tatara's, stiffening as grains are squeezed; to 0.6 strain)",
+        None,
+    ),
+    "bond_strength": (
+        "bonds that break: PFC parallel bonds between the grains (modulus E_c), tensile = shear strength σ̄_c",
+        "bond_tensile_strength",
+    ),
 }
+# candidates whose added parameter has no value at which the model is the baseline (bonds off
+# is bond_modulus = 0, not a strength): not nested, calibrated from their own samples only
+_NOT_NESTED = ("bond_strength",)
 
 
 def _law_factor(law_from: str, law_to: str, radius: float, thickness: float) -> float:
@@ -108,17 +119,23 @@ def candidate_space(name: str, baseline: list[Dimension], base_params: dict, dat
         fixed["stiffness_law"] = other
         f = _law_factor(law, other, data_scale["radius_m"], base_params.get("thickness", 1.0))
         dims = [Dimension(d.name, d.low * f, d.high * f, d.log) if d.name == "modulus" else d for d in dims]
+    elif name == "large_deformation":
+        fixed["contact_law"] = "tatara"
+    elif name == "bond_strength":
+        # bonds as stiff as the contacts at the baseline's modulus (Ē = E_c: k̄_n A = k_n for
+        # equal grains); a strength from far below to above the largest measured stress
+        s = data_scale["stress_Pa"]
+        fixed["bond_modulus"] = float(base_params.get("modulus", 3.9e3))
+        dims.append(Dimension("bond_tensile_strength", 1e-2 * s, 3.0 * s, log=True))
     # null: the baseline's own value of the added parameter (the engine's "off" unless the
     # baseline sets it), where this model IS the baseline: the baseline's simulations are then
     # samples of this model too. Not for the stiffness-law switch, which adds no parameter.
     null = null_unit = None
-    if param is not None:
+    if param is not None and name not in _NOT_NESTED:
         null = {param: base_params[param]}
         at = float(base_params[param])
         if param == "platen_friction" and at < 0:
             at = float(base_params["wall_friction"])  # < 0: the platens have the walls' friction
         d = dims[-1]
         null_unit = d.to_unit(min(max(at, d.low), d.high))
-    return Model(
-        name, mech, dims, fixed, added=(param,) if param else ("stiffness_law",), null=null, null_unit=null_unit
-    )
+    return Model(name, mech, dims, fixed, added=(param,) if param else tuple(fixed), null=null, null_unit=null_unit)

@@ -96,11 +96,12 @@ def test_nested_candidates_never_fit_worse_than_the_baseline():
     # a candidate whose added parameter has an "off" value contains the baseline: the
     # baseline's samples are its samples too, so its best training error is at most the
     # baseline's (equal when the baseline's best wins, which then reports the null value).
-    # The stiffness-law switch is not nested and reuses nothing.
+    # The stiffness-law and contact-law switches and the bond strength (bonds off is no
+    # strength) are not nested and reuse nothing.
     r = diagnose({})
     base = r["baseline"]
     for c in r["candidates"]:
-        if c["name"] == "stiffness_law":
+        if c["name"] in ("stiffness_law", "large_deformation", "bond_strength"):
             assert c["baseline_samples_reused"] == 0
             continue
         assert c["baseline_samples_reused"] == base["samples"], c["name"]

@@ -93,3 +93,34 @@ def test_a_diagnosis_of_a_deep_curve_simulates_only_what_it_can_follow_and_repor
     write_report(result, tmp_path)
     text = (tmp_path / "report.md").read_text()
     assert "## What the model cannot follow" in text and "test A: measured to strain 0.5" in text
+
+
+def test_with_the_large_deformation_candidate_a_deep_curve_is_fitted_to_its_range():
+    # the tatara candidate follows to 0.6: a curve to 0.5 is fitted whole, and the note says
+    # the linear baseline follows it to 0.1 only (its samples past that fail and count as misfits)
+    ms = MeasuredSet([_test("deep", 0.5)])
+    cut, notes = fit_within_reach(ms, DiagnosisOptions(candidates=("large_deformation",)))
+    assert cut.tests[0].max_strain == 0.5
+    (note,) = notes
+    assert "baseline" in note["message"] and "to 0.1 only" in note["message"]
+
+
+def test_large_deformation_and_bond_strength_candidates():
+    from engine import scenarios
+    from engine.diagnosis.candidates import Dimension, candidate_space
+
+    base = scenarios.get("compression").validate({})
+    dims = [Dimension("modulus", 1e3, 1e5, log=True)]
+    scale = {"durations_s": [10.0], "stress_Pa": 1e3, "radius_m": 2e-4}
+    tat = candidate_space("large_deformation", dims, base, scale)
+    assert tat.fixed == {"contact_law": "tatara"} and tat.added == ("contact_law",) and tat.null is None
+    bond = candidate_space("bond_strength", dims, base, scale)
+    assert bond.added == ("bond_tensile_strength",) and bond.null is None  # bonds off is no strength
+    assert bond.fixed == {"bond_modulus": base["modulus"]}
+    d = bond.dims[-1]
+    assert d.name == "bond_tensile_strength" and d.log and d.low == pytest.approx(10.0) and d.high == pytest.approx(3e3)
+    # the engine takes both: bond_shear_strength 0 is the tensile strength
+    from engine.bonds import bonds_from
+
+    b = bonds_from(scenarios.get("compression").validate({"bond_modulus": 3.9e3, "bond_tensile_strength": 42.0}))
+    assert b.shear_strength == 42.0
