@@ -164,17 +164,14 @@ def bonded_timestep(mat, bonds: Bonds, r_min: float, r_max: float) -> float:
     the relative spin of two discs, ω² = k̄_n I (1/I_a + 1/I_b), is largest for the smallest
     equal pair: 4Ē λ̄³ t/(3 m_min) (disc, I = m r²/2). The result is at most the contact's limit.
     """
-    from .model import _damped_limit, critical_timestep, peak_normal_stiffness
+    from .model import _damped_limit, critical_timestep, peak_normal_stiffness, smallest_mass_and_spin
 
-    kn = peak_normal_stiffness(mat, r_min, r_max) * mat.stiffness_peak_factor
-    ks = kn / mat.stiffness_ratio
+    kn0 = peak_normal_stiffness(mat, r_min, r_max)
+    kn = kn0 * mat.stiffness_peak_factor
+    ks = kn0 / mat.stiffness_ratio  # as critical_timestep's shear mode
     kbn = bonds.modulus * bonds.radius_factor * mat.thickness
     kbs = kbn / bonds.stiffness_ratio
-    if mat.mass_model == "sphere":
-        m_min = mat.density * 4.0 / 3.0 * math.pi * r_min**3
-    else:
-        m_min = mat.density * math.pi * r_min**2 * mat.thickness
-    spin = (2.0 if mat.mass_model == "disc" else 2.5) if mat.rotation else 0.0  # m R²/I
+    m_min, spin = smallest_mass_and_spin(mat, r_min)
     limits = [
         critical_timestep(mat, r_min, r_max),
         _damped_limit(math.sqrt((kn + kbn) * 2.0 / m_min), mat.beta_n * math.sqrt(kn / (kn + kbn))),

@@ -60,6 +60,15 @@ def peak_normal_stiffness(mat: Material, r_min: float, r_max: float) -> float:
     return kn
 
 
+def smallest_mass_and_spin(mat: Material, r_min: float) -> tuple[float, float]:
+    """(mass of the smallest grain [kg], m R²/I of a grain [-], 0 without rotation)."""
+    if mat.mass_model == "sphere":
+        m_min = mat.density * 4.0 / 3.0 * math.pi * r_min**3
+    else:
+        m_min = mat.density * math.pi * r_min**2 * mat.thickness
+    return m_min, (2.0 if mat.mass_model == "disc" else 2.5) if mat.rotation else 0.0
+
+
 def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: bool = False) -> float:
     """Explicit stability limit [s] of the stiffest contact a particle can have.
 
@@ -82,11 +91,7 @@ def critical_timestep(mat: Material, r_min: float, r_max: float, frictionless: b
     """
     kn = peak_normal_stiffness(mat, r_min, r_max)
     ks = kn / mat.stiffness_ratio
-    if mat.mass_model == "sphere":
-        m_min = mat.density * 4.0 / 3.0 * math.pi * r_min**3
-    else:
-        m_min = mat.density * math.pi * r_min**2 * mat.thickness
-    spin = (2.0 if mat.mass_model == "disc" else 2.5) if mat.rotation else 0.0  # m R²/I
+    m_min, spin = smallest_mass_and_spin(mat, r_min)
     normal = _damped_limit(math.sqrt(kn * mat.stiffness_peak_factor * 2.0 / m_min), mat.beta_n)
     shear = _damped_limit(math.sqrt(ks * (1.0 + spin) * 2.0 / m_min), mat.beta_s * math.sqrt(1.0 + spin))
     if frictionless:
