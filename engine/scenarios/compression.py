@@ -940,25 +940,33 @@ def curve_metrics(strain: np.ndarray, stress: np.ndarray) -> dict:
     }
 
 
-SOFTENING = 0.2  # a peak is a failure once the stress after it falls below (1 - 0.2) of it
+SOFTENING = 0.2  # a peak is a failure when the stress after it falls below (1 - 0.2) of it
+
+
+SEATED = 2.0  # a failure peak carries at least this many times the stress strain counting began at
 
 
 def bond_metrics(strain: np.ndarray, stress: np.ndarray, formed: int, broken: int) -> dict:
-    """A bonded specimen's failure: bonds formed and broken, and its first failure.
+    """A bonded specimen's failure: bonds formed and broken, and the peak it fails at.
 
-    The failure is the first peak the curve softens from: the largest stress before the
-    first sample that falls below (1 - ``SOFTENING``) of the stress reached so far.
+    The failure is the first peak the curve softens from (after it the stress falls below
+    (1 - ``SOFTENING``) of it) that carries at least ``SEATED`` times the curve's first
+    stress, the seating stress at which strain counting began: a smaller peak is seating (a
+    grain of the rough top breaks off and the platen loses the specimen for a while).
     ``failure_strain`` is its strain, ``failure_stress_Pa`` its stress, the UCS of an
-    unconfined specimen (``peak_stress_Pa`` too, unless the debris is compacted past it
-    later in the test); NaN where the curve never softens (no failure within the test).
+    unconfined specimen; ``peak_stress_Pa`` is the largest stress of the test, larger where
+    the platen later compacts the debris past it. NaN where the curve never softens.
     """
     fail_strain = fail_stress = float("nan")
     s = np.asarray(stress, dtype=float)
-    if len(s):
-        reached = np.maximum.accumulate(s)
-        soft = np.nonzero((reached > 0) & (s < (1.0 - SOFTENING) * reached))[0]
+    if len(s) > 1:
+        after = np.minimum.accumulate(s[::-1])[::-1][1:]  # the lowest stress after each sample
+        soft = np.nonzero((s[:-1] > SEATED * max(s[0], 0.0)) & (after < (1.0 - SOFTENING) * s[:-1]))[0]
         if len(soft):
-            peak = int(np.argmax(s[: soft[0]]))
+            # the first softening run's own top: the highest sample before the stress falls
+            first = int(soft[0])
+            drop = first + 1 + int(np.argmax(s[first + 1 :] < (1.0 - SOFTENING) * s[first]))
+            peak = first + int(np.argmax(s[first:drop]))
             fail_strain, fail_stress = float(strain[peak]), float(s[peak])
     return {
         "bonds_formed": formed,

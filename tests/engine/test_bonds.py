@@ -245,16 +245,19 @@ def test_an_unconfined_bonded_specimen_has_a_peak_and_softens_as_its_bonds_break
     s = np.array(bonded.series["stress_strain"]["stress_Pa"])
     e = np.array(bonded.series["stress_strain"]["strain"])
     nb = np.array(bonded.series["stress_strain"]["bonds_broken"])
-    # the first failure: the peak before the stress first drops below 80 % of its running maximum
-    drop = int(np.argmax(s < 0.8 * np.maximum.accumulate(s)))
-    assert drop > 0, "the curve softens"
-    peak = int(np.argmax(s[:drop]))
+    # the failure: the first peak above twice the seating stress that the curve later falls
+    # below 80 % of (here the specimen fails, is compacted again and fails once more)
+    soft = [k for k in range(len(s) - 1) if s[k] > 2 * s[0] and s[k + 1 :].min() < 0.8 * s[k]]
+    assert soft, "the curve softens"
+    drop = soft[0] + int(np.argmax(s[soft[0] :] < 0.8 * s[soft[0]]))
+    peak = soft[0] + int(np.argmax(s[soft[0] : drop]))
     assert m["failure_stress_Pa"] == pytest.approx(s[peak]) and m["failure_strain"] == pytest.approx(e[peak])
     assert m["peak_stress_Pa"] >= m["failure_stress_Pa"] > 2 * s[0]  # it carried load well above the seating stress
     assert m["bonds_formed"] > 50 and 0 < m["bonds_broken"] <= m["bonds_formed"]
     assert nb[-1] == m["bonds_broken"] and np.all(np.diff(nb) >= 0)
-    # bonds break at the failure: few before the peak, many between it and the drop
-    assert nb[peak] < 0.2 * m["bonds_formed"] and nb[drop] - nb[peak] >= 3 * max(nb[peak], 1)
+    # bonds break at the failure: few before the peak (at most 2 % of them), many more by the
+    # drop (the stress falls as they break), and more after it
+    assert nb[peak] <= 0.02 * m["bonds_formed"] and nb[drop] - nb[peak] >= 5 and nb[-1] > nb[drop]
     assert "bonds_broken" not in loose.metrics and "bonds_broken" not in loose.series.get("stress_strain", {})
 
 
@@ -294,3 +297,17 @@ def test_curves_csv_carries_bonds_broken_beside_the_stress(tmp_path):
         "0001,0.0,1.0,",
         "0001,0.01,2.0,",
     ]
+
+
+def test_failure_is_the_largest_peak_the_curve_softens_from():
+    # a seating blip (18 Pa, under twice the 15 Pa the curve starts at: a grain of the rough
+    # top breaks off), the real peak, then debris compacted past it at the end: the failure is
+    # the real peak; no softening, no failure
+    from engine.scenarios.compression import bond_metrics
+
+    e = np.linspace(0.0, 0.1, 11)
+    s = np.array([15.0, 18.0, 0.0, 10.0, 40.0, 60.0, 20.0, 10.0, 30.0, 70.0, 80.0])
+    m = bond_metrics(e, s, 10, 4)
+    assert m["failure_stress_Pa"] == 60.0 and m["failure_strain"] == pytest.approx(0.05)
+    assert m["bonds_broken_fraction"] == 0.4
+    assert np.isnan(bond_metrics(e, np.linspace(1.0, 2.0, 11), 10, 0)["failure_strain"])
