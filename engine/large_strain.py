@@ -37,11 +37,18 @@ CONTACT_LAW_CODES = {"linear": 0, "tatara": 1}
 CONTACT_LAWS = tuple(CONTACT_LAW_CODES)
 
 # Largest pair overlap over the smaller radius a tatara world may reach before it fails:
-# 1.2 R is 60 % compression of each of two equal grains (a wall contact compresses one
-# grain by its whole overlap: there the limit is half of it, 0.6 R). Tatara's relation is
-# validated to about 50 % compression; the margin lets a specimen pass a few contacts
-# through the end of that range rather than stop at its first. The linear law keeps 0.5.
-TATARA_OVERLAP_LIMIT = 1.2
+# 1.4 R is 70 % compression of each of two equal grains (a wall contact compresses one grain
+# by its whole overlap: there the limit is half of it, 0.7 R). Tatara's relation is validated
+# to about 50 % compression (1.0 R); past it the relation stays smooth and monotonic (the
+# approach grows with the load to δ ≈ 9.7 R), so the limit guards against a runaway (an
+# unstable step, a grain squeezed through its neighbours), not the range: a confined specimen
+# of the default size (20 mm × 10 mm, ~1020 discs) reaches 1.2 R near strain 0.6 in the tail
+# of its contact forces (docs/large-strain.md): a limit of 1.2 R would stop it there.
+TATARA_OVERLAP_LIMIT = 1.4
+# The overlap at which the time step takes the law's tangent (60 % compression): a contact
+# past it, up to the limit, is at most 1.13 times as stiff (a wall at 0.7 R: 2.54 against
+# 2.24 E t), well inside the safety factor, and the step of every run is that of before.
+TATARA_STEP_OVERLAP = 1.2
 LINEAR_OVERLAP_LIMIT = 0.5
 
 
@@ -93,10 +100,10 @@ def tatara_force(
 
 
 def tatara_peak_stiffness(
-    modulus: float, nu: float, thickness: float, r_min: float, r_max: float, overlap_limit: float = TATARA_OVERLAP_LIMIT
+    modulus: float, nu: float, thickness: float, r_min: float, r_max: float, overlap_limit: float = TATARA_STEP_OVERLAP
 ) -> float:
-    """Largest tangent stiffness a contact can reach before its world fails [N/m]: pairs at
-    ``overlap_limit``·R_min (two smallest grains, and the smallest with the largest) and a
+    """Largest tangent stiffness the time step allows for [N/m]: pairs at
+    ``overlap_limit``·R_min (by default ``TATARA_STEP_OVERLAP``) (two smallest grains, and the smallest with the largest) and a
     wall at half that overlap (the same compression of its one grain), the stiffest.
 
     It enters the pair mode ω² = 2k/m_min as the linear law's k_n does, where that mode is

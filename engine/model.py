@@ -28,7 +28,7 @@ FAIL_REASONS = {
     7: "bond row overflow (a grain within bond_gap of more grains than it can hold bonds: lower bond_gap)",
 }
 # a tatara world past its own limit: the advice to switch laws would be no help there
-TATARA_OVERLAP_REASON = "runaway overlap (above the tatara law's limit: a pair past 1.2 radii or a wall contact past 0.6, 60 % compression of a grain, beyond the law's ~50 % range; or time step unstable)"
+TATARA_OVERLAP_REASON = "runaway overlap (above the tatara law's limit: a pair past 1.4 radii or a wall contact past 0.7, 70 % compression of a grain, beyond the law's ~50 % range; or time step unstable)"
 
 
 def _damped_limit(omega: float, zeta: float) -> float:
@@ -54,9 +54,9 @@ def peak_normal_stiffness(mat: Material, r_min: float, r_max: float) -> float:
     else:
         kn = mat.modulus * mat.thickness  # 2 min(R_a,R_b) t/(R_a+R_b) peaks at equal radii
     if mat.contact_law == "tatara":
-        from .large_strain import tatara_peak_stiffness
+        from .large_strain import TATARA_STEP_OVERLAP, tatara_peak_stiffness
 
-        kn = tatara_peak_stiffness(mat.modulus, mat.poisson_ratio, mat.thickness, r_min, r_max, mat.overlap_limit)
+        kn = tatara_peak_stiffness(mat.modulus, mat.poisson_ratio, mat.thickness, r_min, r_max, TATARA_STEP_OVERLAP)
     return kn
 
 
@@ -139,7 +139,7 @@ class WorldSpec:
     """Extra gap [m] within which non-contact forces act (cohesion)."""
     overlap_limit: float | None = None
     """Overlap, as a fraction of the smaller radius, above which the world fails [-];
-    None: the contact law's (``Material.overlap_limit``: 0.5 linear, 1.2 tatara)."""
+    None: the contact law's (``Material.overlap_limit``: 0.5 linear, 1.4 tatara)."""
     escape_remove: bool = False
     """Remove particles that leave the domain instead of failing the world."""
     max_steps: int | None = None

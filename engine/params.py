@@ -259,9 +259,10 @@ class Material:
     def overlap_limit(self) -> float:
         """Overlap over the smaller radius above which a world fails, by contact law [-].
 
-        Linear: half a radius, where a linear spring means nothing. Tatara: 1.2 radii, 60 %
+        Linear: half a radius, where a linear spring means nothing. Tatara: 1.4 radii, 70 %
         compression of two equal grains (a wall contact fails at half of it, the same
-        compression of its one grain): the law holds to about 50 %.
+        compression of its one grain): the law holds to about 50 %, and the limit guards
+        against a runaway past that (engine/large_strain.py).
         """
         return TATARA_OVERLAP_LIMIT if self.contact_law == "tatara" else LINEAR_OVERLAP_LIMIT
 

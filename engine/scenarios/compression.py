@@ -83,7 +83,7 @@ PARAMS = (
             "max_strain",
             0.1,
             "-",
-            "strain at which the test stops: by default the end of the modulus fit (0-0.1); further on, a confined specimen's linear contacts overlap towards the failure limit of half a radius (frictionless, 20 mm × 10 mm: failed at 0.15-0.18); contact_law=tatara holds to 1.2 radii (docs/large-strain.md)",
+            "strain at which the test stops: by default the end of the modulus fit (0-0.1); further on, a confined specimen's linear contacts overlap towards the failure limit of half a radius (frictionless, 20 mm × 10 mm: failed at 0.15-0.18); contact_law=tatara fails at 1.4 radii (docs/large-strain.md)",
             float,
             low=0.0,
             high=0.9,

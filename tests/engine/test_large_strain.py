@@ -16,6 +16,7 @@ from dem_helpers import run_free
 
 from engine.large_strain import (
     TATARA_OVERLAP_LIMIT,
+    TATARA_STEP_OVERLAP,
     tatara_force,
     tatara_overlap,
     tatara_peak_stiffness,
@@ -152,8 +153,8 @@ def _squeezed(mat, dt, w0, kick):
 
 
 def test_time_step_covers_the_stiffening_at_the_overlap_limit(device):
-    # a disc squeezed between two walls just under the wall limit (grain compression 0.58,
-    # the limit 0.6), kicked, undamped: a linear oscillator of ω² = 2 k_t/m, k_t the law's
+    # a disc squeezed between two walls just under the time step's overlap (grain compression
+    # 0.58, the step's 0.6; the failure limit is 0.7), kicked, undamped: a linear oscillator of ω² = 2 k_t/m, k_t the law's
     # tangent there. The tatara step bounds it (ω dt < 2 at 0.9 of the limit); the step the
     # linear law would take (k_n = E t) does not, since k_t ≈ 2.2 E t at this compression
     R = 2e-4
@@ -192,10 +193,13 @@ def test_time_step_covers_the_stiffening_at_the_overlap_limit(device):
 
 
 def test_peak_stiffness_is_the_wall_tangent_at_half_the_limit():
-    # the bound's stiffness: a wall contact at 0.6 R is the stiffest a world can keep
+    # the bound's stiffness: a wall contact at 0.6 R is the stiffest the time step allows for
+    # (contacts past it, to the failure limit's 0.7 R, are at most 1.13 times as stiff)
     r = 1.6e-4
     k = tatara_peak_stiffness(E, NU, T, r, 2.4e-4)
-    assert k == pytest.approx(tatara_force(0.5 * TATARA_OVERLAP_LIMIT * r, r, None, E, NU, T)[1], rel=1e-12)
+    assert k == pytest.approx(tatara_force(0.5 * TATARA_STEP_OVERLAP * r, r, None, E, NU, T)[1], rel=1e-12)
+    k_limit = tatara_force(0.5 * TATARA_OVERLAP_LIMIT * r, r, None, E, NU, T)[1]
+    assert 1.0 < k_limit / k < 1.14
     assert k > 2 * E * T  # ≈ 2.24 E t: the tatara step is ~0.67 of the linear law's
 
 
@@ -274,11 +278,11 @@ def test_contact_force_sampling_reports_the_tatara_force(device):
     assert rs[0, 0, 0, 0] == pytest.approx(tatara_force(d, R, R, E, NU, T)[0], rel=1e-4)
 
 
-@pytest.mark.parametrize("w0, fails", [(0.55, False), (0.62, True)])
+@pytest.mark.parametrize("w0, fails", [(0.55, False), (0.66, False), (0.72, True)])
 def test_a_tatara_world_fails_past_its_own_limit_with_its_own_reason(device, w0, fails):
-    # a disc pressed 0.62 R into each of two walls is past the wall limit (0.6 R, 60 %
-    # compression of the grain); at 0.55 R it is inside it, where the linear law (0.5 R)
-    # would already have failed
+    # a disc pressed 0.72 R into each of two walls is past the wall limit (0.7 R, 70 %
+    # compression of the grain); at 0.55 R and 0.66 R it is inside it, where the linear law
+    # (0.5 R) would already have failed
     R = 2e-4
     mat = Material(modulus=E, contact_law="tatara", gravity=0.0)
     spec = _squeezed(mat, 0.2 * critical_timestep(mat, R, R), w0 * R, 0.0)
