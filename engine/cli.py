@@ -63,8 +63,12 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
         ],
     }
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2, allow_nan=False))  # NaN → null: strict JSON
-    for name, cols in scenario.series_columns.items():
+    for name, declared in scenario.series_columns.items():
         fname = "curves.csv" if name == "stress_strain" else f"{name}.csv"
+        # a column some cases add to a series (a bonded compression's bonds_broken) follows the declared ones
+        cols = list(declared)
+        for r in results:
+            cols += [c for c in r.series.get(name, {}) if c not in cols]
         with (out / fname).open("w", newline="") as f:
             wtr = csv.writer(f)
             wtr.writerow(["case_id", *cols])
@@ -72,8 +76,9 @@ def write_outputs(scenario, results, out: Path, swept: list[str]) -> None:
                 s = r.series.get(name)
                 if not s:
                     continue
-                for row in zip(*[s[c] for c in cols]):
-                    wtr.writerow([r.id, *row])
+                n = min(len(s[c]) for c in cols if c in s)
+                for i in range(n):
+                    wtr.writerow([r.id, *[s[c][i] if c in s else "" for c in cols]])
     from .plots import plot_results
 
     plot_results(scenario, results, out, swept)
@@ -599,6 +604,8 @@ def diagnose_cmd(
         sys.exit(EXIT_BAD_INPUT)
     bar.close()
     write_report(result, out)
+    for note in result.get("limits") or []:
+        click.echo(f"limit: {note['message']}", err=True)  # what the model cannot follow, before the verdict
     cause = result["cause"] or "none (no extension justified)"
     click.echo(
         f"cause: {cause}; held-out error {result['baseline_error']:.1%} -> {result['extended_error']:.1%}; wrote {out}/report.md",
