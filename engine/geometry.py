@@ -59,6 +59,21 @@ class Syringe:
     radius_max: float
     """Largest particle radius [m]."""
 
+    @classmethod
+    def from_params(cls, p: dict) -> Syringe:
+        """The syringe of a validated extrusion parameter dict (lengths in m, ``cone_angle`` in deg)."""
+        return cls(
+            nozzle_diameter=p["nozzle_diameter"],
+            needle_length=p["needle_length"],
+            barrel_width=p["barrel_width"],
+            cone_angle=p["cone_angle"],
+            fill_height=p["fill_height"],
+            standoff=p["standoff"],
+            substrate_width=p["substrate_width"],
+            radius=p["radius"],
+            radius_max=p["radius"] * (1.0 + p["radius_spread"]),
+        )
+
     @property
     def cone_height(self) -> float:
         """h_c = (B - d)/2 / tan(θ) [m]."""
@@ -92,6 +107,10 @@ class Syringe:
     def height(self) -> float:
         """Total height from the substrate to the barrel top [m]."""
         return self.y_barrel_top - self.y_substrate
+
+    def fall_time(self, gravity: float) -> float:
+        """Free-fall time through the syringe's height, sqrt(2H/g) [s] (infinite without gravity)."""
+        return math.sqrt(2.0 * self.height / gravity) if gravity > 0 else math.inf
 
     def lo(self) -> tuple[float, float]:
         """Domain lower corner [m]: a particle below the substrate or beyond its ends has left."""

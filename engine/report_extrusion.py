@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import REGIONS
+from .geometry import REGIONS, Syringe
 
 __all__ = ["SEED_TABLE", "group_results", "force_rows", "percentage_rows", "write_report"]
 
@@ -364,9 +364,7 @@ def _mean_field(g):
 
 
 def _outline(ax, p, scale=1e3):
-    from .scenarios.extrusion import syringe_from
-
-    sy = syringe_from(p)
+    sy = Syringe.from_params(p)
     for k, (x0, y0, x1, y1) in enumerate(sy.walls()):
         if k in (sy.wall_index("outlet"), sy.wall_index("piston")):
             continue

@@ -54,16 +54,19 @@ from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
 from .base import Case, Scenario, require
-from .common import run_batch, time_steps
+from .common import run_batch, time_steps, with_overrides
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
-GROW, SETTLE, EXTRUDE = 0, 1, 2
+GROW, SETTLE, BOND, REST, EXTRUDE = 0, 1, 2, 3, 4
 GENESIS_DAMPING = 0.7  # strong local damping while the syringe is filled: only its end state matters
 PISTON_GAP = 0.25  # the piston starts this many mean radii above the highest particle [-]
 FIELD_BIN_DIAMETERS = 2.0  # contour field bin size in mean diameters [-]
 FIELD_MAX_BINS = 160  # per axis
 DENSE_2D = 0.82  # random dense packing fraction of 2D discs [-]
+BOND_STEPS = 2000  # genesis steps with adhesion on and the outlet closed, before it opens [-]
+HOLD_LIMIT = 0.01  # extruded fraction at rest above which the ink is reported as draining [-]
+MAX_PISTON_PRESSURE = 1000.0  # default piston pressure limit [Pa], see the module docstring
 MAX_CELLS = 4_000_000  # cell-grid size of one world, so a mistyped length fails fast
 SERIES_COLUMNS = (
     "time_s",
@@ -76,8 +79,10 @@ SERIES_COLUMNS = (
     "lost_mass_kg",
 )
 
+INK_ADHESION = 100.0  # default contact adhesion of the ink [Pa], see the module docstring
+
 PARAMS = (
-    material_params()
+    with_overrides(material_params(), adhesion=INK_ADHESION)
     + cohesion_params()
     + (
         Param("radius", 10e-6, "m", "mean particle radius (seed §5.2: 10 µm)", float, low=0.0, low_open=True),
@@ -143,6 +148,24 @@ PARAMS = (
             low=0.0,
             low_open=True,
         ),
+        Param(
+            "rest_falls",
+            1.0,
+            "-",
+            "rest with the outlet open and the piston still before it pushes, in fall times sqrt(2H/g) of the syringe height H; 0 = push at once",
+            float,
+            low=0.0,
+            high=20.0,
+        ),
+        Param(
+            "max_piston_pressure",
+            MAX_PISTON_PRESSURE,
+            "Pa",
+            "largest piston pressure the scenario applies (force over barrel width × thickness, low-passed over a sample interval); above it the piston stops and the ink is reported blocked",
+            float,
+            low=0.0,
+            low_open=True,
+        ),
         Param("sample_interval", 1e-3, "s", "time between samples of forces and masses", float, low=0.0, low_open=True),
         Param(
             "steady_fraction",
@@ -176,17 +199,57 @@ PARAMS = (
 
 
 def syringe_from(p: dict) -> Syringe:
-    return Syringe(
-        nozzle_diameter=p["nozzle_diameter"],
-        needle_length=p["needle_length"],
-        barrel_width=p["barrel_width"],
-        cone_angle=p["cone_angle"],
-        fill_height=p["fill_height"],
-        standoff=p["standoff"],
-        substrate_width=p["substrate_width"],
-        radius=p["radius"],
-        radius_max=p["radius"] * (1.0 + p["radius_spread"]),
-    )
+    return Syringe.from_params(p)
+
+
+inventory6 = wp.types.vector(length=6, dtype=float)
+
+
+@wp.func
+def world_inventory(
+    start: int,
+    count: int,
+    y_needle_top: float,
+    particle_active: wp.array(dtype=int),
+    particle_x: wp.array(dtype=wp.vec2),
+    particle_radius: wp.array(dtype=float),
+    particle_radius0: wp.array(dtype=float),
+    particle_growth: wp.array(dtype=float),
+    particle_ncontact: wp.array(dtype=int),
+    rho: float,
+    th: float,
+    mm: int,
+):
+    """(material top [m], barrel mass, needle mass, extruded mass, active mass [kg], mean coordination [-]).
+
+    Extruded: every particle below the needle exit or removed from the domain. A serial
+    pass in the world's thread, run twice per world (outlet opening, end of the rest).
+    """
+    top = float(-1e30)
+    barrel = float(0.0)
+    needle = float(0.0)
+    out = float(0.0)
+    active = float(0.0)
+    nc = int(0)
+    na = int(0)
+    for k in range(count):
+        i = start + k
+        m = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
+        y = particle_x[i][1]
+        if particle_active[i] != 0:
+            top = wp.max(top, y + particle_radius[i])
+            active += m
+            nc += particle_ncontact[i]
+            na += 1
+            if y > y_needle_top:
+                barrel += m
+            elif y >= 0.0:
+                needle += m
+            else:
+                out += m
+        else:
+            out += m
+    return inventory6(top, barrel, needle, out, active, float(nc) / float(wp.max(na, 1)))
 
 
 @wp.kernel
@@ -211,10 +274,10 @@ def update_extrusion_worlds(
     wall_f: wp.array(dtype=wp.vec2),
     cfg_i: wp.array2d(
         dtype=int
-    ),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw
+    ),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw, rest_steps, bond_steps
     cfg_f: wp.array2d(
         dtype=float
-    ),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt
+    ),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt, max piston force, force filter weight
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -231,10 +294,13 @@ def update_extrusion_worlds(
     wall_active: wp.array(dtype=int),
     world_capillary: wp.array(dtype=int),
     world_vdw: wp.array(dtype=int),
+    world_ext_on: wp.array(dtype=int),
     world_dt: wp.array(dtype=float),
     world_sample_slot: wp.array(dtype=int),
-    state_i: wp.array2d(dtype=int),  # phase, phase_step, samples, bottomed
-    state_f: wp.array2d(dtype=float),  # t_open, mass, unbalanced, coordination, material top
+    state_i: wp.array2d(dtype=int),  # phase, phase_step, samples, bottomed, pressure limited
+    state_f: wp.array2d(
+        dtype=float
+    ),  # t_push, mass, unbalanced, coordination, material top, barrel, needle, extruded (end of rest), piston force filtered
     series: wp.array3d(dtype=float),
 ):
     w = wp.tid()
@@ -252,7 +318,7 @@ def update_extrusion_worlds(
     g = world_gravity[w]
     pw = cfg_i[w, 7]
 
-    if phase < 2:
+    if phase < BOND:
         gen = genesis_phase(
             w,
             phase,
@@ -289,24 +355,35 @@ def update_extrusion_worlds(
             state_i[w, 0] = 1
             state_i[w, 1] = 0
         if phase == 1 and gen[0] > 0.0:
-            # syringe filled: Table 4 parameters on, outlet open, piston just above the material
-            top = float(-1e30)
-            mass = float(0.0)
-            nc = int(0)
-            na = int(0)
-            for k in range(count):
-                i = start + k
-                if particle_active[i] != 0:
-                    top = wp.max(top, particle_x[i][1] + particle_radius[i])
-                    mass += particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
-                    nc += particle_ncontact[i]
-                    na += 1
-            yp = top + cfg_f[w, 4]
+            # settled dry, so the cone and the needle are full: the ink's adhesion (and any
+            # other contact extension) comes on with the outlet still closed, and genesis's
+            # damping absorbs the jolt of the sudden pull before the outlet opens
+            world_ext_on[w] = 1
+            state_i[w, 0] = BOND
+            state_i[w, 1] = 0
+    elif phase == BOND:
+        if ps >= cfg_i[w, 13]:
+            # syringe filled: Table 4 parameters and cohesion on, outlet open, the piston held
+            # still just above the material for the rest
+            inv = world_inventory(
+                start,
+                count,
+                cfg_f[w, 5],
+                particle_active,
+                particle_x,
+                particle_radius,
+                particle_radius0,
+                particle_growth,
+                particle_ncontact,
+                rho,
+                th,
+                mm,
+            )
             restart_wall_at_height(
                 pw,
-                yp,
+                inv[0] + cfg_f[w, 4],
                 world_time[w],
-                wp.vec2(0.0, -cfg_f[w, 3]),
+                wp.vec2(0.0, 0.0),
                 wall_anchor0,
                 wall_anchor1,
                 wall_t0,
@@ -330,11 +407,45 @@ def update_extrusion_worlds(
                 world_capillary,
                 world_vdw,
             )
+            state_f[w, 1] = inv[4]
+            state_f[w, 3] = inv[5]
+            state_f[w, 4] = inv[0]
+            state_i[w, 0] = REST
+            state_i[w, 1] = 0
+    elif phase == REST:
+        if ps >= cfg_i[w, 12]:
+            # the rest is over: record what held, then the piston starts just above the material
+            inv = world_inventory(
+                start,
+                count,
+                cfg_f[w, 5],
+                particle_active,
+                particle_x,
+                particle_radius,
+                particle_radius0,
+                particle_growth,
+                particle_ncontact,
+                rho,
+                th,
+                mm,
+            )
+            state_f[w, 5] = inv[1]
+            state_f[w, 6] = inv[2]
+            state_f[w, 7] = inv[3]
+            restart_wall_at_height(
+                pw,
+                wp.max(inv[0], cfg_f[w, 6]) + cfg_f[w, 4],
+                world_time[w],
+                wp.vec2(0.0, -cfg_f[w, 3]),
+                wall_anchor0,
+                wall_anchor1,
+                wall_t0,
+                wall_v,
+                wall_p0,
+                wall_p1,
+            )
             state_f[w, 0] = float(world_time[w])
-            state_f[w, 1] = mass
-            state_f[w, 3] = float(nc) / float(wp.max(na, 1))
-            state_f[w, 4] = top
-            state_i[w, 0] = 2
+            state_i[w, 0] = EXTRUDE
             state_i[w, 1] = 0
     else:
         k = state_i[w, 2]
@@ -345,6 +456,13 @@ def update_extrusion_worlds(
             series[w, k, 2] = wall_f[pw][1]
             world_sample_slot[w] = k
             state_i[w, 2] = k + 1
+        # piston force low-passed over a sample interval: the limit is on the pushing load,
+        # not on the contact impacts of single grains
+        ff = state_f[w, 8] + cfg_f[w, 10] * (wall_f[pw][1] - state_f[w, 8])
+        state_f[w, 8] = ff
+        if ff > cfg_f[w, 9]:
+            state_i[w, 4] = 1  # the ink resists the largest piston force allowed: stop pushing
+            world_status[w] = 1
         if wp.min(wall_p0[pw][1], wall_p1[pw][1]) < cfg_f[w, 6] + 2.0 * cfg_f[w, 7]:
             state_i[w, 3] = 1  # the piston reached the nozzle: stop before it crushes the cone's material
             world_status[w] = 1
@@ -393,6 +511,64 @@ def accumulate_sample_masses(
     wp.atomic_add(series, w, k, col, m)
 
 
+def ink_metrics(p: dict, sy: Syringe, cfg_i, cfg_f, st_i, st_f, extruded_end: float) -> dict:
+    """Whether the ink held at rest and flowed under the piston, from one world's end state.
+
+    ``st_i``/``st_f``: the world's rows of the kernel state; ``extruded_end``: extruded mass
+    at the last sample [kg]. The flags are regime checks, not failures: a case whose ink
+    drains at rest or does not flow within ``max_piston_pressure`` says so in
+    ``ink_regime`` and ``ink_message`` instead of passing for an extrusion result.
+    """
+    mass0 = float(st_f[1])
+    rest_steps = int(cfg_i[12])
+    barrel, needle, out = (float(v) for v in st_f[5:8])
+    frac = out / mass0 if mass0 > 0 else float("nan")
+    limited = bool(st_i[4])
+    pushed_out = extruded_end - out  # extruded while the piston pushed [kg]
+    rested = rest_steps > 0
+    drains = rested and not frac < HOLD_LIMIT
+    blocked = limited and pushed_out < HOLD_LIMIT * mass0
+    if drains:
+        regime = "drains_at_rest"
+        msg = (
+            f"the ink drains at rest: {100 * frac:.3g} % left the needle in {rest_steps * cfg_f[8]:.3g} s with the piston still "
+            f"(limit {100 * HOLD_LIMIT:g} %); its cohesion is too weak for this needle: raise adhesion"
+        )
+    elif blocked:
+        regime = "blocked"
+        msg = (
+            f"the ink does not flow: the piston reached max_piston_pressure ({p['max_piston_pressure']:g} Pa) with "
+            f"{100 * pushed_out / mass0:.3g} % of the ink extruded; its cohesion is too strong for this needle: lower adhesion"
+        )
+    elif limited:
+        regime = "pressure_limited"
+        msg = (
+            f"the piston stopped at max_piston_pressure ({p['max_piston_pressure']:g} Pa) after extruding "
+            f"{100 * pushed_out / mass0:.3g} % of the ink: the steady window is cut short"
+        )
+    else:
+        regime = "extrudes" if rested else "extrudes_untested_at_rest"
+        msg = (
+            f"holds at rest ({100 * frac:.3g} % extruded with the piston still) and flows under the piston"
+            if rested
+            else "flows under the piston; rest_falls = 0, so holding at rest was not tested"
+        )
+    return {
+        "fall_time_s": sy.fall_time(p["gravity"]) if p["gravity"] > 0 else float("nan"),
+        "rest_time_s": rest_steps * float(cfg_f[8]),
+        "barrel_mass_at_rest_kg": barrel,
+        "needle_mass_at_rest_kg": needle,
+        "extruded_mass_at_rest_kg": out,
+        "extruded_fraction_at_rest": frac if rested else float("nan"),
+        "rest_mass_balance_error": abs(barrel + needle + out - mass0) / mass0 if mass0 > 0 else float("nan"),
+        "ink_holds_at_rest": (not drains) if rested else None,
+        "ink_blocked": blocked,
+        "piston_pressure_limited": limited,
+        "ink_regime": regime,
+        "ink_message": msg,
+    }
+
+
 class _World:
     """Host-side description of one extrusion world."""
 
@@ -421,6 +597,8 @@ def _build(case: Case) -> _World:
     min_settle = int(fall / dt_gen) if mat.gravity > 0 else check
     max_settle = max(5 * min_settle, 20000)
     extrude_steps = int(math.ceil(p["piston_travel"] / p["piston_speed"] / dt))
+    rest = p["rest_falls"] * sy.fall_time(mat.gravity) if mat.gravity > 0 else 0.0
+    rest_steps = int(math.ceil(rest / dt))
     every = max(1, int(round(p["sample_interval"] / dt)))
     samples = extrude_steps // every + 2
     walls = sy.walls()
@@ -438,6 +616,8 @@ def _build(case: Case) -> _World:
         extrude_steps,
         int(coh.capillary),
         int(coh.vdw),
+        rest_steps,
+        BOND_STEPS,
     ]
     cfg_f = [
         s0,
@@ -449,6 +629,8 @@ def _build(case: Case) -> _World:
         sy.y_barrel_bottom,
         rmax,
         dt,
+        p["max_piston_pressure"] * p["barrel_width"] * p["thickness"],
+        min(1.0, dt / p["sample_interval"]),
     ]
     spec = WorldSpec(
         mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh
@@ -463,7 +645,7 @@ def _build(case: Case) -> _World:
             min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_)))),
         ),
     )
-    spec.max_steps = grow + relax + max_settle + extrude_steps + 1000
+    spec.max_steps = grow + relax + max_settle + BOND_STEPS + rest_steps + extrude_steps + 1000
     return _World(spec, cfg_i, cfg_f, p, case, sy, field)
 
 
@@ -485,8 +667,9 @@ class ExtrusionBatch:
         self.samples = S = int(cfg_i[:, 6].max())
         self.cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
         self.cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
-        self.state_i = wp.zeros((W, 4), dtype=int, device=device)
-        self.state_f = wp.zeros((W, 5), dtype=float, device=device)
+        self.state_i = wp.zeros((W, 5), dtype=int, device=device)
+        self.state_f = wp.zeros((W, 9), dtype=float, device=device)
+        batch.world_ext_on.zero_()  # adhesion (and the other contact extensions) act once the syringe is primed
         self.series = wp.zeros((W, S, len(SERIES_COLUMNS)), dtype=float, device=device)
         self.sample_slot = wp.array(np.full(W, -1, np.int32), dtype=int, device=device)
         self.field_from = np.array(
@@ -540,6 +723,7 @@ class ExtrusionBatch:
                 b.wall_active,
                 b.world_capillary,
                 b.world_vdw,
+                b.world_ext_on,
                 b.world_dt,
                 self.sample_slot,
                 self.state_i,
@@ -644,6 +828,7 @@ class ExtrusionBatch:
             expected = p["density"] * p["thickness"] * phi * p["barrel_width"] * p["piston_speed"]
             total = cols["barrel_mass_kg"] + cols["needle_mass_kg"] + ext
             contact = float(np.mean(fp[first:] > 0.0)) if n_s > first else float("nan")
+            metrics.update(ink_metrics(p, sy, w.cfg_i, w.cfg_f, si[k], sf[k], float(ext[-1]) if n_s else 0.0))
             metrics.update(
                 {
                     "piston_contact_fraction": contact,
@@ -661,6 +846,9 @@ class ExtrusionBatch:
                     "mass_balance_error": float(np.abs(total - mass0).max() / mass0) if n_s else float("nan"),
                     "extrusion_rate_kg_per_s": rate,
                     "continuity_rate_kg_per_s": expected,
+                    # bulk ink volume through the needle: the mass rate at the fill's packing fraction
+                    "flow_rate_m3_per_s": rate / (p["density"] * phi) if phi > 0 else float("nan"),
+                    "piston_flow_rate_m3_per_s": p["barrel_width"] * p["thickness"] * p["piston_speed"],
                     "packing_fraction": phi,
                     "coordination": float(sf[k, 3]),
                     "settle_unbalanced_ratio": float(sf[k, 2]),
