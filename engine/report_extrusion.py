@@ -51,6 +51,12 @@ OTHER_METRICS = (
     "extruded_mass_kg",
     "lost_mass_kg",
     "packing_fraction",
+    "extruded_fraction_at_rest",
+    "ink_holds_at_rest",
+    "ink_blocked",
+    "piston_pressure_limited",
+    "piston_pressure_mean_Pa",
+    "mass_balance_error",
 )
 
 
@@ -73,7 +79,7 @@ def group_results(results, swept: list[str]) -> list[dict]:
     for g in groups.values():
         stats = {}
         for m in FORCE_METRICS + MU_METRICS + OTHER_METRICS:
-            v = np.array([float(x.metrics.get(m, np.nan)) for x in g["results"]], dtype=float)  # booleans count as 0/1
+            v = np.array([_number(x.metrics.get(m)) for x in g["results"]], dtype=float)  # booleans count as 0/1
             v = v[np.isfinite(v)]
             stats[m] = (
                 float(v.mean()) if len(v) else math.nan,
@@ -83,6 +89,11 @@ def group_results(results, swept: list[str]) -> list[dict]:
         g["stats"] = stats
         g["label"] = _case_label(g["params"], swept)
     return list(groups.values())
+
+
+def _number(v) -> float:
+    """A metric as a float: booleans as 0/1, a missing or not-applicable (None) one as NaN."""
+    return math.nan if v is None else float(v)
 
 
 def _case_label(p, swept):
@@ -266,6 +277,8 @@ def _model_text(groups) -> str:
 
     def cohesion(p):
         on = [n for n in ("capillary", "vdw") if p.get(n)]
+        if p.get("adhesion"):
+            on.append(f"adhesion {p['adhesion']:g} Pa")
         return " + ".join(on) if on else "none"
 
     radius = _values(groups, "radius", lambda r: f"{r * 1e6:.3g}")
@@ -323,6 +336,35 @@ def write_seed_comparison(groups, out: Path) -> Path:
         drained = s["gravity_drained"]
         n_drained = f"{drained[0] * drained[2]:.0f} of {drained[2]}" if drained[2] else "–"
         md.append(f"| {g['label']} | {_fmt(*s['piston_contact_fraction'][:2], digits=2)} | {ratio:.3g} | {n_drained} |")
+    md += [
+        "",
+        "## The ink: holds at rest, flows under the piston",
+        "",
+        "Extruded fraction with the outlet open and the piston still for `rest_falls` fall times of the",
+        "syringe height (holds: below 1 %), the steady piston pressure, and the cases whose ink drained",
+        "at rest or did not flow within `max_piston_pressure` (their forces are not extrusion forces).",
+        "",
+        "| case | extruded at rest (%) | piston pressure (Pa) | seeds holding at rest | seeds blocked | worst mass balance error |",
+        "|---|---|---|---|---|---|",
+    ]
+    for g in groups:
+        s = g["stats"]
+        hold, blocked = s["ink_holds_at_rest"], s["ink_blocked"]
+        frac = s["extruded_fraction_at_rest"]
+        worst = max((float(r.metrics.get("mass_balance_error", math.nan)) for r in g["results"]), default=math.nan)
+        md.append(
+            f"| {g['label']} | {_fmt(100 * frac[0], 100 * frac[1], digits=2)} | {_fmt(*s['piston_pressure_mean_Pa'][:2])} | "
+            + (f"{hold[0] * hold[2]:.0f} of {hold[2]}" if hold[2] else "–")
+            + f" | {blocked[0] * blocked[2]:.0f} of {blocked[2]} | {worst:.2g} |"
+        )
+    notes = [
+        f"- {r.id} ({g['label']}, seed {r.seed}): {r.metrics['ink_message']}"
+        for g in groups
+        for r in g["results"]
+        if r.metrics.get("ink_regime") not in (None, "extrudes")
+    ]
+    if notes:
+        md += ["", "Cases not extruding normally:", ""] + notes
     # orderings: does entry > center, exit hold per case (the seed's main qualitative claim)?
     seed_top = sum(v[0] > max(v[1], v[2]) for v in SEED_TABLE.values())
     md += ["", "## Qualitative checks", ""]
@@ -489,9 +531,9 @@ def _time_plot(groups, out, plt):
         col = cmap(k / max(1, len(groups) - 1))
         a1.plot(t, np.array(s["piston_force_N"], float) * 1e3, color=col, lw=0.8, label=g["label"])
         a2.plot(t, np.array(s["extruded_mass_kg"], float) * 1e6, color=col, lw=1.0)
-    a1.set_xlabel("time since opening [s]")
+    a1.set_xlabel("time since the piston started [s]")
     a1.set_ylabel("piston force [mN] (first seed)")
-    a2.set_xlabel("time since opening [s]")
+    a2.set_xlabel("time since the piston started [s]")
     a2.set_ylabel("extruded mass [mg] (disc thickness t)")
     for a in (a1, a2):
         a.grid(alpha=0.3)
