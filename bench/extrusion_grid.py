@@ -122,6 +122,8 @@ def run_cases(sc, cases, device: str) -> dict:
                 "steps": steps,
                 "particle_steps": steps * int(n),
                 "gravity_drained": m.get("gravity_drained"),
+                "ink_regime": m.get("ink_regime"),
+                "extruded_fraction_at_rest": m.get("extruded_fraction_at_rest"),
                 "piston_bottomed": m.get("piston_bottomed"),
                 "piston_contact_fraction": m.get("piston_contact_fraction"),
                 "mass_balance_error": m.get("mass_balance_error"),
@@ -237,7 +239,10 @@ def main(argv=None) -> int:
     )
     print(f"  {'id':>4} {'d [µm]':>6} {'L [mm]':>6} {'seed':>4} {'status':>6} {'particles':>9} {'steps':>8}  notes")
     for r in g["per_case"]:
-        note = r["error"] or ", ".join(k for k in ("gravity_drained", "piston_bottomed") if r[k])
+        flags = [k for k in ("gravity_drained", "piston_bottomed") if r[k]]
+        if r["ink_regime"] not in (None, "extrudes"):
+            flags.append(r["ink_regime"])
+        note = r["error"] or ", ".join(flags)
         print(
             f"  {r['id']:>4} {r['nozzle_diameter_m'] * 1e6:6.0f} {r['needle_length_m'] * 1e3:6.2f} {r['seed']:4d} {r['status']:>6} {r['particles']:9d} {r['steps']:8d}  {note}"
         )

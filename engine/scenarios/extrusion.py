@@ -17,12 +17,40 @@ piston's travel), the force-chain component ratio μ_c per region (seed eq 5.1),
 piston force, the masses in barrel, needle, flight, deposit and lost versus time, and
 a time-averaged binned contact-force field for contour plots.
 
-Flow regime: without cohesion the Table 4 material (μ = 0.001) drains through the
-needle under gravity like an hourglass. At the seed's 1 mm/s the piston sweeps
-ρ·t·φ·B·v ≈ 0.9 g/s (per metre of thickness) while a 200 µm needle drains ~1.4-3 g/s, so
-the piston loses the material and its force stays zero: ``piston_contact_fraction`` and
-``gravity_drained`` say so per world. Contact forces (particle-particle only; wall
-contacts are left out of the region means) are then those of a gravity flow.
+The ink. Without cohesion the Table 4 material (μ = 0.001) drains through the needle
+under gravity like an hourglass (at the seed's 1 mm/s the piston sweeps ρ·t·φ·B·v ≈ 0.9 g/s
+per metre of thickness while a 200 µm needle drains ~1.4-3 g/s): ``gravity_drained``. A
+bioink is a yield-stress material that stays in the syringe until it is pushed, so the
+default ink is cohesive: contact adhesion ``adhesion`` σ_a = 100 Pa (touching grains pull
+with σ_a·2R_r·t, model extension of engine/contact.py). Why adhesion and not the other
+cohesion laws, with these discs of PFC2D's unit thickness t = 1 m: the pull over a grain's
+weight (the granular Bond number) is
+
+- adhesion: Bo = σ_a r t/(ρ π r² t g) = σ_a/(ρ π r g): 285 at r = 10 µm, 142 at 20 µm,
+  independent of the thickness, as a continuum yield stress is;
+- van der Waals (``vdw_law=cutoff``, A = 1e-19 J, z0 = 0.5 nm): A r/(12 z0²)/(ρ π r² t g)
+  = 0.09 at r = 10 µm: a 1 m thick disc outweighs its pull (docs/van-der-waals.md);
+- capillary bridges: ~2πγR_eq/(ρ π r² t g) ≈ 0.6 at 10 µm.
+
+Measured on the CPU syringe of tests/engine/test_extrusion_ink.py (one fall time at rest):
+dry 16 %, ``vdw_law=cutoff`` 28 %, ``capillary`` (ω_c = 0.05) 24 % of the ink extruded,
+adhesion 30-100 Pa 0 %; docs/extrusion.md has the numbers. The ink needs σ_a above
+about 2ρφgL (the tension that holds a needle's plug of length L, ~20 Pa at L = 1 mm) and
+below ~0.1 E_c (300 Pa fails on overlap at the default modulus: the pull alone presses
+grains σ_a/E_c of a radius into each other).
+
+Protocol around it: the syringe is filled dry (so the cone and the needle fill), then the
+adhesion comes on with the outlet still closed for ``BOND_STEPS`` genesis steps (switched
+on at the opening, its sudden pull shakes a few grains out of the tip); the outlet opens
+with the piston held still just above the material for ``rest_falls`` fall times
+sqrt(2H/g) of the syringe height: ``extruded_fraction_at_rest`` (holds: below 1 %,
+``HOLD_LIMIT``); then the piston pushes at ``piston_speed``. The piston force, low-passed
+over a sample interval, may not exceed ``max_piston_pressure`` × B × t: the piston stops
+there. ``ink_regime`` and ``ink_message`` say per world whether the ink held and flowed
+(``extrudes``), drained at rest (``drains_at_rest``: cohesion too weak), did not flow
+within the pressure limit (``blocked``: too strong) or was cut short by it
+(``pressure_limited``). Contact forces (particle-particle only; wall contacts are left
+out of the region means) include the adhesion's pull.
 
 Defaults the seed does not give (particles of r = 10 µm, d = 20 µm):
 

@@ -9,7 +9,7 @@ from engine import scenarios
 from engine.geometry import REGIONS
 from engine.params import ParamError
 from engine.scenarios import Case
-from engine.scenarios.extrusion import EXTRUDE, PISTON_GAP, ExtrusionBatch, _build, syringe_from
+from engine.scenarios.extrusion import PISTON_GAP, REST, ExtrusionBatch, _build, syringe_from
 
 SC = scenarios.get("extrusion")
 # a CPU-sized syringe: ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke
@@ -42,7 +42,7 @@ def tiny_run():
         sim.steps(250)
         phase = int(eb.state_i.numpy()[0, 0])
         snap = (b.particle_x.numpy().copy(), b.particle_active.numpy().copy())
-        snaps["extrude" if phase == EXTRUDE else "genesis"].append(snap)
+        snaps["extrude" if phase >= REST else "genesis"].append(snap)  # the outlet is open from the rest on
         if b.world_status.numpy()[0] != 0:
             break
     out = eb.collect(0.0)[0]
@@ -186,12 +186,13 @@ def test_a_failed_case_fails_alone():
 
 @pytest.mark.slow
 def test_seed_protocol_without_cohesion_drains_by_gravity():
-    # the seed's syringe at its 1 mm/s with Table 4 contacts and no cohesion: the piston
+    # the seed's syringe at its 1 mm/s with Table 4 contacts and no cohesion (adhesion 0,
+    # not the scenario's cohesive ink): the piston
     # sweeps ρ·t·φ·B·v ≈ 1140·1·0.75·1e-3·1e-3 ≈ 0.9 g/s while a 200 µm needle drains a
     # frictionless fill under gravity faster (2D Beverloo, W ∝ ρ_b sqrt(g) (d - k·2r)^1.5
     # ≈ 1-3 g/s), so the piston loses the material: a regime flag, not a failure.
     # ~2400 discs × ~3e5 steps: minutes on one CPU core.
-    r = SC.run([Case("seed", SC.validate({}), 0)])[0]
+    r = SC.run([Case("seed", SC.validate({"adhesion": 0.0}), 0)])[0]
     assert r.status == "done", r.error
     m = r.metrics
     assert m["gravity_drained"] and m["piston_contact_fraction"] < 0.5

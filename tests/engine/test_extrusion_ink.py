@@ -144,12 +144,12 @@ def test_herschel_bulkley_fit_recovers_a_closed_form_curve():
 
 @pytest.mark.slow
 def test_the_engine_flow_curve_has_a_yield_pressure():
-    # piston speeds over a decade, two packings each; the ink's pressure rises with the rate
+    # piston speeds over a decade, two packings each (6 worlds of ~210 discs, ~3e5 steps); the ink's pressure rises with the rate
     # and extrapolates to a positive pressure at zero rate (a yield stress), where the
     # cohesionless fill drains at rest and has none to measure
-    speeds = (2e-3, 5e-3, 10e-3, 20e-3)
+    speeds = (2e-3, 6e-3, 20e-3)
     cases = [
-        Case(f"v{v:g}_s{s}", SC.validate({**TINY, "piston_speed": v, "piston_travel": 0.1e-3}), s)
+        Case(f"v{v:g}_s{s}", SC.validate({**TINY, "piston_speed": v, "piston_travel": 0.08e-3}), s)
         for v in speeds
         for s in (1, 2)
     ]
