@@ -389,10 +389,14 @@ def update_extrusion_worlds(
             world_ext_on[w] = 1
             state_i[w, 0] = BOND
             state_i[w, 1] = 0
-    elif phase == BOND:
-        if ps >= cfg_i[w, 13]:
-            # syringe filled: Table 4 parameters and cohesion on, outlet open, the piston held
-            # still just above the material for the rest
+    elif phase == BOND or phase == REST:
+        # the end of the bond (the outlet opens) or of the rest (the piston starts): both take
+        # one inventory of the world and put the piston just above the material
+        opening = phase == BOND
+        last = cfg_i[w, 12]
+        if opening:
+            last = cfg_i[w, 13]
+        if ps >= last:
             inv = world_inventory(
                 start,
                 count,
@@ -407,11 +411,45 @@ def update_extrusion_worlds(
                 th,
                 mm,
             )
+            y_piston = inv[0]
+            v_piston = float(0.0)
+            if opening:
+                # syringe filled: Table 4 parameters and cohesion on, outlet open, the piston
+                # held still for the rest
+                wall_active[cfg_i[w, 8]] = 0
+                start_test_law(
+                    w,
+                    cfg_f[w, 8],
+                    cfg_i[w, 10],
+                    cfg_i[w, 11],
+                    world_mu,
+                    world_mu_wall,
+                    world_alpha,
+                    world_dt,
+                    world_mu_now,
+                    world_mu_wall_now,
+                    world_alpha_now,
+                    world_capillary,
+                    world_vdw,
+                )
+                state_f[w, 1] = inv[4]
+                state_f[w, 3] = inv[5]
+                state_f[w, 4] = inv[0]
+                state_i[w, 0] = REST
+            else:
+                # the rest is over: record what held, then push (from no lower than the cone)
+                state_f[w, 5] = inv[1]
+                state_f[w, 6] = inv[2]
+                state_f[w, 7] = inv[3]
+                y_piston = wp.max(inv[0], cfg_f[w, 6])
+                v_piston = -cfg_f[w, 3]
+                state_f[w, 0] = float(world_time[w])
+                state_i[w, 0] = EXTRUDE
             restart_wall_at_height(
                 pw,
-                inv[0] + cfg_f[w, 4],
+                y_piston + cfg_f[w, 4],
                 world_time[w],
-                wp.vec2(0.0, 0.0),
+                wp.vec2(0.0, v_piston),
                 wall_anchor0,
                 wall_anchor1,
                 wall_t0,
@@ -419,61 +457,6 @@ def update_extrusion_worlds(
                 wall_p0,
                 wall_p1,
             )
-            wall_active[cfg_i[w, 8]] = 0
-            start_test_law(
-                w,
-                cfg_f[w, 8],
-                cfg_i[w, 10],
-                cfg_i[w, 11],
-                world_mu,
-                world_mu_wall,
-                world_alpha,
-                world_dt,
-                world_mu_now,
-                world_mu_wall_now,
-                world_alpha_now,
-                world_capillary,
-                world_vdw,
-            )
-            state_f[w, 1] = inv[4]
-            state_f[w, 3] = inv[5]
-            state_f[w, 4] = inv[0]
-            state_i[w, 0] = REST
-            state_i[w, 1] = 0
-    elif phase == REST:
-        if ps >= cfg_i[w, 12]:
-            # the rest is over: record what held, then the piston starts just above the material
-            inv = world_inventory(
-                start,
-                count,
-                cfg_f[w, 5],
-                particle_active,
-                particle_x,
-                particle_radius,
-                particle_radius0,
-                particle_growth,
-                particle_ncontact,
-                rho,
-                th,
-                mm,
-            )
-            state_f[w, 5] = inv[1]
-            state_f[w, 6] = inv[2]
-            state_f[w, 7] = inv[3]
-            restart_wall_at_height(
-                pw,
-                wp.max(inv[0], cfg_f[w, 6]) + cfg_f[w, 4],
-                world_time[w],
-                wp.vec2(0.0, -cfg_f[w, 3]),
-                wall_anchor0,
-                wall_anchor1,
-                wall_t0,
-                wall_v,
-                wall_p0,
-                wall_p1,
-            )
-            state_f[w, 0] = float(world_time[w])
-            state_i[w, 0] = EXTRUDE
             state_i[w, 1] = 0
     else:
         k = state_i[w, 2]

@@ -4,6 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
+# a CPU-sized extrusion syringe: ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke
+TINY_SYRINGE = dict(
+    barrel_width=0.3e-3,
+    nozzle_diameter=0.1e-3,
+    needle_length=0.1e-3,
+    fill_height=0.3e-3,
+    standoff=0.1e-3,
+    substrate_width=0.6e-3,
+    piston_speed=5e-3,
+    piston_travel=0.15e-3,
+    sample_interval=2e-4,
+    steady_fraction=0.4,
+)
+
 
 def run_free(specs, n_steps: int, every: int, device: str = "cpu"):
     """Advance worlds with no scenario logic; sample positions, velocities and spins.

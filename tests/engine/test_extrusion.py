@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from dem_helpers import TINY_SYRINGE
 
 from engine import scenarios
 from engine.geometry import REGIONS
@@ -12,19 +13,7 @@ from engine.scenarios import Case
 from engine.scenarios.extrusion import PISTON_GAP, REST, ExtrusionBatch, _build, syringe_from
 
 SC = scenarios.get("extrusion")
-# a CPU-sized syringe: ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke
-TINY = dict(
-    barrel_width=0.3e-3,
-    nozzle_diameter=0.1e-3,
-    needle_length=0.1e-3,
-    fill_height=0.3e-3,
-    standoff=0.1e-3,
-    substrate_width=0.6e-3,
-    piston_speed=5e-3,
-    piston_travel=0.15e-3,
-    sample_interval=2e-4,
-    steady_fraction=0.4,
-)
+TINY = TINY_SYRINGE  # ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke
 
 
 def tiny_case(cid="tiny", seed=1, **over):
