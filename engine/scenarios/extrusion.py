@@ -781,7 +781,7 @@ class ExtrusionBatch:
             frac = np.where(
                 status != 0,
                 1.0,
-                np.where(st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.1 * st[:, 0]),
+                np.where(st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.2 * st[:, 0] / EXTRUDE),
             )
             progress(float(frac.mean()), f"extrusion: {int(np.count_nonzero(status))}/{W} worlds finished")
 
