@@ -234,10 +234,35 @@ inventory6 = wp.types.vector(length=6, dtype=float)
 
 
 @wp.func
+def syringe_part(x: float, y: float, r_needle: float, y_needle_top: float, r_barrel: float, y_barrel_bottom: float):
+    """Where a centre lies: 2 inside the cone or barrel, 1 inside the needle's bore, 0 outside (extruded).
+
+    Inside means within the wall line, |x| <= the syringe's half-width at y (Syringe.half_width):
+    a cohesive deposit piles up beside the needle's tip, above y = 0 but outside the bore.
+    """
+    part = int(0)
+    if y >= 0.0:
+        hw = r_needle
+        if y > y_needle_top:
+            hw = wp.min(
+                r_barrel,
+                r_needle + (y - y_needle_top) * (r_barrel - r_needle) / wp.max(y_barrel_bottom - y_needle_top, 1e-30),
+            )
+        if wp.abs(x) <= hw:
+            part = 1
+            if y > y_needle_top:
+                part = 2
+    return part
+
+
+@wp.func
 def world_inventory(
     start: int,
     count: int,
+    r_needle: float,
     y_needle_top: float,
+    r_barrel: float,
+    y_barrel_bottom: float,
     particle_active: wp.array(dtype=int),
     particle_x: wp.array(dtype=wp.vec2),
     particle_radius: wp.array(dtype=float),
@@ -250,7 +275,7 @@ def world_inventory(
 ):
     """(material top [m], barrel mass, needle mass, extruded mass, active mass [kg], mean coordination [-]).
 
-    Extruded: every particle below the needle exit or removed from the domain. A serial
+    Extruded: every particle out of the syringe (syringe_part) or removed from the domain. A serial
     pass in the world's thread, run twice per world (outlet opening, end of the rest).
     """
     top = float(-1e30)
@@ -263,15 +288,16 @@ def world_inventory(
     for k in range(count):
         i = start + k
         m = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
-        y = particle_x[i][1]
+        xi = particle_x[i]
         if particle_active[i] != 0:
-            top = wp.max(top, y + particle_radius[i])
+            top = wp.max(top, xi[1] + particle_radius[i])
             active += m
             nc += particle_ncontact[i]
             na += 1
-            if y > y_needle_top:
+            part = syringe_part(xi[0], xi[1], r_needle, y_needle_top, r_barrel, y_barrel_bottom)
+            if part == 2:
                 barrel += m
-            elif y >= 0.0:
+            elif part == 1:
                 needle += m
             else:
                 out += m
@@ -305,7 +331,7 @@ def update_extrusion_worlds(
     ),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw, rest_steps, bond_steps
     cfg_f: wp.array2d(
         dtype=float
-    ),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt, max piston force, force filter weight
+    ),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt, max piston force, force filter weight, needle and barrel half-widths
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -400,7 +426,10 @@ def update_extrusion_worlds(
             inv = world_inventory(
                 start,
                 count,
+                cfg_f[w, 11],
                 cfg_f[w, 5],
+                cfg_f[w, 12],
+                cfg_f[w, 6],
                 particle_active,
                 particle_x,
                 particle_radius,
@@ -508,12 +537,13 @@ def accumulate_sample_masses(
     m = particle_mass(
         particle_radius0[i] * particle_growth[i], world_density[w], world_thickness[w], world_mass_model[w]
     )
-    y = particle_x[i][1]
+    xi = particle_x[i]
     col = 7  # lost: left the domain
     if particle_active[i] != 0:
-        if y > cfg_f[w, 5]:
+        part = syringe_part(xi[0], xi[1], cfg_f[w, 11], cfg_f[w, 5], cfg_f[w, 12], cfg_f[w, 6])
+        if part == 2:
             col = 3  # barrel
-        elif y >= 0.0:
+        elif part == 1:
             col = 4  # needle
         elif particle_ncontact[i] == 0:
             col = 5  # in flight
@@ -642,6 +672,8 @@ def _build(case: Case) -> _World:
         dt,
         p["max_piston_pressure"] * p["barrel_width"] * p["thickness"],
         min(1.0, dt / p["sample_interval"]),
+        0.5 * p["nozzle_diameter"],
+        0.5 * p["barrel_width"],
     ]
     spec = WorldSpec(
         mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh
@@ -781,7 +813,9 @@ class ExtrusionBatch:
             frac = np.where(
                 status != 0,
                 1.0,
-                np.where(st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.2 * st[:, 0] / EXTRUDE),
+                np.where(
+                    st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.2 * st[:, 0] / EXTRUDE
+                ),
             )
             progress(float(frac.mean()), f"extrusion: {int(np.count_nonzero(status))}/{W} worlds finished")
 
