@@ -8,8 +8,9 @@ speeds, each with several packing seeds, as ONE batch: the same cases as
 For each case: the steady-window mean piston pressure P [Pa] (``piston_pressure_mean_Pa``),
 the flow rate the piston imposes Q = B t v [m³/s] and the measured one (extruded mass
 rate over ρ φ: their ratio is the continuity check), the extruded fraction at rest and
-the ink regime. The fit is P = P_y + K Q^n on every case whose ink held at rest and
-flowed (engine/rheology.py), with covariance intervals and a bootstrap over the seeds.
+the ink regime. The fit is P = P_y + K Q^n on every case whose push ran its course (not
+blocked or cut short by max_piston_pressure; engine/rheology.py), with covariance
+intervals and a bootstrap over the seeds.
 
     python bench/extrusion_flow_curve.py --set radius=20e-6 --speeds 2,4,8,16,32 --seeds 3
 
@@ -82,7 +83,9 @@ def main(argv=None) -> int:
         else:
             row["error"] = r.error
         rows.append(row)
-    good = [x for x in rows if x["status"] == "done" and x["ink_regime"] == "extrudes"]
+    # every push that ran its course is a point of the curve; an ink that lost a few grains
+    # at rest (drains_at_rest, flagged in its row) still flowed under the piston
+    good = [x for x in rows if x["status"] == "done" and x["ink_regime"] in ("extrudes", "drains_at_rest")]
     q = np.array([x["piston_flow_rate_m3_per_s"] for x in good], float)
     p = np.array([x["piston_pressure_mean_Pa"] for x in good], float)
     out = {
