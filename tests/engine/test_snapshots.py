@@ -6,6 +6,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from dem_helpers import TINY_SYRINGE
 
 from engine import scenarios, snapshots
 from engine.scenarios import Case
@@ -90,18 +91,7 @@ def test_extrusion_snapshots_leave_results_unchanged(tmp_path):
     # the capture is generic: any world's particles are in the batch state; extrusion's
     # sample points are its force samples (a CPU-sized syringe, as in test_extrusion.py)
     ex = scenarios.get("extrusion")
-    tiny = dict(
-        barrel_width=0.3e-3,
-        nozzle_diameter=0.1e-3,
-        needle_length=0.1e-3,
-        fill_height=0.3e-3,
-        standoff=0.1e-3,
-        substrate_width=0.6e-3,
-        piston_speed=5e-3,
-        piston_travel=0.15e-3,
-        sample_interval=2e-4,
-        steady_fraction=0.4,
-    )
+    tiny = dict(TINY_SYRINGE)
     c = Case("x", ex.validate(tiny), 1)
     plain = ex.run([c])[0]
     with snapshots.recording(snapshots.SnapshotRequest(every=10, folder=tmp_path)):
