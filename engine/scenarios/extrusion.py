@@ -32,12 +32,13 @@ weight (the granular Bond number) is
   = 0.09 at r = 10 µm: a 1 m thick disc outweighs its pull (docs/van-der-waals.md);
 - capillary bridges: ~2πγR_eq/(ρ π r² t g) ≈ 0.6 at 10 µm.
 
-Measured on the CPU syringe of tests/engine/test_extrusion_ink.py (one fall time at rest):
-dry 16 %, ``vdw_law=cutoff`` 28 %, ``capillary`` (ω_c = 0.05) 24 % of the ink extruded,
-adhesion 30-100 Pa 0 %; docs/extrusion.md has the numbers. The ink needs σ_a above
-about 2ρφgL (the tension that holds a needle's plug of length L, ~20 Pa at L = 1 mm) and
-below ~0.1 E_c (300 Pa fails on overlap at the default modulus: the pull alone presses
-grains σ_a/E_c of a radius into each other).
+Measured on the CPU syringe of tests/engine/test_extrusion_ink.py (one fall time at rest,
+seed 1): dry 16 %, ``vdw_law=cutoff`` 15 %, ``capillary`` (ω_c = 0.05) 14 %, adhesion
+10 Pa 11 %, 30-100 Pa 0 % of the ink extruded; docs/extrusion.md has the numbers. The hold
+is not the same in every packing (other seeds lose 1-2 %), and in long needles it fails:
+in the CPU grid (r = 20 µm) 6 of the 8 worlds with 1 mm needles lost 3-17 % at rest, a
+plug whose weight grows with d·L. Stronger adhesion does not simply help: above ~0.04 E_c
+(150 Pa) the pull itself shakes the packing and at 300 Pa the run fails on overlap.
 
 Protocol around it: the syringe is filled dry (so the cone and the needle fill), then the
 adhesion comes on with the outlet still closed for ``BOND_STEPS`` genesis steps (switched
