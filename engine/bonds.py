@@ -30,7 +30,6 @@ does not depend on what else shares the batch (engine/kernels_bonds.py).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,7 +37,7 @@ import numpy as np
 
 from .params import Param, ParamError
 
-__all__ = ["Bonds", "BondArrays", "bond_params", "bonds_from", "bonded_timestep", "bond_area", "BOND_SLOTS"]
+__all__ = ["Bonds", "BondArrays", "bond_params", "bonds_from", "bond_area", "BOND_SLOTS"]
 
 BOND_SLOTS = 10  # bonds a grain may hold: a disc among smaller ones (radius spread 0.2) touches at most ~9
 
@@ -152,42 +151,6 @@ def bonds_from(values: dict[str, Any]) -> Bonds | None:
     )
     b.check()
     return b
-
-
-def bonded_timestep(mat, bonds: Bonds, r_min: float, r_max: float) -> float:
-    """Stability limit [s] with the bonds in parallel with the contacts.
-
-    A bond adds its stiffness to its contact's: normal k_n + k̄_n A, shear k_s + k̄_s A, where
-    k̄_n A = Ē 2λ̄ min(R_a,R_b) t/(R_a+R_b) is largest, Ē λ̄ t, for equal grains. Each mode is the
-    contact's (model.critical_timestep) with that stiffness added, its damping ratio scaled by
-    sqrt(k/(k + k̄A)) (the dashpot stays the contact's). A third, the bending spring k̄_n I on
-    the relative spin of two discs, ω² = k̄_n I (1/I_a + 1/I_b), is largest for the smallest
-    equal pair: 4Ē λ̄³ t/(3 m_min) (disc, I = m r²/2). The result is at most the contact's limit.
-    """
-    from .model import _damped_limit, critical_timestep, peak_normal_stiffness, smallest_mass_and_spin
-
-    kn0 = peak_normal_stiffness(mat, r_min, r_max)
-    kn = kn0 * mat.stiffness_peak_factor
-    ks = kn0 / mat.stiffness_ratio  # as critical_timestep's shear mode
-    kbn = bonds.modulus * bonds.radius_factor * mat.thickness
-    kbs = kbn / bonds.stiffness_ratio
-    m_min, spin = smallest_mass_and_spin(mat, r_min)
-    limits = [
-        critical_timestep(mat, r_min, r_max),
-        _damped_limit(math.sqrt((kn + kbn) * 2.0 / m_min), mat.beta_n * math.sqrt(kn / (kn + kbn))),
-        _damped_limit(
-            math.sqrt((ks + kbs) * (1.0 + spin) * 2.0 / m_min),
-            mat.beta_s * math.sqrt(1.0 + spin) * math.sqrt(ks / (ks + kbs)),
-        ),
-    ]
-    if mat.rotation:
-        # k̄_n I = Ē/(2r) (2/3)(λ̄r)³ t on 2/I_min = 2 spin/(m r²): ω² = (2/3) Ē λ̄³ t spin/m_min
-        limits.append(
-            _damped_limit(
-                math.sqrt(2.0 / 3.0 * bonds.modulus * bonds.radius_factor**3 * mat.thickness * spin / m_min), 0.0
-            )
-        )
-    return min(limits)
 
 
 class BondArrays:

@@ -24,9 +24,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 OURS = ("engine", "api", "db")
-# engine/report_extrusion.py and engine/scenarios/extrusion.py import each other: being
-# untangled elsewhere; the only cycle allowed until then
-ALLOWED_CYCLES = [{"engine.report_extrusion", "engine.scenarios.extrusion"}]
+ALLOWED_CYCLES: list[set[str]] = []  # none: a cycle is a module pair that cannot be changed alone
 
 
 @pytest.fixture(scope="module")

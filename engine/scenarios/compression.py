@@ -15,7 +15,7 @@ import warp as wp
 
 from .. import kernels_contact as kc
 from .. import snapshots
-from ..bonds import bond_params, bonded_timestep, bonds_from
+from ..bonds import bond_params, bonds_from
 from ..genesis import (
     check_fill,
     implied_particles,
@@ -27,7 +27,7 @@ from ..genesis import (
 )
 from ..kernels_genesis import genesis_phase, start_test_law, unbalanced_force_ratio
 from ..kernels_sampling import track_largest_overlap
-from ..model import WorldSpec
+from ..model import WorldSpec, bonded_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
 from .base import Case, Scenario, require

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from engine.bonds import Bonds, bond_area, bonded_timestep
-from engine.model import Batch, WorldSpec, critical_timestep
+from engine.bonds import Bonds, bond_area
+from engine.model import Batch, WorldSpec, bonded_timestep, critical_timestep
 from engine.params import Material
 from engine.solver import Simulator
 
