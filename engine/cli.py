@@ -15,6 +15,7 @@ from pathlib import Path
 
 import click
 
+from .diagnosis.commands import preset_option, synthesize_cmd
 from .jsonsafe import plain
 from .params import ParamError
 
@@ -475,28 +476,27 @@ def _dry_run(sc, cases, swept, device, jobs, size) -> None:
     metavar="TEST_ID",
     help="hold this test out of the fit (repeatable; default: the middle-rate test of three or more)",
 )
-@click.option(
-    "--seeds", default=2, show_default=True, type=click.IntRange(1, 64), help="packings averaged per simulated curve"
-)
+@click.option("--seeds", default=None, type=click.IntRange(1, 64), help="packings averaged per simulated curve [2]")
 @click.option(
     "--samples",
-    default=12,
-    show_default=True,
+    default=None,
     type=click.IntRange(2, 4096),
-    help="parameter samples per model and iteration",
+    help="filter: parameter samples per model and iteration [12]",
 )
 @click.option(
-    "--iterations",
-    default=3,
-    show_default=True,
-    type=click.IntRange(1, 50),
-    help="calibration iterations (one engine batch each)",
+    "--iterations", default=None, type=click.IntRange(1, 50), help="filter: calibration iterations, one batch each [3]"
+)
+@click.option(
+    "--strategy", default=None, type=click.Choice(["filter", "staged"]), help="search (docs/diagnosis.md) [filter]"
 )
 @click.option("--first-seed", default=0, show_default=True, type=int, help="first packing seed of the analysis")
 @click.option(
     "--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batches run"
 )
-@jobs_option
+@click.option(
+    "--jobs", default=None, type=click.IntRange(1, 1024), help="CPU processes per batch (default: the machine's cores)"
+)
+@preset_option
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="report folder")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 def diagnose_cmd(
@@ -509,20 +509,24 @@ def diagnose_cmd(
     seeds,
     samples,
     iterations,
+    strategy,
     first_seed,
     device,
     jobs,
+    preset,
     out,
     quiet,
 ):
     """Calibrate against MEASURED curves (CSV/JSON, units in the header), name what the model misses and why.
 
-    Writes OUT/diagnosis.json, OUT/report.md (with plots) and OUT/curves.csv.
+    Writes OUT/diagnosis.json, OUT/report.md (with plots) and OUT/curves.csv; OUT/partial.json
+    while it runs.
     """
-    from .diagnosis import DiagnosisOptions, run_diagnosis, write_report
-    from .diagnosis.analysis import EngineSimulator
+    from .diagnosis import write_report
+    from .diagnosis.commands import default_jobs, diagnose_options, run_diagnose, summary_line
     from .diagnosis.measured import MeasuredDataError, load_measured
 
+    jobs = jobs or (default_jobs() if device == "cpu" else 1)
     _check_device(device)
     _check_jobs(device, jobs)
 
@@ -542,50 +546,15 @@ def diagnose_cmd(
         cal[n] = (lo, hi)
     try:
         fixed = dict(_split_assign(s, "--set") for s in sets)  # checked and coerced by the options
-        opts = DiagnosisOptions(
-            scenario=scenario,
-            fixed=fixed,
-            calibrate=cal or DiagnosisOptions().calibrate,
-            candidates=tuple(x.strip() for x in candidates.split(",") if x.strip()) or None,
-            seeds=seeds,
-            samples=samples,
-            iterations=iterations,
-            holdout=tuple(holdout),
-            seed_offset=first_seed,
-        ).check()
+        explicit = {"seeds": seeds, "samples": samples, "iterations": iterations, "strategy": strategy}
+        names = tuple(x.strip() for x in candidates.split(",") if x.strip()) or None
+        opts = diagnose_options(preset, scenario, fixed, cal, names, explicit, holdout, first_seed)
+        result = run_diagnose(ms, opts, device, jobs, out, quiet)
     except ParamError as e:
         click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
         sys.exit(EXIT_BAD_INPUT)
-    from tqdm import tqdm
-
-    bar = tqdm(
-        total=1000, disable=quiet, unit="‰", bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}", file=sys.stderr
-    )
-
-    def progress(frac: float, msg: str) -> None:
-        bar.n = int(1000 * min(max(frac, 0.0), 1.0))
-        bar.set_postfix_str(msg, refresh=False)
-        bar.refresh()
-
-    try:
-        result = run_diagnosis(
-            ms,
-            opts,
-            device=device,
-            progress=progress,
-            simulate=EngineSimulator(scenario, device, jobs) if jobs > 1 else None,
-        )
-    except ParamError as e:
-        bar.close()
-        click.echo(f"error: parameter {e.field}: {e.reason}", err=True)
-        sys.exit(EXIT_BAD_INPUT)
-    bar.close()
     write_report(result, out)
-    cause = result["cause"] or "none (no extension justified)"
-    click.echo(
-        f"cause: {cause}; held-out error {result['baseline_error']:.1%} -> {result['extended_error']:.1%}; wrote {out}/report.md",
-        err=True,
-    )
+    click.echo(summary_line(result, out), err=True)
 
 
 def _register_service() -> None:
@@ -596,6 +565,7 @@ def _register_service() -> None:
     register(main)
 
 
+main.add_command(synthesize_cmd)
 _register_service()
 
 if __name__ == "__main__":  # pragma: no cover

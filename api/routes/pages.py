@@ -544,11 +544,12 @@ async def diagnosis_page(diagnosis_id: str, request: Request, session: SessionDe
     candidates = [c for c in (r.get("candidates") or []) if isinstance(c, dict)]
     patterns = [p for p in (r.get("patterns") or []) if isinstance(p, dict)]
     scalars = [(k, r.get(k), unit_of(k)) for k in ("baseline_error", "extended_error", "heldout_gain") if k in r]
-    parameters = (
-        [(k, v, unit_of(k)) for k, v in (r.get("parameters") or {}).items()]
-        if isinstance(r.get("parameters"), dict)
-        else []
-    )
+    # the cause's parameters, or the baseline's when none is named, each with its 90 % interval
+    base = r.get("baseline")
+    shown = r.get("parameters") or (base.get("parameters") if isinstance(base, dict) else None) or {}
+    iv = r.get("intervals")
+    intervals: dict = iv if isinstance(iv, dict) else {}
+    parameters = [(k, v, unit_of(k), intervals.get(k)) for k, v in shown.items()] if isinstance(shown, dict) else []
     return templates.TemplateResponse(
         request,
         "diagnosis.html",

@@ -17,14 +17,17 @@ from .options import DiagnosisOptions
 __all__ = ["DiagnosisOptions", "run_diagnosis", "write_report"]
 
 
-def run_diagnosis(measured, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate=None) -> dict:
+def run_diagnosis(
+    measured, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate=None, partial=None
+) -> dict:
     """Calibrate, find the misfit patterns, try the candidate causes; returns diagnosis.json's content.
 
-    ``simulate`` replaces the engine (a callable of a job list, see analysis.Simulate).
+    ``simulate`` replaces the engine (a callable of a job list, see analysis.Simulate);
+    ``partial`` receives the results known so far after each batch (staged strategy).
     """
     from .analysis import run_diagnosis as _run
 
-    return _run(measured, options, device=device, progress=progress, simulate=simulate)
+    return _run(measured, options, device=device, progress=progress, simulate=simulate, partial=partial)
 
 
 def write_report(result: dict, out_dir):

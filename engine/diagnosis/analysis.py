@@ -65,6 +65,7 @@ class EngineSimulator:
         self.scenario = scenario
         self.device = device
         self.processes = processes
+        self.particle_steps = 0  # of every simulation run so far (the common packings' genesis not counted)
 
     def make_packings(self, params: list[dict], seeds: list[int], folder) -> list[list[str]]:
         """One packing per (test parameters, seed), made once: every sample then starts from it."""
@@ -85,6 +86,10 @@ class EngineSimulator:
         cases, where, out = [], [], [None] * len(jobs)
         self.errors = [None] * len(jobs)  # why each None in the last call's answer is None
         for k, (params, seed) in enumerate(jobs):
+            if params.get("packing") and params.get("trim"):
+                # a common packing was cut flat when it was made: cutting it again would
+                # remove another layer (measured, 8 × 4 mm: ~130 discs down to ~85)
+                params = dict(params, trim=0.0)
             try:
                 cases.append(Case(f"j{k}", sc.validate(params), seed))
                 where.append(k)
@@ -94,6 +99,7 @@ class EngineSimulator:
             from ..scenarios.parallel import run_split
 
             for k, r in zip(where, run_split(self.scenario, cases, self.device, self.processes, progress)):
+                self.particle_steps += int(r.metrics.get("particle_steps") or 0)
                 if r.status == "done":
                     ss = r.series["stress_strain"]
                     out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))
@@ -318,6 +324,26 @@ class _Calibration:
 
     def best(self) -> int:
         return int(np.argmin(self.train))
+
+    def intervals(self, n_eff: float) -> dict[str, list[float]]:
+        """90 % intervals from the samples (the modulus-scaled copies included) weighted by the likelihood.
+
+        Weights exp(-Δχ²/2), Δχ² = n_eff (e² − e²_min)/e²_min: the residual variance at the best
+        sample (measurement noise, misfit and the measured specimen's own packing deviation) as
+        the noise; the 5th and 95th weighted percentiles of each parameter.
+        """
+        U = np.array(self.u + self.u_scaled)
+        E2 = np.array(self.train + self.train_scaled) ** 2
+        e2min = max(float(np.min(E2)), 1e-12)
+        w = np.exp(-0.5 * n_eff * (E2 - e2min) / e2min)
+        w /= w.sum()
+        out = {}
+        for j, dim in enumerate(self.model.dims):
+            vals = np.array([dim.from_unit(float(x)) for x in U[:, j]])
+            order = np.argsort(vals)
+            cw = np.cumsum(w[order])
+            out[dim.name] = [float(np.interp(0.05, cw, vals[order])), float(np.interp(0.95, cw, vals[order]))]
+        return out
 
     def summary(self) -> dict:
         k = self.best()
@@ -579,11 +605,19 @@ def run_diagnosis(
     device: str = "cpu",
     progress=None,
     simulate: Simulate | None = None,
+    partial: Callable[[dict], None] | None = None,
 ) -> dict:
-    """The whole analysis; returns diagnosis.json's content (see the module docstring)."""
+    """The whole analysis; returns diagnosis.json's content (see the module docstring).
+
+    ``partial`` (staged strategy) receives what is known so far after every batch.
+    """
     t_start = time.perf_counter()
     options.check()
     sim = simulate or EngineSimulator(options.scenario, device)
+    if options.strategy == "staged":
+        from .staged import run_staged
+
+        return run_staged(measured, options, sim, progress, partial)
     tests = _split(measured, options)
     baseline_dims = [Dimension(n, lo, hi, log=hi / lo > 10) for n, (lo, hi) in options.calibrate.items()]
     durations = [float(x.test.max_strain / x.rate) for x in tests if np.isfinite(x.rate) and x.rate > 0] or [1.0]
@@ -663,7 +697,7 @@ def run_diagnosis(
     # used. The best of many noisy samples looks better than it is (more so for a model with
     # more room to fit the noise); on fresh packings, common to all models, the comparison is
     # fair, and with at least two of them the packing noise is always measured.
-    vseeds = [options.seed_offset + options.seeds + q for q in range(max(2, options.seeds))]
+    vseeds = [options.seed_offset + options.seeds + q for q in range(max(options.verify_seeds, options.seeds))]
     vpack = common_packings(vseeds) if packings else None
     jobs = []
     owners = []
@@ -726,6 +760,7 @@ def run_diagnosis(
 
     def verified_summary(c):
         s = c.summary()
+        s["intervals"] = c.intervals(n_eff)
         v = verified[c.model.name]
         s["calibration_train_error"], s["calibration_heldout_error"] = s["train_error"], s["heldout_error"]
         s["train_error"], s["heldout_error"] = v["train_error"], v["heldout_error"]
@@ -776,6 +811,7 @@ def run_diagnosis(
         "cause": cause["name"] if cause else None,
         "mechanism": cause["mechanism"] if cause else None,
         "parameters": cause["parameters"] if cause else {},
+        "intervals": cause["intervals"] if cause else bsum["intervals"],
         "baseline_error": bsum["heldout_error"],
         "extended_error": cause["heldout_error"] if cause else bsum["heldout_error"],
         "heldout_gain": cause["heldout_gain"] if cause else 0.0,

@@ -7,7 +7,11 @@ from typing import Any
 
 from ..params import ParamError
 
-__all__ = ["DiagnosisOptions"]
+__all__ = ["DiagnosisOptions", "DIAGNOSABLE", "STRATEGIES"]
+
+DIAGNOSABLE = ("compression",)
+"""Scenarios whose ``series["stress_strain"]`` a diagnosis can compare with measured curves."""
+STRATEGIES = ("filter", "staged")
 
 
 @dataclass
@@ -32,15 +36,46 @@ class DiagnosisOptions:
     """Test ids held out of the fit; empty = automatic (see the analysis)."""
     seed_offset: int = 0
     """First packing seed used by the analysis [-]."""
+    strategy: str = "filter"
+    """filter: every model's parameters together by the iterative Bayesian filter (``samples`` ×
+    ``iterations``); staged: the baseline's modulus first, then each candidate's one parameter
+    on ``points`` values with the modulus refitted by scaling (engine/diagnosis/staged.py)."""
+    points: int = 3
+    """staged: values of each candidate's parameter simulated before the refinement [-]."""
+    refine: int = 1
+    """staged: refinement rounds (one simulation per candidate at its emulated best) [-]."""
+    verify_seeds: int = 2
+    """Fresh packings on which every model's best is verified (at least 2) [-]."""
+    measured_packings: float = 1.0
+    """How many simulated specimens' worth of packings the measured curve averages [-]: its
+    area over the simulated specimen's, times the specimens averaged (1: one specimen of the
+    simulated size). Sets the specimen's packing-noise share of every interval."""
 
     def check(self) -> DiagnosisOptions:
         """Raise :class:`ParamError` naming the first inadmissible field."""
-        if self.scenario != "compression":
-            raise ParamError("scenario", f"only 'compression' can be diagnosed so far; got {self.scenario!r}")
+        if self.scenario not in DIAGNOSABLE:
+            raise ParamError(
+                "scenario", f"only {', '.join(map(repr, DIAGNOSABLE))} can be diagnosed so far; got {self.scenario!r}"
+            )
+        if self.strategy not in STRATEGIES:
+            raise ParamError("strategy", f"must be one of {', '.join(STRATEGIES)}; got {self.strategy!r}")
+        if self.strategy == "staged" and set(self.calibrate) != {"modulus"}:
+            raise ParamError(
+                "calibrate", "the staged strategy calibrates the modulus only (it is refitted by scaling the stress)"
+            )
+        if not (isinstance(self.measured_packings, (int, float)) and self.measured_packings > 0):
+            raise ParamError("measured_packings", f"must be a number > 0; got {self.measured_packings!r}")
         for name, bounds in self.calibrate.items():
             if len(bounds) != 2 or not (0 < float(bounds[0]) < float(bounds[1])):
                 raise ParamError("calibrate", f"{name}: bounds must be 0 < low < high; got {bounds!r}")
-        for name, lo, hi in (("seeds", 1, 64), ("samples", 2, 4096), ("iterations", 1, 50)):
+        for name, lo, hi in (
+            ("seeds", 1, 64),
+            ("samples", 2, 4096),
+            ("iterations", 1, 50),
+            ("points", 2, 64),
+            ("refine", 0, 10),
+            ("verify_seeds", 2, 64),
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
                 raise ParamError(name, f"must be a whole number in [{lo}, {hi}]; got {v!r}")

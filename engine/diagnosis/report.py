@@ -25,6 +25,12 @@ def _pct(v) -> str:
     return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{100 * v:.1f} %"
 
 
+def _iv(d: dict, name: str) -> str:
+    """' (lo – hi)' from a result's or candidate's ``intervals``; empty if it has none for ``name``."""
+    iv = (d.get("intervals") or {}).get(name)
+    return f" ({_fmt(iv[0])} – {_fmt(iv[1])})" if iv else ""
+
+
 def report_markdown(result: dict, plots: list[str]) -> str:
     b = result["baseline"]
     lines = ["# Diagnosis", ""]
@@ -32,8 +38,8 @@ def report_markdown(result: dict, plots: list[str]) -> str:
         lines += [
             f"**Cause named: {result['cause']}** — {result['mechanism']}.",
             "",
-            "Parameters of the extended model: "
-            + ", ".join(f"`{k}` = {_fmt(v)}" for k, v in result["parameters"].items())
+            "Parameters of the extended model (90 % interval): "
+            + ", ".join(f"`{k}` = {_fmt(v)}{_iv(result, k)}" for k, v in result["parameters"].items())
             + ".",
             "",
             f"Held-out error: {_pct(result['baseline_error'])} (baseline) → {_pct(result['extended_error'])} (extended), "
@@ -63,10 +69,28 @@ def report_markdown(result: dict, plots: list[str]) -> str:
             ),
             "",
         ]
-    lines += ["## Calibrated baseline", "", "| parameter | best | posterior mean | 1σ range |", "|---|---|---|---|"]
+    lines += [
+        "## Calibrated baseline",
+        "",
+        "| parameter | best | 90 % interval | posterior mean | 1σ range |",
+        "|---|---|---|---|---|",
+    ]
+    biv = b.get("intervals") or {}
     for k, v in b["parameters"].items():
         u = b["uncertainty"].get(k, {})
-        lines.append(f"| `{k}` | {_fmt(v)} | {_fmt(u.get('mean'))} | {_fmt(u.get('low'))} – {_fmt(u.get('high'))} |")
+        iv = biv.get(k)
+        ivs = f"{_fmt(iv[0])} – {_fmt(iv[1])}" if iv else "–"
+        lines.append(
+            f"| `{k}` | {_fmt(v)} | {ivs} | {_fmt(u.get('mean'))} | {_fmt(u.get('low'))} – {_fmt(u.get('high'))} |"
+        )
+    lines += [
+        "",
+        "Intervals (90 %) include the packing noise: "
+        + result.get("criteria", {}).get(
+            "interval", "likelihood-weighted samples, the residual variance at the best fit as the noise"
+        )
+        + ".",
+    ]
     vs = result.get("verification_seeds") or []
     lines += [
         "",
@@ -88,11 +112,13 @@ def report_markdown(result: dict, plots: list[str]) -> str:
         "counts the baseline's samples as its own); ΔBIC uses "
         f"{result['criteria']['effective_points']:.1f} effective independent points.",
         "",
-        "| candidate | added parameters | train error | held-out error | held-out gain | ΔBIC | justified |",
+        "| candidate | added parameters (90 % interval) | train error | held-out error | held-out gain | ΔBIC | justified |",
         "|---|---|---|---|---|---|---|",
     ]
     for c in sorted(result["candidates"], key=lambda c: -c["heldout_gain"]):
-        added = ", ".join(f"`{k}` = {_fmt(c['parameters'].get(k))}" for k in c["added"])
+        added = ", ".join(f"`{k}` = {_fmt(c['parameters'].get(k))}{_iv(c, k)}" for k in c["added"])
+        if c.get("steered_by"):
+            added += f" (search steered by `{c['steered_by']}`)"
         lines.append(
             f"| {c['name']} | {added} | {_pct(c['train_error'])} | {_pct(c['heldout_error'])} | {_pct(c['heldout_gain'])} | {c['delta_bic']:.1f} | {'yes' if c['justified'] else 'no'} |"
         )

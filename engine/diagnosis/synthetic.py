@@ -6,6 +6,8 @@ Used by the tests and the worked examples: the truth's parameters are applied on
 
 from __future__ import annotations
 
+import tempfile
+
 import numpy as np
 
 from .analysis import EngineSimulator, _test_params
@@ -25,27 +27,34 @@ def synthesize(
     rng_seed: int = 7,
     device: str = "cpu",
     simulate=None,
+    common_packings: bool = False,
 ) -> MeasuredSet:
     """Measured curves from the engine.
 
     ``fixed``: scenario parameters (SI) shared by every test; ``truth``: the hidden effect's
     parameters (and the baseline's true values); ``tests``: per test ``{"id", **conditions}``
     (conditions in SI, e.g. ``platen_speed`` [m/s]); ``noise``: relative standard deviation
-    of the multiplicative noise per point [-].
+    of the multiplicative noise per point [-]; ``common_packings``: make each (test, seed)
+    packing first and load it as the analysis loads its own (re-settled at the test's
+    contact law), so the data and the analysis share one specimen protocol.
     """
     sim = simulate or EngineSimulator("compression", device)
     rng = np.random.default_rng(rng_seed)
     strain = np.linspace(max_strain / points, max_strain, points)
-    jobs, meta = [], []
+    jobs, meta, params = [], [], []
     for t in tests:
         cond = {k: v for k, v in t.items() if k != "id"}
         probe = MeasuredTest(str(t["id"]), strain, np.ones_like(strain), None, cond)
         p = _test_params(probe, fixed)
         p.update(truth)
-        for s in seeds:
-            jobs.append((p, s))
+        params.append(p)
         meta.append((str(t["id"]), cond))
-    runs = sim(jobs, None)
+    with tempfile.TemporaryDirectory(prefix="gelsweep-synth-") as folder:
+        paths = sim.make_packings(params, list(seeds), folder) if common_packings else None
+        for k, p in enumerate(params):
+            for q, s in enumerate(seeds):
+                jobs.append((dict(p, packing=paths[k][q]) if paths else p, s))
+        runs = sim(jobs, None)
     errors = getattr(sim, "errors", [None] * len(jobs))
     out = []
     for k, (tid, cond) in enumerate(meta):

@@ -1,0 +1,708 @@
+"""Staged diagnosis: the baseline's modulus first, then each candidate's one parameter on a few values.
+
+Why staged: the filter (analysis.py) samples every model's whole box in every batch, so its
+cost is models × samples × iterations × tests × packings (708 simulations for three curves
+at 2 × 8 samples × 2 iterations). Here the modulus costs almost nothing: at fixed
+dimensionless groups (strain, σ_a/E_c, the rate groups) a contact law homogeneous of
+degree one in E_c gives σ ∝ E_c, so a simulated curve at E_ref stands for every modulus
+c·E_ref. Gravity and the seating stress (fixed in Pa) break that slightly; stage 1 measures
+how much (``modulus_scaling_error``) by re-running at the scaled modulus.
+
+1. Baseline: every test on the common packings at E_ref (the box's geometric middle); the
+   best scale c₁ gives E₁ = c₁ E_ref; a second batch at E₁ gives the anchor curves and the
+   refitted E* = c₂ E₁.
+2. Candidates: each candidate's added parameter θ on ``points`` values (more on the side a
+   detected residual pattern points to, see :data:`STEERS`), all at E₁; θ's null value is
+   the baseline's own anchor batch (nested candidates reuse it). Each packing's curve is
+   interpolated over θ (monotone cubic, :class:`scipy.interpolate.PchipInterpolator`: no
+   overshoot between few points), and for every θ on a fine grid the modulus is refitted
+   by its least-squares scale: a 1-D emulator with the modulus free.
+3. Refinement: one simulation per candidate at its emulated best θ, added to its emulator.
+4. Verification: every model's best (θ, c·E₁) re-run on fresh packings, common to all
+   models; the selection (analysis.justification) uses these errors only.
+
+Intervals (90 %): a profile likelihood over the emulator (modulus refitted at each θ) with
+the residual variance at the best fit, Δχ² = n_eff (e² − e²_min)/e²_min ≤ 2.71 (n_eff the
+independent points of correlated residuals), combined in quadrature with the packing noise:
+each calibration packing's own best fit θ_p scatters by s_p, so the mean over n packings
+carries s_p/√n and the measured specimen, ``measured_packings`` specimens' worth, carries
+s_p/√m of its own; the half-width adds 1.645 s_p √(1/n + 1/m). Log-sampled parameters (and
+the modulus) get their interval in log space.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from .analysis import (
+    FAILED_ERROR,
+    _bic,
+    _combine,
+    _effective_points,
+    _patterns,
+    _split,
+    _unloading_patterns,
+    justification,
+    packing_noise,
+    relative_error,
+)
+from .candidates import CANDIDATES, Dimension, Model, candidate_space
+from .measured import MeasuredSet
+from .options import DiagnosisOptions
+
+__all__ = ["run_staged", "STEERS", "profile_interval", "Z90", "CHI2_90"]
+
+Z90 = 1.6448536269514722  # two-sided 90 %: the normal's 95th percentile
+CHI2_90 = 2.705543454095404  # χ²(1) at 90 %: Z90²
+GRID = 401  # emulator evaluations over a candidate's unit interval
+STRESS_PARAMETERS = ("adhesion",)
+"""Added parameters that are stresses: scaling the curve by c scales them with the modulus."""
+
+STEERS: dict[str, tuple[str, str]] = {
+    "power_law_stiffness": ("stiffening_at_large_strain", "above"),
+    "viscoelastic_contact": ("rate_dependence_between_tests", "above"),
+}
+"""Candidate → (residual pattern, side of its null): a detected pattern puts two more of the
+candidate's values on that side and keeps its calibration off the null (the power law's
+stiffening seen at +17-21 % per test while a search over the whole box ended at m = 1.0)."""
+
+NULL_MARGIN = 0.05  # a steered search stays this far (unit coordinate) from the null
+
+
+def _scale_terms(curves: list[np.ndarray | None], tests, mask_name: str = "train") -> tuple[float, float, float, int]:
+    """(a, b, d, n_tests) with Σ_t e_t(c)² = (a c² − 2 b c + d): e_t the relative error of c·curve on the mask.
+
+    e_t² = Σ(c s − m)²/Σm² over the test's masked points (relative_error squared); a failed or
+    short curve on a test charges FAILED_ERROR² to it (a constant).
+    """
+    a = b = d = 0.0
+    n = 0
+    for cv, x in zip(curves, tests):
+        mask = getattr(x, mask_name)
+        if not mask.any():
+            continue
+        n += 1
+        m = x.test.stress[mask]
+        mm = float(m @ m) or 1.0
+        if cv is None or not np.all(np.isfinite(cv[mask])):
+            d += FAILED_ERROR**2
+            continue
+        s = cv[mask]
+        a += float(s @ s) / mm
+        b += float(s @ m) / mm
+        d += 1.0
+    return a, b, d, n
+
+
+def best_scale(curves, tests, low: float = 0.0, high: float = math.inf) -> tuple[float, float]:
+    """Least-squares scale c of the curves on the training points (clipped to [low, high]) and the error of c·curves."""
+    a, b, d, n = _scale_terms(curves, tests)
+    if n == 0:
+        return 1.0, float("nan")
+    c = b / a if a > 0 and b > 0 else 1.0
+    c = min(max(c, low), high)
+    return c, math.sqrt(max(a * c * c - 2 * b * c + d, 0.0) / n)
+
+
+def _error_at(curves, tests, c: float, mask: str) -> float:
+    return _combine(
+        [
+            relative_error(None if cv is None else c * cv, x.test.stress, getattr(x, mask))
+            for cv, x in zip(curves, tests)
+        ]
+    )
+
+
+def profile_interval(values: np.ndarray, e2: np.ndarray, n_eff: float) -> tuple[float, float]:
+    """The values whose Δχ² = n_eff (e² − e²_min)/e²_min is at most χ²(1, 90 %): their [min, max]."""
+    ok = np.isfinite(e2)
+    if not ok.any():
+        return float("nan"), float("nan")
+    e2min = max(float(np.min(e2[ok])), 1e-12)
+    inside = ok & (n_eff * (e2 - e2min) / e2min <= CHI2_90)
+    return float(np.min(values[inside])), float(np.max(values[inside]))
+
+
+def combine_interval(best: float, prof: tuple[float, float], spread: float, n: int, m: float, log: bool) -> list[float]:
+    """90 % interval: the profile's each side in quadrature with the packing noise Z90·spread·√(1/n + 1/m).
+
+    ``spread``: standard deviation of the per-packing best fits (in log space if ``log``).
+    """
+    t = (lambda v: math.log(v)) if log else (lambda v: v)
+    inv = (lambda v: math.exp(v)) if log else (lambda v: v)
+    pack = Z90 * spread * math.sqrt(1.0 / n + 1.0 / m) if math.isfinite(spread) else 0.0
+    c = t(best)
+    lo = c - math.hypot(c - t(prof[0]), pack) if math.isfinite(prof[0]) else float("nan")
+    hi = c + math.hypot(t(prof[1]) - c, pack) if math.isfinite(prof[1]) else float("nan")
+    return [inv(lo), inv(hi)]
+
+
+class _Runner:
+    """The simulator with a count of simulations and particle-steps, and progress over a planned total."""
+
+    def __init__(self, sim, planned: int, progress):
+        self.sim, self.planned, self.progress = sim, max(planned, 1), progress
+        self.done = 0
+        self.batches: list[dict] = []
+
+    def __call__(self, jobs, stage: str):
+        t0 = time.perf_counter()
+        ps0 = getattr(self.sim, "particle_steps", 0)
+
+        def report(frac, msg=""):
+            if self.progress:
+                f = (self.done + frac * len(jobs)) / self.planned
+                self.progress(min(f, 0.999), f"{stage}: {len(jobs)} simulations")
+
+        report(0.0)
+        runs = self.sim(jobs, report)
+        self.done += len(jobs)
+        self.planned = max(self.planned, self.done)
+        self.batches.append(
+            {
+                "stage": stage,
+                "simulations": len(jobs),
+                "particle_steps": getattr(self.sim, "particle_steps", 0) - ps0,
+                "wall_time_s": time.perf_counter() - t0,
+            }
+        )
+        return runs
+
+
+def _per_packing(runs, k: int, tests, n_seeds: int) -> tuple[list[np.ndarray], int]:
+    """Per test, the (n_seeds, n_points) curves at the measured strains (nan where a run failed or ended)."""
+    out = []
+    for x in tests:
+        rows = []
+        for r in runs[k : k + n_seeds]:
+            if r is None or len(r[0]) < 2:
+                rows.append(np.full(len(x.test.strain), np.nan))
+            else:
+                rows.append(np.interp(x.test.strain, r[0], r[1], right=np.nan))
+        out.append(np.array(rows))
+        k += n_seeds
+    return out, k
+
+
+def _mean_curves(pp: list[np.ndarray]) -> list[np.ndarray | None]:
+    """Mean over packings per test (nan where a packing failed: relative_error then charges FAILED_ERROR)."""
+    return [np.mean(a, axis=0) if len(a) else None for a in pp]
+
+
+def _spread(pp: list[np.ndarray], tests) -> float:
+    """RMS deviation of one packing's curve from the mean over packings, relative to the RMS measured stress [-]."""
+    vals = []
+    for a, x in zip(pp, tests):
+        ok = np.all(np.isfinite(a), axis=0)
+        if a.shape[0] < 2 or not ok.any():
+            continue
+        dev = a[:, ok] - a[:, ok].mean(axis=0)
+        scale = math.sqrt(float(np.mean(x.test.stress[ok] ** 2))) or 1.0
+        vals.append(math.sqrt(float(np.mean(dev**2)) * a.shape[0] / (a.shape[0] - 1)) / scale)
+    return _combine(vals) if vals else float("nan")
+
+
+class _Emulator:
+    """Per-packing curves of one candidate at a few unit coordinates of its added parameter; interpolated."""
+
+    def __init__(self, dim: Dimension):
+        self.dim = dim
+        self.u: list[float] = []
+        self.pp: list[list[np.ndarray]] = []
+
+    def add(self, u: float, pp: list[np.ndarray]) -> None:
+        self.u.append(float(u))
+        self.pp.append(pp)
+
+    def usable(self) -> tuple[np.ndarray, list[list[np.ndarray]]]:
+        """Points whose every packing ran through every test (sorted, duplicates merged)."""
+        keep = {}
+        for u, pp in zip(self.u, self.pp):
+            if all(np.all(np.isfinite(a)) for a in pp):
+                keep[round(u, 9)] = pp
+        us = np.array(sorted(keep))
+        return us, [keep[u] for u in sorted(keep)]
+
+    def evaluate(self, grid: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]] | None:
+        """(grid within the usable range, per test an array (len(grid), n_seeds, n_points))."""
+        us, pps = self.usable()
+        if len(us) == 0:
+            return None
+        if len(us) == 1:
+            g = us.copy()
+            return g, [pps[0][t][None] for t in range(len(pps[0]))]
+        from scipy.interpolate import PchipInterpolator
+
+        g = grid[(grid >= us[0]) & (grid <= us[-1])]
+        g = np.unique(np.concatenate([g, us]))
+        out = []
+        for t in range(len(pps[0])):
+            y = np.stack([pp[t] for pp in pps])  # (K, n_seeds, n_points)
+            out.append(PchipInterpolator(us, y, axis=0)(g))
+        return g, out
+
+
+def _profile(g, curves_g, tests, seed_index: int | None = None):
+    """Per grid value: the best scale c and the training error e of c × (mean, or one packing's) curve."""
+    cs, es = np.empty(len(g)), np.empty(len(g))
+    for i in range(len(g)):
+        if seed_index is None:
+            cv = [a[i].mean(axis=0) for a in curves_g]
+        else:
+            cv = [a[i, seed_index] for a in curves_g]
+        cs[i], es[i] = best_scale(cv, tests)
+    return cs, es
+
+
+def run_staged(
+    measured: MeasuredSet,
+    options: DiagnosisOptions,
+    sim,
+    progress=None,
+    partial: Callable[[dict], None] | None = None,
+) -> dict:
+    """The staged analysis (module docstring); returns diagnosis.json's content."""
+    t_start = time.perf_counter()
+    tests = _split(measured, options)
+    from .. import scenarios
+
+    sc = scenarios.get(options.scenario)
+    lo_E, hi_E = (float(v) for v in options.calibrate["modulus"])
+    mod_dim = Dimension("modulus", lo_E, hi_E, log=True)
+    durations = [float(x.test.max_strain / x.rate) for x in tests if np.isfinite(x.rate) and x.rate > 0] or [1.0]
+    scale = {
+        "durations_s": durations,
+        "stress_Pa": max(float(x.test.stress.max()) for x in tests),
+        "radius_m": float(np.mean([x.params.get("radius", 0.2e-3) for x in tests])),
+    }
+    names = list(options.candidates) if options.candidates is not None else list(CANDIDATES)
+    base_params = sc.validate(dict(options.fixed))
+    models: dict[str, Model] = {n: candidate_space(n, [mod_dim], base_params, scale) for n in names}
+    seeds = [options.seed_offset + q for q in range(options.seeds)]
+    vseeds = [options.seed_offset + options.seeds + q for q in range(options.verify_seeds)]
+    ns, nt = len(seeds), len(tests)
+    per_point = ns * nt
+    n_steer_extra = 2
+    planned = (
+        2 * per_point
+        + sum(
+            (options.points + n_steer_extra) if n in STEERS else (1 if n == "stiffness_law" else options.points)
+            for n in names
+        )
+        * per_point
+        + options.refine * len(names) * per_point
+        + (1 + len(names)) * nt * len(vseeds)
+    )
+    run = _Runner(sim, planned, progress)
+    E_ref = mod_dim.from_unit(0.5)
+
+    # common packings, calibration's and verification's in one genesis batch
+    tmp = tempfile.TemporaryDirectory(prefix="gelsweep-packings-")
+    packings = vpack = None
+    if hasattr(sim, "make_packings"):
+        if progress:
+            progress(0.0, f"genesis of {nt * (ns + len(vseeds))} common packings")
+        try:
+            allp = sim.make_packings([dict(x.params, modulus=E_ref) for x in tests], seeds + vseeds, tmp.name)
+        except RuntimeError as e:
+            raise RuntimeError(
+                f"{e}; the common packings are made at the middle of the calibration box (modulus = {E_ref:.4g}): "
+                "narrow the box to values that can carry the specimen's weight"
+            ) from e
+        packings = [p[:ns] for p in allp]
+        vpack = [p[ns:] for p in allp]
+
+    def jobs_for(params: dict, which=None, sds=None) -> list:
+        which = packings if which is None else which
+        sds = seeds if sds is None else sds
+        out = []
+        for ti, x in enumerate(tests):
+            p = dict(x.params)
+            p.update(params)
+            for si, s in enumerate(sds):
+                out.append((dict(p, packing=which[ti][si]) if which else p, s))
+        return out
+
+    state: dict = {"stage": "baseline", "complete": False}
+
+    def emit():
+        if partial:
+            partial(
+                dict(
+                    state,
+                    simulations=run.done,
+                    planned_simulations=run.planned,
+                    wall_time_s=time.perf_counter() - t_start,
+                    batches=run.batches,
+                )
+            )
+
+    # 1. baseline: E_ref, then the anchor E₁
+    runs = run(jobs_for({"modulus": E_ref}), "baseline at the box's middle modulus")
+    pp_ref, _ = _per_packing(runs, 0, tests, ns)
+    c1, _ = best_scale(_mean_curves(pp_ref), tests, lo_E / E_ref, hi_E / E_ref)
+    E1 = c1 * E_ref
+    runs = run(jobs_for({"modulus": E1}), "baseline at the scaled modulus")
+    pp_1, _ = _per_packing(runs, 0, tests, ns)
+    mean_1 = _mean_curves(pp_1)
+    c2, _ = best_scale(mean_1, tests, lo_E / E1, hi_E / E1)
+    # the scaling check: the curve predicted for E₁ by scaling the E_ref one against the one run there
+    pred = [None if a is None else c1 * a for a in _mean_curves(pp_ref)]
+    scaling_error = _combine([_scaling_dev(p_, b, x.train) for p_, b, x in zip(pred, mean_1, tests)])
+    base_fit = [None if a is None else c2 * a for a in mean_1]
+    patterns = _patterns(tests, base_fit) + _unloading_patterns(measured)
+    detected = {p["name"] for p in patterns if p.get("detected")}
+    state.update(
+        stage="candidates",
+        baseline={"modulus": c2 * E1, "anchor_modulus": E1, "modulus_scaling_error": scaling_error},
+        patterns=patterns,
+    )
+    emit()
+
+    # 2. candidates on a few values each, at E₁
+    emus: dict[str, _Emulator] = {}
+    steered: dict[str, str] = {}
+    grid_jobs, owners = [], []
+    for n in names:
+        m = models[n]
+        if n == "stiffness_law":
+            f = m.dims[0].low / mod_dim.low  # the law factor: same k_n for equal radii
+            emus[n] = _Emulator(Dimension("modulus_factor", f, f))
+            grid_jobs += jobs_for(dict(m.fixed, modulus=E1 * f))
+            owners.append((n, 0.0))
+            continue
+        dim = m.dims[-1]
+        emu = _Emulator(dim)
+        emu.add(m.null_unit, pp_1)
+        emus[n] = emu
+        steer = STEERS.get(n)
+        if steer and steer[0] in detected:
+            # steered: two more values, all on the side the pattern points to
+            steered[n] = steer[0]
+            if steer[1] == "above":
+                us = np.linspace(min(m.null_unit + NULL_MARGIN, 1.0), 1.0, options.points + n_steer_extra)
+            else:
+                us = np.linspace(0.0, max(m.null_unit - NULL_MARGIN, 0.0), options.points + n_steer_extra)
+        else:
+            # spread over the box up to its top, the null (simulated already) excluded
+            us = np.linspace(0.0, 1.0, options.points + 1)[1:]
+        for u in us:
+            grid_jobs += jobs_for(dict(m.fixed, modulus=E1, **{dim.name: dim.from_unit(float(u))}))
+            owners.append((n, float(u)))
+    runs = run(grid_jobs, "candidates, a few values each")
+    k = 0
+    for n, u in owners:
+        pp, k = _per_packing(runs, k, tests, ns)
+        emus[n].add(u, pp)
+
+    grid = np.linspace(0.0, 1.0, GRID)
+
+    def fit(n: str) -> dict:
+        """The candidate's emulated best (u, c) and its training error; None if nothing usable."""
+        m, emu = models[n], emus[n]
+        ev = emu.evaluate(grid)
+        if ev is None:
+            return {"u": None}
+        g, cg = ev
+        cs, es = _profile(g, cg, tests)
+        sel = np.ones(len(g), bool)
+        if n in steered:
+            side = STEERS[n][1]
+            sel = g >= m.null_unit + NULL_MARGIN if side == "above" else g <= m.null_unit - NULL_MARGIN
+            if not sel.any():
+                sel = np.ones(len(g), bool)
+        cand = np.where(sel, es, np.inf)
+        i = int(np.argmin(cand))
+        return {
+            "u": float(g[i]),
+            "c": float(cs[i]),
+            "train": float(es[i]),
+            "g": g,
+            "cg": cg,
+            "cs": cs,
+            "es": es,
+            "sel": sel,
+        }
+
+    fits = {n: fit(n) for n in names}
+    state.update(stage="refinement", candidates={n: _fit_summary(models[n], emus[n], fits[n], E1) for n in names})
+    emit()
+
+    # 3. refinement: each candidate at its emulated best
+    for _ in range(options.refine):
+        ref_jobs, owners = [], []
+        for n in names:
+            f, m = fits[n], models[n]
+            if f["u"] is None:
+                continue
+            if n == "stiffness_law":
+                ref_jobs += jobs_for(dict(m.fixed, modulus=E1 * emus[n].dim.low * f["c"]))
+                owners.append((n, f["c"]))
+                continue
+            dim = m.dims[-1]
+            ref_jobs += jobs_for(dict(m.fixed, modulus=E1, **{dim.name: dim.from_unit(f["u"])}))
+            owners.append((n, f["u"]))
+        runs = run(ref_jobs, "refinement at each candidate's emulated best")
+        k = 0
+        for n, u in owners:
+            pp, k = _per_packing(runs, k, tests, ns)
+            if n == "stiffness_law":
+                emus[n].pp[0] = [a / u for a in pp]  # at c·E₁f: back to E₁f so the scale stays c
+                # the law's curve re-run at its fitted modulus, divided by the scale: the
+                # scaling error of the switch is then in the emulator, not only in the check
+            else:
+                emus[n].add(u, pp)
+        fits = {n: fit(n) for n in names}
+        state.update(candidates={n: _fit_summary(models[n], emus[n], fits[n], E1) for n in names})
+        emit()
+
+    # 4. verification on fresh packings
+    state["stage"] = "verification"
+    emit()
+
+    def model_params(n: str | None) -> dict:
+        if n is None:
+            return {"modulus": c2 * E1}
+        f, m = fits[n], models[n]
+        if n == "stiffness_law":
+            return dict(m.fixed, modulus=E1 * emus[n].dim.low * f["c"])
+        dim = m.dims[-1]
+        v = dim.from_unit(f["u"])
+        if dim.name in STRESS_PARAMETERS:
+            v *= f["c"]
+        return dict(m.fixed, modulus=E1 * f["c"], **{dim.name: v})
+
+    def is_null(n: str) -> bool:
+        f, m = fits[n], models[n]
+        return m.null_unit is not None and f["u"] is not None and abs(f["u"] - m.null_unit) < 1e-9
+
+    vnames = [None] + [n for n in names if fits[n]["u"] is not None and not is_null(n)]
+    vjobs = []
+    for n in vnames:
+        vjobs += jobs_for(model_params(n), vpack, vseeds)
+    runs = run(vjobs, "verification of every model's best on fresh packings")
+    tmp.cleanup()
+    nv = len(vseeds)
+    verified = {}
+    k = 0
+    for n in vnames:
+        pp, k = _per_packing(runs, k, tests, nv)
+        curves = _mean_curves(pp)
+        verified[n] = {
+            "curves": curves,
+            "train_error": _error_at(curves, tests, 1.0, "train"),
+            "heldout_error": _error_at(curves, tests, 1.0, "held"),
+            "heldout_error_per_packing": [_error_at([a[si] for a in pp], tests, 1.0, "held") for si in range(nv)],
+            "packing_spread": _spread(pp, tests),
+        }
+    for n in names:
+        if n not in verified:
+            verified[n] = verified[None]
+    vb = verified[None]
+    best_v = min(verified.values(), key=lambda v: v["train_error"])
+    residuals = [
+        (x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0)
+        for cv, x in zip(best_v["curves"], tests)
+        if cv is not None and x.train.any()
+    ]
+    n_eff = _effective_points(residuals)
+
+    # intervals
+    m_pack = float(options.measured_packings)
+
+    def n_eff_of(curves) -> float:
+        res = [
+            (x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0)
+            for cv, x in zip(curves, tests)
+            if cv is not None and x.train.any()
+        ]
+        return _effective_points(res)
+
+    def modulus_interval(anchor: float, cg_best: list[np.ndarray], c_best: float) -> list[float]:
+        """The modulus's profile (e² is quadratic in the scale) and its per-packing scatter."""
+        mean = [a.mean(axis=0) for a in cg_best]
+        ne = n_eff_of([c_best * v for v in mean])
+        a, b, d, nn = _scale_terms(mean, tests)
+        cgrid = c_best * np.exp(np.linspace(-1.5, 1.5, 3001))
+        e2 = (a * cgrid**2 - 2 * b * cgrid + d) / max(nn, 1)
+        prof = profile_interval(anchor * cgrid, e2, ne)
+        per = [best_scale([a_[si] for a_ in cg_best], tests)[0] for si in range(ns)]
+        sp = float(np.std(np.log(per), ddof=1)) if ns > 1 else float("nan")
+        return combine_interval(anchor * c_best, prof, sp, ns, m_pack, True)
+
+    base_iv = {"modulus": modulus_interval(E1, pp_1, c2)}
+    cand_out = []
+    for n in names:
+        f, m, emu = fits[n], models[n], emus[n]
+        s = _fit_summary(m, emu, f, E1)
+        s["name"], s["mechanism"], s["added"] = n, m.mechanism, list(m.added)
+        s["steered_by"] = steered.get(n)
+        iv: dict = {}
+        if f["u"] is not None:
+            i = int(np.argmin(np.abs(f["g"] - f["u"])))
+            cg_best = [a[i] for a in f["cg"]]
+            anchor = E1 * (emu.dim.low if n == "stiffness_law" else 1.0)
+            iv["modulus"] = modulus_interval(anchor, cg_best, f["c"])
+            if n != "stiffness_law":
+                dim = m.dims[-1]
+                g, cs, es = f["g"], f["cs"], f["es"]
+                vals = np.array([dim.from_unit(float(u)) for u in g])
+                if dim.name in STRESS_PARAMETERS:
+                    vals = vals * cs
+                ne = n_eff_of([f["c"] * a.mean(axis=0) for a in cg_best])
+                prof = profile_interval(vals, es**2, ne)
+                per = []
+                for si in range(ns):
+                    csi, esi = _profile(g, f["cg"], tests, si)
+                    j = int(np.argmin(np.where(f["sel"], esi, np.inf)))
+                    per.append(vals[j] / cs[j] * csi[j] if dim.name in STRESS_PARAMETERS else vals[j])
+                per = np.array(per)
+                sp = float("nan")
+                if ns > 1 and not dim.log:
+                    sp = float(np.std(per, ddof=1))
+                elif ns > 1 and np.all(per > 0):
+                    sp = float(np.std(np.log(per), ddof=1))
+                lo_v, hi_v = combine_interval(float(vals[i]), prof, sp, ns, m_pack, dim.log)
+                if dim.name not in STRESS_PARAMETERS:  # the box is the prior's support
+                    lo_v, hi_v = max(lo_v, dim.low), min(hi_v, dim.high)
+                iv[dim.name] = [lo_v, hi_v]
+                s["per_packing"] = {dim.name: per.tolist()}
+        s["intervals"] = iv
+        v = verified[n]
+        s["calibration_train_error"] = s.pop("train_error_emulated", float("nan"))
+        s["train_error"], s["heldout_error"] = v["train_error"], v["heldout_error"]
+        s["heldout_error_per_packing"] = v["heldout_error_per_packing"]
+        s["best_is_baseline"] = is_null(n)
+        if s["best_is_baseline"]:
+            s["parameters"].update(m.null)
+        s["bic"] = _bic(s["train_error"], n_eff, len(m.dims))
+        cand_out.append(s)
+    bsum = {
+        "parameters": {"modulus": c2 * E1},
+        "intervals": base_iv,
+        "uncertainty": {"modulus": {"low": base_iv["modulus"][0], "high": base_iv["modulus"][1], "mean": c2 * E1}},
+        "train_error": vb["train_error"],
+        "heldout_error": vb["heldout_error"],
+        "heldout_error_per_packing": vb["heldout_error_per_packing"],
+        "calibration_train_error": best_scale(mean_1, tests)[1],
+        "packing_spread": vb["packing_spread"],
+        "calibration_packing_spread": _spread(pp_1, tests),
+        "samples": 2,
+        "anchor_modulus": E1,
+        "modulus_scaling_error": scaling_error,
+    }
+    bsum["bic"] = _bic(bsum["train_error"], n_eff, 1)
+    for s in cand_out:
+        s["delta_bic"] = bsum["bic"] - s["bic"]
+        verdict = justification(bsum["heldout_error"], s["heldout_error"], s["delta_bic"], bsum["packing_spread"], nv)
+        s["heldout_gain"], s["beats_packing_noise"], s["justified"] = (
+            verdict["heldout_gain"],
+            verdict["beats_packing_noise"],
+            verdict["justified"],
+        )
+        if s["best_is_baseline"]:
+            s["justified"] = False
+    justified = [c for c in cand_out if c["justified"]]
+    cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
+    ext_curves = verified[cause["name"]]["curves"] if cause else vb["curves"]
+    curves = []
+    for x, b, e in zip(tests, vb["curves"], ext_curves):
+        curves.append(
+            {
+                "test_id": x.test.id,
+                "strain": x.test.strain.tolist(),
+                "measured_Pa": x.test.stress.tolist(),
+                "baseline_Pa": _listed(b, x),
+                "extended_Pa": _listed(e, x),
+                "held_out": x.held.tolist(),
+            }
+        )
+    return {
+        "cause": cause["name"] if cause else None,
+        "mechanism": cause["mechanism"] if cause else None,
+        "parameters": cause["parameters"] if cause else {},
+        "intervals": cause["intervals"] if cause else base_iv,
+        "baseline_error": bsum["heldout_error"],
+        "extended_error": cause["heldout_error"] if cause else bsum["heldout_error"],
+        "heldout_gain": cause["heldout_gain"] if cause else 0.0,
+        "candidates": cand_out,
+        "baseline": bsum,
+        "patterns": patterns,
+        "curves": curves,
+        "tests": [
+            {
+                "id": x.test.id,
+                "conditions": x.test.conditions,
+                "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
+                "held_out_test": x.held_out_test,
+                "train_points": int(x.train.sum()),
+                "heldout_points": int(x.held.sum()),
+            }
+            for x in tests
+        ],
+        "packing_spread": bsum["packing_spread"],
+        "packing_noise": packing_noise(bsum["packing_spread"], nv),
+        "verification_seeds": vseeds,
+        "criteria": {
+            "min_delta_bic": 6.0,
+            "min_heldout_gain": 0.10,
+            "effective_points": n_eff,
+            "train_strain_fraction": 0.75,
+            "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests",
+            "interval": "90 %: profile likelihood over the emulator (modulus refitted), Δχ² = n_eff (e² − e²_min)/e²_min ≤ 2.71, "
+            "in quadrature with 1.645 × the per-packing fits' spread × √(1/packings + 1/measured_packings)",
+        },
+        "options": options.to_json(),
+        "simulations": run.done,
+        "particle_steps": sum(b["particle_steps"] for b in run.batches),
+        "batches": run.batches,
+        "wall_time_s": time.perf_counter() - t_start,
+    }
+
+
+def _scaling_dev(pred, ran, mask) -> float:
+    """RMS of (scaled prediction − the run at that modulus) over ``mask``, relative to the run's RMS [-]."""
+    if pred is None or ran is None or not mask.any():
+        return float("nan")
+    ok = mask & np.isfinite(pred) & np.isfinite(ran)
+    if not ok.any():
+        return float("nan")
+    return math.sqrt(float(np.mean((pred[ok] - ran[ok]) ** 2))) / (math.sqrt(float(np.mean(ran[ok] ** 2))) or 1.0)
+
+
+def _listed(c, x) -> list:
+    if c is None:
+        return [None] * len(x.test.strain)
+    return [None if not np.isfinite(v) else float(v) for v in c]
+
+
+def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
+    """A candidate's calibrated parameters (from its emulator) and the values it simulated."""
+    if f["u"] is None:
+        return {
+            "parameters": dict(m.fixed),
+            "samples": 0,
+            "train_error_emulated": float("nan"),
+            "baseline_samples_reused": 0,
+        }
+    if m.name == "stiffness_law":
+        params = dict(m.fixed, modulus=E1 * emu.dim.low * f["c"])
+    else:
+        dim = m.dims[-1]
+        v = dim.from_unit(f["u"])
+        if dim.name in STRESS_PARAMETERS:
+            v *= f["c"]
+        params = {"modulus": E1 * f["c"], dim.name: v} | dict(m.fixed)
+    nested = m.null_unit is not None
+    return {
+        "parameters": params,
+        "samples": len(emu.u) - (1 if nested else 0),
+        "baseline_samples_reused": 1 if nested else 0,
+        "train_error_emulated": f["train"],
+        "simulated_values": sorted(m.dims[-1].from_unit(u) for u in emu.u) if m.name != "stiffness_law" else [],
+    }

@@ -1,0 +1,123 @@
+"""Hidden effects in engine-made data, diagnosed at the CPU size (real engine, no stand-in).
+
+For each candidate mechanism: three tests made by the engine with the mechanism on at a
+magnitude drawn at random from a stated range, each the mean of 4 packings (seeds 1000+,
+which the analysis never uses) plus 2.5 % noise per point. The analysis (the cpu preset's
+staged search at the test budget below, every candidate) must name the mechanism, give a
+90 % interval that contains the true value with a half-width of at most 30 % of it, and
+gain on held-out data. Baseline data must name nothing, and the modulus interval must
+contain the true modulus.
+
+The draw's seed is printed on failure; rerun one draw with GELSWEEP_DRAW_SEED=<seed>.
+GELSWEEP_DIAGNOSIS_DUMP=<folder> keeps each diagnosis as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.diagnosis import run_diagnosis
+from engine.diagnosis.analysis import EngineSimulator
+from engine.diagnosis.commands import default_jobs, diagnose_options
+from engine.diagnosis.presets import get_preset
+from engine.diagnosis.synthetic import synthesize
+from engine.jsonsafe import plain
+
+PRESET = get_preset("cpu")
+TRUE_MODULUS = 5e3
+RATES = [{"id": f"rate{r:g}", "strain_rate": r} for r in (1e-3, 3e-3, 1e-2)]
+SEATS = [{"id": f"seat{s:g}", "seating_stress": s, "strain_rate": 1e-2} for s in (20.0, 40.0, 60.0)]
+DATA_SEEDS = (1000, 1001, 1002, 1003)
+NOISE = 0.025
+# The test budget: the preset's staged search with 3 calibration packings and 2 values per
+# candidate before the refinement (the preset: 4 and 3), so that one diagnosis is ~230
+# simulations of ~130 discs; the data are means of 4 packings, which the intervals are told.
+BUDGET = {"seeds": 3, "points": 2, "measured_packings": float(len(DATA_SEEDS))}
+
+# mechanism → (parameter, range the truth is drawn from, world where it acts, tests).
+# Confined compression carries the power law (shape) and the Maxwell arm (rate); the free
+# sides of an unconfined specimen let adhesion and rolling resistance set its strength;
+# the platens' friction is what a shear test between them measures.
+CASES = {
+    "power_law_stiffness": ("stiffness_exponent", (1.5, 2.0), {}, RATES),
+    "viscoelastic_contact": ("relaxation_time", (2.0, 5.0), {}, RATES),
+    "rolling_resistance": ("rolling_friction", (0.2, 0.4), {"mode": "unconfined"}, RATES),
+    "cohesion": ("adhesion", (100.0, 300.0), {"mode": "unconfined"}, RATES),
+    "platen_friction": ("platen_friction", (0.5, 0.9), {"loading": "shear"}, SEATS),
+}
+
+
+def _draw_seed() -> int:
+    return int(os.environ.get("GELSWEEP_DRAW_SEED") or secrets.randbelow(2**31))
+
+
+def _diagnose(world: dict, truth: dict, tests: list[dict], label: str) -> dict:
+    fixed = dict(PRESET.fixed, **world)
+    syn = PRESET.synthesize
+    jobs = default_jobs()
+    ms = synthesize(
+        fixed,
+        {"modulus": TRUE_MODULUS, **truth},
+        tests,
+        max_strain=syn["max_strain"],
+        points=syn["points"],
+        seeds=DATA_SEEDS,
+        noise=NOISE,
+        simulate=EngineSimulator("compression", "cpu", jobs),
+        common_packings=True,
+    )
+    explicit = {k: v for k, v in BUDGET.items()}
+    opts = diagnose_options("cpu", "compression", world, {}, None, explicit, (), 0)
+    r = run_diagnosis(ms, opts, simulate=EngineSimulator("compression", "cpu", jobs))
+    folder = os.environ.get("GELSWEEP_DIAGNOSIS_DUMP")
+    if folder:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        (Path(folder) / f"{label}.json").write_text(
+            json.dumps(plain({k: v for k, v in r.items() if k != "curves"}), indent=1)
+        )
+    return r
+
+
+def _summary(r: dict) -> list:
+    return [
+        (
+            c["name"],
+            {k: round(v, 4) for k, v in c["parameters"].items() if isinstance(v, float)},
+            {k: [round(x, 4) for x in v] for k, v in c.get("intervals", {}).items()},
+            round(c["heldout_gain"], 3),
+            round(c["delta_bic"], 1),
+        )
+        for c in r["candidates"]
+    ]
+
+
+@pytest.mark.parametrize("mechanism", list(CASES))
+def test_hidden_mechanism_is_named_with_an_interval_around_the_truth(mechanism):
+    seed = _draw_seed()
+    param, (lo, hi), world, tests = CASES[mechanism]
+    value = float(np.random.default_rng(seed).uniform(lo, hi))
+    r = _diagnose(world, {param: value}, tests, f"{mechanism}_{seed}")
+    ctx = f"draw seed {seed} (GELSWEEP_DRAW_SEED={seed}): {param} = {value:.4g}; {_summary(r)}"
+    assert r["cause"] == mechanism, ctx
+    ilo, ihi = r["intervals"][param]
+    assert ilo <= value <= ihi, ctx
+    # half-width at most 30 % of the truth: the issue's bar for a usable recovery
+    assert 0.5 * (ihi - ilo) <= 0.3 * value, ctx
+    assert r["heldout_gain"] > 0 and r["extended_error"] < r["baseline_error"], ctx
+
+
+def test_baseline_data_name_nothing_and_the_modulus_interval_holds_the_truth():
+    seed = _draw_seed()
+    r = _diagnose({}, {}, RATES, f"null_{seed}")
+    ctx = f"{_summary(r)}; baseline {r['baseline']['parameters']} {r['baseline']['intervals']}"
+    assert r["cause"] is None, ctx
+    lo, hi = r["intervals"]["modulus"]
+    assert lo <= TRUE_MODULUS <= hi, ctx
+    assert math.isfinite(r["packing_spread"]), ctx
