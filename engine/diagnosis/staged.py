@@ -364,42 +364,6 @@ def run_staged(
     )
     emit()
 
-    # 2. candidates on a few values each, at E₁
-    emus: dict[str, _Emulator] = {}
-    steered: dict[str, str] = {}
-    grid_jobs, owners = [], []
-    for n in names:
-        m = models[n]
-        if n == "stiffness_law":
-            f = m.dims[0].low / mod_dim.low  # the law factor: same k_n for equal radii
-            emus[n] = _Emulator(Dimension("modulus_factor", f, f))
-            grid_jobs += jobs_for(dict(m.fixed, modulus=E1 * f))
-            owners.append((n, 0.0))
-            continue
-        dim = m.dims[-1]
-        emu = _Emulator(dim)
-        emu.add(m.null_unit, pp_1)
-        emus[n] = emu
-        steer = STEERS.get(n)
-        if steer and steer[0] in detected:
-            # steered: two more values, all on the side the pattern points to
-            steered[n] = steer[0]
-            if steer[1] == "above":
-                us = np.linspace(min(m.null_unit + NULL_MARGIN, 1.0), 1.0, options.points + n_steer_extra)
-            else:
-                us = np.linspace(0.0, max(m.null_unit - NULL_MARGIN, 0.0), options.points + n_steer_extra)
-        else:
-            # spread over the box up to its top, the null (simulated already) excluded
-            us = np.linspace(0.0, 1.0, options.points + 1)[1:]
-        for u in us:
-            grid_jobs += jobs_for(dict(m.fixed, modulus=E1, **{dim.name: dim.from_unit(float(u))}))
-            owners.append((n, float(u)))
-    runs = run(grid_jobs, "candidates, a few values each")
-    k = 0
-    for n, u in owners:
-        pp, k = _per_packing(runs, k, tests, ns)
-        emus[n].add(u, pp)
-
     grid = np.linspace(0.0, 1.0, GRID)
 
     def fit(n: str) -> dict:
@@ -429,9 +393,46 @@ def run_staged(
             "sel": sel,
         }
 
-    fits = {n: fit(n) for n in names}
-    state.update(stage="refinement", candidates={n: _fit_summary(models[n], emus[n], fits[n], E1) for n in names})
-    emit()
+    # 2. candidates on a few values each, at E₁: one batch per candidate, so that what is
+    # known is written out (partial) after each
+    emus: dict[str, _Emulator] = {}
+    steered: dict[str, str] = {}
+    fits: dict[str, dict] = {}
+    state["candidates"] = {}
+    for n in names:
+        m = models[n]
+        if n == "stiffness_law":
+            f = m.dims[0].low / mod_dim.low  # the law factor: same k_n for equal radii
+            emus[n] = _Emulator(Dimension("modulus_factor", f, f))
+            values = [(0.0, dict(m.fixed, modulus=E1 * f))]
+        else:
+            dim = m.dims[-1]
+            emus[n] = _Emulator(dim)
+            emus[n].add(m.null_unit, pp_1)
+            steer = STEERS.get(n)
+            if steer and steer[0] in detected:
+                # steered: two more values, all on the side the pattern points to
+                steered[n] = steer[0]
+                if steer[1] == "above":
+                    us = np.linspace(min(m.null_unit + NULL_MARGIN, 1.0), 1.0, options.points + n_steer_extra)
+                else:
+                    us = np.linspace(0.0, max(m.null_unit - NULL_MARGIN, 0.0), options.points + n_steer_extra)
+            else:
+                # spread over the box up to its top, the null (simulated already) excluded
+                us = np.linspace(0.0, 1.0, options.points + 1)[1:]
+            values = [(float(u), dict(m.fixed, modulus=E1, **{dim.name: dim.from_unit(float(u))})) for u in us]
+        jobs: list = []
+        for _, params in values:
+            jobs += jobs_for(params)
+        runs = run(jobs, f"candidate {n}, {len(values)} value(s)")
+        k = 0
+        for u, _ in values:
+            pp, k = _per_packing(runs, k, tests, ns)
+            emus[n].add(u, pp)
+        fits[n] = fit(n)
+        state["candidates"][n] = _fit_summary(m, emus[n], fits[n], E1)
+        emit()
+    state["stage"] = "refinement"
 
     # 3. refinement: each candidate at its emulated best
     for _ in range(options.refine):

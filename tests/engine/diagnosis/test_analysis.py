@@ -223,3 +223,84 @@ def test_a_gain_must_beat_the_packing_noise_of_the_mean_of_the_verification_pack
     # the other two bars still hold on their own: ΔBIC below 6, or a relative gain below 10 %
     assert not justification(0.524, 0.142, 5.9, 0.0, 2)["justified"]
     assert not justification(0.524, 0.48, 32.2, 0.0, 2)["justified"]
+
+
+# ---- the staged strategy (the cpu preset's search), on the same stand-in
+
+
+def diagnose_staged(truth: dict, **opts):
+    ms = synthesize(FIXED, {"modulus": 8e3, **truth}, TESTS, seeds=(1000,), noise=0.03, simulate=toy_simulate)
+    o = DiagnosisOptions(fixed=FIXED, calibrate={"modulus": (1e3, 1e5)}, seeds=4, strategy="staged", points=3, **opts)
+    return run_diagnosis(ms, o, simulate=toy_simulate)
+
+
+@pytest.mark.parametrize(
+    "candidate,param,value",
+    [
+        ("power_law_stiffness", "stiffness_exponent", 1.6),
+        ("viscoelastic_contact", "relaxation_time", 3.0),
+    ],
+)
+def test_staged_names_the_hidden_effect_with_an_interval(candidate, param, value):
+    r = diagnose_staged({param: value})
+    assert r["cause"] == candidate, [(c["name"], round(c["heldout_gain"], 3)) for c in r["candidates"]]
+    assert r["parameters"][param] == pytest.approx(value, rel=0.25)
+    lo, hi = r["intervals"][param]
+    assert lo < r["parameters"][param] < hi
+    # the stand-in's only noise besides the 3 % per point is a 2 % packing wiggle: intervals are narrow
+    assert hi - lo < 0.5 * value
+    assert r["heldout_gain"] > 0
+    # the modulus is found by scaling: 2 baseline batches, then the candidates at the anchor modulus
+    assert r["baseline"]["samples"] == 2 and r["baseline"]["modulus_scaling_error"] < 1e-9
+
+
+def test_staged_baseline_interval_contains_the_modulus_and_names_nothing():
+    r = diagnose_staged({})
+    assert r["cause"] is None
+    lo, hi = r["intervals"]["modulus"]
+    assert lo < 8e3 < hi and hi / lo < 1.3
+
+
+def test_a_detected_pattern_steers_its_candidate_off_the_null():
+    # stiffening at large strain is the power law's signature: when it is found, every value
+    # the power law is simulated at lies above m = 1 (two more than unsteered), and its
+    # calibration cannot end at the null (the run that found the pattern and ended at m = 1.0)
+    r = diagnose_staged({"stiffness_exponent": 1.6})
+    assert {p["name"]: p["detected"] for p in r["patterns"]}["stiffening_at_large_strain"]
+    c = {c["name"]: c for c in r["candidates"]}["power_law_stiffness"]
+    assert c["steered_by"] == "stiffening_at_large_strain"
+    simulated = [v for v in c["simulated_values"] if v != 1.0]
+    assert len(simulated) == 3 + 2 + 1 and min(simulated) > 1.0  # points + 2 steered + 1 refinement
+    assert c["parameters"]["stiffness_exponent"] > 1.0 and not c["best_is_baseline"]
+    # unsteered candidates get the plain number of values
+    v = {c["name"]: c for c in r["candidates"]}["rolling_resistance"]
+    assert v["steered_by"] is None and len([x for x in v["simulated_values"] if x != 0.0]) <= 3 + 1
+
+
+def test_staged_writes_partial_results_after_every_batch():
+    ms = synthesize(FIXED, {"modulus": 8e3}, TESTS, seeds=(1000,), noise=0.03, simulate=toy_simulate)
+    seen = []
+    o = DiagnosisOptions(
+        fixed=FIXED, calibrate={"modulus": (1e3, 1e5)}, seeds=2, strategy="staged", candidates=("cohesion",)
+    )
+    r = run_diagnosis(ms, o, simulate=toy_simulate, partial=lambda d: seen.append(d))
+    stages = [d["stage"] for d in seen]
+    assert stages[0] == "candidates" and "verification" in stages
+    assert "modulus" in seen[0]["baseline"] and "cohesion" in seen[-1]["candidates"]
+    assert [d["simulations"] for d in seen] == sorted(d["simulations"] for d in seen)
+    assert r["simulations"] == seen[-1]["simulations"] + 2 * 3 * 2  # + verification of 2 models
+
+
+def test_filter_results_carry_intervals_too():
+    r = diagnose({}, candidates=("power_law_stiffness",))
+    lo, hi = r["intervals"]["modulus"]
+    assert lo <= r["baseline"]["parameters"]["modulus"] <= hi
+
+
+def test_staged_calibrates_the_modulus_only():
+    with pytest.raises(ParamError) as e:
+        DiagnosisOptions(strategy="staged", calibrate={"modulus": (1e3, 1e5), "friction": (0.1, 0.5)}).check()
+    assert e.value.field == "calibrate"
+    with pytest.raises(ParamError) as e:
+        DiagnosisOptions(strategy="annealing").check()
+    assert e.value.field == "strategy"
