@@ -457,7 +457,11 @@ def _dry_run(sc, cases, swept, device, jobs, size) -> None:
 
 @main.command("diagnose")
 @click.argument("measured", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--scenario", default="compression", show_default=True, help="scenario the measured curves come from")
+@click.option(
+    "--scenario",
+    default=None,
+    help="scenario the measured curves come from (compression, periodic; default: the preset's, else compression)",
+)
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="hold a scenario parameter fixed (repeatable)")
 @click.option(
     "--calibrate",

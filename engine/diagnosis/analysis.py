@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import ParamError
-from .candidates import CANDIDATES, Dimension, Model, candidate_space
+from .candidates import Dimension, Model, candidate_space
 from .measured import MeasuredSet, MeasuredTest
 from .options import DiagnosisOptions
 
@@ -66,6 +66,11 @@ class EngineSimulator:
         self.device = device
         self.processes = processes
         self.particle_steps = 0  # of every simulation run so far (the common packings' genesis not counted)
+
+    @property
+    def has_packings(self) -> bool:
+        """Whether the scenario starts from packing files (compression); the periodic cell makes its own."""
+        return self.scenario == "compression"
 
     def make_packings(self, params: list[dict], seeds: list[int], folder) -> list[list[str]]:
         """One packing per (test parameters, seed), made once: every sample then starts from it."""
@@ -140,15 +145,27 @@ def _box_height(params: dict) -> float:
     return float(params["height"]) if "height" in params else scenarios.get("compression").validate({})["height"]
 
 
-def _test_params(t: MeasuredTest, fixed: dict) -> dict:
+def _test_params(t: MeasuredTest, fixed: dict, scenario: str = "compression") -> dict:
     p = dict(fixed)
     p.setdefault("max_inertial_number", 1e-3)  # quasi-static speed-up; relaxation times are rescaled with it
     c = dict(t.conditions)
     rate = c.pop("strain_rate", None)
-    p.update(c)
-    if rate is not None and "platen_speed" not in c:
-        p["platen_speed"] = rate * _box_height(p)
-    emax = min(0.9, 1.02 * float(t.max_strain))
+    if scenario == "periodic":
+        # the cell is strain-controlled: the rate is its own parameter, and a test's seating
+        # stress is the cell's confining stress (the lateral servo's target in biaxial)
+        if "seating_stress" in c:
+            c["confining_stress"] = c.pop("seating_stress")
+        for k in ("width", "height", "platen_speed"):
+            c.pop(k, None)  # a walled specimen's conditions: the cell has none of them
+        p.update(c)
+        if rate is not None:
+            p["strain_rate"] = rate
+        emax = min(0.5, 1.02 * float(t.max_strain))
+    else:
+        p.update(c)
+        if rate is not None and "platen_speed" not in c:
+            p["platen_speed"] = rate * _box_height(p)
+        emax = min(0.9, 1.02 * float(t.max_strain))
     p["max_strain"] = emax
     p["strain_increment"] = min(0.005, emax / 40.0)
     return p
@@ -157,6 +174,8 @@ def _test_params(t: MeasuredTest, fixed: dict) -> dict:
 def _rate(t: MeasuredTest, params: dict) -> float:
     if "strain_rate" in t.conditions:
         return float(t.conditions["strain_rate"])
+    if "strain_rate" in params:
+        return float(params["strain_rate"])
     if "platen_speed" in params:
         return float(params["platen_speed"]) / _box_height(params)
     return float("nan")
@@ -170,7 +189,7 @@ def _split(ms: MeasuredSet, options: DiagnosisOptions) -> list[_Test]:
             raise ParamError("holdout", f"no test {h!r} in the measured data (tests: {', '.join(ids)})")
     out = []
     for t in tests:
-        p = _test_params(t, options.fixed)
+        p = _test_params(t, options.fixed, options.scenario)
         out.append(_Test(t, p, np.zeros(len(t.strain), bool), np.zeros(len(t.strain), bool), False, _rate(t, p)))
     held_ids = set(options.holdout)
     if not held_ids and len(out) >= 3:
@@ -626,7 +645,7 @@ def run_diagnosis(
         "stress_Pa": max(float(x.test.stress.max()) for x in tests),
         "radius_m": float(np.mean([x.params.get("radius", 0.2e-3) for x in tests])),
     }
-    names = list(options.candidates) if options.candidates is not None else list(CANDIDATES)
+    names = options.candidate_names()
     from .. import scenarios
 
     base_params = scenarios.get(options.scenario).validate(dict(options.fixed))  # with the scenario's defaults
@@ -655,7 +674,7 @@ def run_diagnosis(
                 "narrow the box to values that can carry the specimen's weight"
             ) from e
 
-    if hasattr(sim, "make_packings"):
+    if hasattr(sim, "make_packings") and getattr(sim, "has_packings", True):
         packings = common_packings(seeds)
     base = cals[0]
     for it in range(options.iterations):

@@ -53,6 +53,9 @@ def diagnose_options(preset, scenario, fixed: dict, calibrate: dict, candidates,
         p = get_preset(preset)
         kw.update(p.options)
         f.update(p.fixed)
+        scenario = scenario or kw.pop("scenario", "compression")
+    kw.pop("scenario", None)
+    scenario = scenario or "compression"
     f.update(fixed)
     if calibrate:
         kw["calibrate"] = calibrate
@@ -148,13 +151,15 @@ def _floats(text: str | None, name: str) -> list[float] | None:
     "--seating-stresses",
     default=None,
     metavar="S1,S2,...",
-    help="seating stresses [Pa], one test each (for shear tests, --set loading=shear: the normal stress)",
+    help="seating stresses [Pa], one test each (for shear tests, --set loading=shear: the normal stress; "
+    "for the periodic cell: its confining stress)",
 )
 @click.option("--seeds", default=None, metavar="S1,S2,...", help="packing seeds averaged per curve")
 @click.option("--noise", default=None, type=click.FloatRange(0.0, 1.0), help="relative noise per point [-]")
 @click.option("--max-strain", default=None, type=click.FloatRange(0.0, 0.9, min_open=True), help="largest strain [-]")
 @click.option("--points", default=None, type=click.IntRange(3, 10000), help="points per curve")
 @click.option("--noise-seed", default=7, show_default=True, type=int, help="seed of the noise")
+@click.option("--scenario", default=None, help="compression or periodic (default: the preset's, else compression)")
 @click.option(
     "--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batch runs"
 )
@@ -165,7 +170,19 @@ def _floats(text: str | None, name: str) -> list[float] | None:
     help="CPU processes (default: the machine's cores); same curves bit for bit",
 )
 def synthesize_cmd(
-    out_csv, preset, sets, strain_rates, seating_stresses, seeds, noise, max_strain, points, noise_seed, device, jobs
+    out_csv,
+    preset,
+    sets,
+    strain_rates,
+    seating_stresses,
+    seeds,
+    noise,
+    max_strain,
+    points,
+    noise_seed,
+    scenario,
+    device,
+    jobs,
 ):
     """Write engine-made "measured" curves to OUT_CSV (SI units in the header), readable by `gelsweep diagnose`.
 
@@ -185,6 +202,7 @@ def synthesize_cmd(
             p = get_preset(preset)
             syn.update(p.synthesize)
             fixed.update(p.fixed)
+            scenario = scenario or p.options.get("scenario")
     except ParamError as e:
         _fail(f"parameter {e.field}: {e.reason}")
     for s in sets:
@@ -216,8 +234,9 @@ def synthesize_cmd(
     seed_list = [int(x) for x in seeds.split(",")] if seeds else list(syn["seeds"])
     from .. import scenarios
 
+    scenario = scenario or "compression"
     try:
-        full = scenarios.get("compression").validate(dict(fixed))
+        full = scenarios.get(scenario).validate(dict(fixed))
     except ParamError as e:
         _fail(f"parameter {e.field}: {e.reason}")
     fixed = {k: full[k] for k in fixed}
@@ -232,8 +251,9 @@ def synthesize_cmd(
             seeds=tuple(seed_list),
             noise=float(noise if noise is not None else syn["noise"]),
             rng_seed=noise_seed,
-            simulate=EngineSimulator("compression", device, jobs if device == "cpu" else 1),
+            simulate=EngineSimulator(scenario, device, jobs if device == "cpu" else 1),
             common_packings=True,
+            scenario=scenario,
         )
     except (RuntimeError, ParamError) as e:
         click.echo(f"error: {e}", err=True)

@@ -9,7 +9,7 @@ from ..params import ParamError
 
 __all__ = ["DiagnosisOptions", "DIAGNOSABLE", "STRATEGIES"]
 
-DIAGNOSABLE = ("compression",)
+DIAGNOSABLE = ("compression", "periodic")
 """Scenarios whose ``series["stress_strain"]`` a diagnosis can compare with measured curves."""
 STRATEGIES = ("filter", "staged")
 
@@ -87,6 +87,19 @@ class DiagnosisOptions:
                 if c not in CANDIDATES:
                     raise ParamError("candidates", f"unknown candidate {c!r}; known: {', '.join(CANDIDATES)}")
         return self
+
+    def candidate_names(self) -> list[str]:
+        """The candidates to try: the given ones, or all that the scenario has (no platens in a periodic cell)."""
+        from .candidates import CANDIDATES
+
+        names = list(self.candidates) if self.candidates is not None else list(CANDIDATES)
+        if self.scenario != "compression":
+            if self.candidates is not None and "platen_friction" in names:
+                raise ParamError(
+                    "candidates", f"platen_friction needs the walled test (compression), not {self.scenario}"
+                )
+            names = [n for n in names if n != "platen_friction"]
+        return names
 
     def _check_against_scenario(self) -> None:
         """Fixed values and calibration bounds must be admissible scenario parameters (coerced in place)."""

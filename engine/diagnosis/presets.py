@@ -59,6 +59,34 @@ PRESETS: dict[str, Preset] = {
             "points": 20,
         },
     ),
+    "cpu-cell": Preset(
+        "cpu-cell",
+        "periodic oedometric cell of 128 discs (r = 0.2 mm, μ 0.5) at a confining stress of 50 Pa, quasi-static "
+        "speed-up; the staged search of cpu (no platens: platen friction needs the walled test)",
+        fixed={
+            "particles": 128,
+            "friction": 0.5,
+            "loading": "oedometric",
+            "confining_stress": 50.0,
+            "max_inertial_number": 1e-3,
+        },
+        options={
+            "scenario": "periodic",
+            "strategy": "staged",
+            "calibrate": {"modulus": (1e3, 3e4)},
+            "seeds": 4,
+            "points": 3,
+            "refine": 1,
+            "verify_seeds": 2,
+        },
+        synthesize={
+            "strain_rates": (1e-3, 3e-3, 1e-2),
+            "seeds": (1000, 1001, 1002, 1003),
+            "noise": 0.02,
+            "max_strain": 0.05,
+            "points": 20,
+        },
+    ),
 }
 
 

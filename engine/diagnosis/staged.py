@@ -51,7 +51,7 @@ from .analysis import (
     packing_noise,
     relative_error,
 )
-from .candidates import CANDIDATES, Dimension, Model, candidate_space
+from .candidates import Dimension, Model, candidate_space
 from .measured import MeasuredSet
 from .options import DiagnosisOptions
 
@@ -280,7 +280,7 @@ def run_staged(
         "stress_Pa": max(float(x.test.stress.max()) for x in tests),
         "radius_m": float(np.mean([x.params.get("radius", 0.2e-3) for x in tests])),
     }
-    names = list(options.candidates) if options.candidates is not None else list(CANDIDATES)
+    names = options.candidate_names()
     base_params = sc.validate(dict(options.fixed))
     models: dict[str, Model] = {n: candidate_space(n, [mod_dim], base_params, scale) for n in names}
     seeds = [options.seed_offset + q for q in range(options.seeds)]
@@ -304,7 +304,7 @@ def run_staged(
     # common packings, calibration's and verification's in one genesis batch
     tmp = tempfile.TemporaryDirectory(prefix="gelsweep-packings-")
     packings = vpack = None
-    if hasattr(sim, "make_packings"):
+    if hasattr(sim, "make_packings") and getattr(sim, "has_packings", True):
         if progress:
             progress(0.0, f"genesis of {nt * (ns + len(vseeds))} common packings")
         try:

@@ -28,6 +28,7 @@ def synthesize(
     device: str = "cpu",
     simulate=None,
     common_packings: bool = False,
+    scenario: str = "compression",
 ) -> MeasuredSet:
     """Measured curves from the engine.
 
@@ -38,14 +39,15 @@ def synthesize(
     packing first and load it as the analysis loads its own (re-settled at the test's
     contact law), so the data and the analysis share one specimen protocol.
     """
-    sim = simulate or EngineSimulator("compression", device)
+    sim = simulate or EngineSimulator(scenario, device)
+    common_packings = common_packings and getattr(sim, "has_packings", True)
     rng = np.random.default_rng(rng_seed)
     strain = np.linspace(max_strain / points, max_strain, points)
     jobs, meta, params = [], [], []
     for t in tests:
         cond = {k: v for k, v in t.items() if k != "id"}
         probe = MeasuredTest(str(t["id"]), strain, np.ones_like(strain), None, cond)
-        p = _test_params(probe, fixed)
+        p = _test_params(probe, fixed, scenario)
         p.update(truth)
         params.append(p)
         meta.append((str(t["id"]), cond))
