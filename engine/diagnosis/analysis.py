@@ -618,6 +618,42 @@ def _curves_from(runs: list, k: int, tests: list[_Test], n_seeds: int) -> tuple[
     return curves, spreads, k
 
 
+def tests_summary(tests: list[_Test]) -> list[dict]:
+    """diagnosis.json's ``tests``: each test's conditions, rate and split."""
+    return [
+        {
+            "id": x.test.id,
+            "conditions": x.test.conditions,
+            "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
+            "held_out_test": x.held_out_test,
+            "train_points": int(x.train.sum()),
+            "heldout_points": int(x.held.sum()),
+        }
+        for x in tests
+    ]
+
+
+def curves_summary(tests: list[_Test], base_curves: list, ext_curves: list) -> list[dict]:
+    """diagnosis.json's ``curves``: measured, baseline and extended stress at the measured strains (None: no value)."""
+
+    def listed(c, x):
+        if c is None:
+            return [None] * len(x.test.strain)
+        return [None if not np.isfinite(v) else float(v) for v in c]
+
+    return [
+        {
+            "test_id": x.test.id,
+            "strain": x.test.strain.tolist(),
+            "measured_Pa": x.test.stress.tolist(),
+            "baseline_Pa": listed(b, x),
+            "extended_Pa": listed(e, x),
+            "held_out": x.held.tolist(),
+        }
+        for x, b, e in zip(tests, base_curves, ext_curves)
+    ]
+
+
 def run_diagnosis(
     measured: MeasuredSet,
     options: DiagnosisOptions,
@@ -808,24 +844,7 @@ def run_diagnosis(
     justified = [c for c in candidates if c["justified"]]
     cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
     ext_curves = verified[cause["name"]]["curves"] if cause else base_curves
-    curves = []
-    for x, b, e in zip(tests, base_curves, ext_curves):
-        curves.append(
-            {
-                "test_id": x.test.id,
-                "strain": x.test.strain.tolist(),
-                "measured_Pa": x.test.stress.tolist(),
-                "baseline_Pa": [
-                    None if b is None or not np.isfinite(v) else float(v)
-                    for v in (b if b is not None else x.test.strain * np.nan)
-                ],
-                "extended_Pa": [
-                    None if e is None or not np.isfinite(v) else float(v)
-                    for v in (e if e is not None else x.test.strain * np.nan)
-                ],
-                "held_out": x.held.tolist(),
-            }
-        )
+    curves = curves_summary(tests, base_curves, ext_curves)
     return {
         "cause": cause["name"] if cause else None,
         "mechanism": cause["mechanism"] if cause else None,
@@ -838,17 +857,7 @@ def run_diagnosis(
         "baseline": bsum,
         "patterns": _patterns(tests, base_curves) + _unloading_patterns(measured),
         "curves": curves,
-        "tests": [
-            {
-                "id": x.test.id,
-                "conditions": x.test.conditions,
-                "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
-                "held_out_test": x.held_out_test,
-                "train_points": int(x.train.sum()),
-                "heldout_points": int(x.held.sum()),
-            }
-            for x in tests
-        ],
+        "tests": tests_summary(tests),
         "packing_spread": bsum["packing_spread"],
         "packing_noise": packing_noise(bsum["packing_spread"], nv),
         "verification_seeds": vseeds,

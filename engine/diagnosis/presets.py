@@ -30,6 +30,24 @@ class Preset:
     """Defaults of ``gelsweep synthesize``: strain_rates [1/s], seeds, noise [-], max_strain [-], points."""
 
 
+# the staged search on 4 common packings, 3 values per candidate and one refinement
+_STAGED = {
+    "strategy": "staged",
+    "calibrate": {"modulus": (1e3, 3e4)},
+    "seeds": 4,
+    "points": 3,
+    "refine": 1,
+    "verify_seeds": 2,
+}
+# three strain rates a decade apart, each curve the mean of 4 packings the analysis never uses
+_SYNTHESIZE = {
+    "strain_rates": (1e-3, 3e-3, 1e-2),
+    "seeds": (1000, 1001, 1002, 1003),
+    "noise": 0.02,
+    "max_strain": 0.05,
+    "points": 20,
+}
+
 PRESETS: dict[str, Preset] = {
     "cpu": Preset(
         "cpu",
@@ -43,21 +61,8 @@ PRESETS: dict[str, Preset] = {
             "trim": 0.4e-3,
             "max_inertial_number": 1e-3,
         },
-        options={
-            "strategy": "staged",
-            "calibrate": {"modulus": (1e3, 3e4)},
-            "seeds": 4,
-            "points": 3,
-            "refine": 1,
-            "verify_seeds": 2,
-        },
-        synthesize={
-            "strain_rates": (1e-3, 3e-3, 1e-2),
-            "seeds": (1000, 1001, 1002, 1003),
-            "noise": 0.02,
-            "max_strain": 0.05,
-            "points": 20,
-        },
+        options=_STAGED,
+        synthesize=_SYNTHESIZE,
     ),
     "cpu-cell": Preset(
         "cpu-cell",
@@ -70,22 +75,8 @@ PRESETS: dict[str, Preset] = {
             "confining_stress": 50.0,
             "max_inertial_number": 1e-3,
         },
-        options={
-            "scenario": "periodic",
-            "strategy": "staged",
-            "calibrate": {"modulus": (1e3, 3e4)},
-            "seeds": 4,
-            "points": 3,
-            "refine": 1,
-            "verify_seeds": 2,
-        },
-        synthesize={
-            "strain_rates": (1e-3, 3e-3, 1e-2),
-            "seeds": (1000, 1001, 1002, 1003),
-            "noise": 0.02,
-            "max_strain": 0.05,
-            "points": 20,
-        },
+        options={"scenario": "periodic", **_STAGED},
+        synthesize=_SYNTHESIZE,
     ),
 }
 

@@ -41,15 +41,20 @@ import numpy as np
 
 from .analysis import (
     FAILED_ERROR,
+    MIN_DELTA_BIC,
+    MIN_HELDOUT_GAIN,
+    TRAIN_STRAIN_FRACTION,
     _bic,
     _combine,
     _effective_points,
     _patterns,
     _split,
     _unloading_patterns,
+    curves_summary,
     justification,
     packing_noise,
     relative_error,
+    tests_summary,
 )
 from .candidates import Dimension, Model, candidate_space
 from .measured import MeasuredSet
@@ -611,18 +616,7 @@ def run_staged(
     justified = [c for c in cand_out if c["justified"]]
     cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
     ext_curves = verified[cause["name"]]["curves"] if cause else vb["curves"]
-    curves = []
-    for x, b, e in zip(tests, vb["curves"], ext_curves):
-        curves.append(
-            {
-                "test_id": x.test.id,
-                "strain": x.test.strain.tolist(),
-                "measured_Pa": x.test.stress.tolist(),
-                "baseline_Pa": _listed(b, x),
-                "extended_Pa": _listed(e, x),
-                "held_out": x.held.tolist(),
-            }
-        )
+    curves = curves_summary(tests, vb["curves"], ext_curves)
     return {
         "cause": cause["name"] if cause else None,
         "mechanism": cause["mechanism"] if cause else None,
@@ -635,25 +629,15 @@ def run_staged(
         "baseline": bsum,
         "patterns": patterns,
         "curves": curves,
-        "tests": [
-            {
-                "id": x.test.id,
-                "conditions": x.test.conditions,
-                "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
-                "held_out_test": x.held_out_test,
-                "train_points": int(x.train.sum()),
-                "heldout_points": int(x.held.sum()),
-            }
-            for x in tests
-        ],
+        "tests": tests_summary(tests),
         "packing_spread": bsum["packing_spread"],
         "packing_noise": packing_noise(bsum["packing_spread"], nv),
         "verification_seeds": vseeds,
         "criteria": {
-            "min_delta_bic": 6.0,
-            "min_heldout_gain": 0.10,
+            "min_delta_bic": MIN_DELTA_BIC,
+            "min_heldout_gain": MIN_HELDOUT_GAIN,
             "effective_points": n_eff,
-            "train_strain_fraction": 0.75,
+            "train_strain_fraction": TRAIN_STRAIN_FRACTION,
             "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests",
             "interval": "90 %: profile likelihood over the emulator (modulus refitted), Δχ² = n_eff (e² − e²_min)/e²_min ≤ 2.71, "
             "in quadrature with 1.645 × the per-packing fits' spread × √(1/packings + 1/measured_packings)",
@@ -674,12 +658,6 @@ def _scaling_dev(pred, ran, mask) -> float:
     if not ok.any():
         return float("nan")
     return math.sqrt(float(np.mean((pred[ok] - ran[ok]) ** 2))) / (math.sqrt(float(np.mean(ran[ok] ** 2))) or 1.0)
-
-
-def _listed(c, x) -> list:
-    if c is None:
-        return [None] * len(x.test.strain)
-    return [None if not np.isfinite(v) else float(v) for v in c]
 
 
 def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
