@@ -304,3 +304,22 @@ def test_staged_calibrates_the_modulus_only():
     with pytest.raises(ParamError) as e:
         DiagnosisOptions(strategy="annealing").check()
     assert e.value.field == "strategy"
+
+
+def test_periodic_cell_takes_rate_and_confining_stress_and_has_no_platens():
+    from engine.diagnosis.analysis import _test_params
+    from engine.diagnosis.measured import MeasuredTest
+
+    o = DiagnosisOptions(scenario="periodic", fixed={"particles": 64}).check()
+    assert "platen_friction" not in o.candidate_names() and "power_law_stiffness" in o.candidate_names()
+    with pytest.raises(ParamError) as e:
+        DiagnosisOptions(scenario="periodic", candidates=("platen_friction",)).check().candidate_names()
+    assert e.value.field == "candidates"
+    e_ = np.linspace(0.005, 0.05, 10)
+    t = MeasuredTest("a", e_, e_, None, {"strain_rate": 1e-2, "seating_stress": 40.0, "height": 4e-3})
+    p = _test_params(t, {"particles": 64}, "periodic")
+    assert p["strain_rate"] == 1e-2 and p["confining_stress"] == 40.0
+    assert "platen_speed" not in p and "height" not in p and "seating_stress" not in p
+    # the walled test keeps its platen speed from the rate and its box height
+    q = _test_params(t, {}, "compression")
+    assert q["platen_speed"] == pytest.approx(1e-2 * 4e-3) and q["seating_stress"] == 40.0
