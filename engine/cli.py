@@ -495,6 +495,13 @@ def _dry_run(sc, cases, swept, device, jobs, size) -> None:
 )
 @click.option("--first-seed", default=0, show_default=True, type=int, help="first packing seed of the analysis")
 @click.option(
+    "--measured-packings",
+    default=None,
+    type=click.FloatRange(0.0, min_open=True),
+    help="simulated specimens' worth of packings in each measured curve (its area over the simulated one's; "
+    "synthesize: its --seeds count) [1]",
+)
+@click.option(
     "--device", default="cpu", show_default=True, type=click.Choice(["cpu", "cuda"]), help="where the batches run"
 )
 @click.option(
@@ -515,6 +522,7 @@ def diagnose_cmd(
     iterations,
     strategy,
     first_seed,
+    measured_packings,
     device,
     jobs,
     preset,
@@ -550,7 +558,13 @@ def diagnose_cmd(
         cal[n] = (lo, hi)
     try:
         fixed = dict(_split_assign(s, "--set") for s in sets)  # checked and coerced by the options
-        explicit = {"seeds": seeds, "samples": samples, "iterations": iterations, "strategy": strategy}
+        explicit = {
+            "seeds": seeds,
+            "samples": samples,
+            "iterations": iterations,
+            "strategy": strategy,
+            "measured_packings": measured_packings,
+        }
         names = tuple(x.strip() for x in candidates.split(",") if x.strip()) or None
         opts = diagnose_options(preset, scenario, fixed, cal, names, explicit, holdout, first_seed)
         result = run_diagnose(ms, opts, device, jobs, out, quiet)
