@@ -9,7 +9,15 @@ gain on held-out data. Baseline data must name nothing, and the modulus interval
 contain the true modulus.
 
 The draw's seed is printed on failure; rerun one draw with GELSWEEP_DRAW_SEED=<seed>.
-GELSWEEP_DIAGNOSIS_DUMP=<folder> keeps each diagnosis as JSON.
+GELSWEEP_DIAGNOSIS_DUMP=<folder> keeps each diagnosis as JSON (and <label>.partial.json
+after every batch while it runs).
+
+Marked slow until they are shown to fit the default suite: on a 2-core machine shared
+with other work (load average 15-25) none of the six had finished after 70-85 minutes, and
+one unconfined synthesis alone (12 tests) cost 168 CPU seconds; the budget is ~5 minutes
+each on a quiet 2-core machine.
+
+    python -m pytest -m slow tests/engine/diagnosis/test_cpu_diagnosis.py -k cohesion
 """
 
 from __future__ import annotations
@@ -29,6 +37,8 @@ from engine.diagnosis.commands import default_jobs, diagnose_options
 from engine.diagnosis.presets import get_preset
 from engine.diagnosis.synthetic import synthesize
 from engine.jsonsafe import plain
+
+pytestmark = pytest.mark.slow
 
 PRESET = get_preset("cpu")
 TRUE_MODULUS = 5e3
@@ -75,13 +85,20 @@ def _diagnose(world: dict, truth: dict, tests: list[dict], label: str) -> dict:
     )
     explicit = {k: v for k, v in BUDGET.items()}
     opts = diagnose_options("cpu", "compression", world, {}, None, explicit, (), 0)
-    r = run_diagnosis(ms, opts, simulate=EngineSimulator("compression", "cpu", jobs))
     folder = os.environ.get("GELSWEEP_DIAGNOSIS_DUMP")
-    if folder:
-        Path(folder).mkdir(parents=True, exist_ok=True)
-        (Path(folder) / f"{label}.json").write_text(
-            json.dumps(plain({k: v for k, v in r.items() if k != "curves"}), indent=1)
-        )
+
+    def keep(name: str, d: dict) -> None:
+        if folder:
+            Path(folder).mkdir(parents=True, exist_ok=True)
+            (Path(folder) / name).write_text(json.dumps(plain({k: v for k, v in d.items() if k != "curves"}), indent=1))
+
+    r = run_diagnosis(
+        ms,
+        opts,
+        simulate=EngineSimulator("compression", "cpu", jobs),
+        partial=lambda d: keep(f"{label}.partial.json", d),
+    )
+    keep(f"{label}.json", r)
     return r
 
 
