@@ -18,10 +18,13 @@ from .options import DiagnosisOptions
 __all__ = ["DiagnosisOptions", "run_diagnosis", "write_report"]
 
 
-def run_diagnosis(measured, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate=None) -> dict:
+def run_diagnosis(
+    measured, options: DiagnosisOptions, device: str = "cpu", progress=None, simulate=None, partial=None
+) -> dict:
     """Calibrate, find the misfit patterns, try the candidate causes; returns diagnosis.json's content.
 
-    ``simulate`` replaces the engine (a callable of a job list, see analysis.Simulate).
+    ``simulate`` replaces the engine (a callable of a job list, see analysis.Simulate);
+    ``partial`` receives the results known so far after each batch (staged strategy).
     """
     from .analysis import run_diagnosis as _run
     from .limits import fit_within_reach, unreached
@@ -29,7 +32,7 @@ def run_diagnosis(measured, options: DiagnosisOptions, device: str = "cpu", prog
     # a measured curve past what the model can follow is fitted over the range it can, and
     # the result says what was left out and where the simulations fell short (``limits``)
     measured, notes = fit_within_reach(measured, options)
-    result = _run(measured, options, device=device, progress=progress, simulate=simulate)
+    result = _run(measured, options, device=device, progress=progress, simulate=simulate, partial=partial)
     result["limits"] = notes + unreached(result)
     return result
 

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import ParamError
-from .candidates import CANDIDATES, Dimension, Model, candidate_space
+from .candidates import Dimension, Model, candidate_space
 from .measured import MeasuredSet, MeasuredTest
 from .options import DiagnosisOptions
 
@@ -65,6 +65,12 @@ class EngineSimulator:
         self.scenario = scenario
         self.device = device
         self.processes = processes
+        self.particle_steps = 0  # of every simulation run so far (the common packings' genesis not counted)
+
+    @property
+    def has_packings(self) -> bool:
+        """Whether the scenario starts from packing files (compression); the periodic cell makes its own."""
+        return self.scenario == "compression"
 
     def make_packings(self, params: list[dict], seeds: list[int], folder) -> list[list[str]]:
         """One packing per (test parameters, seed), made once: every sample then starts from it."""
@@ -85,6 +91,10 @@ class EngineSimulator:
         cases, where, out = [], [], [None] * len(jobs)
         self.errors = [None] * len(jobs)  # why each None in the last call's answer is None
         for k, (params, seed) in enumerate(jobs):
+            if params.get("packing") and params.get("trim"):
+                # a common packing was cut flat when it was made: cutting it again would
+                # remove another layer (measured, 8 × 4 mm: ~130 discs down to ~85)
+                params = dict(params, trim=0.0)
             try:
                 cases.append(Case(f"j{k}", sc.validate(params), seed))
                 where.append(k)
@@ -94,6 +104,7 @@ class EngineSimulator:
             from ..scenarios.parallel import run_split
 
             for k, r in zip(where, run_split(self.scenario, cases, self.device, self.processes, progress)):
+                self.particle_steps += int(r.metrics.get("particle_steps") or 0)
                 if r.status == "done":
                     ss = r.series["stress_strain"]
                     out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))
@@ -134,15 +145,27 @@ def _box_height(params: dict) -> float:
     return float(params["height"]) if "height" in params else scenarios.get("compression").validate({})["height"]
 
 
-def _test_params(t: MeasuredTest, fixed: dict) -> dict:
+def _test_params(t: MeasuredTest, fixed: dict, scenario: str = "compression") -> dict:
     p = dict(fixed)
     p.setdefault("max_inertial_number", 1e-3)  # quasi-static speed-up; relaxation times are rescaled with it
     c = dict(t.conditions)
     rate = c.pop("strain_rate", None)
-    p.update(c)
-    if rate is not None and "platen_speed" not in c:
-        p["platen_speed"] = rate * _box_height(p)
-    emax = min(0.9, 1.02 * float(t.max_strain))
+    if scenario == "periodic":
+        # the cell is strain-controlled: the rate is its own parameter, and a test's seating
+        # stress is the cell's confining stress (the lateral servo's target in biaxial)
+        if "seating_stress" in c:
+            c["confining_stress"] = c.pop("seating_stress")
+        for k in ("width", "height", "platen_speed"):
+            c.pop(k, None)  # a walled specimen's conditions: the cell has none of them
+        p.update(c)
+        if rate is not None:
+            p["strain_rate"] = rate
+        emax = min(0.5, 1.02 * float(t.max_strain))
+    else:
+        p.update(c)
+        if rate is not None and "platen_speed" not in c:
+            p["platen_speed"] = rate * _box_height(p)
+        emax = min(0.9, 1.02 * float(t.max_strain))
     p["max_strain"] = emax
     p["strain_increment"] = min(0.005, emax / 40.0)
     return p
@@ -151,6 +174,8 @@ def _test_params(t: MeasuredTest, fixed: dict) -> dict:
 def _rate(t: MeasuredTest, params: dict) -> float:
     if "strain_rate" in t.conditions:
         return float(t.conditions["strain_rate"])
+    if "strain_rate" in params:
+        return float(params["strain_rate"])
     if "platen_speed" in params:
         return float(params["platen_speed"]) / _box_height(params)
     return float("nan")
@@ -164,7 +189,7 @@ def _split(ms: MeasuredSet, options: DiagnosisOptions) -> list[_Test]:
             raise ParamError("holdout", f"no test {h!r} in the measured data (tests: {', '.join(ids)})")
     out = []
     for t in tests:
-        p = _test_params(t, options.fixed)
+        p = _test_params(t, options.fixed, options.scenario)
         out.append(_Test(t, p, np.zeros(len(t.strain), bool), np.zeros(len(t.strain), bool), False, _rate(t, p)))
     held_ids = set(options.holdout)
     if not held_ids and len(out) >= 3:
@@ -318,6 +343,26 @@ class _Calibration:
 
     def best(self) -> int:
         return int(np.argmin(self.train))
+
+    def intervals(self, n_eff: float) -> dict[str, list[float]]:
+        """90 % intervals from the samples (the modulus-scaled copies included) weighted by the likelihood.
+
+        Weights exp(-Δχ²/2), Δχ² = n_eff (e² − e²_min)/e²_min: the residual variance at the best
+        sample (measurement noise, misfit and the measured specimen's own packing deviation) as
+        the noise; the 5th and 95th weighted percentiles of each parameter.
+        """
+        U = np.array(self.u + self.u_scaled)
+        E2 = np.array(self.train + self.train_scaled) ** 2
+        e2min = max(float(np.min(E2)), 1e-12)
+        w = np.exp(-0.5 * n_eff * (E2 - e2min) / e2min)
+        w /= w.sum()
+        out = {}
+        for j, dim in enumerate(self.model.dims):
+            vals = np.array([dim.from_unit(float(x)) for x in U[:, j]])
+            order = np.argsort(vals)
+            cw = np.cumsum(w[order])
+            out[dim.name] = [float(np.interp(0.05, cw, vals[order])), float(np.interp(0.95, cw, vals[order]))]
+        return out
 
     def summary(self) -> dict:
         k = self.best()
@@ -573,17 +618,61 @@ def _curves_from(runs: list, k: int, tests: list[_Test], n_seeds: int) -> tuple[
     return curves, spreads, k
 
 
+def tests_summary(tests: list[_Test]) -> list[dict]:
+    """diagnosis.json's ``tests``: each test's conditions, rate and split."""
+    return [
+        {
+            "id": x.test.id,
+            "conditions": x.test.conditions,
+            "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
+            "held_out_test": x.held_out_test,
+            "train_points": int(x.train.sum()),
+            "heldout_points": int(x.held.sum()),
+        }
+        for x in tests
+    ]
+
+
+def curves_summary(tests: list[_Test], base_curves: list, ext_curves: list) -> list[dict]:
+    """diagnosis.json's ``curves``: measured, baseline and extended stress at the measured strains (None: no value)."""
+
+    def listed(c, x):
+        if c is None:
+            return [None] * len(x.test.strain)
+        return [None if not np.isfinite(v) else float(v) for v in c]
+
+    return [
+        {
+            "test_id": x.test.id,
+            "strain": x.test.strain.tolist(),
+            "measured_Pa": x.test.stress.tolist(),
+            "baseline_Pa": listed(b, x),
+            "extended_Pa": listed(e, x),
+            "held_out": x.held.tolist(),
+        }
+        for x, b, e in zip(tests, base_curves, ext_curves)
+    ]
+
+
 def run_diagnosis(
     measured: MeasuredSet,
     options: DiagnosisOptions,
     device: str = "cpu",
     progress=None,
     simulate: Simulate | None = None,
+    partial: Callable[[dict], None] | None = None,
 ) -> dict:
-    """The whole analysis; returns diagnosis.json's content (see the module docstring)."""
+    """The whole analysis; returns diagnosis.json's content (see the module docstring).
+
+    ``partial`` (staged strategy) receives what is known so far after every batch.
+    """
     t_start = time.perf_counter()
     options.check()
     sim = simulate or EngineSimulator(options.scenario, device)
+    if options.strategy == "staged":
+        from .staged import run_staged
+
+        return run_staged(measured, options, sim, progress, partial)
     tests = _split(measured, options)
     baseline_dims = [Dimension(n, lo, hi, log=hi / lo > 10) for n, (lo, hi) in options.calibrate.items()]
     durations = [float(x.test.max_strain / x.rate) for x in tests if np.isfinite(x.rate) and x.rate > 0] or [1.0]
@@ -592,7 +681,7 @@ def run_diagnosis(
         "stress_Pa": max(float(x.test.stress.max()) for x in tests),
         "radius_m": float(np.mean([x.params.get("radius", 0.2e-3) for x in tests])),
     }
-    names = list(options.candidates) if options.candidates is not None else list(CANDIDATES)
+    names = options.candidate_names()
     from .. import scenarios
 
     base_params = scenarios.get(options.scenario).validate(dict(options.fixed))  # with the scenario's defaults
@@ -621,7 +710,7 @@ def run_diagnosis(
                 "narrow the box to values that can carry the specimen's weight"
             ) from e
 
-    if hasattr(sim, "make_packings"):
+    if hasattr(sim, "make_packings") and getattr(sim, "has_packings", True):
         packings = common_packings(seeds)
     base = cals[0]
     for it in range(options.iterations):
@@ -663,7 +752,7 @@ def run_diagnosis(
     # used. The best of many noisy samples looks better than it is (more so for a model with
     # more room to fit the noise); on fresh packings, common to all models, the comparison is
     # fair, and with at least two of them the packing noise is always measured.
-    vseeds = [options.seed_offset + options.seeds + q for q in range(max(2, options.seeds))]
+    vseeds = [options.seed_offset + options.seeds + q for q in range(max(options.verify_seeds, options.seeds))]
     vpack = common_packings(vseeds) if packings else None
     jobs = []
     owners = []
@@ -726,6 +815,7 @@ def run_diagnosis(
 
     def verified_summary(c):
         s = c.summary()
+        s["intervals"] = c.intervals(n_eff)
         v = verified[c.model.name]
         s["calibration_train_error"], s["calibration_heldout_error"] = s["train_error"], s["heldout_error"]
         s["train_error"], s["heldout_error"] = v["train_error"], v["heldout_error"]
@@ -754,28 +844,12 @@ def run_diagnosis(
     justified = [c for c in candidates if c["justified"]]
     cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
     ext_curves = verified[cause["name"]]["curves"] if cause else base_curves
-    curves = []
-    for x, b, e in zip(tests, base_curves, ext_curves):
-        curves.append(
-            {
-                "test_id": x.test.id,
-                "strain": x.test.strain.tolist(),
-                "measured_Pa": x.test.stress.tolist(),
-                "baseline_Pa": [
-                    None if b is None or not np.isfinite(v) else float(v)
-                    for v in (b if b is not None else x.test.strain * np.nan)
-                ],
-                "extended_Pa": [
-                    None if e is None or not np.isfinite(v) else float(v)
-                    for v in (e if e is not None else x.test.strain * np.nan)
-                ],
-                "held_out": x.held.tolist(),
-            }
-        )
+    curves = curves_summary(tests, base_curves, ext_curves)
     return {
         "cause": cause["name"] if cause else None,
         "mechanism": cause["mechanism"] if cause else None,
         "parameters": cause["parameters"] if cause else {},
+        "intervals": cause["intervals"] if cause else bsum["intervals"],
         "baseline_error": bsum["heldout_error"],
         "extended_error": cause["heldout_error"] if cause else bsum["heldout_error"],
         "heldout_gain": cause["heldout_gain"] if cause else 0.0,
@@ -783,17 +857,7 @@ def run_diagnosis(
         "baseline": bsum,
         "patterns": _patterns(tests, base_curves) + _unloading_patterns(measured),
         "curves": curves,
-        "tests": [
-            {
-                "id": x.test.id,
-                "conditions": x.test.conditions,
-                "strain_rate_per_s": x.rate if np.isfinite(x.rate) else None,
-                "held_out_test": x.held_out_test,
-                "train_points": int(x.train.sum()),
-                "heldout_points": int(x.held.sum()),
-            }
-            for x in tests
-        ],
+        "tests": tests_summary(tests),
         "packing_spread": bsum["packing_spread"],
         "packing_noise": packing_noise(bsum["packing_spread"], nv),
         "verification_seeds": vseeds,
