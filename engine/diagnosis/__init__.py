@@ -32,7 +32,15 @@ def run_diagnosis(
     # a measured curve past what the model can follow is fitted over the range it can, and
     # the result says what was left out and where the simulations fell short (``limits``)
     measured, notes = fit_within_reach(measured, options)
-    result = _run(measured, options, device=device, progress=progress, simulate=simulate, partial=partial)
+    if options.strategy == "staged":  # the staged search uses the filter's helpers, so it is picked here
+        from .analysis import EngineSimulator
+        from .staged import run_staged
+
+        options.check()
+        sim = simulate or EngineSimulator(options.scenario, device)
+        result = run_staged(measured, options, sim, progress, partial)
+    else:
+        result = _run(measured, options, device=device, progress=progress, simulate=simulate, partial=partial)
     result["limits"] = notes + unreached(result)
     return result
 

@@ -662,17 +662,13 @@ def run_diagnosis(
     simulate: Simulate | None = None,
     partial: Callable[[dict], None] | None = None,
 ) -> dict:
-    """The whole analysis; returns diagnosis.json's content (see the module docstring).
+    """The whole analysis by the iterative filter; returns diagnosis.json's content (see the module docstring).
 
-    ``partial`` (staged strategy) receives what is known so far after every batch.
+    ``partial`` is the staged strategy's (engine.diagnosis.staged); this one ignores it.
     """
     t_start = time.perf_counter()
     options.check()
     sim = simulate or EngineSimulator(options.scenario, device)
-    if options.strategy == "staged":
-        from .staged import run_staged
-
-        return run_staged(measured, options, sim, progress, partial)
     tests = _split(measured, options)
     baseline_dims = [Dimension(n, lo, hi, log=hi / lo > 10) for n, (lo, hi) in options.calibrate.items()]
     durations = [float(x.test.max_strain / x.rate) for x in tests if np.isfinite(x.rate) and x.rate > 0] or [1.0]

@@ -56,7 +56,7 @@ from .analysis import (
     relative_error,
     tests_summary,
 )
-from .candidates import Dimension, Model, candidate_space
+from .candidates import CANDIDATES, Dimension, Model, candidate_space
 from .measured import MeasuredSet
 from .options import DiagnosisOptions
 
@@ -77,6 +77,11 @@ candidate's values on that side and keeps its calibration off the null (the powe
 stiffening seen at +17-21 % per test while a search over the whole box ended at m = 1.0)."""
 
 NULL_MARGIN = 0.05  # a steered search stays this far (unit coordinate) from the null
+
+
+def _is_switch(name: str) -> bool:
+    """A candidate that switches a law (stiffness law, large-deformation law) and adds no parameter."""
+    return CANDIDATES[name][1] is None
 
 
 def _scale_terms(curves: list[np.ndarray | None], tests, mask_name: str = "train") -> tuple[float, float, float, int]:
@@ -296,8 +301,7 @@ def run_staged(
     planned = (
         2 * per_point
         + sum(
-            (options.points + n_steer_extra) if n in STEERS else (1 if n == "stiffness_law" else options.points)
-            for n in names
+            (options.points + n_steer_extra) if n in STEERS else (1 if _is_switch(n) else options.points) for n in names
         )
         * per_point
         + options.refine * len(names) * per_point
@@ -406,14 +410,15 @@ def run_staged(
     state["candidates"] = {}
     for n in names:
         m = models[n]
-        if n == "stiffness_law":
+        if _is_switch(n):
             f = m.dims[0].low / mod_dim.low  # the law factor: same k_n for equal radii
             emus[n] = _Emulator(Dimension("modulus_factor", f, f))
             values = [(0.0, dict(m.fixed, modulus=E1 * f))]
         else:
             dim = m.dims[-1]
             emus[n] = _Emulator(dim)
-            emus[n].add(m.null_unit, pp_1)
+            if m.null_unit is not None:  # nested: the baseline's curves are this model's at its null
+                emus[n].add(m.null_unit, pp_1)
             steer = STEERS.get(n)
             if steer and steer[0] in detected:
                 # steered: two more values, all on the side the pattern points to
@@ -423,8 +428,13 @@ def run_staged(
                 else:
                     us = np.linspace(0.0, max(m.null_unit - NULL_MARGIN, 0.0), options.points + n_steer_extra)
             else:
-                # spread over the box up to its top, the null (simulated already) excluded
-                us = np.linspace(0.0, 1.0, options.points + 1)[1:]
+                # spread over the box up to its top, the null (simulated already) excluded;
+                # a model without a null (bonds: no strength is "off") spans the whole box
+                us = (
+                    np.linspace(0.0, 1.0, options.points + 1)[1:]
+                    if m.null_unit is not None
+                    else np.linspace(0.0, 1.0, options.points)
+                )
             values = [(float(u), dict(m.fixed, modulus=E1, **{dim.name: dim.from_unit(float(u))})) for u in us]
         jobs: list = []
         for _, params in values:
@@ -446,7 +456,7 @@ def run_staged(
             f, m = fits[n], models[n]
             if f["u"] is None:
                 continue
-            if n == "stiffness_law":
+            if _is_switch(n):
                 ref_jobs += jobs_for(dict(m.fixed, modulus=E1 * emus[n].dim.low * f["c"]))
                 owners.append((n, f["c"]))
                 continue
@@ -457,7 +467,7 @@ def run_staged(
         k = 0
         for n, u in owners:
             pp, k = _per_packing(runs, k, tests, ns)
-            if n == "stiffness_law":
+            if _is_switch(n):
                 emus[n].pp[0] = [a / u for a in pp]  # at c·E₁f: back to E₁f so the scale stays c
                 # the law's curve re-run at its fitted modulus, divided by the scale: the
                 # scaling error of the switch is then in the emulator, not only in the check
@@ -475,7 +485,7 @@ def run_staged(
         if n is None:
             return {"modulus": c2 * E1}
         f, m = fits[n], models[n]
-        if n == "stiffness_law":
+        if _is_switch(n):
             return dict(m.fixed, modulus=E1 * emus[n].dim.low * f["c"])
         dim = m.dims[-1]
         v = dim.from_unit(f["u"])
@@ -552,9 +562,9 @@ def run_staged(
         if f["u"] is not None:
             i = int(np.argmin(np.abs(f["g"] - f["u"])))
             cg_best = [a[i] for a in f["cg"]]
-            anchor = E1 * (emu.dim.low if n == "stiffness_law" else 1.0)
+            anchor = E1 * (emu.dim.low if _is_switch(n) else 1.0)
             iv["modulus"] = modulus_interval(anchor, cg_best, f["c"])
-            if n != "stiffness_law":
+            if not _is_switch(n):
                 dim = m.dims[-1]
                 g, cs, es = f["g"], f["cs"], f["es"]
                 vals = np.array([dim.from_unit(float(u)) for u in g])
@@ -669,7 +679,7 @@ def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
             "train_error_emulated": float("nan"),
             "baseline_samples_reused": 0,
         }
-    if m.name == "stiffness_law":
+    if _is_switch(m.name):
         params = dict(m.fixed, modulus=E1 * emu.dim.low * f["c"])
     else:
         dim = m.dims[-1]
@@ -683,5 +693,5 @@ def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
         "samples": len(emu.u) - (1 if nested else 0),
         "baseline_samples_reused": 1 if nested else 0,
         "train_error_emulated": f["train"],
-        "simulated_values": sorted(m.dims[-1].from_unit(u) for u in emu.u) if m.name != "stiffness_law" else [],
+        "simulated_values": sorted(m.dims[-1].from_unit(u) for u in emu.u) if not _is_switch(m.name) else [],
     }
