@@ -33,7 +33,7 @@ preset_option = click.option(
     default=None,
     metavar="NAME",
     help="a named configuration of the simulated specimen and budget (cpu: three curves, every candidate, "
-    "within 10 minutes on 2 cores; docs/diagnosis.md); --set and explicit options override it",
+    "sized for 2 cores, minutes not hours; docs/diagnosis.md); --set and explicit options override it",
 )
 
 

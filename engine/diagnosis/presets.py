@@ -1,9 +1,9 @@
 """Named configurations shared by ``gelsweep diagnose`` and ``gelsweep synthesize``.
 
 A preset fixes the simulated specimen (scenario parameters) and the diagnosis budget; the
-user's ``--set`` and explicit options override it. ``cpu`` is sized so that a diagnosis of
-three measured curves with every candidate finishes within 10 minutes on 2 cores
-(docs/diagnosis.md gives the measurements behind each choice).
+user's ``--set`` and explicit options override it. ``cpu`` is sized for a diagnosis of three
+measured curves with every candidate on 2 cores, aiming at 10 minutes (not met yet: about
+12-13 minutes measured at a smaller budget; docs/diagnosis.md gives the measurements).
 """
 
 from __future__ import annotations
