@@ -91,6 +91,7 @@ class PeriodicConfig:
     first: int  # index of the world's first particle
     count: int  # its particle count
     max_steps: int
+    genesis_only: int  # 1: the world stops as its frictionless genesis ends (a packing to save)
 
 
 @wp.struct
@@ -491,6 +492,8 @@ def update_periodic_worlds(
             pr.phase_step = 0
             if pr.phase == ISO:
                 # packing made, frictionless: the test's contact law from here, re-balanced
+                if c.genesis_only != 0:
+                    world_status[w] = 1
                 pr.phase = BALANCE
                 ctl.mu = m.friction
                 ctl.alpha = m.local_damping

@@ -100,6 +100,13 @@ PARAMS = tuple(replace(p, doc=UNUSED[p.name]) if p.name in UNUSED else p for p i
         high=0.5,
     ),
     Param(
+        "packing",
+        "",
+        "-",
+        "CSV of a cell made earlier (make_cell_packings: columns x, y, r [m] and the cell cell_lx, cell_ly, cell_xy [m] on every row) to start from instead of genesis (empty: generate); re-balanced at the confining stress with this run's contact law, friction and extensions, as a generated cell is after its frictionless genesis",
+        str,
+    ),
+    Param(
         "settle_tolerance",
         0.01,
         "-",
@@ -121,6 +128,47 @@ class Layout:
     """Radii [m], shape (n,)."""
     cell: tuple[float, float, float]
     """Cell (L_x, L_y, tilt xy) [m]: h = [[L_x, xy], [0, L_y]]."""
+    rebalance: bool = False
+    """Re-balance at the confining stress with the test's law first (a packing), or test as placed."""
+
+
+CELL_COLUMNS = ("x", "y", "r", "cell_lx", "cell_ly", "cell_xy")
+
+
+def parse_cell_packing(text: str, field: str = "packing") -> Layout:
+    """A cell packing from CSV text (:data:`CELL_COLUMNS`, metres); errors name the row, never quote it."""
+    import csv
+    import io
+
+    from ..params import ParamError
+
+    rows = [r for r in csv.reader(io.StringIO(text)) if r]
+    head = [c.strip().lower() for c in rows[0]] if rows else []
+    missing = [c for c in CELL_COLUMNS if c not in head]
+    if missing:
+        raise ParamError(
+            field, f"missing column(s) {', '.join(missing)}; a cell packing has {','.join(CELL_COLUMNS)} [m]"
+        )
+    col = [head.index(c) for c in CELL_COLUMNS]
+    try:
+        data = np.array([[float(r[k]) for k in col] for r in rows[1:]], float).reshape(-1, 6)
+    except (ValueError, IndexError):
+        raise ParamError(field, "every row needs numbers in " + ", ".join(CELL_COLUMNS)) from None
+    if len(data) == 0 or not np.all(np.isfinite(data)) or np.any(data[:, 2] <= 0) or np.any(data[0, 3:5] <= 0):
+        raise ParamError(field, "no particles, a non-finite value, a radius <= 0 or a cell side <= 0")
+    lx, ly, xy = (float(v) for v in data[0, 3:])
+    h = np.array([[lx, xy], [0.0, ly]])
+    s = np.linalg.solve(h, data[:, :2].T).T
+    return Layout(s - np.floor(s), data[:, 2].copy(), (lx, ly, xy), rebalance=True)
+
+
+def write_cell_packing(path, layout: Layout) -> None:
+    """``layout`` as the CSV that ``packing`` reads back (positions x = h·s [m])."""
+    lx, ly, xy = layout.cell
+    x = np.asarray(layout.s, float) @ np.array([[lx, 0.0], [xy, ly]])
+    n = len(layout.radii)
+    rows = np.column_stack([x, layout.radii, np.full(n, lx), np.full(n, ly), np.full(n, xy)])
+    np.savetxt(path, rows, delimiter=",", header=",".join(CELL_COLUMNS), comments="", fmt="%.17g")
 
 
 class PeriodicWorld:
@@ -130,6 +178,18 @@ class PeriodicWorld:
         p = case.params
         self.case, self.params = case, p
         self.mat = mat = material_from(p)
+        if layout is None and p["packing"]:
+            text = case.inputs.get("packing")  # the content, from a service; else a local file's path
+            if text is None:
+                from pathlib import Path
+
+                from ..params import ParamError
+
+                f = Path(p["packing"])
+                if not f.is_file():
+                    raise ParamError("packing", f"no such file: {p['packing']}")
+                text = f.read_text()
+            layout = parse_cell_packing(text)
         self.layout = layout
         if layout is not None:
             self.radii = radii = np.asarray(layout.radii, float)
@@ -215,9 +275,10 @@ def _affine_stiffness(mat, r: float) -> float:
     return kn / mat.thickness
 
 
-def _config(w: PeriodicWorld, first: int) -> kp.PeriodicConfig:
+def _config(w: PeriodicWorld, first: int, genesis_only: bool = False) -> kp.PeriodicConfig:
     p = w.params
     c = kp.PeriodicConfig()
+    c.genesis_only = int(genesis_only)
     c.loading = LOADINGS[p["loading"]]
     c.strain_rate = w.rate
     c.confining = p["confining_stress"]
@@ -257,7 +318,9 @@ def _control(w: PeriodicWorld) -> kp.CellControl:
 
 def _progress(w: PeriodicWorld, h) -> kp.PeriodicProgress:
     pr = kp.PeriodicProgress()
-    if w.layout is not None:
+    if w.layout is not None and w.layout.rebalance:
+        pr.phase = kp.BALANCE  # a packing: re-balanced at the test's law, as a generated cell after genesis
+    elif w.layout is not None:
         pr.phase = kp.LOAD  # a layout is tested as placed
         pr.h0 = h
     return pr
@@ -266,7 +329,7 @@ def _progress(w: PeriodicWorld, h) -> kp.PeriodicProgress:
 class PeriodicBatch:
     """The device side of a batch of periodic cells: arrays, one step's launches, collection."""
 
-    def __init__(self, worlds: list[PeriodicWorld], device: str):
+    def __init__(self, worlds: list[PeriodicWorld], device: str, genesis_only: bool = False):
         self.worlds, self.device = worlds, device
         W = len(worlds)
         counts = np.array([w.n for w in worlds], np.int32)
@@ -283,7 +346,7 @@ class PeriodicBatch:
         self.particle_world = arr(np.repeat(np.arange(W, dtype=np.int32), counts), int)
         self.particle_radius0 = arr(r0, float)
         self.model = arr([_law(w.mat) for w in worlds], kp.PeriodicLaw)
-        self.cfg = arr([_config(w, int(s)) for w, s in zip(worlds, starts)], kp.PeriodicConfig)
+        self.cfg = arr([_config(w, int(s), genesis_only) for w, s in zip(worlds, starts)], kp.PeriodicConfig)
         # State
         self.particle_s = arr(np.concatenate([w.s for w in worlds]).astype(np.float64), wp.vec2d)
         self.particle_u = wp.zeros(N, dtype=wp.vec2, device=device)
@@ -563,6 +626,34 @@ class PeriodicBatch:
 _CONTACT_KERNELS = {False: kp.make_periodic_contacts(False), True: kp.make_periodic_contacts(True)}
 
 
+def make_cell_packings(cases: list[Case], device: str, folder) -> list[str]:
+    """Genesis only (growth, frictionless isotropic servo) of each case; each cell written as a ``packing`` CSV.
+
+    Cases that start from the same cell then differ only in what they are tested with: the
+    packing is made once, at one contact law, and no longer changes with a calibrated
+    parameter (as a compression study's common packings). Each world stops the step its
+    genesis ends, so a cell is the same whichever cases share the batch.
+    """
+    from pathlib import Path
+
+    worlds = [PeriodicWorld(c) for c in cases]
+    pb = PeriodicBatch(worlds, device, genesis_only=True)
+    pb.run()
+    status = pb.world_status.numpy()
+    s = pb.particle_s.numpy()
+    h = pb.cell_h.numpy()
+    out = []
+    for k, (c, w) in enumerate(zip(cases, worlds)):
+        if status[k] != 1:
+            raise RuntimeError(f"genesis of cell {c.id} failed: {pb.failure_reasons()[k]}")
+        sel = slice(int(pb.starts[k]), int(pb.starts[k] + pb.counts[k]))
+        lay = Layout(s[sel] - np.floor(s[sel]), w.radii, (float(h[k][0, 0]), float(h[k][1, 1]), float(h[k][0, 1])))
+        path = Path(folder) / f"cell_{k}.csv"
+        write_cell_packing(path, lay)
+        out.append(str(path))
+    return out
+
+
 def _simulate(worlds: list[PeriodicWorld], device: str, progress):
     pb = PeriodicBatch(worlds, device)
     wall = pb.run(progress)
@@ -608,4 +699,4 @@ class PeriodicScenario(Scenario):
         return run_batch(cases, PeriodicWorld, _simulate, device, progress)
 
 
-__all__ = ["PeriodicScenario", "PeriodicBatch", "PeriodicWorld", "Layout"]
+__all__ = ["PeriodicScenario", "PeriodicBatch", "PeriodicWorld", "Layout", "make_cell_packings", "parse_cell_packing"]
