@@ -60,6 +60,7 @@ def main(argv=None) -> dict:
         k, v = s.split("=", 1)
         truth[k] = float(v)
     syn = pre.synthesize
+    scenario = pre.options.get("scenario", "compression")
     tests = [{"id": f"rate{r:g}", "strain_rate": r} for r in syn["strain_rates"]]
     load0 = os.getloadavg()[0]
     t0, c0 = time.perf_counter(), cpu_seconds()
@@ -71,16 +72,17 @@ def main(argv=None) -> dict:
         points=syn["points"],
         seeds=tuple(syn["seeds"]),
         noise=syn["noise"],
-        simulate=EngineSimulator("compression", "cpu", jobs),
+        simulate=EngineSimulator(scenario, "cpu", jobs),
         common_packings=True,
+        scenario=scenario,
     )
     synth = {"wall_time_s": time.perf_counter() - t0, "cpu_time_s": cpu_seconds() - c0}
     explicit = {"seeds": a.seeds, "samples": a.samples, "iterations": a.iterations, "strategy": a.strategy}
     if a.points:
         explicit["points"] = a.points
     names = tuple(x for x in a.candidates.split(",") if x) or None
-    opts = diagnose_options(a.preset, "compression", {}, {}, names, explicit, (), 0)
-    sim = EngineSimulator("compression", "cpu", jobs)
+    opts = diagnose_options(a.preset, scenario, {}, {}, names, explicit, (), 0)
+    sim = EngineSimulator(scenario, "cpu", jobs)
     t0, c0 = time.perf_counter(), cpu_seconds()
     r = run_diagnosis(ms, opts, simulate=sim)
     wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
@@ -96,6 +98,7 @@ def main(argv=None) -> dict:
         "wall_time_s": wall,
         "cpu_time_s": cpu,
         "simulations": r["simulations"],
+        "simulations_run": r.get("simulations_run"),
         "particle_steps": sim.particle_steps,
         "batches": r.get("batches"),
         "cause": r["cause"],
@@ -116,12 +119,12 @@ def main(argv=None) -> dict:
     }
     print(
         f"{a.preset} ({opts.strategy}): {wall:.0f} s wall, {cpu:.0f} s CPU on {jobs} process(es) "
-        f"(load {load0:.1f} -> {os.getloadavg()[0]:.1f}); {r['simulations']} simulations, "
+        f"(load {load0:.1f} -> {os.getloadavg()[0]:.1f}); {r['simulations']} simulations ({r.get('simulations_run')} run), "
         f"{sim.particle_steps:.3g} particle-steps ({sim.particle_steps / max(cpu, 1e-9):.3g} per CPU second)"
     )
     for b in r.get("batches") or []:
         print(
-            f"  {b['stage']}: {b['simulations']} simulations, {b['particle_steps']:.3g} particle-steps, {b['wall_time_s']:.0f} s"
+            f"  {b['stage']}: {b['simulations']} simulations ({b.get('simulations_run')} run), {b['particle_steps']:.3g} particle-steps, {b['wall_time_s']:.0f} s"
         )
     print(f"cause {r['cause']}: {out['parameters']} intervals {out['intervals']} gain {r['heldout_gain']:.3f}")
     Path(a.out).mkdir(parents=True, exist_ok=True)

@@ -54,11 +54,30 @@ Job = tuple[dict, int]  # (scenario parameters, packing seed)
 Simulate = Callable[[list[Job], Callable[[float, str], None] | None], list[tuple[np.ndarray, np.ndarray] | None]]
 
 
+RATE_PARAMETERS = {
+    "compression": ("platen_speed", "platen_speed_used_m_per_s"),
+    "periodic": ("strain_rate", "strain_rate_per_s"),
+}
+"""Scenario → (its nominal loading rate's parameter, the metric of the rate it ran at)."""
+LOADING_ONLY = ("platen_speed", "strain_rate", "max_strain", "strain_increment")
+"""Parameters that genesis (a common packing) does not read: packings that differ only in them are one."""
+
+
+def _key(params: dict, drop: tuple[str, ...]) -> str:
+    return repr(sorted((k, repr(v)) for k, v in params.items() if k not in drop))
+
+
 class EngineSimulator:
     """Runs a list of jobs as one batch of the scenario; returns (strain, stress [Pa]) or None per job.
 
     On CPU, ``processes`` > 1 splits each batch (not the common packings' genesis) into that
     many sub-batches run side by side (same results bit for bit, see ``engine.scenarios.parallel``).
+
+    Tests that differ only in their nominal rate are one simulation under the quasi-static
+    speed-up: every one of them runs at the rate whose inertial number is the target (the
+    nominal rate only where it is faster), and with no relaxation time (the only parameter in
+    seconds) nothing else reads the rate. Such jobs run once, at the slowest nominal rate;
+    the rate it ran at (a metric) proves the others equal, bit for bit, or they run after.
     """
 
     def __init__(self, scenario: str = "compression", device: str = "cpu", processes: int = 1):
@@ -66,51 +85,102 @@ class EngineSimulator:
         self.device = device
         self.processes = processes
         self.particle_steps = 0  # of every simulation run so far (the common packings' genesis not counted)
+        self.simulations = 0  # run so far: jobs that shared one simulation count once
 
     @property
     def has_packings(self) -> bool:
-        """Whether the scenario starts from packing files (compression); the periodic cell makes its own."""
-        return self.scenario == "compression"
+        """Whether the scenario can start from common packings (compression's specimens, periodic cells)."""
+        return self.scenario in ("compression", "periodic")
 
     def make_packings(self, params: list[dict], seeds: list[int], folder) -> list[list[str]]:
-        """One packing per (test parameters, seed), made once: every sample then starts from it."""
+        """One packing per (test parameters, seed), made once: every sample then starts from it.
+
+        Tests whose parameters differ only in :data:`LOADING_ONLY` share their packings
+        (genesis does not read them: tests/engine/diagnosis/test_shared_runs.py).
+        """
         from .. import scenarios
         from ..scenarios import Case
         from ..scenarios.compression import make_packings
+        from ..scenarios.periodic import make_cell_packings
 
+        if self.scenario == "periodic":
+            make_packings = make_cell_packings  # noqa: F811 (the cell's genesis, frictionless: see its docstring)
         sc = scenarios.get(self.scenario)
-        cases = [Case(f"p{k}_{s}", sc.validate(p), s) for k, p in enumerate(params) for s in seeds]
+        distinct: dict[str, int] = {}
+        owner = [distinct.setdefault(_key(p, LOADING_ONLY), len(distinct)) for p in params]
+        firsts = [params[owner.index(k)] for k in range(len(distinct))]
+        cases = [Case(f"p{k}_{s}", sc.validate(p), s) for k, p in enumerate(firsts) for s in seeds]
         paths = make_packings(cases, self.device, folder)
-        return [paths[k * len(seeds) : (k + 1) * len(seeds)] for k in range(len(params))]
+        per = [paths[k * len(seeds) : (k + 1) * len(seeds)] for k in range(len(firsts))]
+        return [list(per[owner[k]]) for k in range(len(params))]
+
+    def _rate_free(self, params: dict) -> bool:
+        return (
+            self.scenario in RATE_PARAMETERS
+            and float(params.get("max_inertial_number", 0.0) or 0.0) > 0.0
+            and not float(params.get("relaxation_time", 0.0) or 0.0) > 0.0
+            and RATE_PARAMETERS[self.scenario][0] in params
+        )
 
     def __call__(self, jobs: list[Job], progress=None):
+        jobs = [
+            # a common packing was cut flat when it was made: cutting it again would
+            # remove another layer (measured, 8 × 4 mm: ~130 discs down to ~85)
+            (dict(params, trim=0.0) if params.get("packing") and params.get("trim") else params, seed)
+            for params, seed in jobs
+        ]
+        rate_name = RATE_PARAMETERS.get(self.scenario, ("", ""))[0]
+        groups: dict[str, list[int]] = {}
+        for k, (params, seed) in enumerate(jobs):
+            key = _key(params, (rate_name,)) + f"|{seed}" if self._rate_free(params) else f"job {k}"
+            groups.setdefault(key, []).append(k)
+        leads = [min(g, key=lambda k: float(jobs[k][0][rate_name])) if len(g) > 1 else g[0] for g in groups.values()]
+        out: list = [None] * len(jobs)
+        self.errors: list[str | None] = [None] * len(jobs)  # why each None in the last call's answer is None
+        used = self._run([jobs[k] for k in leads], leads, out, progress)
+        rest = []
+        for lead, g in zip(leads, groups.values()):
+            for k in g:
+                if k == lead:
+                    continue
+                # equal only if the slowest test was sped up past this one's nominal rate
+                if used.get(lead, 0.0) > float(jobs[k][0][rate_name]) * (1.0 + 1e-4):
+                    out[k], self.errors[k] = out[lead], self.errors[lead]
+                else:
+                    rest.append(k)
+        if rest:
+            self._run([jobs[k] for k in rest], rest, out, None)
+        return out
+
+    def _run(self, jobs: list[Job], index: list[int], out: list, progress) -> dict[int, float]:
+        """Run ``jobs`` as one batch into ``out[index[i]]``; the rate each ran at, by index."""
         from .. import scenarios
         from ..scenarios import Case
 
         sc = scenarios.get(self.scenario)
-        cases, where, out = [], [], [None] * len(jobs)
-        self.errors = [None] * len(jobs)  # why each None in the last call's answer is None
-        for k, (params, seed) in enumerate(jobs):
-            if params.get("packing") and params.get("trim"):
-                # a common packing was cut flat when it was made: cutting it again would
-                # remove another layer (measured, 8 × 4 mm: ~130 discs down to ~85)
-                params = dict(params, trim=0.0)
+        cases, where = [], []
+        for k, (params, seed) in zip(index, jobs):
             try:
                 cases.append(Case(f"j{k}", sc.validate(params), seed))
                 where.append(k)
             except (ParamError, ValueError) as e:
                 self.errors[k] = str(e)
-        if cases:
-            from ..scenarios.parallel import run_split
+        used: dict[int, float] = {}
+        if not cases:
+            return used
+        from ..scenarios.parallel import run_split
 
-            for k, r in zip(where, run_split(self.scenario, cases, self.device, self.processes, progress)):
-                self.particle_steps += int(r.metrics.get("particle_steps") or 0)
-                if r.status == "done":
-                    ss = r.series["stress_strain"]
-                    out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))
-                else:
-                    self.errors[k] = r.error
-        return out
+        metric = RATE_PARAMETERS.get(self.scenario, ("", ""))[1]
+        self.simulations += len(cases)
+        for k, r in zip(where, run_split(self.scenario, cases, self.device, self.processes, progress)):
+            self.particle_steps += int(r.metrics.get("particle_steps") or 0)
+            if r.status == "done":
+                ss = r.series["stress_strain"]
+                out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))
+                used[k] = float(r.metrics.get(metric) or 0.0)
+            else:
+                self.errors[k] = r.error
+        return used
 
 
 @dataclass

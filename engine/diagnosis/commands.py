@@ -83,9 +83,15 @@ def summary_line(result: dict, out) -> str:
         parts.append(f"{k} {v:.4g}" + (f" (90 % {lo:.4g}-{hi:.4g})" if lo is not None else ""))
     return (
         f"cause: {cause}; {', '.join(parts)}; held-out error {result['baseline_error']:.1%} -> "
-        f"{result['extended_error']:.1%}; {result['simulations']} simulations in {result['wall_time_s']:.0f} s; "
+        f"{result['extended_error']:.1%}; {_simulations(result)} in {result['wall_time_s']:.0f} s; "
         f"wrote {out}/report.md"
     )
+
+
+def _simulations(result: dict) -> str:
+    """'N simulations', with how many ran where tests shared them (EngineSimulator)."""
+    n, ran = result["simulations"], result.get("simulations_run")
+    return f"{n} simulations" + (f" ({ran} run)" if ran is not None and ran != n else "")
 
 
 def run_diagnose(ms, opts, device: str, jobs: int, out: Path, quiet: bool) -> dict:

@@ -77,6 +77,8 @@ candidate's values on that side and keeps its calibration off the null (the powe
 stiffening seen at +17-21 % per test while a search over the whole box ended at m = 1.0)."""
 
 NULL_MARGIN = 0.05  # a steered search stays this far (unit coordinate) from the null
+RECENTER = 0.05
+"""A candidate whose fitted modulus is more than this (in log) from E₁ runs its values again there."""
 
 
 def _is_switch(name: str) -> bool:
@@ -163,6 +165,7 @@ class _Runner:
     def __call__(self, jobs, stage: str):
         t0 = time.perf_counter()
         ps0 = getattr(self.sim, "particle_steps", 0)
+        sims0 = getattr(self.sim, "simulations", 0)
 
         def report(frac, msg=""):
             if self.progress:
@@ -177,6 +180,7 @@ class _Runner:
             {
                 "stage": stage,
                 "simulations": len(jobs),
+                "simulations_run": getattr(self.sim, "simulations", sims0 + len(jobs)) - sims0,
                 "particle_steps": getattr(self.sim, "particle_steps", 0) - ps0,
                 "wall_time_s": time.perf_counter() - t0,
             }
@@ -224,6 +228,8 @@ class _Emulator:
         self.dim = dim
         self.u: list[float] = []
         self.pp: list[list[np.ndarray]] = []
+        self.anchor: tuple[float, float, list[np.ndarray]] | None = None
+        """(u, c, curves): a refinement run at the fitted modulus c·E₁ (its curves divided by c)."""
 
     def add(self, u: float, pp: list[np.ndarray]) -> None:
         self.u.append(float(u))
@@ -253,7 +259,24 @@ class _Emulator:
         out = []
         for t in range(len(pps[0])):
             y = np.stack([pp[t] for pp in pps])  # (K, n_seeds, n_points)
-            out.append(PchipInterpolator(us, y, axis=0)(g))
+            at = np.concatenate([g, [self.anchor[0]]]) if self.anchor else g
+            if np.all(y > 0):
+                # in log stress: a parameter that moves the curve's level by a factor per unit
+                # (the power law's (δ/δ_ref)^(m-1), an adhesion against the confinement) is
+                # then near linear, and the interpolant stays positive
+                out.append(np.exp(PchipInterpolator(us, np.log(y), axis=0)(at)))
+            else:
+                out.append(PchipInterpolator(us, y, axis=0)(at))
+        if self.anchor is not None and us[0] <= self.anchor[0] <= us[-1]:
+            # re-anchored at the fitted modulus: the curves at E₁ shifted by what the run at
+            # c·E₁ (scaled back by c) differs from them at the anchor. Scaling a curve by c is
+            # exact only for a law homogeneous in E_c with nothing else in Pa; the confining
+            # or seating stress is not, so far from E₁ the shift removes the scaling's error
+            # to first order in the parameter's distance from the anchor
+            shift = [a - o[-1] for a, o in zip(self.anchor[2], out)]
+            out = [o[:-1] + d[None] for o, d in zip(out, shift)]
+        elif self.anchor is not None:
+            out = [o[:-1] for o in out]
         return g, out
 
 
@@ -405,6 +428,7 @@ def run_staged(
     # 2. candidates on a few values each, at E₁: one batch per candidate, so that what is
     # known is written out (partial) after each
     emus: dict[str, _Emulator] = {}
+    E_of = dict.fromkeys(names, E1)  # each candidate's anchor modulus: its curves are simulated there
     steered: dict[str, str] = {}
     fits: dict[str, dict] = {}
     state["candidates"] = {}
@@ -445,7 +469,25 @@ def run_staged(
             pp, k = _per_packing(runs, k, tests, ns)
             emus[n].add(u, pp)
         fits[n] = fit(n)
-        state["candidates"][n] = _fit_summary(m, emus[n], fits[n], E1)
+        if not _is_switch(n) and fits[n]["u"] is not None and abs(math.log(fits[n]["c"])) > RECENTER:
+            # the fit wants a modulus far from E₁, where scaling E₁'s curves is not exact (a
+            # stress in Pa, the confining or seating stress, does not scale; with a power law
+            # the curve's shape then depends on p/E_c): the same values once more at c·E₁,
+            # the candidate's own anchor modulus from here on
+            E_of[n] = E1 * fits[n]["c"]
+            dim = m.dims[-1]
+            emus[n] = _Emulator(dim)
+            again = sorted({float(u) for u, _ in values} | ({m.null_unit} if m.null_unit is not None else set()))
+            jobs = []
+            for u in again:
+                jobs += jobs_for(dict(m.fixed, modulus=E_of[n], **{dim.name: dim.from_unit(u)}))
+            runs = run(jobs, f"candidate {n} again at its fitted modulus, {len(again)} value(s)")
+            k = 0
+            for u in again:
+                pp, k = _per_packing(runs, k, tests, ns)
+                emus[n].add(u, pp)
+            fits[n] = fit(n)
+        state["candidates"][n] = _fit_summary(m, emus[n], fits[n], E_of[n])
         emit()
     state["stage"] = "refinement"
 
@@ -457,24 +499,27 @@ def run_staged(
             if f["u"] is None:
                 continue
             if _is_switch(n):
-                ref_jobs += jobs_for(dict(m.fixed, modulus=E1 * emus[n].dim.low * f["c"]))
+                ref_jobs += jobs_for(dict(m.fixed, modulus=E_of[n] * emus[n].dim.low * f["c"]))
                 owners.append((n, f["c"]))
                 continue
+            # at its fitted modulus c·E₁ (a stress parameter scaled with it): the emulator is
+            # then re-anchored there (_Emulator.evaluate)
             dim = m.dims[-1]
-            ref_jobs += jobs_for(dict(m.fixed, modulus=E1, **{dim.name: dim.from_unit(f["u"])}))
-            owners.append((n, f["u"]))
-        runs = run(ref_jobs, "refinement at each candidate's emulated best")
+            v = dim.from_unit(f["u"]) * (f["c"] if dim.name in STRESS_PARAMETERS else 1.0)
+            ref_jobs += jobs_for(dict(m.fixed, modulus=E_of[n] * f["c"], **{dim.name: v}))
+            owners.append((n, (f["u"], f["c"])))
+        runs = run(ref_jobs, "refinement at each candidate's emulated best and fitted modulus")
         k = 0
-        for n, u in owners:
+        for n, uc in owners:
             pp, k = _per_packing(runs, k, tests, ns)
             if _is_switch(n):
-                emus[n].pp[0] = [a / u for a in pp]  # at c·E₁f: back to E₁f so the scale stays c
+                emus[n].pp[0] = [a / uc for a in pp]  # at c·E₁f: back to E₁f so the scale stays c
                 # the law's curve re-run at its fitted modulus, divided by the scale: the
                 # scaling error of the switch is then in the emulator, not only in the check
-            else:
-                emus[n].add(u, pp)
+            elif all(np.all(np.isfinite(a)) for a in pp):
+                emus[n].anchor = (uc[0], uc[1], [a / uc[1] for a in pp])
         fits = {n: fit(n) for n in names}
-        state.update(candidates={n: _fit_summary(models[n], emus[n], fits[n], E1) for n in names})
+        state.update(candidates={n: _fit_summary(models[n], emus[n], fits[n], E_of[n]) for n in names})
         emit()
 
     # 4. verification on fresh packings
@@ -486,12 +531,12 @@ def run_staged(
             return {"modulus": c2 * E1}
         f, m = fits[n], models[n]
         if _is_switch(n):
-            return dict(m.fixed, modulus=E1 * emus[n].dim.low * f["c"])
+            return dict(m.fixed, modulus=E_of[n] * emus[n].dim.low * f["c"])
         dim = m.dims[-1]
         v = dim.from_unit(f["u"])
         if dim.name in STRESS_PARAMETERS:
             v *= f["c"]
-        return dict(m.fixed, modulus=E1 * f["c"], **{dim.name: v})
+        return dict(m.fixed, modulus=E_of[n] * f["c"], **{dim.name: v})
 
     def is_null(n: str) -> bool:
         f, m = fits[n], models[n]
@@ -555,14 +600,15 @@ def run_staged(
     cand_out = []
     for n in names:
         f, m, emu = fits[n], models[n], emus[n]
-        s = _fit_summary(m, emu, f, E1)
+        s = _fit_summary(m, emu, f, E_of[n])
         s["name"], s["mechanism"], s["added"] = n, m.mechanism, list(m.added)
         s["steered_by"] = steered.get(n)
+        s["anchor_modulus"] = E_of[n]
         iv: dict = {}
         if f["u"] is not None:
             i = int(np.argmin(np.abs(f["g"] - f["u"])))
             cg_best = [a[i] for a in f["cg"]]
-            anchor = E1 * (emu.dim.low if _is_switch(n) else 1.0)
+            anchor = E_of[n] * (emu.dim.low if _is_switch(n) else 1.0)
             iv["modulus"] = modulus_interval(anchor, cg_best, f["c"])
             if not _is_switch(n):
                 dim = m.dims[-1]
@@ -654,6 +700,7 @@ def run_staged(
         },
         "options": options.to_json(),
         "simulations": run.done,
+        "simulations_run": sum(b["simulations_run"] for b in run.batches),
         "particle_steps": sum(b["particle_steps"] for b in run.batches),
         "batches": run.batches,
         "wall_time_s": time.perf_counter() - t_start,
@@ -694,4 +741,9 @@ def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
         "baseline_samples_reused": 1 if nested else 0,
         "train_error_emulated": f["train"],
         "simulated_values": sorted(m.dims[-1].from_unit(u) for u in emu.u) if not _is_switch(m.name) else [],
+        "refined_at": (
+            {m.dims[-1].name: m.dims[-1].from_unit(emu.anchor[0]), "modulus": E1 * emu.anchor[1]}
+            if emu.anchor is not None and not _is_switch(m.name)
+            else None
+        ),
     }
