@@ -2,8 +2,8 @@
 
 A preset fixes the simulated specimen (scenario parameters) and the diagnosis budget; the
 user's ``--set`` and explicit options override it. ``cpu`` is sized for a diagnosis of three
-measured curves with every candidate on 2 cores, aiming at 10 minutes (not met yet: about
-12-13 minutes measured at a smaller budget; docs/diagnosis.md gives the measurements).
+measured curves with every candidate on 2 cores within 10 minutes (measured: 5 minutes,
+with rate-only tests sharing one simulation; docs/diagnosis.md gives the measurements).
 """
 
 from __future__ import annotations

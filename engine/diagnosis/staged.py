@@ -481,6 +481,7 @@ def run_staged(
             jobs = []
             for u in again:
                 jobs += jobs_for(dict(m.fixed, modulus=E_of[n], **{dim.name: dim.from_unit(u)}))
+            run.planned += len(jobs)  # not planned: the progress bar's total grows by it
             runs = run(jobs, f"candidate {n} again at its fitted modulus, {len(again)} value(s)")
             k = 0
             for u in again:
