@@ -41,6 +41,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--samples", type=int, default=None)
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--points", type=int, default=None)
+    ap.add_argument("--refine", type=int, default=None, help="refinement batches (staged)")
+    ap.add_argument(
+        "--measured-packings", type=float, default=None, help="the data's specimens' worth (default: its seeds)"
+    )
     ap.add_argument("--jobs", type=int, default=None)
     ap.add_argument("--candidates", default="", help="comma-separated (default: all)")
     ap.add_argument("--label", default="", help="suffix of the result file")
@@ -77,7 +81,15 @@ def main(argv=None) -> dict:
         scenario=scenario,
     )
     synth = {"wall_time_s": time.perf_counter() - t0, "cpu_time_s": cpu_seconds() - c0}
-    explicit = {"seeds": a.seeds, "samples": a.samples, "iterations": a.iterations, "strategy": a.strategy}
+    explicit = {
+        "seeds": a.seeds,
+        "samples": a.samples,
+        "iterations": a.iterations,
+        "strategy": a.strategy,
+        "refine": a.refine,
+        # the data average their seeds' packings: that many specimens' worth (as the CLI is told)
+        "measured_packings": a.measured_packings or float(len(syn["seeds"])),
+    }
     if a.points:
         explicit["points"] = a.points
     names = tuple(x for x in a.candidates.split(",") if x) or None

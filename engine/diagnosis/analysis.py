@@ -191,6 +191,9 @@ class _Test:
     held: np.ndarray
     held_out_test: bool
     rate: float  # strain rate [1/s] (nan if unknown)
+    offset: float = 0.0
+    """Stress [Pa] the simulated curve starts at whatever the modulus (a servo's or the seating
+    stress): the staged search scales a curve about it (staged.scaled)."""
 
 
 def relative_error(sim: np.ndarray | None, meas: np.ndarray, mask: np.ndarray) -> float:

@@ -36,7 +36,7 @@ _STAGED = {
     "calibrate": {"modulus": (1e3, 3e4)},
     "seeds": 4,
     "points": 3,
-    "refine": 1,
+    "refine": 2,
     "verify_seeds": 2,
 }
 # three strain rates a decade apart, each curve the mean of 4 packings the analysis never uses

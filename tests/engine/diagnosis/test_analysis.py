@@ -271,9 +271,11 @@ def test_a_detected_pattern_steers_its_candidate_off_the_null():
     c = {c["name"]: c for c in r["candidates"]}["power_law_stiffness"]
     assert c["steered_by"] == "stiffening_at_large_strain"
     simulated = [v for v in c["simulated_values"] if v != 1.0]
-    assert len(simulated) == 3 + 2 and min(simulated) > 1.0  # points + 2 steered
-    # the refinement re-anchors the emulator at the fitted modulus, off the null too
-    assert c["refined_at"]["stiffness_exponent"] > 1.0 and c["refined_at"]["modulus"] > 0
+    # points + 2 steered, and the refinement at the fitted modulus (one more value, or the
+    # emulator's new anchor when that modulus is far from the candidates')
+    assert len(simulated) in (5, 6) and min(simulated) > 1.0
+    (ref,) = c["refined_at"]
+    assert ref["stiffness_exponent"] > 1.0 and ref["modulus"] > 0
     assert c["parameters"]["stiffness_exponent"] > 1.0 and not c["best_is_baseline"]
     # unsteered candidates get the plain number of values
     v = {c["name"]: c for c in r["candidates"]}["rolling_resistance"]
