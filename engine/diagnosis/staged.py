@@ -148,13 +148,22 @@ def _error_at(curves, tests, c: float, mask: str) -> float:
     return _combine([relative_error(scaled(cv, c, x), x.test.stress, getattr(x, mask)) for cv, x in zip(curves, tests)])
 
 
-def profile_interval(values: np.ndarray, e2: np.ndarray, n_eff: float) -> tuple[float, float]:
-    """The values whose Δχ² = n_eff (e² − e²_min)/e²_min is at most χ²(1, 90 %): their [min, max]."""
+def profile_interval(values: np.ndarray, e2: np.ndarray, n_eff: float, model_error: float = 0.0) -> tuple[float, float]:
+    """The values whose Δχ² = n_eff (e² − e²_min)/e²_min is at most χ²(1, 90 %), or whose e² is
+    within the emulator's own error² of e²_min: their [min, max].
+
+    ``model_error``: the emulator's relative RMS error where a simulation checked it (its
+    prediction at the refinement against the run there). A curve that may be off by that
+    much cannot tell apart values whose errors differ by less (Pythagoras: an offset δ beside
+    the residual adds δ² to e²); along a valley of the error (the modulus against a power
+    law's exponent) that is most of the interval.
+    """
     ok = np.isfinite(e2)
     if not ok.any():
         return float("nan"), float("nan")
     e2min = max(float(np.min(e2[ok])), 1e-12)
-    inside = ok & (n_eff * (e2 - e2min) / e2min <= CHI2_90)
+    d = model_error if math.isfinite(model_error) else 0.0
+    inside = ok & ((n_eff * (e2 - e2min) / e2min <= CHI2_90) | (e2 - e2min <= d * d))
     return float(np.min(values[inside])), float(np.max(values[inside]))
 
 
@@ -250,6 +259,8 @@ class _Emulator:
         """(u, c, curves): a refinement run at the fitted modulus c·E₁ (its curves divided by c)."""
         self.refined: list[tuple[float, float]] = []
         """(u, c) of every refinement run."""
+        self.check = float("nan")
+        """Relative RMS error of the emulator's prediction at the last refinement against its run [-]."""
 
     def add(self, u: float, pp: list[np.ndarray]) -> None:
         self.u.append(float(u))
@@ -543,6 +554,17 @@ def run_staged(
         k = 0
         for n, uc in owners:
             pp, k = _per_packing(runs, k, tests, ns)
+            f = fits[n]
+            if not _is_switch(n) and f["u"] is not None:
+                # the emulator checked by a simulation: its prediction there against the run
+                i = int(np.argmin(np.abs(f["g"] - f["u"])))
+                pred = [scaled(a[i].mean(axis=0), f["c"], x) for a, x in zip(f["cg"], tests)]
+                emus[n].check = _combine(
+                    [
+                        _scaling_dev(p_, a.mean(axis=0), np.ones(len(x.test.strain), bool))
+                        for p_, a, x in zip(pred, pp, tests)
+                    ]
+                )
             if _is_switch(n):
                 emus[n].pp[0] = [unscaled(a, uc, x) for a, x in zip(pp, tests)]  # at c·E₁f: back to E₁f
                 # the law's curve re-run at its fitted modulus, divided by the scale: the
@@ -621,19 +643,19 @@ def run_staged(
         ]
         return _effective_points(res)
 
-    def modulus_interval(anchor: float, cg_best: list[np.ndarray], c_best: float) -> list[float]:
+    def modulus_interval(anchor: float, cg_best: list[np.ndarray], c_best: float, model_error: float) -> list[float]:
         """The modulus's profile (e² is quadratic in the scale) and its per-packing scatter."""
         mean = [a.mean(axis=0) for a in cg_best]
         ne = n_eff_of([scaled(v, c_best, x) for v, x in zip(mean, tests)])
         a, b, d, nn = _scale_terms(mean, tests)
         cgrid = c_best * np.exp(np.linspace(-1.5, 1.5, 3001))
         e2 = (a * cgrid**2 - 2 * b * cgrid + d) / max(nn, 1)
-        prof = profile_interval(anchor * cgrid, e2, ne)
+        prof = profile_interval(anchor * cgrid, e2, ne, model_error)
         per = [best_scale([a_[si] for a_ in cg_best], tests)[0] for si in range(ns)]
         sp = float(np.std(np.log(per), ddof=1)) if ns > 1 else float("nan")
         return combine_interval(anchor * c_best, prof, sp, ns, m_pack, True)
 
-    base_iv = {"modulus": modulus_interval(E1, pp_1, c2)}
+    base_iv = {"modulus": modulus_interval(E1, pp_1, c2, scaling_error)}
     cand_out = []
     for n in names:
         f, m, emu = fits[n], models[n], emus[n]
@@ -641,12 +663,13 @@ def run_staged(
         s["name"], s["mechanism"], s["added"] = n, m.mechanism, list(m.added)
         s["steered_by"] = steered.get(n)
         s["anchor_modulus"] = E_of[n]
+        s["emulator_error"] = emu.check
         iv: dict = {}
         if f["u"] is not None:
             i = int(np.argmin(np.abs(f["g"] - f["u"])))
             cg_best = [a[i] for a in f["cg"]]
             anchor = E_of[n] * (emu.dim.low if _is_switch(n) else 1.0)
-            iv["modulus"] = modulus_interval(anchor, cg_best, f["c"])
+            iv["modulus"] = modulus_interval(anchor, cg_best, f["c"], emu.check)
             if not _is_switch(n):
                 dim = m.dims[-1]
                 g, cs, es = f["g"], f["cs"], f["es"]
@@ -654,7 +677,7 @@ def run_staged(
                 if dim.name in STRESS_PARAMETERS:
                     vals = vals * cs
                 ne = n_eff_of([scaled(a.mean(axis=0), f["c"], x) for a, x in zip(cg_best, tests)])
-                prof = profile_interval(vals, es**2, ne)
+                prof = profile_interval(vals, es**2, ne, emu.check)
                 per = []
                 for si in range(ns):
                     csi, esi = _profile(g, f["cg"], tests, si, scale_bounds(n))
@@ -671,6 +694,16 @@ def run_staged(
                     lo_v, hi_v = max(lo_v, dim.low), min(hi_v, dim.high)
                 iv[dim.name] = [lo_v, hi_v]
                 s["per_packing"] = {dim.name: per.tolist()}
+                # the modulus profiled over the parameter too: along the valley of the error
+                # (a power law's exponent against the modulus) every value inside the
+                # parameter's interval brings its own best modulus
+                inside = (vals >= lo_v) & (vals <= hi_v) & np.isfinite(cs)
+                if inside.any():
+                    along = anchor * cs[inside]
+                    iv["modulus"] = [
+                        min(iv["modulus"][0], float(along.min())),
+                        max(iv["modulus"][1], float(along.max())),
+                    ]
         s["intervals"] = iv
         v = verified[n]
         s["calibration_train_error"] = s.pop("train_error_emulated", float("nan"))
@@ -707,7 +740,7 @@ def run_staged(
         if s["best_is_baseline"]:
             s["justified"] = False
     justified = [c for c in cand_out if c["justified"]]
-    cause = max(justified, key=lambda c: c["heldout_gain"]) if justified else None
+    cause = pick_cause(justified, packing_noise(bsum["packing_spread"], nv))
     ext_curves = verified[cause["name"]]["curves"] if cause else vb["curves"]
     curves = curves_summary(tests, vb["curves"], ext_curves)
     return {
@@ -742,6 +775,20 @@ def run_staged(
         "batches": run.batches,
         "wall_time_s": time.perf_counter() - t_start,
     }
+
+
+def pick_cause(justified: list[dict], noise: float) -> dict | None:
+    """The justified candidate with the lowest held-out error, or, among those within the packing
+    noise of it (which held-out data cannot tell apart), the one with the largest ΔBIC.
+
+    Measured: rolling resistance and adhesion both justified on adhesion data, held-out gains
+    0.598 and 0.594 (0.3 % of the error apart, the packing noise ~5 %), ΔBIC 21.0 and 28.6.
+    """
+    if not justified:
+        return None
+    best = min(c["heldout_error"] for c in justified)
+    tied = [c for c in justified if c["heldout_error"] - best <= (noise if math.isfinite(noise) else 0.0)]
+    return max(tied, key=lambda c: c["delta_bic"])
 
 
 def _scaling_dev(pred, ran, mask) -> float:

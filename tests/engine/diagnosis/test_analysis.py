@@ -328,3 +328,17 @@ def test_periodic_cell_takes_rate_and_confining_stress_and_has_no_platens():
     # the walled test keeps its platen speed from the rate and its box height
     q = _test_params(t, {}, "compression")
     assert q["platen_speed"] == pytest.approx(1e-2 * 4e-3) and q["seating_stress"] == 40.0
+
+
+def test_a_cause_within_the_packing_noise_of_the_best_is_picked_by_its_information_criterion():
+    # held-out errors closer than the packing noise cannot tell two causes apart: the one
+    # with the larger ΔBIC is named; one clearly better on held-out data is named whatever its ΔBIC
+    from engine.diagnosis.staged import pick_cause
+
+    a = {"name": "a", "heldout_error": 0.050, "delta_bic": 21.0}
+    b = {"name": "b", "heldout_error": 0.051, "delta_bic": 28.6}
+    c = {"name": "c", "heldout_error": 0.020, "delta_bic": 10.0}
+    assert pick_cause([a, b], 0.01)["name"] == "b"
+    assert pick_cause([a, b], 0.0)["name"] == "a"
+    assert pick_cause([a, b, c], 0.01)["name"] == "c"
+    assert pick_cause([], 0.01) is None

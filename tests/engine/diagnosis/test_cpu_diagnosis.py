@@ -2,20 +2,20 @@
 
 For each candidate mechanism: three tests made by the engine with the mechanism on at a
 magnitude drawn at random from a stated range, each the mean of 4 packings (seeds 1000+,
-which the analysis never uses) plus 2.5 % noise per point. The analysis (the cpu preset's
-staged search at the test budget below, every candidate) must name the mechanism, give a
-90 % interval that contains the true value with a half-width of at most 30 % of it, and
-gain on held-out data. Baseline data must name nothing, and the modulus interval must
-contain the true modulus.
+which the analysis never uses) plus 2.5 % noise per point. The analysis (the preset named
+in CASES, every candidate, told that the data average 4 packings) must name the
+mechanism, give a 90 % interval that contains the true value with a half-width of at most
+30 % of it, and gain on held-out data. Baseline data must name nothing, and the modulus
+interval must contain the true modulus.
 
 The draw's seed is printed on failure; rerun one draw with GELSWEEP_DRAW_SEED=<seed>.
 GELSWEEP_DIAGNOSIS_DUMP=<folder> keeps each diagnosis as JSON (and <label>.partial.json
 after every batch while it runs).
 
-Marked slow until they are shown to fit the default suite: on a 2-core machine shared
-with other work (load average 15-25) none of the six had finished after 70-85 minutes, and
-one unconfined synthesis alone (12 tests) cost 168 CPU seconds; the budget is ~5 minutes
-each on a quiet 2-core machine.
+In the default suite: the power law, the Maxwell arm, rolling resistance and the null
+(2-5 minutes each on 2 cores). Marked slow: adhesion (named now, but its interval is ~3
+times the bar) and platen friction (its walled shear test takes over 15 minutes);
+docs/diagnosis.md has the last measured run of each.
 
     python -m pytest -m slow tests/engine/diagnosis/test_cpu_diagnosis.py -k cohesion
 """
@@ -38,29 +38,29 @@ from engine.diagnosis.presets import get_preset
 from engine.diagnosis.synthetic import synthesize
 from engine.jsonsafe import plain
 
-pytestmark = pytest.mark.slow
-
-PRESET = get_preset("cpu")
 TRUE_MODULUS = 5e3
 RATES = [{"id": f"rate{r:g}", "strain_rate": r} for r in (1e-3, 3e-3, 1e-2)]
 SEATS = [{"id": f"seat{s:g}", "seating_stress": s, "strain_rate": 1e-2} for s in (20.0, 40.0, 60.0)]
 DATA_SEEDS = (1000, 1001, 1002, 1003)
 NOISE = 0.025
-# The test budget: the preset's staged search with 3 calibration packings and 2 values per
-# candidate before the refinement (the preset: 4 and 3), so that one diagnosis is ~230
-# simulations of ~130 discs; the data are means of 4 packings, which the intervals are told.
-BUDGET = {"seeds": 3, "points": 2, "measured_packings": float(len(DATA_SEEDS))}
+# The data average 4 packings, which the intervals are told; the search is the preset's.
+BUDGET = {"measured_packings": float(len(DATA_SEEDS))}
 
-# mechanism → (parameter, range the truth is drawn from, world where it acts, tests).
-# Confined compression carries the power law (shape) and the Maxwell arm (rate); the free
-# sides of an unconfined specimen let adhesion and rolling resistance set its strength;
-# the platens' friction is what a shear test between them measures.
+# mechanism → (parameter, range the truth is drawn from, preset, world where it acts, tests).
+# The periodic cell (cpu-cell, common cell packings) carries what acts inside the material:
+# the power law (shape) and the Maxwell arm (rate) in oedometric compression; rolling
+# resistance and adhesion in biaxial compression, where they set the strength, at three
+# confining stresses: a friction-like rolling resistance scales with the confinement, an
+# adhesion stress does not, so the three tell them apart (at one confinement both fitted
+# a rolling-resistance data set, adhesion the better). Adhesion is drawn at the
+# confinements' scale (10-40 Pa for 20-60 Pa). The platens' friction needs platens: a
+# shear test between them (cpu).
 CASES = {
-    "power_law_stiffness": ("stiffness_exponent", (1.5, 2.0), {}, RATES),
-    "viscoelastic_contact": ("relaxation_time", (2.0, 5.0), {}, RATES),
-    "rolling_resistance": ("rolling_friction", (0.2, 0.4), {"mode": "unconfined"}, RATES),
-    "cohesion": ("adhesion", (100.0, 300.0), {"mode": "unconfined"}, RATES),
-    "platen_friction": ("platen_friction", (0.5, 0.9), {"loading": "shear"}, SEATS),
+    "power_law_stiffness": ("stiffness_exponent", (1.5, 2.0), "cpu-cell", {}, RATES),
+    "viscoelastic_contact": ("relaxation_time", (2.0, 5.0), "cpu-cell", {}, RATES),
+    "rolling_resistance": ("rolling_friction", (0.2, 0.4), "cpu-cell", {"loading": "biaxial"}, SEATS),
+    "cohesion": ("adhesion", (10.0, 40.0), "cpu-cell", {"loading": "biaxial"}, SEATS),
+    "platen_friction": ("platen_friction", (0.5, 0.9), "cpu", {"loading": "shear"}, SEATS),
 }
 
 
@@ -68,9 +68,11 @@ def _draw_seed() -> int:
     return int(os.environ.get("GELSWEEP_DRAW_SEED") or secrets.randbelow(2**31))
 
 
-def _diagnose(world: dict, truth: dict, tests: list[dict], label: str) -> dict:
-    fixed = dict(PRESET.fixed, **world)
-    syn = PRESET.synthesize
+def _diagnose(preset: str, world: dict, truth: dict, tests: list[dict], label: str) -> dict:
+    pre = get_preset(preset)
+    scenario = pre.options.get("scenario", "compression")
+    fixed = dict(pre.fixed, **world)
+    syn = pre.synthesize
     jobs = default_jobs()
     ms = synthesize(
         fixed,
@@ -80,11 +82,11 @@ def _diagnose(world: dict, truth: dict, tests: list[dict], label: str) -> dict:
         points=syn["points"],
         seeds=DATA_SEEDS,
         noise=NOISE,
-        simulate=EngineSimulator("compression", "cpu", jobs),
+        simulate=EngineSimulator(scenario, "cpu", jobs),
         common_packings=True,
+        scenario=scenario,
     )
-    explicit = {k: v for k, v in BUDGET.items()}
-    opts = diagnose_options("cpu", "compression", world, {}, None, explicit, (), 0)
+    opts = diagnose_options(preset, scenario, world, {}, None, dict(BUDGET), (), 0)
     folder = os.environ.get("GELSWEEP_DIAGNOSIS_DUMP")
 
     def keep(name: str, d: dict) -> None:
@@ -95,7 +97,7 @@ def _diagnose(world: dict, truth: dict, tests: list[dict], label: str) -> dict:
     r = run_diagnosis(
         ms,
         opts,
-        simulate=EngineSimulator("compression", "cpu", jobs),
+        simulate=EngineSimulator(scenario, "cpu", jobs),
         partial=lambda d: keep(f"{label}.partial.json", d),
     )
     keep(f"{label}.json", r)
@@ -115,12 +117,17 @@ def _summary(r: dict) -> list:
     ]
 
 
-@pytest.mark.parametrize("mechanism", list(CASES))
+# not yet passing or too slow for the default suite (docs/diagnosis.md: adhesion's interval
+# is ~3 times the bar; the walled shear test of platen friction takes over 15 minutes)
+SLOW = ("cohesion", "platen_friction")
+
+
+@pytest.mark.parametrize("mechanism", [pytest.param(m, marks=pytest.mark.slow) if m in SLOW else m for m in CASES])
 def test_hidden_mechanism_is_named_with_an_interval_around_the_truth(mechanism):
     seed = _draw_seed()
-    param, (lo, hi), world, tests = CASES[mechanism]
+    param, (lo, hi), preset, world, tests = CASES[mechanism]
     value = float(np.random.default_rng(seed).uniform(lo, hi))
-    r = _diagnose(world, {param: value}, tests, f"{mechanism}_{seed}")
+    r = _diagnose(preset, world, {param: value}, tests, f"{mechanism}_{seed}")
     ctx = f"draw seed {seed} (GELSWEEP_DRAW_SEED={seed}): {param} = {value:.4g}; {_summary(r)}"
     assert r["cause"] == mechanism, ctx
     ilo, ihi = r["intervals"][param]
@@ -132,7 +139,7 @@ def test_hidden_mechanism_is_named_with_an_interval_around_the_truth(mechanism):
 
 def test_baseline_data_name_nothing_and_the_modulus_interval_holds_the_truth():
     seed = _draw_seed()
-    r = _diagnose({}, {}, RATES, f"null_{seed}")
+    r = _diagnose("cpu-cell", {}, {}, RATES, f"null_{seed}")
     ctx = f"{_summary(r)}; baseline {r['baseline']['parameters']} {r['baseline']['intervals']}"
     assert r["cause"] is None, ctx
     lo, hi = r["intervals"]["modulus"]
