@@ -110,7 +110,9 @@ class EngineSimulator:
         owner = [distinct.setdefault(_key(p, LOADING_ONLY), len(distinct)) for p in params]
         firsts = [params[owner.index(k)] for k in range(len(distinct))]
         cases = [Case(f"p{k}_{s}", sc.validate(p), s) for k, p in enumerate(firsts) for s in seeds]
-        paths = make_packings(cases, self.device, folder)
+        # a folder of its own per call: the files are named by their index in the call, and a
+        # second call into the same folder (the filter's verification packings) would overwrite the first's
+        paths = make_packings(cases, self.device, tempfile.mkdtemp(prefix="call-", dir=folder))
         per = [paths[k * len(seeds) : (k + 1) * len(seeds)] for k in range(len(firsts))]
         return [list(per[owner[k]]) for k in range(len(params))]
 

@@ -87,3 +87,14 @@ def test_a_relaxation_time_or_a_fast_nominal_speed_is_not_shared(packing):
     assert sim.simulations == 2
     alone = EngineSimulator()([fast[1]])[0]
     np.testing.assert_array_equal(fast_run[1], alone[1])
+
+
+def test_a_second_call_for_packings_does_not_overwrite_the_first():
+    """The filter makes its calibration and its verification packings in two calls into one folder."""
+    sim = EngineSimulator()
+    p = dict(FIXED, platen_speed=1e-3 * H)
+    with tempfile.TemporaryDirectory() as d:
+        first = sim.make_packings([p], [1], d)[0][0]
+        before = _md5(first)
+        second = sim.make_packings([p], [2], d)[0][0]
+        assert second != first and _md5(first) == before and _md5(second) != before
