@@ -153,10 +153,15 @@ def read_packing(path: str, field: str = "packing") -> tuple[np.ndarray, np.ndar
     For a local user's own file (``gelsweep run --set packing=FILE``); a service passes the
     content to :func:`parse_packing` instead and never names a path.
     """
+    return parse_packing(packing_text(path, field), field)
+
+
+def packing_text(path: str, field: str = "packing") -> str:
+    """The text of a local packing file; :class:`ParamError` on ``field`` if there is none."""
     p = Path(path)
     if not p.is_file():
         raise ParamError(field, f"no such file: {path}")
-    return parse_packing(p.read_text(errors="replace"), field)
+    return p.read_text(errors="replace")
 
 
 def parse_packing(text: str, field: str = "packing") -> tuple[np.ndarray, np.ndarray]:

@@ -103,8 +103,7 @@ class EngineSimulator:
         from ..scenarios.compression import make_packings
         from ..scenarios.periodic import make_cell_packings
 
-        if self.scenario == "periodic":
-            make_packings = make_cell_packings  # noqa: F811 (the cell's genesis, frictionless: see its docstring)
+        make = make_cell_packings if self.scenario == "periodic" else make_packings
         sc = scenarios.get(self.scenario)
         distinct: dict[str, int] = {}
         owner = [distinct.setdefault(_key(p, LOADING_ONLY), len(distinct)) for p in params]
@@ -112,7 +111,7 @@ class EngineSimulator:
         cases = [Case(f"p{k}_{s}", sc.validate(p), s) for k, p in enumerate(firsts) for s in seeds]
         # a folder of its own per call: the files are named by their index in the call, and a
         # second call into the same folder (the filter's verification packings) would overwrite the first's
-        paths = make_packings(cases, self.device, tempfile.mkdtemp(prefix="call-", dir=folder))
+        paths = make(cases, self.device, tempfile.mkdtemp(prefix="call-", dir=folder))
         per = [paths[k * len(seeds) : (k + 1) * len(seeds)] for k in range(len(firsts))]
         return [list(per[owner[k]]) for k in range(len(params))]
 

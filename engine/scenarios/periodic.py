@@ -13,18 +13,21 @@ increments. Platen friction needs the walled test (scenario ``compression``).
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import warp as wp
 
 from .. import kernels_periodic as kp
 from ..contact import DASHPOT_CODES, LAW_CODES, MASS_CODES
-from ..genesis import jittered_positions, mean_disc_area, random_radii
+from ..genesis import jittered_positions, mean_disc_area, packing_text, random_radii
 from ..large_strain import CONTACT_LAW_CODES
 from ..model import FAIL_REASONS
-from ..params import Param, material_from, material_params
+from ..params import Param, ParamError, material_from, material_params
 from .base import Case, Scenario, require
 from .common import run_batch, time_steps
 from .compression import curve_metrics, is_quasi_static, partial_curve_metrics
@@ -137,11 +140,6 @@ CELL_COLUMNS = ("x", "y", "r", "cell_lx", "cell_ly", "cell_xy")
 
 def parse_cell_packing(text: str, field: str = "packing") -> Layout:
     """A cell packing from CSV text (:data:`CELL_COLUMNS`, metres); errors name the row, never quote it."""
-    import csv
-    import io
-
-    from ..params import ParamError
-
     rows = [r for r in csv.reader(io.StringIO(text)) if r]
     head = [c.strip().lower() for c in rows[0]] if rows else []
     missing = [c for c in CELL_COLUMNS if c not in head]
@@ -180,16 +178,7 @@ class PeriodicWorld:
         self.mat = mat = material_from(p)
         if layout is None and p["packing"]:
             text = case.inputs.get("packing")  # the content, from a service; else a local file's path
-            if text is None:
-                from pathlib import Path
-
-                from ..params import ParamError
-
-                f = Path(p["packing"])
-                if not f.is_file():
-                    raise ParamError("packing", f"no such file: {p['packing']}")
-                text = f.read_text()
-            layout = parse_cell_packing(text)
+            layout = parse_cell_packing(packing_text(p["packing"]) if text is None else text)
         self.layout = layout
         if layout is not None:
             self.radii = radii = np.asarray(layout.radii, float)
@@ -634,8 +623,6 @@ def make_cell_packings(cases: list[Case], device: str, folder) -> list[str]:
     parameter (as a compression study's common packings). Each world stops the step its
     genesis ends, so a cell is the same whichever cases share the batch.
     """
-    from pathlib import Path
-
     worlds = [PeriodicWorld(c) for c in cases]
     pb = PeriodicBatch(worlds, device, genesis_only=True)
     pb.run()
