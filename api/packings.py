@@ -175,6 +175,12 @@ def _case_count(spec, scenario, c: CaseSpec, resolver: Resolver, settings, label
         pk = resolver.get(name, loc)
         key = id(p)
         if key not in labelled:  # the seeds of one parameter set share their dict
+            from engine.params import ParamError
+
+            try:
+                scenario.check_packing(pk.text)  # the scenario's own format (a periodic cell's sides)
+            except ParamError as e:
+                raise SpecError.at(loc, f"packing {name!r}: {e.reason}") from None
             for axis, (lo, hi), size in (
                 ("width", pk.x_range, p.get("width")),
                 ("height", pk.y_range, p.get("height")),

@@ -76,6 +76,9 @@ class Scenario(abc.ABC):
     def check(self, p: dict[str, Any]) -> None:  # noqa: B027  an optional hook: no cross-field checks by default
         """Cross-field checks (override); raise ParamError(field, reason)."""
 
+    def check_packing(self, text: str) -> None:  # noqa: B027  an optional hook: x, y, r is checked by the caller
+        """Checks a ``packing`` given as CSV text beyond its x, y, r columns (override); raise ParamError("packing", reason)."""
+
     def implied_particles(self, p: dict[str, Any]) -> int:
         """Particles one case of these validated parameters simulates, for memory limits (0: not counted)."""
         return 0

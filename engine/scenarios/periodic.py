@@ -676,6 +676,9 @@ class PeriodicScenario(Scenario):
             "axial strain above 0.3 squeezes the cell below the minimum image's reach",
         )
 
+    def check_packing(self, text):
+        parse_cell_packing(text)
+
     def implied_particles(self, p):
         return int(p["particles"])
 

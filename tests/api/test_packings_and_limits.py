@@ -121,6 +121,20 @@ def test_a_bad_upload_is_a_422_naming_it_without_its_content(settings, text, wor
         assert stored(c) == 0
 
 
+def test_a_cell_packing_without_its_cell_is_a_422_and_a_whole_one_is_stored(settings):
+    # the periodic cell reads the cell's sides from its packing: an x,y,r file without them is
+    # refused at submission (nothing stored), not left to fail when a worker runs it
+    reg = Registry({"periodic": scenarios.get("periodic")})
+    cell = "x,y,r,cell_lx,cell_ly,cell_xy\n" + "".join(
+        f"{x},{y},2e-4,4e-3,4e-3,0\n" for x in (5e-4, 1.5e-3, 2.5e-3, 3.5e-3) for y in (5e-4, 1.5e-3, 2.5e-3, 3.5e-3)
+    )
+    with TestClient(create_app(settings, reg)) as c:
+        r = post(c, {"scenario": "periodic", "base": {"packing": "p"}, "packings": {"p": PACKING}})
+        assert r.status_code == 422 and "packing 'p'" in r.text and "cell_lx" in r.text, r.text
+        assert stored(c) == 0
+        assert post(c, {"scenario": "periodic", "base": {"packing": "p"}, "packings": {"p": cell}}).status_code == 202
+
+
 def test_packings_over_the_size_limit_are_refused(settings):
     with make_client(settings, max_packing_bytes=len(PACKING) + 10) as c:
         r = post(
