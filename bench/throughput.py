@@ -55,6 +55,7 @@ def measure(
     profile: int = 0,
     skin: float | None = None,
     registers: int | None = None,
+    same_packing: bool = False,
 ) -> dict:
     import warp as wp
 
@@ -65,7 +66,7 @@ def measure(
     sc = scenarios.get("compression")
     params = sc.validate(overrides)
     t0 = time.perf_counter()
-    worlds = [_build(Case(str(k), params, k)) for k in range(n_worlds)]
+    worlds = [_build(Case(str(k), params, 0 if same_packing else k)) for k in range(n_worlds)]
     if skin is not None:
         for w in worlds:
             w.spec.skin = skin * float(w.spec.radius.min())
@@ -149,6 +150,16 @@ def main(argv=None) -> int:
         metavar="N",
         help="CUDA: cap the plain contact kernel at N registers a thread (engine default 64)",
     )
+    ap.add_argument(
+        "--same-packing",
+        action="store_true",
+        help="every world from one packing seed: a batch then differs from one world only by being batched",
+    )
+    ap.add_argument(
+        "--ab-pairs-once",
+        action="store_true",
+        help="CPU: time each size with the contact kernels that compute each pair once (the default) and with the ones that compute both sides",
+    )
     ap.add_argument("--json", default=None, help="output file (default bench/results/throughput_<device>.json)")
     args = ap.parse_args(argv)
     import warp as wp
@@ -167,25 +178,36 @@ def main(argv=None) -> int:
         "overrides": overrides,
         **({"skin_factor": args.skin} if args.skin is not None else {}),
         **({"contact_registers": args.contact_registers} if args.contact_registers else {}),
+        "same_packing": args.same_packing,
         "results": [],
     }
+    from engine import kernels_contact as kc
+
     rows = out["results"]
+    variants = [True, False] if args.ab_pairs_once and args.device == "cpu" else [kc.PAIRS_ONCE_ON_CPU]
     for w in sizes:
-        r = measure(w, args.device, args.steps, args.phase, overrides, args.profile, args.skin, args.contact_registers)
-        rows.append(r)
-        base = next((x for x in rows if x["worlds"] == 1), None)
-        if base:
-            for x in rows:
-                x["speedup_vs_one_at_a_time"] = x["particle_steps_per_second"] / base["particle_steps_per_second"]
-        print(
-            f"{w:5d} worlds × {r['particles_per_world']:.0f} particles: {r['particle_steps_per_second']:.3e} particle-steps/s"
-            f"  ({r['steps_per_second']:.0f} steps/s, {r['seconds']:.2f} s timed, warm-up {r['warmup_steps']} steps in {r['warmup_seconds']:.1f} s)"
-            + (f", {r['speedup_vs_one_at_a_time']:.1f}× one case at a time" if base else ""),
-            flush=True,
-        )
-        for name, us in r.get("kernel_us_per_step", {}).items():
-            print(f"      {us:8.2f} µs/step  {name}")
-        path.write_text(json.dumps(out, indent=2))  # after every size, so a cut-short run keeps its figures
+        for once in variants:
+            kc.PAIRS_ONCE_ON_CPU = once
+            r = measure(
+            w, args.device, args.steps, args.phase, overrides, args.profile, args.skin, args.contact_registers,
+            args.same_packing,
+        )  # fmt: skip
+            if args.device == "cpu":
+                r["pairs_once"] = once
+            rows.append(r)
+            base = next((x for x in rows if x["worlds"] == 1 and x.get("pairs_once") == r.get("pairs_once")), None)
+            if base:
+                r["speedup_vs_one_at_a_time"] = r["particle_steps_per_second"] / base["particle_steps_per_second"]
+            label = f" [pairs once: {once}]" if args.device == "cpu" else ""
+            print(
+                f"{w:5d} worlds × {r['particles_per_world']:.0f} particles{label}: {r['particle_steps_per_second']:.3e} particle-steps/s"
+                f"  ({r['steps_per_second']:.0f} steps/s, {r['seconds']:.2f} s timed, warm-up {r['warmup_steps']} steps in {r['warmup_seconds']:.1f} s)"
+                + (f", {r['speedup_vs_one_at_a_time']:.1f}× one case at a time" if base else ""),
+                flush=True,
+            )
+            for name, us in r.get("kernel_us_per_step", {}).items():
+                print(f"      {us:8.2f} µs/step  {name}")
+            path.write_text(json.dumps(out, indent=2))  # after every size, so a cut-short run keeps its figures
     print(f"wrote {path}")
     return 0
 

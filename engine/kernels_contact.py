@@ -195,13 +195,22 @@ def make_pair_force(extensions: bool):
     return pair_force
 
 
-def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | None = None):
+def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | None = None, pairs_once: bool = False):
     """The contact kernel, compiled with or without the model extensions and cohesion.
 
     Batches that use neither (the common case) run the variant without their code: the
     extra registers of the extended one cost ~40 % of the contact kernel's throughput on
     an H100. The kernel is bound by the latency of its neighbour gathers, so it gains from
     more resident threads: ``max_registers`` caps the registers per thread on CUDA.
+
+    ``pairs_once`` (for the CPU): each pair's force is computed once, by its lower-index
+    particle, which leaves the partner's share in the ``pair_*`` accumulators; the partner
+    starts its sums from them (and clears them). This needs a launch's threads to run one
+    after another in index order, as Warp's CPU backend runs them. Rows are sorted by
+    partner, so a particle's sums then see the same terms in the same order as when it
+    computes every pair itself: bit-identical, at about half the pair work. A row's slots
+    for partners of lower index keep stale history, which only this variant would read
+    (and does not): samplers read the lower particle's slot.
     """
     pair_force = make_pair_force(extensions)
 
@@ -271,11 +280,29 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
         particle_t: wp.array(dtype=float),
         particle_ncontact: wp.array(dtype=int),
         particle_fsum: wp.array(dtype=float),
+        pair_f: wp.array(dtype=wp.vec2),
+        pair_t: wp.array(dtype=float),
+        pair_n: wp.array(dtype=int),
+        pair_fsum: wp.array(dtype=float),
         wall_f: wp.array(dtype=wp.vec2),
         world_fail: wp.array(dtype=int),
     ):
         i = wp.tid()
         w = particle_world[i]
+        f = wp.vec2(0.0, 0.0)
+        tq = float(0.0)
+        fsum = float(0.0)
+        nc = int(0)
+        if wp.static(pairs_once):
+            # the lower-index partners' shares, summed in their index order: the row's order
+            f = pair_f[i]
+            tq = pair_t[i]
+            nc = pair_n[i]
+            fsum = pair_fsum[i]
+            pair_f[i] = wp.vec2(0.0, 0.0)
+            pair_t[i] = 0.0
+            pair_n[i] = 0
+            pair_fsum[i] = 0.0
         if world_status[w] != RUNNING or particle_active[i] == 0:
             return
         law = world_law[w]
@@ -333,10 +360,6 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
         xi = particle_x[i]
         ri = particle_radius[i]
         mi = particle_mass(particle_radius0[i] * particle_growth[i], rho, th, mm)
-        f = wp.vec2(0.0, 0.0)
-        tq = float(0.0)
-        fsum = float(0.0)
-        nc = int(0)
 
         base = i
         stride = particle_world.shape[0]  # rows are stored slot-major: slot s of particle i at s*N + i (coalesced)
@@ -349,6 +372,9 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
         for s in range(nbr_count[i]):
             slot = base + s * stride
             j = nbr_index[slot]
+            if wp.static(pairs_once):
+                if j < i:
+                    continue  # computed by j, whose share is already in f
             if particle_active[j] == 0:
                 continue
             # canonical order a < b, so both particles of a pair compute bit-identical
@@ -403,6 +429,14 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                         else:
                             tq -= mr
                 nc += 1
+                if wp.static(pairs_once):
+                    # the partner's share, in the order its own pass would add it (j > i)
+                    tj = pair_t[j] + rj * fs
+                    if wp.static(extensions):
+                        if hist:
+                            tj = tj - mr
+                    pair_t[j] = tj
+                    pair_n[j] = pair_n[j] + 1
                 if delta > olim * wp.min(ra, rb):
                     wp.atomic_max(world_fail, w, FAIL_OVERLAP)
             else:
@@ -426,6 +460,9 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
             else:
                 f -= fa
             fsum += wp.length(fa)
+            if wp.static(pairs_once):
+                pair_f[j] = pair_f[j] - fa
+                pair_fsum[j] = pair_fsum[j] + wp.length(fa)
 
         # walls: a wall contact is a pair with a mirror particle of the same radius
         mu_w = world_mu_wall_now[w]
@@ -436,7 +473,20 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
             wid = ws + k
             if wall_active[wid] == 0:
                 continue
-            c = closest_on_segment(xi, wall_p0[wid], wall_p1[wid])
+            p0 = wall_p0[wid]
+            p1 = wall_p1[wid]
+            if coh_walls == 0 or (cap == 0 and vdw == 0):
+                # farther than its radius from the segment's bounding box, a disc cannot touch the
+                # segment: skip the exact test below (the 1 % margin is far above its float32 rounding)
+                m = 1.01 * ri
+                if (
+                    xi[0] < wp.min(p0[0], p1[0]) - m
+                    or xi[0] > wp.max(p0[0], p1[0]) + m
+                    or xi[1] < wp.min(p0[1], p1[1]) - m
+                    or xi[1] > wp.max(p0[1], p1[1]) + m
+                ):
+                    continue
+            c = closest_on_segment(xi, p0, p1)
             d = c - xi
             dist = wp.length(d)
             if dist <= 0.0:
@@ -571,3 +621,23 @@ eval_contacts_cohesive = _make_eval_contacts(False, True)
 # H200 (same batch, one warm machine): 1.78e9 → 2.00e9 particle-steps/s at 256 worlds, 2.11e9 →
 # 2.68e9 at 1024 (80 registers: 1.91e9 and 2.50e9)
 eval_contacts_plain = _make_eval_contacts(False, False, max_registers=64)
+
+_PAIRS_ONCE: dict[tuple[bool, bool], wp.Kernel] = {}
+PAIRS_ONCE_ON_CPU = True  # tests turn it off to compare both variants
+
+
+def contact_kernel(extensions: bool, cohesion: bool, device, pairs_once: bool | None = None):
+    """The contact kernel variant for a batch on ``device``.
+
+    ``extensions`` and ``cohesion`` as in :func:`_make_eval_contacts` (the extensions come
+    with cohesion compiled in). ``pairs_once`` defaults to the CPU, whose threads run in
+    index order; CUDA's run in any order, so there each particle computes all its pairs.
+    """
+    once = (PAIRS_ONCE_ON_CPU and wp.get_device(device).is_cpu) if pairs_once is None else pairs_once
+    cohesion = cohesion or extensions
+    if not once:
+        return eval_contacts if extensions else eval_contacts_cohesive if cohesion else eval_contacts_plain
+    key = (extensions, cohesion)
+    if key not in _PAIRS_ONCE:
+        _PAIRS_ONCE[key] = _make_eval_contacts(extensions, cohesion, pairs_once=True)
+    return _PAIRS_ONCE[key]

@@ -222,8 +222,14 @@ def rebuild_periodic_rows(
         cell_h_ref[w] = h
 
 
-def make_periodic_contacts(extensions: bool):
-    """The periodic cell's contact kernel, with or without the model extensions compiled in."""
+def make_periodic_contacts(extensions: bool, pairs_once: bool = False):
+    """The periodic cell's contact kernel, with or without the model extensions compiled in.
+
+    ``pairs_once`` (the CPU): each pair is computed by its lower-index disc, which leaves the
+    partner's share in the ``pair_*`` accumulators, as in the walled kernel
+    (kernels_contact._make_eval_contacts): bit-identical, since rows are in index order and
+    the CPU runs a launch's threads in index order.
+    """
     pair_force = make_pair_force(extensions)
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -249,10 +255,36 @@ def make_periodic_contacts(extensions: bool):
         particle_ncontact: wp.array(dtype=int),
         particle_stress: wp.array(dtype=wp.mat22),
         particle_overlap: wp.array(dtype=float),
+        pair_f: wp.array(dtype=wp.vec2),
+        pair_t: wp.array(dtype=float),
+        pair_fsum: wp.array(dtype=float),
+        pair_n: wp.array(dtype=int),
+        pair_stress: wp.array(dtype=wp.mat22),
+        pair_overlap: wp.array(dtype=float),
         world_fail: wp.array(dtype=int),
     ):
         i = wp.tid()
         w = particle_world[i]
+        f = wp.vec2(0.0, 0.0)
+        tq = float(0.0)
+        fsum = float(0.0)
+        nc = int(0)
+        sig = wp.mat22(0.0, 0.0, 0.0, 0.0)
+        omax = float(0.0)
+        if wp.static(pairs_once):
+            # the lower-index partners' shares, summed in their index order: the row's order
+            f = pair_f[i]
+            tq = pair_t[i]
+            fsum = pair_fsum[i]
+            nc = pair_n[i]
+            sig = pair_stress[i]
+            omax = pair_overlap[i]
+            pair_f[i] = wp.vec2(0.0, 0.0)
+            pair_t[i] = 0.0
+            pair_fsum[i] = 0.0
+            pair_n[i] = 0
+            pair_stress[i] = wp.mat22(0.0, 0.0, 0.0, 0.0)
+            pair_overlap[i] = 0.0
         if world_status[w] != RUNNING:
             return
         m = model[w]
@@ -272,15 +304,12 @@ def make_periodic_contacts(extensions: bool):
             adh = m.adhesion
         hist = tau > 0.0 or mu_r > 0.0
         N = particle_world.shape[0]
-        f = wp.vec2(0.0, 0.0)
-        tq = float(0.0)
-        fsum = float(0.0)
-        nc = int(0)
-        sig = wp.mat22(0.0, 0.0, 0.0, 0.0)
-        omax = float(0.0)
         for q in range(nbr_count[i]):
             slot = i + q * N
             j = nbr_index[slot]
+            if wp.static(pairs_once):
+                if j < i:
+                    continue  # computed by j, whose share is already in the sums
             # canonical order a < b: both particles of a pair compute bit-identical values
             a = wp.min(i, j)
             b = wp.max(i, j)
@@ -321,6 +350,14 @@ def make_periodic_contacts(extensions: bool):
             fsum += wp.length(fa)
             nc += 1
             omax = wp.max(omax, delta / wp.min(ra, rb))
+            if wp.static(pairs_once):
+                # the partner's share, in the order its own pass would add it (j = b)
+                pair_f[j] = pair_f[j] - fa
+                pair_t[j] = pair_t[j] + particle_radius[j] * fs - mr
+                pair_stress[j] = pair_stress[j] + 0.5 * wp.outer(-fa, d)
+                pair_fsum[j] = pair_fsum[j] + wp.length(fa)
+                pair_n[j] = pair_n[j] + 1
+                pair_overlap[j] = wp.max(pair_overlap[j], delta / wp.min(ra, rb))
         if omax > m.overlap_limit:
             wp.atomic_max(world_fail, w, FAIL_OVERLAP)
         particle_f[i] = f

@@ -280,6 +280,12 @@ class Batch:
         self.particle_t = wp.zeros(N, dtype=float, device=device)
         self.particle_fsum = wp.zeros(N, dtype=float, device=device)
         self.particle_ncontact = wp.zeros(N, dtype=int, device=device)
+        # a partner's share of the pairs computed by lower-index particles (the CPU's contact
+        # kernel, kernels_contact.contact_kernel); zero between launches
+        self.pair_f = wp.zeros(N, dtype=wp.vec2, device=device)
+        self.pair_t = wp.zeros(N, dtype=float, device=device)
+        self.pair_n = wp.zeros(N, dtype=int, device=device)
+        self.pair_fsum = wp.zeros(N, dtype=float, device=device)
         self.particle_x_ref = wp.zeros(N, dtype=wp.vec2, device=device)
         self.particle_r_ref = wp.zeros(N, dtype=float, device=device)
 

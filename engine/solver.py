@@ -142,13 +142,7 @@ class Simulator:
         self.steps_taken = 0
         # compile in the model extensions and cohesion only where a world (or a wall's own friction) uses them
         extensions = batch.any_extension or (batch.wall_count > 0 and bool(np.any(batch.wall_mu.numpy() >= 0)))
-        self.contact_kernel = (
-            kc.eval_contacts
-            if extensions
-            else kc.eval_contacts_cohesive
-            if batch.any_cohesion
-            else kc.eval_contacts_plain
-        )
+        self.contact_kernel = kc.contact_kernel(extensions, batch.any_cohesion, self.device)
 
     def __setattr__(self, name, value):
         # a captured graph holds the kernels and callbacks it was recorded with: changing
@@ -327,6 +321,10 @@ class Simulator:
                     b.particle_t,
                     b.particle_ncontact,
                     b.particle_fsum,
+                    b.pair_f,
+                    b.pair_t,
+                    b.pair_n,
+                    b.pair_fsum,
                     b.wall_f,
                     b.world_fail,
                 ],

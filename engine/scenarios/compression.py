@@ -636,7 +636,8 @@ class CompressionBatch:
         self._updates = 0
         self.sim = Simulator(batch, self.update)
         if any(w.params["platen_friction"] >= 0 for w in worlds):
-            self.sim.contact_kernel = kc.eval_contacts  # the platens' own friction is set on the device, at loading
+            # the platens' own friction is set on the device, at loading
+            self.sim.contact_kernel = kc.contact_kernel(True, True, device)
         self.max_steps = max(w.spec.max_steps for w in worlds)
 
     def update(self, sim) -> None:

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from .. import kernels_contact as kc
 from .. import kernels_periodic as kp
 from ..contact import DASHPOT_CODES, LAW_CODES, MASS_CODES
 from ..genesis import jittered_positions, mean_disc_area, packing_text, random_radii
@@ -362,6 +363,13 @@ class PeriodicBatch:
         self.particle_ncontact = wp.zeros(N, dtype=int, device=device)
         self.particle_stress = wp.zeros(N, dtype=wp.mat22, device=device)
         self.particle_overlap = wp.zeros(N, dtype=float, device=device)
+        # a partner's share of the pairs computed by lower-index discs (the CPU's kernel); zero between launches
+        self.pair_f = wp.zeros(N, dtype=wp.vec2, device=device)
+        self.pair_t = wp.zeros(N, dtype=float, device=device)
+        self.pair_fsum = wp.zeros(N, dtype=float, device=device)
+        self.pair_n = wp.zeros(N, dtype=int, device=device)
+        self.pair_stress = wp.zeros(N, dtype=wp.mat22, device=device)
+        self.pair_overlap = wp.zeros(N, dtype=float, device=device)
         self.world_stress = wp.zeros(W, dtype=wp.mat22, device=device)
         self.S = S = max(w.samples for w in worlds)
         self.curve = wp.zeros(W * S, dtype=kp.CurveSample, device=device)
@@ -375,7 +383,7 @@ class PeriodicBatch:
             or w.mat.contact_law != "linear"
             for w in worlds
         )
-        self.contact_kernel = _CONTACT_KERNELS[extensions]
+        self.contact_kernel = periodic_contact_kernel(extensions, device)
         self.max_steps = max(w.max_steps for w in worlds)
         self.steps_taken = 0
         self._graphs: dict[int, object] = {}
@@ -433,6 +441,12 @@ class PeriodicBatch:
                 self.particle_ncontact,
                 self.particle_stress,
                 self.particle_overlap,
+                self.pair_f,
+                self.pair_t,
+                self.pair_fsum,
+                self.pair_n,
+                self.pair_stress,
+                self.pair_overlap,
                 self.world_fail,
             ],
             device=d,
@@ -612,7 +626,16 @@ class PeriodicBatch:
         return outs
 
 
-_CONTACT_KERNELS = {False: kp.make_periodic_contacts(False), True: kp.make_periodic_contacts(True)}
+_CONTACT_KERNELS: dict[tuple[bool, bool], wp.Kernel] = {}
+
+
+def periodic_contact_kernel(extensions: bool, device, pairs_once: bool | None = None):
+    """The cell's contact kernel for ``device``: pairs computed once on the CPU (see kernels_periodic)."""
+    once = (kc.PAIRS_ONCE_ON_CPU and wp.get_device(device).is_cpu) if pairs_once is None else pairs_once
+    key = (extensions, once)
+    if key not in _CONTACT_KERNELS:
+        _CONTACT_KERNELS[key] = kp.make_periodic_contacts(extensions, pairs_once=once)
+    return _CONTACT_KERNELS[key]
 
 
 def make_cell_packings(cases: list[Case], device: str, folder) -> list[str]:
