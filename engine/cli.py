@@ -137,10 +137,10 @@ def params_cmd(scenario: str, as_json: bool) -> None:
 
 jobs_option = click.option(
     "--jobs",
-    default=1,
-    show_default=True,
+    default=None,
     type=click.IntRange(1, 1024),
-    help="CPU: split each batch into this many sub-batches run side by side, one process each (same results bit for bit)",
+    help="CPU: split each batch into this many sub-batches run side by side, one process each (same results bit "
+    "for bit; default: the machine's cores on cpu, 1 on cuda)",
 )
 
 
@@ -344,6 +344,10 @@ def run_cmd(scenario, sets, sweeps, seeds, first_seed, device, jobs, chunk, out,
     if resume and out is None:
         click.echo("error: parameter resume: needs --out, the folder of the run to resume", err=True)
         sys.exit(EXIT_BAD_INPUT)
+    if jobs is None:
+        from .diagnosis.commands import default_jobs
+
+        jobs = default_jobs() if device == "cpu" else 1
     _check_jobs(device, jobs)
     size = chunk or (jobs if device == "cpu" else len(cases))
     try:
