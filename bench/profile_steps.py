@@ -8,7 +8,8 @@ steps more) does, then
 - replays ``--steps`` steps the normal way (a CUDA graph on GPU) and reports the wall
   time per step;
 - runs the same number of steps again launch by launch under Warp's activity timer
-  (``wp.timing_begin``), and reports each kernel's device time per step, its share,
+  (``wp.timing_begin``; on CPU each launch of one step replayed 200 times from its own
+  capture), and reports each kernel's device time per step, its share,
   and its nanoseconds per particle, together with the fraction of worlds that rebuilt
   their neighbour rows per step.
 
@@ -74,6 +75,42 @@ def extrusion_batch(n_worlds: int, device: str, overrides: dict, skip: int):
     return sim
 
 
+def cpu_kernel_times(sim, per_kernel, steps: int, replays: int = 200) -> None:
+    """CPU: each launch of one step replayed ``replays`` times from its own capture, added to
+    ``per_kernel`` as ``steps`` steps' worth [ms, launches].
+
+    A CPU launch is synchronous and a capture replays it in C++ without Python's launch
+    overhead, so the time of ``replays`` replays over their count is the kernel's own.
+    Repeating a launch changes the state it reads (forces, rows), not the work it does.
+    """
+    import warp as wp
+
+    import engine.solver as solver
+
+    recorded = []
+    launch = wp.launch
+
+    def record(kernel, dim, *a, **k):
+        cmd = launch(kernel, dim, *a, **{**k, "record_cmd": True})
+        recorded.append((getattr(kernel, "key", str(kernel)), cmd))
+        return cmd
+
+    solver.wp.launch = wp.launch = record
+    try:
+        sim.step()
+    finally:
+        solver.wp.launch = wp.launch = launch
+    for name, cmd in recorded:
+        with wp.ScopedCapture(device="cpu") as cap:
+            for _ in range(replays):
+                cmd.launch()
+        wp.capture_launch(cap.graph)  # warm
+        t0 = time.perf_counter()
+        wp.capture_launch(cap.graph)
+        per_kernel[name][0] += steps * 1e3 * (time.perf_counter() - t0) / replays
+        per_kernel[name][1] += steps
+
+
 def profile(sim, steps: int, device: str) -> dict:
     import warp as wp
 
@@ -103,6 +140,8 @@ def profile(sim, steps: int, device: str) -> dict:
             name = r.name.split("(")[0].strip()
             per_kernel[name][0] += r.elapsed  # ms
             per_kernel[name][1] += 1
+    if not cuda:
+        cpu_kernel_times(sim, per_kernel, steps)
     total_ms = sum(v[0] for v in per_kernel.values())
     kernels = [
         {
