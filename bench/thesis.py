@@ -7,10 +7,11 @@ diameters × 3 needle lengths, here with 3 seeds as the sweeps). All compression
 one batch and the grid as another, each in one launch sequence on the device; the script
 prints each part's cases, particles, particle-steps and wall time, the total, and writes JSON.
 
-    python bench/thesis.py --device cuda                     # the seed's sizes (a GPU's work)
-    python bench/thesis.py --device cpu --seeds 1 --limit 2  # a smoke run: 2 cases a part
+    python bench/thesis.py --device cuda                     # the seed's sizes: a GPU's work
+    python bench/thesis.py --device cuda --seeds 1 --limit 4 # a quick look: 4 cases a part
 
-``--limit N`` keeps the first N cases of each part (a smoke run, not the study).
+``--limit N`` keeps the first N cases of each part (not the study). On a CPU even one case a
+part takes many minutes: the seed's specimens are large and its platen is slow.
 """
 
 from __future__ import annotations
