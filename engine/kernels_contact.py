@@ -195,6 +195,28 @@ def make_pair_force(extensions: bool):
     return pair_force
 
 
+@wp.func
+def take_pair_shares(
+    i: int,
+    pair_f: wp.array(dtype=wp.vec2),
+    pair_t: wp.array(dtype=float),
+    pair_fsum: wp.array(dtype=float),
+    pair_n: wp.array(dtype=int),
+):
+    """Particle i's shares of the pairs its lower-index partners computed (the pairs-once
+    kernels), summed in their index order, i.e. its row's order; cleared for the next launch.
+    Returns (force [N], torque [N m], force sum [N], contacts)."""
+    f = pair_f[i]
+    tq = pair_t[i]
+    fsum = pair_fsum[i]
+    nc = pair_n[i]
+    pair_f[i] = wp.vec2(0.0, 0.0)
+    pair_t[i] = 0.0
+    pair_fsum[i] = 0.0
+    pair_n[i] = 0
+    return f, tq, fsum, nc
+
+
 def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | None = None, pairs_once: bool = False):
     """The contact kernel, compiled with or without the model extensions and cohesion.
 
@@ -294,15 +316,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
         fsum = float(0.0)
         nc = int(0)
         if wp.static(pairs_once):
-            # the lower-index partners' shares, summed in their index order: the row's order
-            f = pair_f[i]
-            tq = pair_t[i]
-            nc = pair_n[i]
-            fsum = pair_fsum[i]
-            pair_f[i] = wp.vec2(0.0, 0.0)
-            pair_t[i] = 0.0
-            pair_n[i] = 0
-            pair_fsum[i] = 0.0
+            f, tq, fsum, nc = take_pair_shares(i, pair_f, pair_t, pair_fsum, pair_n)
         if world_status[w] != RUNNING or particle_active[i] == 0:
             return
         law = world_law[w]

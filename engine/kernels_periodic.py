@@ -19,7 +19,7 @@ particle state is in plain arrays.
 import warp as wp
 
 from .contact import particle_inertia, particle_mass, perp
-from .kernels_contact import make_pair_force
+from .kernels_contact import make_pair_force, take_pair_shares
 from .kernels_integrate import local_damping
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
@@ -272,17 +272,9 @@ def make_periodic_contacts(extensions: bool, pairs_once: bool = False):
         sig = wp.mat22(0.0, 0.0, 0.0, 0.0)
         omax = float(0.0)
         if wp.static(pairs_once):
-            # the lower-index partners' shares, summed in their index order: the row's order
-            f = pair_f[i]
-            tq = pair_t[i]
-            fsum = pair_fsum[i]
-            nc = pair_n[i]
+            f, tq, fsum, nc = take_pair_shares(i, pair_f, pair_t, pair_fsum, pair_n)
             sig = pair_stress[i]
             omax = pair_overlap[i]
-            pair_f[i] = wp.vec2(0.0, 0.0)
-            pair_t[i] = 0.0
-            pair_fsum[i] = 0.0
-            pair_n[i] = 0
             pair_stress[i] = wp.mat22(0.0, 0.0, 0.0, 0.0)
             pair_overlap[i] = 0.0
         if world_status[w] != RUNNING:
