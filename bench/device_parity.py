@@ -31,6 +31,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "engine"))
+
+from dem_helpers import TINY_SYRINGE  # noqa: E402  (the tests' tiny syringe, one definition)
 
 SEEDS = (1, 2)
 CELL = dict(
@@ -53,18 +56,7 @@ BONDED = dict(
     bond_tensile_strength=100.0,
     bond_shear_strength=100.0,
 )
-SYRINGE = dict(
-    barrel_width=0.3e-3,
-    nozzle_diameter=0.1e-3,
-    needle_length=0.1e-3,
-    fill_height=0.3e-3,
-    standoff=0.1e-3,
-    substrate_width=0.6e-3,
-    piston_speed=5e-3,
-    piston_travel=0.15e-3,
-    sample_interval=2e-4,
-    steady_fraction=0.4,
-)
+SYRINGE = TINY_SYRINGE  # the tests' CPU-sized syringe
 # the metrics printed first; every other numeric metric follows
 METRICS = {
     "periodic": ("modulus_Pa", "peak_stress_Pa"),

@@ -85,8 +85,6 @@ def cpu_kernel_times(sim, per_kernel, steps: int, replays: int = 200) -> None:
     """
     import warp as wp
 
-    import engine.solver as solver
-
     recorded = []
     launch = wp.launch
 
@@ -95,11 +93,11 @@ def cpu_kernel_times(sim, per_kernel, steps: int, replays: int = 200) -> None:
         recorded.append((getattr(kernel, "key", str(kernel)), cmd))
         return cmd
 
-    solver.wp.launch = wp.launch = record
+    wp.launch = record  # every module's wp.launch: the solver's and the scenario's update
     try:
         sim.step()
     finally:
-        solver.wp.launch = wp.launch = launch
+        wp.launch = launch
     for name, cmd in recorded:
         with wp.ScopedCapture(device="cpu") as cap:
             for _ in range(replays):

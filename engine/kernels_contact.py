@@ -480,6 +480,8 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
 
         # walls: a wall contact is a pair with a mirror particle of the same radius
         mu_w = world_mu_wall_now[w]
+        # only cohesion acts across a gap: without it at the walls, a wall out of reach is skipped
+        contact_only = coh_walls == 0 or (cap == 0 and vdw == 0)
         pbase = i
         touched = int(0)
         ws = world_wall_start[w]
@@ -489,7 +491,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 continue
             p0 = wall_p0[wid]
             p1 = wall_p1[wid]
-            if coh_walls == 0 or (cap == 0 and vdw == 0):
+            if contact_only:
                 # farther than its radius from the segment's bounding box, a disc cannot touch the
                 # segment: skip the exact test below (the 1 % margin is far above its float32 rounding)
                 m = 1.01 * ri
@@ -507,7 +509,7 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
                 continue
             delta = ri - dist
             # a wall out of reach needs no slot bookkeeping: only cohesion acts across a gap
-            if delta <= 0.0 and (coh_walls == 0 or (cap == 0 and vdw == 0)):
+            if delta <= 0.0 and contact_only:
                 continue
             n = d / dist
             slot = int(-1)
@@ -640,6 +642,11 @@ _PAIRS_ONCE: dict[tuple[bool, bool], wp.Kernel] = {}
 PAIRS_ONCE_ON_CPU = True  # tests turn it off to compare both variants
 
 
+def pairs_once_on(device) -> bool:
+    """Whether ``device`` runs the pairs-once kernels: the CPU, whose threads run in index order."""
+    return PAIRS_ONCE_ON_CPU and wp.get_device(device).is_cpu
+
+
 def contact_kernel(extensions: bool, cohesion: bool, device, pairs_once: bool | None = None):
     """The contact kernel variant for a batch on ``device``.
 
@@ -647,7 +654,7 @@ def contact_kernel(extensions: bool, cohesion: bool, device, pairs_once: bool | 
     with cohesion compiled in). ``pairs_once`` defaults to the CPU, whose threads run in
     index order; CUDA's run in any order, so there each particle computes all its pairs.
     """
-    once = (PAIRS_ONCE_ON_CPU and wp.get_device(device).is_cpu) if pairs_once is None else pairs_once
+    once = pairs_once_on(device) if pairs_once is None else pairs_once
     cohesion = cohesion or extensions
     if not once:
         return eval_contacts if extensions else eval_contacts_cohesive if cohesion else eval_contacts_plain

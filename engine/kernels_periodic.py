@@ -345,7 +345,7 @@ def make_periodic_contacts(extensions: bool, pairs_once: bool = False):
             if wp.static(pairs_once):
                 # the partner's share, in the order its own pass would add it (j = b)
                 pair_f[j] = pair_f[j] - fa
-                pair_t[j] = pair_t[j] + particle_radius[j] * fs - mr
+                pair_t[j] = pair_t[j] + rb * fs - mr
                 pair_stress[j] = pair_stress[j] + 0.5 * wp.outer(-fa, d)
                 pair_fsum[j] = pair_fsum[j] + wp.length(fa)
                 pair_n[j] = pair_n[j] + 1

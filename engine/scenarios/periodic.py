@@ -631,7 +631,7 @@ _CONTACT_KERNELS: dict[tuple[bool, bool], wp.Kernel] = {}
 
 def periodic_contact_kernel(extensions: bool, device, pairs_once: bool | None = None):
     """The cell's contact kernel for ``device``: pairs computed once on the CPU (see kernels_periodic)."""
-    once = (kc.PAIRS_ONCE_ON_CPU and wp.get_device(device).is_cpu) if pairs_once is None else pairs_once
+    once = kc.pairs_once_on(device) if pairs_once is None else pairs_once
     key = (extensions, once)
     if key not in _CONTACT_KERNELS:
         _CONTACT_KERNELS[key] = kp.make_periodic_contacts(extensions, pairs_once=once)
