@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import ParamError
-from .candidates import Dimension, Model, candidate_space
+from .candidates import Dimension, Model, candidate_space, tie
 from .measured import MeasuredSet, MeasuredTest
 from .options import DiagnosisOptions
 
@@ -48,6 +48,9 @@ __all__ = ["run_diagnosis", "EngineSimulator", "MIN_DELTA_BIC", "MIN_HELDOUT_GAI
 MIN_DELTA_BIC = 6.0  # "strong" evidence on Kass & Raftery's scale
 MIN_HELDOUT_GAIN = 0.10  # at least 10 % lower error on data the fit never saw
 TRAIN_STRAIN_FRACTION = 0.75  # points above this fraction of a test's largest strain are held out
+PEAK_DROP = 0.2
+"""A curve that falls this far below its largest stress after it (as engine/bonds.py's failure)
+has a peak: it is fitted whole, and the held-out test validates it (below)."""
 FAILED_ERROR = 10.0  # relative error charged to a sample whose simulation failed
 
 Job = tuple[dict, int]  # (scenario parameters, packing seed)
@@ -175,10 +178,11 @@ class EngineSimulator:
         self.simulations += len(cases)
         for k, r in zip(where, run_split(self.scenario, cases, self.device, self.processes, progress)):
             self.particle_steps += int(r.metrics.get("particle_steps") or 0)
+            # a failed run's rate counts too: a test it stands for would fail the same way
+            used[k] = float((r.metrics or {}).get(metric) or 0.0)
             if r.status == "done":
                 ss = r.series["stress_strain"]
                 out[k] = (np.asarray(ss["strain"], float), np.asarray(ss["stress_Pa"], float))
-                used[k] = float(r.metrics.get(metric) or 0.0)
             else:
                 self.errors[k] = r.error
         return used
@@ -274,11 +278,25 @@ def _split(ms: MeasuredSet, options: DiagnosisOptions) -> list[_Test]:
         if x.test.id in held_ids:
             x.held_out_test = True
             x.held[:] = True
+        elif held_ids and has_peak(x.test.stress):
+            # its upper strains are the softening after its peak: a model fitted on the rise alone
+            # would be asked to extrapolate the failure; the whole curve is fitted, and the
+            # held-out test (whole, peak included) is the check
+            x.train[:] = True
         else:
             upper = x.test.strain > TRAIN_STRAIN_FRACTION * x.test.max_strain
             x.train[:] = ~upper
             x.held[:] = upper
     return out
+
+
+def has_peak(stress: np.ndarray) -> bool:
+    """Whether a curve falls ``PEAK_DROP`` below its largest stress after it (a peak, not the end)."""
+    s = np.asarray(stress, dtype=float)
+    if len(s) < 3:
+        return False
+    k = int(np.argmax(s))
+    return 0 < k < len(s) - 1 and s[k] > 0 and float(s[k:].min()) <= (1.0 - PEAK_DROP) * float(s[k])
 
 
 def _lhs(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
@@ -413,7 +431,7 @@ class _Calibration:
         p = dict(self.model.fixed)
         for dim, x in zip(self.model.dims, u):
             p[dim.name] = dim.from_unit(float(x))
-        return p
+        return tie(p)
 
     def best(self) -> int:
         return int(np.argmin(self.train))
@@ -463,7 +481,7 @@ class _Calibration:
                 s = math.sqrt(max(float(w @ (vals - m) ** 2), 0.0))
                 unc[dim.name] = {"mean": m, "low": m - s, "high": m + s, "std": s}
         return {
-            "parameters": {d.name: best[d.name] for d in self.model.dims} | dict(self.model.fixed),
+            "parameters": tie({d.name: best[d.name] for d in self.model.dims} | dict(self.model.fixed)),
             "uncertainty": unc,
             "train_error": self.train[k],
             "heldout_error": self.held[k],

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["CANDIDATES", "Dimension", "Model", "candidate_space"]
+__all__ = ["CANDIDATES", "TIES", "Dimension", "Model", "candidate_space", "tie"]
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,21 @@ CANDIDATES: dict[str, tuple[str, str | None]] = {
         "bond_tensile_strength",
     ),
 }
+TIES: tuple[tuple[str, str], ...] = (("bond_modulus", "modulus"),)
+"""(parameter, the one it follows): the bond_strength candidate's bonds are as stiff as the
+contacts (Ē = E_c) at every modulus tried, so that scaling a curve's modulus scales the whole
+model, bonds included (its strength, a stress, with it)."""
+
+
+def tie(params: dict) -> dict:
+    """``params`` with each tied parameter it holds set to the one it follows (:data:`TIES`)."""
+    out = dict(params)
+    for dst, src in TIES:
+        if dst in out and src in out:
+            out[dst] = out[src]
+    return out
+
+
 # candidates whose added parameter has no value at which the model is the baseline (bonds off
 # is bond_modulus = 0, not a strength): not nested, calibrated from their own samples only
 _NOT_NESTED = ("bond_strength",)

@@ -19,7 +19,15 @@ import numpy as np
 from ..params import ParamError
 from .measured import MeasuredSet, MeasuredTest
 
-__all__ = ["strain_reach", "fit_within_reach", "unreached", "limits_markdown", "MIN_POINTS", "STRESS_SHORTFALL"]
+__all__ = [
+    "strain_reach",
+    "simulated_to",
+    "fit_within_reach",
+    "unreached",
+    "limits_markdown",
+    "MIN_POINTS",
+    "STRESS_SHORTFALL",
+]
 
 MIN_POINTS = 3  # a fitted test needs at least 3 loading points (as the loaders require)
 STRESS_SHORTFALL = 0.5  # a simulated curve whose largest stress is below half the measured one's cannot reach it
@@ -39,11 +47,28 @@ _REACH = {
 }
 _LARGE_STRAIN_CANDIDATES = ("large_deformation",)  # candidates that switch to contact_law=tatara
 
+# the strain past which a model of the law is not simulated at all (the staged search): every
+# confined specimen measured under the linear law had failed by 0.18 (frictionless; 0.09
+# frictional), so past 0.2 a simulation would only fail; Tatara's law ends at its range
+_SIMULATED_TO = {
+    "linear": (
+        0.2,
+        "past it every confined specimen of the linear contact law measured had failed (runaway overlap, "
+        "at 0.09 frictional to 0.18 frictionless)",
+    ),
+    "tatara": (0.6, _REACH["tatara"][1]),
+}
+
 
 def strain_reach(params: dict) -> tuple[float, str]:
     """(largest strain [-] a compression with these parameters can follow, why)."""
     law = params.get("contact_law", "linear")
     return _REACH.get(law, (0.9, "the compression scenario's max_strain bound"))
+
+
+def simulated_to(params: dict) -> tuple[float, str]:
+    """(strain [-] past which a compression with these parameters is not simulated, why)."""
+    return _SIMULATED_TO.get(params.get("contact_law", "linear"), strain_reach(params))
 
 
 def _reach_of(options) -> tuple[float, str, float, str]:
@@ -83,8 +108,14 @@ def fit_within_reach(ms: MeasuredSet, options) -> tuple[MeasuredSet, list[dict]]
                     "test_id": t.id,
                     "kind": "strain",
                     "message": f"test {t.id}: the baseline ({options.fixed.get('contact_law', 'linear')} contacts) "
-                    f"follows strain to {base:g} only ({base_why}); its samples past that fail and count as misfits, "
-                    f"while a candidate that follows further is fitted to {reach:g}",
+                    f"follows strain to {base:g} only ({base_why}); "
+                    + (
+                        "its modulus is fitted there and its points beyond count as misfits; candidates of its "
+                        "contact law are not simulated (they cannot follow either)"
+                        if getattr(options, "strategy", "") == "staged"
+                        else "its samples past that fail and count as misfits"
+                    )
+                    + f", while a candidate that follows further is fitted to {reach:g}",
                 }
             )
         if not len(beyond):
@@ -130,15 +161,44 @@ def unreached(result: dict) -> list[dict]:
     model does not come near (largest simulated stress below ``STRESS_SHORTFALL`` of the
     measured one over the fitted range)."""
     notes = []
+    cands = result.get("candidates") or []
     for c in result.get("curves", []):
         tid = c["test_id"]
         meas = np.asarray(c["measured_Pa"], dtype=float)
         strain = np.asarray(c["strain"], dtype=float)
-        for key, who in (("baseline_Pa", "the calibrated baseline"), ("extended_Pa", "the named cause")):
+        for key, who, model in (
+            ("baseline_Pa", "the calibrated baseline", result.get("baseline") or {}),
+            ("extended_Pa", "the named cause", next((m for m in cands if m["name"] == result.get("cause")), {})),
+        ):
             if key == "extended_Pa" and not result.get("cause"):
                 continue
             sim = np.array([np.nan if v is None else v for v in c.get(key, [])], dtype=float)
             ok = np.isfinite(sim)
+            reach = float(model.get("simulated_to_strain", np.inf))
+            if reach < float(strain.max()):
+                # simulated to its reach only (staged: past it the model would only fail)
+                notes.append(
+                    {
+                        "test_id": tid,
+                        "kind": "strain",
+                        "message": f"test {tid}: {who} is simulated to strain {reach:g} of the "
+                        f"{float(strain.max()):.3g} fitted ({simulated_to(model.get('parameters') or {})[1]}): "
+                        "its points beyond count as misfits",
+                    }
+                )
+                inside = strain <= reach * (1 + 1e-9)
+                meas_in = np.where(inside, meas, -np.inf)
+                k = int(np.argmax(meas_in))
+                if ok.any() and float(np.nanmax(sim)) < STRESS_SHORTFALL * float(meas[k]):
+                    notes.append(
+                        {
+                            "test_id": tid,
+                            "kind": "stress",
+                            "message": f"test {tid}: within strain {reach:g} {who} reaches at most "
+                            f"{float(np.nanmax(sim)):.3g} Pa where the measured curve reaches {float(meas[k]):.3g} Pa",
+                        }
+                    )
+                continue
             if not ok.any():
                 notes.append(
                     {

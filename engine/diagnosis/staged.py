@@ -36,6 +36,7 @@ import math
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -56,8 +57,9 @@ from .analysis import (
     relative_error,
     tests_summary,
 )
-from .candidates import CANDIDATES, Dimension, Model, candidate_space
-from .measured import MeasuredSet
+from .candidates import CANDIDATES, Dimension, Model, candidate_space, tie
+from .limits import simulated_to, strain_reach
+from .measured import MeasuredSet, MeasuredTest
 from .options import DiagnosisOptions
 
 __all__ = ["run_staged", "STEERS", "profile_interval", "Z90", "CHI2_90"]
@@ -65,8 +67,9 @@ __all__ = ["run_staged", "STEERS", "profile_interval", "Z90", "CHI2_90"]
 Z90 = 1.6448536269514722  # two-sided 90 %: the normal's 95th percentile
 CHI2_90 = 2.705543454095404  # χ²(1) at 90 %: Z90²
 GRID = 401  # emulator evaluations over a candidate's unit interval
-STRESS_PARAMETERS = ("adhesion",)
-"""Added parameters that are stresses: scaling the curve by c scales them with the modulus."""
+STRESS_PARAMETERS = ("adhesion", "bond_tensile_strength")
+"""Added parameters that are stresses: scaling the curve by c scales them with the modulus
+(the bonds' strength with their modulus, tied to the contacts': candidates.TIES)."""
 
 STEERS: dict[str, tuple[str, str]] = {
     "power_law_stiffness": ("stiffening_at_large_strain", "above"),
@@ -78,6 +81,9 @@ stiffening seen at +17-21 % per test while a search over the whole box ended at 
 
 NULL_MARGIN = 0.05  # a steered search stays this far (unit coordinate) from the null
 RECENTER = 0.05
+SETTLED = 0.01
+"""A switch's refinement that moves its fitted modulus by less than this (in log) is not repeated:
+it has no parameter of its own to refine, and the next run would be at the same modulus."""
 """A candidate whose fitted modulus is more than this (in log) from E₁ runs its values again there."""
 
 
@@ -146,6 +152,26 @@ def best_scale(curves, tests, low: float = 0.0, high: float = math.inf) -> tuple
 
 def _error_at(curves, tests, c: float, mask: str) -> float:
     return _combine([relative_error(scaled(cv, c, x), x.test.stress, getattr(x, mask)) for cv, x in zip(curves, tests)])
+
+
+def _within(tests, reach: float) -> list:
+    """The tests with their fit and held-out masks cut to strain ≤ ``reach`` (what a model of that reach can follow)."""
+    out = []
+    for x in tests:
+        inside = x.test.strain <= reach * (1 + 1e-9)
+        out.append(replace(x, train=x.train & inside, held=x.held & inside))
+    return out
+
+
+def _cut(tests, curves, reach: float) -> tuple[list, list]:
+    """Tests and curves cut to their points at strain ≤ ``reach`` (for the residual patterns)."""
+    ts, cs = [], []
+    for x, cv in zip(tests, curves):
+        k = int(np.count_nonzero(x.test.strain <= reach * (1 + 1e-9)))
+        t = MeasuredTest(x.test.id, x.test.strain[:k], x.test.stress[:k], x.test.path[:k], dict(x.test.conditions))
+        ts.append(replace(x, test=t, train=x.train[:k], held=x.held[:k]))
+        cs.append(None if cv is None else cv[:k])
+    return ts, cs
 
 
 def profile_interval(values: np.ndarray, e2: np.ndarray, n_eff: float, model_error: float = 0.0) -> tuple[float, float]:
@@ -347,6 +373,24 @@ def run_staged(
     names = options.candidate_names()
     base_params = sc.validate(dict(options.fixed))
     models: dict[str, Model] = {n: candidate_space(n, [mod_dim], base_params, scale) for n in names}
+    # what each model can follow (limits.strain_reach: its contact law's range). A model that
+    # cannot follow the measured range fails past its reach whatever its parameters, so it is
+    # charged as failed there without being simulated; the baseline, the reference of every
+    # gain, is simulated to its reach and its modulus fitted on the strains it follows.
+    data_max = max(float(x.test.max_strain) for x in tests)
+
+    def reach_of(params: dict) -> tuple[float, str]:
+        """(strain past which the model is not simulated, why): limits.simulated_to."""
+        if options.scenario != "compression":
+            return math.inf, ""
+        return simulated_to({**options.fixed, **params})
+
+    base_reach, base_why = reach_of({})
+    beyond = base_reach < data_max
+    fit_reach = strain_reach(options.fixed)[0]  # where the baseline's curve is worth fitting
+    unfollowed = {n: reach_of(models[n].fixed) for n in names if reach_of(models[n].fixed)[0] < data_max}
+    skipped = list(unfollowed)
+    names = [n for n in names if n not in unfollowed]
     seeds = [options.seed_offset + q for q in range(options.seeds)]
     vseeds = [options.seed_offset + options.seeds + q for q in range(options.verify_seeds)]
     ns, nt = len(seeds), len(tests)
@@ -384,9 +428,14 @@ def run_staged(
         which = packings if which is None else which
         sds = seeds if sds is None else sds
         out = []
+        params = tie(params)
         for ti, x in enumerate(tests):
             p = dict(x.params)
             p.update(params)
+            r = reach_of(params)[0]
+            if p["max_strain"] > 1.02 * r:  # past its reach it would only fail: stop there
+                p["max_strain"] = 1.02 * r
+                p["strain_increment"] = min(float(p["strain_increment"]), p["max_strain"] / 40.0)
             for si, s in enumerate(sds):
                 out.append((dict(p, packing=which[ti][si]) if which else p, s))
         return out
@@ -411,17 +460,32 @@ def run_staged(
     for ti, x in enumerate(tests):  # the stress each test's curve starts at (modulus-free)
         first = [r[1][0] for r in runs[ti * ns : (ti + 1) * ns] if r is not None and len(r[1]) and r[0][0] == 0.0]
         x.offset = float(np.mean(first)) if first else 0.0
-    c1, _ = best_scale(_mean_curves(pp_ref), tests, lo_E / E_ref, hi_E / E_ref)
+    # the baseline's modulus is fitted on the strains it can follow
+    btests = _within(tests, fit_reach) if beyond else tests
+    c1, _ = best_scale(_mean_curves(pp_ref), btests, lo_E / E_ref, hi_E / E_ref)
     E1 = c1 * E_ref
     runs = run(jobs_for({"modulus": E1}), "baseline at the scaled modulus")
     pp_1, _ = _per_packing(runs, 0, tests, ns)
     mean_1 = _mean_curves(pp_1)
-    c2, _ = best_scale(mean_1, tests, lo_E / E1, hi_E / E1)
+    c2, _ = best_scale(mean_1, btests, lo_E / E1, hi_E / E1)
     # the scaling check: the curve predicted for E₁ by scaling the E_ref one against the one run there
     pred = [scaled(a, c1, x) for a, x in zip(_mean_curves(pp_ref), tests)]
-    scaling_error = _combine([_scaling_dev(p_, b, x.train) for p_, b, x in zip(pred, mean_1, tests)])
+    scaling_error = _combine([_scaling_dev(p_, b, x.train) for p_, b, x in zip(pred, mean_1, btests)])
     base_fit = [scaled(a, c2, x) for a, x in zip(mean_1, tests)]
-    patterns = _patterns(tests, base_fit) + _unloading_patterns(measured)
+    patterns = _patterns(*(_cut(tests, base_fit, fit_reach) if beyond else (tests, base_fit)))
+    if beyond:
+        patterns.append(
+            {
+                "name": "beyond_the_baseline_range",
+                "detected": True,
+                "evidence": f"the measured curves run to strain {data_max:.3g}; the baseline's modulus is "
+                f"fitted to {fit_reach:g} and it is simulated to {base_reach:g} ({base_why}). Past it every model "
+                "of its contact law is charged as failed "
+                f"({FAILED_ERROR:g} relative error per test)"
+                + (f": {', '.join(skipped)} not simulated" if skipped else ""),
+            }
+        )
+    patterns += _unloading_patterns(measured)
     detected = {p["name"] for p in patterns if p.get("detected")}
     state.update(
         stage="candidates",
@@ -534,11 +598,12 @@ def run_staged(
     state["stage"] = "refinement"
 
     # 3. refinement: each candidate at its emulated best
+    settled: set[str] = set()  # switches whose refit moved the modulus by less than SETTLED: run once more for nothing
     for _ in range(options.refine):
         ref_jobs, owners = [], []
         for n in names:
             f, m = fits[n], models[n]
-            if f["u"] is None:
+            if f["u"] is None or n in settled:
                 continue
             if _is_switch(n):
                 ref_jobs += jobs_for(dict(m.fixed, modulus=E_of[n] * emus[n].dim.low * f["c"]))
@@ -578,6 +643,9 @@ def run_staged(
                 else:
                     emus[n].anchor = (uc[0], uc[1], [unscaled(a, uc[1], x) for a, x in zip(pp, tests)])
         fits = {n: fit(n) for n in names}
+        for n, uc in owners:
+            if _is_switch(n) and fits[n]["u"] is not None and abs(math.log(fits[n]["c"] / uc)) < SETTLED:
+                settled.add(n)
         state.update(candidates={n: _fit_summary(models[n], emus[n], fits[n], E_of[n]) for n in names})
         emit()
 
@@ -635,7 +703,7 @@ def run_staged(
     # intervals
     m_pack = float(options.measured_packings)
 
-    def n_eff_of(curves) -> float:
+    def n_eff_of(curves, tests=tests) -> float:
         res = [
             (x.test.stress - cv)[x.train] / (math.sqrt(float(np.mean(x.test.stress[x.train] ** 2))) or 1.0)
             for cv, x in zip(curves, tests)
@@ -643,10 +711,12 @@ def run_staged(
         ]
         return _effective_points(res)
 
-    def modulus_interval(anchor: float, cg_best: list[np.ndarray], c_best: float, model_error: float) -> list[float]:
+    def modulus_interval(
+        anchor: float, cg_best: list[np.ndarray], c_best: float, model_error: float, tests=tests
+    ) -> list[float]:
         """The modulus's profile (e² is quadratic in the scale) and its per-packing scatter."""
         mean = [a.mean(axis=0) for a in cg_best]
-        ne = n_eff_of([scaled(v, c_best, x) for v, x in zip(mean, tests)])
+        ne = n_eff_of([scaled(v, c_best, x) for v, x in zip(mean, tests)], tests)
         a, b, d, nn = _scale_terms(mean, tests)
         cgrid = c_best * np.exp(np.linspace(-1.5, 1.5, 3001))
         e2 = (a * cgrid**2 - 2 * b * cgrid + d) / max(nn, 1)
@@ -655,7 +725,7 @@ def run_staged(
         sp = float(np.std(np.log(per), ddof=1)) if ns > 1 else float("nan")
         return combine_interval(anchor * c_best, prof, sp, ns, m_pack, True)
 
-    base_iv = {"modulus": modulus_interval(E1, pp_1, c2, scaling_error)}
+    base_iv = {"modulus": modulus_interval(E1, pp_1, c2, scaling_error, btests)}
     cand_out = []
     for n in names:
         f, m, emu = fits[n], models[n], emus[n]
@@ -713,7 +783,30 @@ def run_staged(
         if s["best_is_baseline"]:
             s["parameters"].update(m.null)
         s["bic"] = _bic(s["train_error"], n_eff, len(m.dims))
+        s["simulated_to_strain"] = reach_of(m.fixed)[0]
         cand_out.append(s)
+    for n in skipped:
+        m = models[n]
+        r, why = unfollowed[n]
+        cand_out.append(
+            {
+                "name": n,
+                "mechanism": m.mechanism,
+                "added": list(m.added),
+                "parameters": dict(m.fixed),
+                "intervals": {},
+                "samples": 0,
+                "simulated": False,
+                "simulated_to_strain": r,
+                "note": f"not simulated: it follows strain to {r:g} only ({why}), the measured curves run to "
+                f"{data_max:.3g}; charged as failed ({FAILED_ERROR:g} per test)",
+                "train_error": FAILED_ERROR,
+                "heldout_error": FAILED_ERROR,
+                "heldout_error_per_packing": [],
+                "best_is_baseline": False,
+                "bic": _bic(FAILED_ERROR, n_eff, len(m.dims)),
+            }
+        )
     bsum = {
         "parameters": {"modulus": c2 * E1},
         "intervals": base_iv,
@@ -727,7 +820,12 @@ def run_staged(
         "samples": 2,
         "anchor_modulus": E1,
         "modulus_scaling_error": scaling_error,
+        "simulated_to_strain": base_reach,
+        "fitted_to_strain": fit_reach if beyond else data_max,
     }
+    if beyond:  # its fit where it can follow, beside the errors charged over the whole range
+        bsum["train_error_within_fit"] = _error_at(vb["curves"], btests, 1.0, "train")
+        bsum["heldout_error_within_fit"] = _error_at(vb["curves"], btests, 1.0, "held")
     bsum["bic"] = _bic(bsum["train_error"], n_eff, 1)
     for s in cand_out:
         s["delta_bic"] = bsum["bic"] - s["bic"]
@@ -817,7 +915,7 @@ def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
         v = dim.from_unit(f["u"])
         if dim.name in STRESS_PARAMETERS:
             v *= f["c"]
-        params = {"modulus": E1 * f["c"], dim.name: v} | dict(m.fixed)
+        params = tie({"modulus": E1 * f["c"], dim.name: v} | dict(m.fixed))
     nested = m.null_unit is not None
     return {
         "parameters": params,
