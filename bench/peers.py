@@ -224,10 +224,10 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float, sea
     # re-settle runs at least a fall time, then until the unbalanced force is below
     # settle_tolerance of the weight (checked every CHECK_STEPS) or to its step cap
     world = _build(gelsweep_case(packing, box, float(r.mean()), speed, seat, max_strain))
-    cfg_i, cfg_f = world.cfg_i, world.cfg_f
-    assert cfg_i[2] == CHECK_STEPS
+    gen = world.cfg["genesis"]
+    assert gen["check_every"] == CHECK_STEPS
     dt = float(world.spec.dt)
-    if abs(dt - float(cfg_f[14])) > 1e-9 * dt:
+    if abs(dt - float(gen["dt_test"])) > 1e-9 * dt:
         raise RuntimeError(
             "this gelsweep re-settles a packing at its genesis step; the peers are set up for one step throughout"
         )
@@ -243,8 +243,8 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float, sea
         "mean_radius": float(r.mean()),
         "packing_porosity": porosity,
         "packing_top_m": top,
-        "min_settle_steps": int(cfg_i[3]),
-        "max_settle_steps": int(cfg_i[4]),
+        "min_settle_steps": int(gen["min_settle_steps"]),
+        "max_settle_steps": int(gen["max_settle_steps"]),
     }
 
 

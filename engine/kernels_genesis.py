@@ -14,6 +14,23 @@ from .contact import particle_mass
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
 
+@wp.struct
+class GenesisConfig:
+    """Model: a world's genesis (grow, relax, settle) and the test's law that comes on after it."""
+
+    grow_steps: int  # steps growing the radii from s0 to full size, without gravity
+    relax_steps: int  # steps at full size after growing, still without gravity
+    check_every: int  # steps between unbalanced-force checks while settling
+    min_settle_steps: int  # settling lasts at least this many steps
+    max_settle_steps: int  # and at most this many
+    s0: float  # radius scale at the start of growth [-]
+    settle_tolerance: float  # mean unbalanced force / mean weight that ends settling [-]
+    damping: float  # local damping while the specimen is made [-]
+    dt_test: float  # the test's time step [s] (start_test_law)
+    capillary: int  # 1: the test's capillary cohesion is on
+    vdw: int  # 1: the test's van der Waals cohesion is on
+
+
 @wp.func
 def unbalanced_force_ratio(
     start: int,
@@ -46,14 +63,7 @@ def genesis_phase(
     ps: int,
     start: int,
     count: int,
-    grow: int,
-    relax: int,
-    check: int,
-    min_settle: int,
-    max_settle: int,
-    s0: float,
-    tol: float,
-    damping: float,
+    gc: GenesisConfig,
     gravity: float,
     density: float,
     thickness: float,
@@ -79,18 +89,18 @@ def genesis_phase(
     world_vdw[w] = 0
     world_mu_now[w] = 0.0
     world_mu_wall_now[w] = 0.0
-    world_alpha_now[w] = damping
+    world_alpha_now[w] = gc.damping
     done = float(0.0)
     ratio = float(-1.0)
     if phase == 0:
         world_gravity_now[w] = 0.0
-        world_radius_scale[w] = s0 + (1.0 - s0) * wp.min(1.0, float(ps) / float(wp.max(grow, 1)))
-        if ps >= grow + relax:
+        world_radius_scale[w] = gc.s0 + (1.0 - gc.s0) * wp.min(1.0, float(ps) / float(wp.max(gc.grow_steps, 1)))
+        if ps >= gc.grow_steps + gc.relax_steps:
             world_radius_scale[w] = 1.0
             done = 1.0
     else:
         world_gravity_now[w] = gravity
-        if ps % check == 0:
+        if ps % gc.check_every == 0:
             ratio = unbalanced_force_ratio(
                 start,
                 count,
@@ -103,7 +113,7 @@ def genesis_phase(
                 mass_model,
                 gravity,
             )
-            if (ps >= min_settle and ratio < tol) or ps >= max_settle:
+            if (ps >= gc.min_settle_steps and ratio < gc.settle_tolerance) or ps >= gc.max_settle_steps:
                 done = 1.0
     return wp.vec2(done, ratio)
 
@@ -111,9 +121,7 @@ def genesis_phase(
 @wp.func
 def start_test_law(
     w: int,
-    dt: float,
-    capillary: int,
-    vdw: int,
+    gc: GenesisConfig,
     world_mu: wp.array(dtype=float),
     world_mu_wall: wp.array(dtype=float),
     world_alpha: wp.array(dtype=float),
@@ -124,13 +132,36 @@ def start_test_law(
     world_capillary: wp.array(dtype=int),
     world_vdw: wp.array(dtype=int),
 ):
-    """Specimen made: the test's friction, local damping, cohesion and time step ``dt`` [s] come on.
+    """Specimen made: the test's friction, local damping, cohesion and time step ``gc.dt_test`` [s] come on.
 
     Genesis ran at a longer step: without friction no shear mode bounds it.
     """
     world_mu_now[w] = world_mu[w]
     world_mu_wall_now[w] = world_mu_wall[w]
     world_alpha_now[w] = world_alpha[w]
-    world_capillary[w] = capillary
-    world_vdw[w] = vdw
-    world_dt[w] = dt
+    world_capillary[w] = gc.capillary
+    world_vdw[w] = gc.vdw
+    world_dt[w] = gc.dt_test
+
+
+@wp.func
+def genesis_from_columns(
+    cfg_i: wp.array2d(dtype=int), cfg_f: wp.array2d(dtype=float), w: int, damping: int, dt_test: int, capillary: int
+):
+    """Transitional (issue #29): the GenesisConfig of a scenario that still numbers its columns
+    (grow, relax, check, min_settle, max_settle in int columns 0-4; s0, tolerance in float 0-1;
+    damping, the test's step at float columns ``damping``, ``dt_test``; capillary, vdW at int
+    columns ``capillary``, ``capillary`` + 1)."""
+    gc = GenesisConfig()
+    gc.grow_steps = cfg_i[w, 0]
+    gc.relax_steps = cfg_i[w, 1]
+    gc.check_every = cfg_i[w, 2]
+    gc.min_settle_steps = cfg_i[w, 3]
+    gc.max_settle_steps = cfg_i[w, 4]
+    gc.s0 = cfg_f[w, 0]
+    gc.settle_tolerance = cfg_f[w, 1]
+    gc.damping = cfg_f[w, damping]
+    gc.dt_test = cfg_f[w, dt_test]
+    gc.capillary = cfg_i[w, capillary]
+    gc.vdw = cfg_i[w, capillary + 1]
+    return gc

@@ -25,17 +25,19 @@ from ..genesis import (
     random_radii,
     read_packing,
 )
-from ..kernels_genesis import genesis_phase, start_test_law, unbalanced_force_ratio
+from ..kernels_genesis import GenesisConfig, genesis_phase, start_test_law, unbalanced_force_ratio
 from ..kernels_sampling import track_largest_overlap
 from ..model import WorldSpec, bonded_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
+from ..structs import global_walls, struct_array
 from .base import Case, Scenario, require
 from .common import run_batch, time_steps
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
 GROW, SETTLE, FLOAT, LOAD = 0, 1, 2, 3
+WALLS = ("bottom_wall", "left_wall", "right_wall", "top_wall")  # the CompressionConfig fields that index walls
 LOAD_PHASE = wp.constant(LOAD)
 OVERLAP_EVERY = 20  # steps between checks of the largest overlap (max_overlap)
 GENESIS_DAMPING = 0.7  # strong local damping while the specimen is made: only its end state matters
@@ -166,6 +168,57 @@ def quasi_static_speed(
     return wp.max(nominal, target_inertial * height / (2.0 * mean_radius * wp.sqrt(density / pressure)))
 
 
+@wp.struct
+class CompressionConfig:
+    """Model: one compression world's test, fixed for the run (SI units; steps are counts)."""
+
+    genesis: GenesisConfig
+    floater_rounds: int  # floater treatment rounds after settling (0: none)
+    floater_every: int  # steps between floater rounds
+    top_wall: int  # the top platen's wall index (global in the batch)
+    left_wall: int  # the side walls' indices
+    right_wall: int
+    bottom_wall: int  # the bottom platen's
+    unconfined: int  # 1: the side walls go once the specimen is made
+    samples: int  # curve samples at most
+    genesis_only: int  # 1: the world stops as its specimen is made (make_packings)
+    shear: int  # 1: loading=shear (the seated platen moves sideways)
+    resettle: int  # 1: a packing from CSV, re-settled at the test's contact law and step
+    width: float  # specimen width L [m]
+    y_bottom: float  # the bottom platen's height [m]
+    platen_speed: float  # nominal platen speed [m/s]
+    max_strain: float  # strain that ends the test [-]
+    strain_increment: float  # strain between curve samples [-]
+    max_growth: float  # largest radius factor a floater grows to [-]
+    floater_growth: float  # radius factor per floater round [-]
+    seating_stress: float  # platen stress that starts strain counting [Pa]; <= 0: the mean gravity stress
+    max_inertial_number: float  # target of the quasi-static speed-up [-]; 0: none
+    mean_radius: float  # mean particle radius [m]
+    platen_friction: float  # friction of the platens during the test [-]; < 0: the wall friction
+    trim: float  # depth of the flat cut below the specimen's top [m]; 0: none
+
+
+@wp.struct
+class CompressionProgress:
+    """State: one compression world's phase and the test's references (SI units)."""
+
+    phase: int  # GROW, SETTLE, FLOAT, LOAD
+    phase_step: int  # steps in the phase so far
+    sample: int  # curve samples taken
+    floater_round: int  # floater rounds done
+    settle_steps: int  # steps the settle (a packing's re-settle) took
+    bonds_sampled: int  # curve samples whose broken-bond count track_bonds recorded
+    h0: float  # specimen height [m]: at the end of genesis, then as seated
+    porosity: float  # at the end of genesis [-]
+    coordination: float  # contacts per particle at the end of genesis [-]
+    floaters: float  # fraction of particles with fewer than 3 contacts at the last floater round [-]
+    unbalanced: float  # last mean unbalanced force / mean weight [-]
+    seating_stress: float  # seating stress used [Pa]
+    seating_strain: float  # strain from the platen's start at the specimen's top to seating [-]
+    platen_speed: float  # platen speed used [m/s] (after any quasi-static speed-up)
+    normal_stress: float  # in shear: the platen's normal stress at the last step [Pa]
+
+
 @wp.kernel
 def update_compression_worlds(
     world_particle_start: wp.array(dtype=int),
@@ -185,12 +238,7 @@ def update_compression_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(
-        dtype=int
-    ),  # grow, relax, check, min_settle, max_settle, float_rounds, float_every, top, left, right, unconfined, samples, capillary, vdw, bottom, genesis only, shear, re-settle at the test's law
-    cfg_f: wp.array2d(
-        dtype=float
-    ),  # s0, tol, width, y_bottom, speed, max_strain, d_strain, max_growth, genesis damping, floater growth step, seating stress, target inertial number, mean radius, platen friction, test dt, trim depth
+    cfg: wp.array(dtype=CompressionConfig),
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -212,18 +260,18 @@ def update_compression_worlds(
     world_time_scale: wp.array(dtype=float),
     wall_mu: wp.array(dtype=float),
     world_dt: wp.array(dtype=float),
-    state_i: wp.array2d(dtype=int),  # phase, phase_step, sample_k, float_round, seated, settle steps
-    state_f: wp.array2d(
-        dtype=float
-    ),  # h0, porosity, coordination, floaters, unbalanced, seating stress, seating strain, platen speed, normal stress in shear
+    progress: wp.array(dtype=CompressionProgress),
+    world_seated: wp.array(dtype=int),  # 1 once the platen carries the seating stress (track_largest_overlap reads it)
     curve: wp.array2d(dtype=wp.vec2),
 ):
     w = wp.tid()
     if world_status[w] != 0:
         return
-    phase = state_i[w, 0]
-    ps = state_i[w, 1] + 1
-    state_i[w, 1] = ps
+    c = cfg[w]
+    st = progress[w]  # a copy: written back at each return
+    phase = st.phase
+    ps = st.phase_step + 1
+    st.phase_step = ps
     start = world_particle_start[w]
     count = world_particle_count[w]
     rho = world_density[w]
@@ -239,14 +287,7 @@ def update_compression_worlds(
             ps,
             start,
             count,
-            cfg_i[w, 0],
-            cfg_i[w, 1],
-            cfg_i[w, 2],
-            cfg_i[w, 3],
-            cfg_i[w, 4],
-            cfg_f[w, 0],
-            cfg_f[w, 1],
-            cfg_f[w, 8],
+            c.genesis,
             g,
             rho,
             th,
@@ -263,14 +304,12 @@ def update_compression_worlds(
             world_capillary,
             world_vdw,
         )
-        if cfg_i[w, 17] != 0:
+        if c.resettle != 0:
             # a packing read from CSV re-settles at the test's friction, damping, cohesion and
             # step: a frictional packing, settled frictionless, would collapse into a denser one
             start_test_law(
                 w,
-                cfg_f[w, 14],
-                cfg_i[w, 12],
-                cfg_i[w, 13],
+                c.genesis,
                 world_mu,
                 world_mu_wall,
                 world_alpha,
@@ -283,38 +322,38 @@ def update_compression_worlds(
             )
             world_ext_on[w] = 1
         if gen[1] >= 0.0:
-            state_f[w, 4] = gen[1]
+            st.unbalanced = gen[1]
         if gen[0] > 0.0:
             if phase == 1:
-                state_i[w, 5] = ps
-            state_i[w, 0] = phase + 1
-            state_i[w, 1] = 0
+                st.settle_steps = ps
+            st.phase = phase + 1
+            st.phase_step = 0
     elif phase == 2:
         quiet = int(1)
-        if ps % cfg_i[w, 6] == 0 and cfg_i[w, 5] > 0:
+        if ps % c.floater_every == 0 and c.floater_rounds > 0:
             # a floater round (and the end of genesis) waits for the last round's growth to
             # settle, for at most one fall time: grown discs push their neighbours apart and,
             # with stiff contacts, launch some, and a disc in flight must not set the top
             ratio = unbalanced_force_ratio(
                 start, count, particle_active, particle_radius0, particle_growth, particle_f, rho, th, mm, g
             )
-            state_f[w, 4] = ratio
-            if ratio >= cfg_f[w, 1] and ps < cfg_i[w, 3]:
+            st.unbalanced = ratio
+            if ratio >= c.genesis.settle_tolerance and ps < c.genesis.min_settle_steps:
                 quiet = 0
-        if ps % cfg_i[w, 6] == 0 and quiet != 0:
-            state_i[w, 1] = 0
+        if ps % c.floater_every == 0 and quiet != 0:
+            st.phase_step = 0
             floaters = int(0)
             for k in range(count):
                 i = start + k
                 if particle_active[i] != 0 and particle_ncontact[i] < 3:
                     floaters += 1
-                    if state_i[w, 3] < cfg_i[w, 5]:
-                        particle_growth[i] = wp.min(particle_growth[i] * cfg_f[w, 9], cfg_f[w, 7])
-            state_f[w, 3] = float(floaters) / float(wp.max(count, 1))
-            state_i[w, 3] = state_i[w, 3] + 1
-            if floaters == 0 or state_i[w, 3] > cfg_i[w, 5]:
+                    if st.floater_round < c.floater_rounds:
+                        particle_growth[i] = wp.min(particle_growth[i] * c.floater_growth, c.max_growth)
+            st.floaters = float(floaters) / float(wp.max(count, 1))
+            st.floater_round = st.floater_round + 1
+            if floaters == 0 or st.floater_round > c.floater_rounds:
                 # specimen made: place the platen on it, switch to the test's contact law
-                if cfg_f[w, 15] > 0.0:
+                if c.trim > 0.0:
                     # cut flat: a random packing's free surface is rough on the scale of a
                     # diameter, and the few highest discs would carry the platen's first load.
                     # The coordination below still counts the new surface discs' last-step
@@ -324,7 +363,7 @@ def update_compression_worlds(
                         i = start + k
                         if particle_active[i] != 0:
                             cut = wp.max(cut, particle_x[i][1] + particle_radius[i])
-                    cut -= cfg_f[w, 15]
+                    cut -= c.trim
                     for k in range(count):
                         i = start + k
                         if particle_active[i] != 0 and particle_x[i][1] + particle_radius[i] > cut:
@@ -341,23 +380,23 @@ def update_compression_worlds(
                         area += wp.pi * r * r
                         nc += particle_ncontact[i]
                         na += 1
-                yb = cfg_f[w, 3]
+                yb = c.y_bottom
                 h0 = top - yb
-                tw = cfg_i[w, 7]
-                if cfg_i[w, 10] != 0:
-                    wall_active[cfg_i[w, 8]] = 0
-                    wall_active[cfg_i[w, 9]] = 0
-                state_f[w, 0] = h0
-                state_f[w, 1] = 1.0 - area / (cfg_f[w, 2] * h0)
-                state_f[w, 2] = float(nc) / float(wp.max(na, 1))
-                seat = cfg_f[w, 10]
+                tw = c.top_wall
+                if c.unconfined != 0:
+                    wall_active[c.left_wall] = 0
+                    wall_active[c.right_wall] = 0
+                st.h0 = h0
+                st.porosity = 1.0 - area / (c.width * h0)
+                st.coordination = float(nc) / float(wp.max(na, 1))
+                seat = c.seating_stress
                 if seat <= 0.0:
-                    seat = 0.5 * rho * g * (1.0 - state_f[w, 1]) * h0
-                state_f[w, 5] = seat
+                    seat = 0.5 * rho * g * (1.0 - st.porosity) * h0
+                st.seating_stress = seat
                 # optional quasi-static speed-up, from the approach on: the fastest platen
                 # whose inertial number I = (v/H0) d sqrt(ρ/p) at the seating stress p equals
                 # the target (approaching at a slow nominal speed could take longer than the test)
-                speed = quasi_static_speed(cfg_f[w, 4], cfg_f[w, 11], h0, cfg_f[w, 12], rho, seat)
+                speed = quasi_static_speed(c.platen_speed, c.max_inertial_number, h0, c.mean_radius, rho, seat)
                 restart_wall_at_height(
                     tw,
                     top,
@@ -370,14 +409,12 @@ def update_compression_worlds(
                     wall_p0,
                     wall_p1,
                 )
-                state_f[w, 7] = speed
+                st.platen_speed = speed
                 # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
-                world_time_scale[w] = cfg_f[w, 4] / speed
+                world_time_scale[w] = c.platen_speed / speed
                 start_test_law(
                     w,
-                    cfg_f[w, 14],
-                    cfg_i[w, 12],
-                    cfg_i[w, 13],
+                    c.genesis,
                     world_mu,
                     world_mu_wall,
                     world_alpha,
@@ -389,33 +426,36 @@ def update_compression_worlds(
                     world_vdw,
                 )
                 world_ext_on[w] = 1
-                if cfg_f[w, 13] >= 0.0:
-                    wall_mu[tw] = cfg_f[w, 13]
-                    wall_mu[cfg_i[w, 14]] = cfg_f[w, 13]
-                state_i[w, 0] = 3
-                state_i[w, 1] = 0
-                if cfg_i[w, 15] != 0:
+                if c.platen_friction >= 0.0:
+                    wall_mu[tw] = c.platen_friction
+                    wall_mu[c.bottom_wall] = c.platen_friction
+                st.phase = 3
+                st.phase_step = 0
+                if c.genesis_only != 0:
                     world_status[w] = 1  # genesis only: the specimen as made, before any platen moves
     else:
-        tw = cfg_i[w, 7]
-        h = wall_p0[tw][1] - cfg_f[w, 3]
-        stress = wall_f[tw][1] / (cfg_f[w, 2] * th)
-        if state_i[w, 4] == 0:
+        tw = c.top_wall
+        h = wall_p0[tw][1] - c.y_bottom
+        stress = wall_f[tw][1] / (c.width * th)
+        if world_seated[w] == 0:
             # seating: strain counts from the moment the platen carries the seating
             # stress, so the rough free surface does not pass for a soft material
-            if stress < state_f[w, 5]:
+            if stress < st.seating_stress:
+                progress[w] = st
                 return
-            state_i[w, 4] = 1
-            state_f[w, 6] = (state_f[w, 0] - h) / state_f[w, 0]
-            state_f[w, 0] = h
+            world_seated[w] = 1
+            st.seating_strain = (st.h0 - h) / st.h0
+            st.h0 = h
             # the seated height is the test's H0: the speed-up is set again from it
-            speed = state_f[w, 7]
-            rescale = cfg_f[w, 11] > 0.0 and state_f[w, 5] > 0.0
+            speed = st.platen_speed
+            rescale = c.max_inertial_number > 0.0 and st.seating_stress > 0.0
             if rescale:
-                speed = quasi_static_speed(cfg_f[w, 4], cfg_f[w, 11], h, cfg_f[w, 12], rho, state_f[w, 5])
-                state_f[w, 7] = speed
-                world_time_scale[w] = cfg_f[w, 4] / speed
-            if cfg_i[w, 16] != 0:
+                speed = quasi_static_speed(
+                    c.platen_speed, c.max_inertial_number, h, c.mean_radius, rho, st.seating_stress
+                )
+                st.platen_speed = speed
+                world_time_scale[w] = c.platen_speed / speed
+            if c.shear != 0:
                 # shear: the platen holds the seated height and moves sideways; the shear
                 # strain counts from here (the anchor is the platen's x at this moment)
                 restart_wall_at_height(
@@ -443,47 +483,51 @@ def update_compression_worlds(
                     wall_p0,
                     wall_p1,
                 )
-        h0 = state_f[w, 0]
+        h0 = st.h0
         strain = (h0 - h) / h0
-        if cfg_i[w, 16] != 0:
+        if c.shear != 0:
             # the particles' force on the platen opposes its motion (+x)
-            state_f[w, 8] = stress
+            st.normal_stress = stress
             strain = (wall_p0[tw][0] - wall_anchor0[tw][0]) / h0
-            stress = -wall_f[tw][0] / (cfg_f[w, 2] * th)
-        k = state_i[w, 2]
-        if k < cfg_i[w, 11] and strain >= float(k) * cfg_f[w, 6]:
+            stress = -wall_f[tw][0] / (c.width * th)
+        k = st.sample
+        if k < c.samples and strain >= float(k) * c.strain_increment:
             curve[w, k] = wp.vec2(strain, stress)
-            state_i[w, 2] = k + 1
-        if strain >= cfg_f[w, 5] or state_i[w, 2] >= cfg_i[w, 11]:
+            st.sample = k + 1
+        if strain >= c.max_strain or st.sample >= c.samples:
             world_status[w] = 1
+    progress[w] = st
 
 
 @wp.kernel
 def track_bonds(
-    state_i: wp.array2d(dtype=int),
     world_bonds_broken: wp.array(dtype=int),
     # outputs
+    progress: wp.array(dtype=CompressionProgress),
     world_bond_form: wp.array(dtype=int),
-    sampled: wp.array(dtype=int),
     curve_bonds: wp.array2d(dtype=int),
 ):
     # bond a specimen once it is made (the step genesis ends in: the next step forms them from
     # its neighbour rows, before the platen has moved a step), as PFC bonds an assembly; and
     # record the broken count with each curve sample the scenario takes
     w = wp.tid()
-    if state_i[w, 0] == LOAD_PHASE and world_bond_form[w] == 0:
+    if progress[w].phase == LOAD_PHASE and world_bond_form[w] == 0:
         world_bond_form[w] = 1
-    k = state_i[w, 2]
-    if k > sampled[w]:
+    k = progress[w].sample
+    if k > progress[w].bonds_sampled:
         curve_bonds[w, k - 1] = world_bonds_broken[w]
-        sampled[w] = k
+        progress[w].bonds_sampled = k
 
 
 class _World:
-    """Host-side description of one compression world."""
+    """Host-side description of one compression world.
 
-    def __init__(self, spec: WorldSpec, cfg_i: list[int], cfg_f: list[float], params: dict, case: Case):
-        self.spec, self.cfg_i, self.cfg_f, self.params, self.case = spec, cfg_i, cfg_f, params, case
+    ``cfg``: its CompressionConfig as field name → value (float64 host values, wall indices
+    the world's own), for the device (struct_array) and for the metrics.
+    """
+
+    def __init__(self, spec: WorldSpec, cfg: dict, params: dict, case: Case):
+        self.spec, self.cfg, self.params, self.case = spec, cfg, params, case
 
 
 def _build(case: Case) -> _World:
@@ -540,44 +584,44 @@ def _build(case: Case) -> _World:
     load_steps = int(p["max_strain"] * H / (p["platen_speed"] * dt))
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [
-        grow,
-        relax,
-        check,
-        min_settle,
-        max_settle,
-        10 if not p["packing"] else 0,
-        200,
-        3,
-        1,
-        2,
-        int(unconfined),
-        samples,
-        int(coh.capillary),
-        int(coh.vdw),
-        0,
-        0,
-        int(p["loading"] == "shear"),
-        int(bool(p["packing"])),
-    ]
-    cfg_f = [
-        s0,
-        p["settle_tolerance"],
-        L,
-        0.0,
-        p["platen_speed"],
-        p["max_strain"],
-        p["strain_increment"],
-        MAX_GROWTH,
-        GENESIS_DAMPING,
-        FLOATER_GROWTH_STEP,
-        p["seating_stress"],
-        p["max_inertial_number"],
-        float(radii.mean()),
-        p["platen_friction"],
-        dt,
-        p["trim"],
-    ]
+    cfg = {
+        "genesis": {
+            "grow_steps": grow,
+            "relax_steps": relax,
+            "check_every": check,
+            "min_settle_steps": min_settle,
+            "max_settle_steps": max_settle,
+            "s0": s0,
+            "settle_tolerance": p["settle_tolerance"],
+            "damping": GENESIS_DAMPING,
+            "dt_test": dt,
+            "capillary": int(coh.capillary),
+            "vdw": int(coh.vdw),
+        },
+        "floater_rounds": 10 if not p["packing"] else 0,
+        "floater_every": 200,
+        "bottom_wall": 0,
+        "left_wall": 1,
+        "right_wall": 2,
+        "top_wall": 3,
+        "unconfined": int(unconfined),
+        "samples": samples,
+        "genesis_only": 0,
+        "shear": int(p["loading"] == "shear"),
+        "resettle": int(bool(p["packing"])),
+        "width": L,
+        "y_bottom": 0.0,
+        "platen_speed": p["platen_speed"],
+        "max_strain": p["max_strain"],
+        "strain_increment": p["strain_increment"],
+        "max_growth": MAX_GROWTH,
+        "floater_growth": FLOATER_GROWTH_STEP,
+        "seating_stress": p["seating_stress"],
+        "max_inertial_number": p["max_inertial_number"],
+        "mean_radius": float(radii.mean()),
+        "platen_friction": p["platen_friction"],
+        "trim": p["trim"],
+    }
     spec = WorldSpec(
         mat,
         x,
@@ -592,12 +636,12 @@ def _build(case: Case) -> _World:
         cohesion=coh,
         bonds=bonds,
     )
-    wd = _World(spec, cfg_i, cfg_f, p, case)
+    wd = _World(spec, cfg, p, case)
     # seating may take the platen down the whole box: unconfined and near frictionless, a
     # specimen spreads to a few grains' height once its side walls go
     seat_steps = int(H / (p["platen_speed"] * dt))
     # each floater check (the rounds and the last one) may wait up to one fall time, to the next check
-    float_steps = (cfg_i[5] + 2) * (min_settle + cfg_i[6])
+    float_steps = (cfg["floater_rounds"] + 2) * (min_settle + cfg["floater_every"])
     spec.max_steps = grow + relax + max_settle + float_steps + int(1.3 * load_steps) + seat_steps + 1000
     return wd
 
@@ -613,25 +657,19 @@ class CompressionBatch:
         self.device = device
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
-        S = max(w.cfg_i[11] for w in worlds)
-        cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
-        cfg_i[:, 7:10] += batch.np_world_wall_start[:, None]  # wall indices are global in the batch
-        cfg_i[:, 14] += batch.np_world_wall_start
+        # Model: wall indices made global in the batch
+        self.cfg = global_walls([w.cfg for w in worlds], batch.np_world_wall_start, WALLS)
+        self.model = struct_array(CompressionConfig, self.cfg, device)
+        S = max(c["samples"] for c in self.cfg)
         batch.world_ext_on.zero_()  # model extensions act in the test, not while the specimen is made
-        self.cfg_i = cfg_i
-        self.cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
-        self.cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
-        init_i = np.zeros((W, 6), np.int32)
-        for k, w in enumerate(worlds):
-            if w.params["packing"]:
-                init_i[k, 0] = SETTLE
-        self.state_i = wp.array(init_i, dtype=int, device=device)
-        self.state_f = wp.zeros((W, 9), dtype=float, device=device)
+        # State: a packing from CSV starts at its re-settle
+        self.progress = struct_array(
+            CompressionProgress, [{"phase": SETTLE if w.params["packing"] else GROW} for w in worlds], device, True
+        )
+        self.seated = wp.zeros(W, dtype=int, device=device)  # 1 once the platen carries the seating stress
         self.curve = wp.zeros((W, S), dtype=wp.vec2, device=device)
         self.overlap_max = wp.zeros(W, dtype=float, device=device)
-        self.seated = self.state_i[:, 4]  # a view: 1 once the platen carries the seating stress
         if batch.bonds is not None:
-            self.bond_sampled = wp.zeros(W, dtype=int, device=device)
             self.curve_bonds = wp.zeros((W, S), dtype=int, device=device)
         self._updates = 0
         self.sim = Simulator(batch, self.update)
@@ -663,8 +701,7 @@ class CompressionBatch:
                 b.world_alpha,
                 b.world_time,
                 b.wall_f,
-                self.cfg_i_d,
-                self.cfg_f_d,
+                self.model,
             ],
             outputs=[
                 b.world_status,
@@ -687,8 +724,8 @@ class CompressionBatch:
                 b.world_time_scale,
                 b.wall_mu,
                 b.world_dt,
-                self.state_i,
-                self.state_f,
+                self.progress,
+                self.seated,
                 self.curve,
             ],
             device=self.device,
@@ -697,8 +734,8 @@ class CompressionBatch:
             wp.launch(
                 track_bonds,
                 b.world_count,
-                inputs=[self.state_i, b.bonds.world_broken],
-                outputs=[b.bonds.world_form, self.bond_sampled, self.curve_bonds],
+                inputs=[b.bonds.world_broken],
+                outputs=[self.progress, b.bonds.world_form, self.curve_bonds],
                 device=self.device,
             )
         # inside the captured step, every OVERLAP_EVERY steps: chunk ends (200 steps on CPU,
@@ -713,7 +750,7 @@ class CompressionBatch:
         while taken < limit:
             self.sim.steps(chunk)
             taken += chunk
-            phase = self.state_i.numpy()[:, 0]
+            phase = self.progress.numpy()["phase"]
             status = self.batch.world_status.numpy()
             if np.all((phase == LOAD) | (status != 0)):
                 break
@@ -721,21 +758,24 @@ class CompressionBatch:
 
     def run(self, progress=None) -> float:
         W = len(self.worlds)
-        cfg_i = self.cfg_i
+        samples = np.array([c["samples"] for c in self.cfg])
 
-        # snapshots (when asked) at the curve's sample points: their count is state_i[:, 2]
-        snap = snapshots.recorder_for(self.batch, [w.case.id for w in self.worlds], lambda: self.state_i.numpy()[:, 2])
+        # snapshots (when asked) at the curve's sample points: their count is progress.sample
+        snap = snapshots.recorder_for(
+            self.batch, [w.case.id for w in self.worlds], lambda: self.progress.numpy()["sample"]
+        )
 
         def report(status):
             if snap is not None:
                 snap.poll()
             if progress is None:
                 return
-            st = self.state_i.numpy()
+            st = self.progress.numpy()
+            phase = st["phase"]
             frac = np.where(
                 status != 0,
                 1.0,
-                np.where(st[:, 0] == LOAD, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 11], 1), 0.2 * st[:, 0] / LOAD),
+                np.where(phase == LOAD, 0.2 + 0.8 * st["sample"] / np.maximum(samples, 1), 0.2 * phase / LOAD),
             )
             progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
 
@@ -777,8 +817,7 @@ class CompressionBatch:
         status = batch.world_status.numpy()
         reasons = sim.failure_reasons()
         steps = batch.world_step.numpy()
-        sf = self.state_f.numpy()
-        si = self.state_i.numpy()
+        st = self.progress.numpy()
         cv = self.curve.numpy()
         om = self.overlap_max.numpy()
         active = batch.particle_active.numpy()
@@ -788,7 +827,7 @@ class CompressionBatch:
             formed, broken = batch.bonds.world_formed.numpy(), batch.bonds.world_broken.numpy()
         outs = []
         for k, w in enumerate(worlds):
-            n_s = int(si[k, 2])
+            n_s = int(st["sample"][k])
             strain = cv[k, :n_s, 0].astype(float)
             stress = cv[k, :n_s, 1].astype(float)
             if status[k] != 1 and n_s == 0:
@@ -798,37 +837,37 @@ class CompressionBatch:
             # fails in records no sample (the freeze comes before the scenario's update)
             m = curve_metrics(strain, stress)
             p = w.params
-            h0 = float(sf[k, 0])
+            h0 = float(st["h0"][k])
             if status[k] != 1:
                 m.update(partial_curve_metrics(strain))
                 # its walls froze with it: the platen tells the strain of the failure itself
-                tw = int(self.cfg_i[k, 7])
+                tw = self.cfg[k]["top_wall"]
                 if p["loading"] == "shear":
                     m["failed_at_strain"] = float(wall_p0[tw, 0] - wall_a0[tw, 0]) / h0
                 else:
-                    m["failed_at_strain"] = (h0 - float(wall_p0[tw, 1] - w.cfg_f[3])) / h0
+                    m["failed_at_strain"] = (h0 - float(wall_p0[tw, 1] - w.cfg["y_bottom"])) / h0
             # inertial number I = ε̇ d sqrt(ρ/p), p the platen's normal stress (in shear the
             # curve is τ, so its last normal stress) and at least the seating stress (by
             # default the specimen's mean gravity stress)
-            normal = np.full_like(stress, float(sf[k, 8])) if p["loading"] == "shear" else np.abs(stress)
-            pressure = np.maximum(normal, max(float(sf[k, 5]), 1e-12))
-            speed = float(sf[k, 7])
+            normal = np.full_like(stress, float(st["normal_stress"][k])) if p["loading"] == "shear" else np.abs(stress)
+            pressure = np.maximum(normal, max(float(st["seating_stress"][k]), 1e-12))
+            speed = float(st["platen_speed"][k])
             rate = speed / h0
-            inertial = rate * 2 * float(w.cfg_f[12]) * np.sqrt(p["density"] / pressure)
+            inertial = rate * 2 * float(w.cfg["mean_radius"]) * np.sqrt(p["density"] / pressure)
             s0 = batch.np_world_particle_start[k]
             kept = int(active[s0 : s0 + batch.np_world_particle_count[k]].sum())
             m.update(
                 {
-                    "porosity_reached": float(sf[k, 1]),
-                    "coordination": float(sf[k, 2]),
-                    "floater_fraction": float(sf[k, 3]),
-                    "settle_unbalanced_ratio": float(sf[k, 4]),
-                    "seating_stress_Pa": float(sf[k, 5]),
-                    "seating_strain": float(sf[k, 6]),
+                    "porosity_reached": float(st["porosity"][k]),
+                    "coordination": float(st["coordination"][k]),
+                    "floater_fraction": float(st["floaters"][k]),
+                    "settle_unbalanced_ratio": float(st["unbalanced"][k]),
+                    "seating_stress_Pa": float(st["seating_stress"][k]),
+                    "seating_strain": float(st["seating_strain"][k]),
                     "height_m": h0,
                     "particle_count": kept,
                     "particles_trimmed": int(w.spec.n) - kept,
-                    "dt_s": float(w.cfg_f[14]),
+                    "dt_s": float(w.cfg["genesis"]["dt_test"]),
                     "genesis_dt_s": float(w.spec.dt),
                     "steps": int(steps[k]),
                     "particle_steps": int(steps[k]) * int(w.spec.n),
@@ -843,13 +882,13 @@ class CompressionBatch:
                 }
             )
             if p["loading"] == "shear":
-                m["normal_stress_Pa"] = float(sf[k, 8])
+                m["normal_stress_Pa"] = float(st["normal_stress"][k])
             if p["packing"]:
                 # how far the re-settle of a packing from CSV got: the unbalanced force over the
                 # weight at its end, and whether its step cap ended it before settle_tolerance
-                m["resettle_unbalanced"] = float(sf[k, 4])
-                m["resettle_capped"] = bool(sf[k, 4] >= p["settle_tolerance"])
-                m["resettle_steps"] = int(si[k, 5])
+                m["resettle_unbalanced"] = float(st["unbalanced"][k])
+                m["resettle_capped"] = bool(st["unbalanced"][k] >= p["settle_tolerance"])
+                m["resettle_steps"] = int(st["settle_steps"][k])
             series = {"stress_strain": {"strain": strain.tolist(), "stress_Pa": stress.tolist()}}
             if w.spec.bonds is not None:
                 m.update(bond_metrics(strain, stress, int(formed[k]), int(broken[k])))
@@ -874,7 +913,7 @@ def make_packings(cases: list[Case], device: str, folder) -> list[str]:
     # walls) while the others finish
     worlds = [_build(c) for c in cases]
     for w in worlds:
-        w.cfg_i[15] = 1
+        w.cfg["genesis_only"] = 1
     cb = CompressionBatch(worlds, device)
     cb.run_genesis(cb.max_steps, 200 if device == "cpu" else 1000)
     status = cb.batch.world_status.numpy()

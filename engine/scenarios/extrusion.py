@@ -78,7 +78,7 @@ from .. import snapshots
 from ..contact import particle_mass
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
-from ..kernels_genesis import genesis_phase, start_test_law
+from ..kernels_genesis import genesis_from_columns, genesis_phase, start_test_law
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
@@ -380,14 +380,7 @@ def update_extrusion_worlds(
             ps,
             start,
             count,
-            cfg_i[w, 0],
-            cfg_i[w, 1],
-            cfg_i[w, 2],
-            cfg_i[w, 3],
-            cfg_i[w, 4],
-            cfg_f[w, 0],
-            cfg_f[w, 1],
-            cfg_f[w, 2],
+            genesis_from_columns(cfg_i, cfg_f, w, 2, 8, 10),
             g,
             rho,
             th,
@@ -449,9 +442,7 @@ def update_extrusion_worlds(
                 wall_active[cfg_i[w, 8]] = 0
                 start_test_law(
                     w,
-                    cfg_f[w, 8],
-                    cfg_i[w, 10],
-                    cfg_i[w, 11],
+                    genesis_from_columns(cfg_i, cfg_f, w, 2, 8, 10),
                     world_mu,
                     world_mu_wall,
                     world_alpha,

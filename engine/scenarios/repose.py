@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
-from ..kernels_genesis import genesis_phase, start_test_law
+from ..kernels_genesis import genesis_from_columns, genesis_phase, start_test_law
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from .base import Case, Scenario, require
@@ -111,14 +111,7 @@ def update_repose_worlds(
             ps,
             start,
             count,
-            cfg_i[w, 0],
-            cfg_i[w, 1],
-            cfg_i[w, 2],
-            cfg_i[w, 3],
-            cfg_i[w, 4],
-            cfg_f[w, 0],
-            cfg_f[w, 1],
-            cfg_f[w, 3],
+            genesis_from_columns(cfg_i, cfg_f, w, 3, 4, 9),
             g,
             world_density[w],
             world_thickness[w],
@@ -144,9 +137,7 @@ def update_repose_worlds(
             wall_active[cfg_i[w, 6]] = 0
             start_test_law(
                 w,
-                cfg_f[w, 4],
-                cfg_i[w, 9],
-                cfg_i[w, 10],
+                genesis_from_columns(cfg_i, cfg_f, w, 3, 4, 9),
                 world_mu,
                 world_mu_wall,
                 world_alpha,

@@ -285,9 +285,9 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
 
     (path,) = make_packings([case("p")], "cpu", tmp_path)
     w = SC.build(case("stiff", packing=path, modulus=2e5, settle_tolerance=1e-12))
-    min_settle, max_settle = w.cfg_i[3], w.cfg_i[4]
+    min_settle, max_settle = w.cfg["genesis"]["min_settle_steps"], w.cfg["genesis"]["max_settle_steps"]
     assert 5 * min_settle > 20000 and max_settle == 5 * min_settle
-    w.cfg_i[15] = 1  # stop when the specimen is made
+    w.cfg["genesis_only"] = 1  # stop when the specimen is made
     cb = CompressionBatch([w], "cpu")
     cb.run_genesis(cb.max_steps, 500)
     steps = int(cb.batch.world_step.numpy()[0])
@@ -298,7 +298,8 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     assert r.metrics["resettle_capped"] is True and r.metrics["resettle_steps"] == settle_end
     assert r.metrics["resettle_unbalanced"] > 1e-12
     fresh = SC.build(case("fresh", modulus=2e5))
-    assert fresh.cfg_i[4] == max(20 * fresh.cfg_i[3], 20000)
+    gen = fresh.cfg["genesis"]
+    assert gen["max_settle_steps"] == max(20 * gen["min_settle_steps"], 20000)
 
 
 def _porosity_of(path, width):
@@ -367,7 +368,7 @@ def test_genesis_leaves_no_disc_in_flight():
             1,
         )
     )
-    w.cfg_i[15] = 1  # stop when the specimen is made
+    w.cfg["genesis_only"] = 1  # stop when the specimen is made
     cb = CompressionBatch([w], "cpu")
     cb.run_genesis(cb.max_steps, 500)
     assert cb.batch.world_status.numpy()[0] == 1
@@ -419,7 +420,7 @@ def test_max_overlap_is_the_largest_overlap_of_the_test(device):
     peak, final = np.zeros(2), np.zeros(2)
     while np.any(ref.batch.world_status.numpy() == 0) and ref.sim.steps_taken < ref.max_steps:
         ref.sim.steps(OVERLAP_EVERY)
-        for k in np.flatnonzero(ref.state_i.numpy()[:, 4]):
+        for k in np.flatnonzero(ref.seated.numpy()):
             final[k] = _overlap_ratio_now(ref.batch, k)
             peak[k] = max(peak[k], final[k])
     for k, o in enumerate(out):
