@@ -64,7 +64,7 @@ def extrusion_batch(n_worlds: int, device: str, overrides: dict, skip: int):
     chunk = 1000 if device != "cpu" else 100
     while sim.steps_taken < eb.max_steps:
         sim.steps(chunk)
-        phase = eb.state_i.numpy()[:, 0]
+        phase = eb.progress.numpy()["phase"]
         status = eb.batch.world_status.numpy()
         if np.all((phase == EXTRUDE) | (status != 0)):
             break

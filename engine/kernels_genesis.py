@@ -31,6 +31,35 @@ class GenesisConfig:
     vdw: int  # 1: the test's van der Waals cohesion is on
 
 
+def genesis_config(
+    grow: int,
+    relax: int,
+    check: int,
+    min_settle: int,
+    max_settle: int,
+    s0: float,
+    settle_tolerance: float,
+    damping: float,
+    dt_test: float,
+    cohesion,
+) -> dict:
+    """A GenesisConfig row for engine.structs.struct_array (host values; ``cohesion``: the test's
+    engine.params.Cohesion, whose capillary and van der Waals switches come on with its law)."""
+    return {
+        "grow_steps": grow,
+        "relax_steps": relax,
+        "check_every": check,
+        "min_settle_steps": min_settle,
+        "max_settle_steps": max_settle,
+        "s0": s0,
+        "settle_tolerance": settle_tolerance,
+        "damping": damping,
+        "dt_test": dt_test,
+        "capillary": int(cohesion.capillary),
+        "vdw": int(cohesion.vdw),
+    }
+
+
 @wp.func
 def unbalanced_force_ratio(
     start: int,

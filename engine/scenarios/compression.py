@@ -25,7 +25,7 @@ from ..genesis import (
     random_radii,
     read_packing,
 )
-from ..kernels_genesis import GenesisConfig, genesis_phase, start_test_law, unbalanced_force_ratio
+from ..kernels_genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law, unbalanced_force_ratio
 from ..kernels_sampling import track_largest_overlap
 from ..model import WorldSpec, bonded_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
@@ -585,19 +585,9 @@ def _build(case: Case) -> _World:
     samples = int(math.floor(p["max_strain"] / p["strain_increment"] + 1e-9)) + 1
     coh = cohesion_from(p, p["porosity"])
     cfg = {
-        "genesis": {
-            "grow_steps": grow,
-            "relax_steps": relax,
-            "check_every": check,
-            "min_settle_steps": min_settle,
-            "max_settle_steps": max_settle,
-            "s0": s0,
-            "settle_tolerance": p["settle_tolerance"],
-            "damping": GENESIS_DAMPING,
-            "dt_test": dt,
-            "capillary": int(coh.capillary),
-            "vdw": int(coh.vdw),
-        },
+        "genesis": genesis_config(
+            grow, relax, check, min_settle, max_settle, s0, p["settle_tolerance"], GENESIS_DAMPING, dt, coh
+        ),
         "floater_rounds": 10 if not p["packing"] else 0,
         "floater_every": 200,
         "bottom_wall": 0,

@@ -78,10 +78,11 @@ from .. import snapshots
 from ..contact import particle_mass
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
-from ..kernels_genesis import genesis_from_columns, genesis_phase, start_test_law
+from ..kernels_genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
+from ..structs import global_walls, struct_array
 from .base import Case, Scenario, require
 from .common import run_batch, time_steps, with_overrides
 
@@ -307,6 +308,49 @@ def world_inventory(
     return inventory6(top, barrel, needle, out, active, float(nc) / float(wp.max(na, 1)))
 
 
+@wp.struct
+class ExtrusionConfig:
+    """Model: one extrusion world's syringe and stroke, fixed for the run (SI units; steps are counts)."""
+
+    genesis: GenesisConfig
+    sample_every: int  # steps between samples while the piston pushes
+    samples: int  # samples at most
+    piston_wall: int  # the piston's wall index (global in the batch)
+    outlet_wall: int  # the closed outlet's, removed when it opens
+    extrude_steps: int  # steps the piston pushes at most
+    rest_steps: int  # steps the piston rests after the outlet opens
+    bond_steps: int  # steps with the ink's cohesion on and the outlet still closed
+    piston_speed: float  # [m/s]
+    piston_gap: float  # the piston starts this far above the highest particle [m]
+    y_needle_top: float  # [m]
+    y_barrel_bottom: float  # [m]
+    max_radius: float  # largest particle radius [m]
+    max_piston_force: float  # the low-passed piston force that stops the push [N]
+    force_filter: float  # weight of a step in the piston force's low-pass [-]
+    needle_half_width: float  # [m]
+    barrel_half_width: float  # [m]
+
+
+@wp.struct
+class ExtrusionProgress:
+    """State: one extrusion world's phase and what it recorded (SI units)."""
+
+    phase: int  # GROW, SETTLE, BOND, REST, EXTRUDE
+    phase_step: int  # steps in the phase so far
+    sample: int  # samples taken
+    bottomed: int  # 1: the piston reached the nozzle
+    pressure_limited: int  # 1: the piston force reached max_piston_force
+    push_start: float  # time the push began [s]
+    mass: float  # ink mass when the outlet opened [kg]
+    unbalanced: float  # mean unbalanced force / mean weight at the end of settling [-]
+    coordination: float  # contacts per particle when the outlet opened [-]
+    material_top: float  # the ink's top when the outlet opened [m]
+    rest_barrel_mass: float  # ink in the barrel at the end of the rest [kg]
+    rest_needle_mass: float  # in the needle [kg]
+    rest_extruded_mass: float  # out of it [kg]
+    piston_force: float  # the piston force, low-passed over a sample interval [N]
+
+
 @wp.kernel
 def update_extrusion_worlds(
     world_particle_start: wp.array(dtype=int),
@@ -327,12 +371,7 @@ def update_extrusion_worlds(
     world_alpha: wp.array(dtype=float),
     world_time: wp.array(dtype=wp.float64),
     wall_f: wp.array(dtype=wp.vec2),
-    cfg_i: wp.array2d(
-        dtype=int
-    ),  # grow, relax, check, min_settle, max_settle, sample_every, samples, piston, outlet, extrude_steps, capillary, vdw, rest_steps, bond_steps
-    cfg_f: wp.array2d(
-        dtype=float
-    ),  # s0, tol, genesis damping, speed, piston gap, y needle top, y barrel bottom, r_max, test dt, max piston force, force filter weight, needle and barrel half-widths
+    cfg: wp.array(dtype=ExtrusionConfig),
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -352,26 +391,25 @@ def update_extrusion_worlds(
     world_ext_on: wp.array(dtype=int),
     world_dt: wp.array(dtype=float),
     world_sample_slot: wp.array(dtype=int),
-    state_i: wp.array2d(dtype=int),  # phase, phase_step, samples, bottomed, pressure limited
-    state_f: wp.array2d(
-        dtype=float
-    ),  # t_push, mass, unbalanced, coordination, material top, barrel, needle, extruded (end of rest), piston force filtered
+    progress: wp.array(dtype=ExtrusionProgress),
     series: wp.array3d(dtype=float),
 ):
     w = wp.tid()
     world_sample_slot[w] = -1
     if world_status[w] != 0:
         return
-    phase = state_i[w, 0]
-    ps = state_i[w, 1] + 1
-    state_i[w, 1] = ps
+    c = cfg[w]
+    st = progress[w]  # a copy: written back at the end
+    phase = st.phase
+    ps = st.phase_step + 1
+    st.phase_step = ps
     start = world_particle_start[w]
     count = world_particle_count[w]
     rho = world_density[w]
     th = world_thickness[w]
     mm = world_mass_model[w]
     g = world_gravity[w]
-    pw = cfg_i[w, 7]
+    pw = c.piston_wall
 
     if phase < BOND:
         gen = genesis_phase(
@@ -380,7 +418,7 @@ def update_extrusion_worlds(
             ps,
             start,
             count,
-            genesis_from_columns(cfg_i, cfg_f, w, 2, 8, 10),
+            c.genesis,
             g,
             rho,
             th,
@@ -398,32 +436,32 @@ def update_extrusion_worlds(
             world_vdw,
         )
         if gen[1] >= 0.0:
-            state_f[w, 2] = gen[1]
+            st.unbalanced = gen[1]
         if phase == 0 and gen[0] > 0.0:
-            state_i[w, 0] = 1
-            state_i[w, 1] = 0
+            st.phase = 1
+            st.phase_step = 0
         if phase == 1 and gen[0] > 0.0:
             # settled dry, so the cone and the needle are full: the ink's adhesion (and any
             # other contact extension) comes on with the outlet still closed, and genesis's
             # damping absorbs the jolt of the sudden pull before the outlet opens
             world_ext_on[w] = 1
-            state_i[w, 0] = BOND
-            state_i[w, 1] = 0
+            st.phase = BOND
+            st.phase_step = 0
     elif phase == BOND or phase == REST:
         # the end of the bond (the outlet opens) or of the rest (the piston starts): both take
         # one inventory of the world and put the piston just above the material
         opening = phase == BOND
-        last = cfg_i[w, 12]
+        last = c.rest_steps
         if opening:
-            last = cfg_i[w, 13]
+            last = c.bond_steps
         if ps >= last:
             inv = world_inventory(
                 start,
                 count,
-                cfg_f[w, 11],
-                cfg_f[w, 5],
-                cfg_f[w, 12],
-                cfg_f[w, 6],
+                c.needle_half_width,
+                c.y_needle_top,
+                c.barrel_half_width,
+                c.y_barrel_bottom,
                 particle_active,
                 particle_x,
                 particle_radius,
@@ -439,10 +477,10 @@ def update_extrusion_worlds(
             if opening:
                 # syringe filled: Table 4 parameters and cohesion on, outlet open, the piston
                 # held still for the rest
-                wall_active[cfg_i[w, 8]] = 0
+                wall_active[c.outlet_wall] = 0
                 start_test_law(
                     w,
-                    genesis_from_columns(cfg_i, cfg_f, w, 2, 8, 10),
+                    c.genesis,
                     world_mu,
                     world_mu_wall,
                     world_alpha,
@@ -453,22 +491,22 @@ def update_extrusion_worlds(
                     world_capillary,
                     world_vdw,
                 )
-                state_f[w, 1] = inv[4]
-                state_f[w, 3] = inv[5]
-                state_f[w, 4] = inv[0]
-                state_i[w, 0] = REST
+                st.mass = inv[4]
+                st.coordination = inv[5]
+                st.material_top = inv[0]
+                st.phase = REST
             else:
                 # the rest is over: record what held, then push (from no lower than the cone)
-                state_f[w, 5] = inv[1]
-                state_f[w, 6] = inv[2]
-                state_f[w, 7] = inv[3]
-                y_piston = wp.max(inv[0], cfg_f[w, 6])
-                v_piston = -cfg_f[w, 3]
-                state_f[w, 0] = float(world_time[w])
-                state_i[w, 0] = EXTRUDE
+                st.rest_barrel_mass = inv[1]
+                st.rest_needle_mass = inv[2]
+                st.rest_extruded_mass = inv[3]
+                y_piston = wp.max(inv[0], c.y_barrel_bottom)
+                v_piston = -c.piston_speed
+                st.push_start = float(world_time[w])
+                st.phase = EXTRUDE
             restart_wall_at_height(
                 pw,
-                y_piston + cfg_f[w, 4],
+                y_piston + c.piston_gap,
                 world_time[w],
                 wp.vec2(0.0, v_piston),
                 wall_anchor0,
@@ -478,28 +516,29 @@ def update_extrusion_worlds(
                 wall_p0,
                 wall_p1,
             )
-            state_i[w, 1] = 0
+            st.phase_step = 0
     else:
-        k = state_i[w, 2]
-        if (ps - 1) % cfg_i[w, 5] == 0 and k < cfg_i[w, 6]:
+        k = st.sample
+        if (ps - 1) % c.sample_every == 0 and k < c.samples:
             # the masses of this sample are summed over the particles by accumulate_sample_masses
-            series[w, k, 0] = float(world_time[w]) - state_f[w, 0]
+            series[w, k, 0] = float(world_time[w]) - st.push_start
             series[w, k, 1] = wall_p0[pw][1]
             series[w, k, 2] = wall_f[pw][1]
             world_sample_slot[w] = k
-            state_i[w, 2] = k + 1
+            st.sample = k + 1
         # piston force low-passed over a sample interval: the limit is on the pushing load,
         # not on the contact impacts of single grains
-        ff = state_f[w, 8] + cfg_f[w, 10] * (wall_f[pw][1] - state_f[w, 8])
-        state_f[w, 8] = ff
-        if ff > cfg_f[w, 9]:
-            state_i[w, 4] = 1  # the ink resists the largest piston force allowed: stop pushing
+        ff = st.piston_force + c.force_filter * (wall_f[pw][1] - st.piston_force)
+        st.piston_force = ff
+        if ff > c.max_piston_force:
+            st.pressure_limited = 1  # the ink resists the largest piston force allowed: stop pushing
             world_status[w] = 1
-        if wp.min(wall_p0[pw][1], wall_p1[pw][1]) < cfg_f[w, 6] + 2.0 * cfg_f[w, 7]:
-            state_i[w, 3] = 1  # the piston reached the nozzle: stop before it crushes the cone's material
+        if wp.min(wall_p0[pw][1], wall_p1[pw][1]) < c.y_barrel_bottom + 2.0 * c.max_radius:
+            st.bottomed = 1  # the piston reached the nozzle: stop before it crushes the cone's material
             world_status[w] = 1
-        if ps >= cfg_i[w, 9]:
+        if ps >= c.extrude_steps:
             world_status[w] = 1
+    progress[w] = st
 
 
 @wp.kernel
@@ -514,7 +553,7 @@ def accumulate_sample_masses(
     world_thickness: wp.array(dtype=float),
     world_mass_model: wp.array(dtype=int),
     world_sample_slot: wp.array(dtype=int),
-    cfg_f: wp.array2d(dtype=float),
+    cfg: wp.array(dtype=ExtrusionConfig),
     # outputs
     series: wp.array3d(dtype=float),
 ):
@@ -532,7 +571,8 @@ def accumulate_sample_masses(
     xi = particle_x[i]
     col = 7  # lost: left the domain
     if particle_active[i] != 0:
-        part = syringe_part(xi[0], xi[1], cfg_f[w, 11], cfg_f[w, 5], cfg_f[w, 12], cfg_f[w, 6])
+        c = cfg[w]
+        part = syringe_part(xi[0], xi[1], c.needle_half_width, c.y_needle_top, c.barrel_half_width, c.y_barrel_bottom)
         if part == 2:
             col = 3  # barrel
         elif part == 1:
@@ -544,19 +584,21 @@ def accumulate_sample_masses(
     wp.atomic_add(series, w, k, col, m)
 
 
-def ink_metrics(p: dict, sy: Syringe, cfg_i, cfg_f, st_i, st_f, extruded_end: float) -> dict:
+def ink_metrics(p: dict, sy: Syringe, cfg: dict, st, extruded_end: float) -> dict:
     """Whether the ink held at rest and flowed under the piston, from one world's end state.
 
-    ``st_i``/``st_f``: the world's rows of the kernel state; ``extruded_end``: extruded mass
-    at the last sample [kg]. The flags are regime checks, not failures: a case whose ink
-    drains at rest or does not flow within ``max_piston_pressure`` says so in
-    ``ink_regime`` and ``ink_message`` instead of passing for an extrusion result.
+    ``cfg``: the world's ExtrusionConfig row; ``st``: its ExtrusionProgress (a record of
+    ``progress.numpy()``); ``extruded_end``: extruded mass at the last sample [kg]. The flags
+    are regime checks, not failures: a case whose ink drains at rest or does not flow within
+    ``max_piston_pressure`` says so in ``ink_regime`` and ``ink_message`` instead of passing
+    for an extrusion result.
     """
-    mass0 = float(st_f[1])
-    rest_steps = int(cfg_i[12])
-    barrel, needle, out = (float(v) for v in st_f[5:8])
+    mass0 = float(st["mass"])
+    rest_steps = int(cfg["rest_steps"])
+    dt = float(cfg["genesis"]["dt_test"])
+    barrel, needle, out = (float(st[f]) for f in ("rest_barrel_mass", "rest_needle_mass", "rest_extruded_mass"))
     frac = out / mass0 if mass0 > 0 else float("nan")
-    limited = bool(st_i[4])
+    limited = bool(st["pressure_limited"])
     pushed_out = extruded_end - out  # extruded while the piston pushed [kg]
     rested = rest_steps > 0
     drains = rested and not frac < HOLD_LIMIT
@@ -564,7 +606,7 @@ def ink_metrics(p: dict, sy: Syringe, cfg_i, cfg_f, st_i, st_f, extruded_end: fl
     if drains:
         regime = "drains_at_rest"
         msg = (
-            f"the ink drains at rest: {100 * frac:.3g} % left the needle in {rest_steps * cfg_f[8]:.3g} s with the piston still "
+            f"the ink drains at rest: {100 * frac:.3g} % left the needle in {rest_steps * dt:.3g} s with the piston still "
             f"(limit {100 * HOLD_LIMIT:g} %); its cohesion is too weak for this needle: raise adhesion"
         )
     elif blocked:
@@ -588,7 +630,7 @@ def ink_metrics(p: dict, sy: Syringe, cfg_i, cfg_f, st_i, st_f, extruded_end: fl
         )
     return {
         "fall_time_s": sy.fall_time(p["gravity"]) if p["gravity"] > 0 else float("nan"),
-        "rest_time_s": rest_steps * float(cfg_f[8]),
+        "rest_time_s": rest_steps * dt,
         "barrel_mass_at_rest_kg": barrel,
         "needle_mass_at_rest_kg": needle,
         "extruded_mass_at_rest_kg": out,
@@ -603,10 +645,14 @@ def ink_metrics(p: dict, sy: Syringe, cfg_i, cfg_f, st_i, st_f, extruded_end: fl
 
 
 class _World:
-    """Host-side description of one extrusion world."""
+    """Host-side description of one extrusion world.
 
-    def __init__(self, spec, cfg_i, cfg_f, params, case, syringe, field):
-        self.spec, self.cfg_i, self.cfg_f, self.params, self.case = spec, cfg_i, cfg_f, params, case
+    ``cfg``: its ExtrusionConfig as field name → value (float64 host values, wall indices the
+    world's own), for the device (struct_array) and for the metrics.
+    """
+
+    def __init__(self, spec, cfg, params, case, syringe, field):
+        self.spec, self.cfg, self.params, self.case = spec, cfg, params, case
         self.syringe, self.field = syringe, field
 
 
@@ -636,37 +682,27 @@ def _build(case: Case) -> _World:
     samples = extrude_steps // every + 2
     walls = sy.walls()
     coh = cohesion_from(p, p["porosity"])
-    cfg_i = [
-        grow,
-        relax,
-        check,
-        min_settle,
-        max_settle,
-        every,
-        samples,
-        sy.wall_index("piston"),
-        sy.wall_index("outlet"),
-        extrude_steps,
-        int(coh.capillary),
-        int(coh.vdw),
-        rest_steps,
-        BOND_STEPS,
-    ]
-    cfg_f = [
-        s0,
-        p["settle_tolerance"],
-        GENESIS_DAMPING,
-        p["piston_speed"],
-        PISTON_GAP * r,
-        sy.y_needle_top,
-        sy.y_barrel_bottom,
-        rmax,
-        dt,
-        p["max_piston_pressure"] * p["barrel_width"] * p["thickness"],
-        min(1.0, dt / p["sample_interval"]),
-        0.5 * p["nozzle_diameter"],
-        0.5 * p["barrel_width"],
-    ]
+    cfg = {
+        "genesis": genesis_config(
+            grow, relax, check, min_settle, max_settle, s0, p["settle_tolerance"], GENESIS_DAMPING, dt, coh
+        ),
+        "sample_every": every,
+        "samples": samples,
+        "piston_wall": sy.wall_index("piston"),
+        "outlet_wall": sy.wall_index("outlet"),
+        "extrude_steps": extrude_steps,
+        "rest_steps": rest_steps,
+        "bond_steps": BOND_STEPS,
+        "piston_speed": p["piston_speed"],
+        "piston_gap": PISTON_GAP * r,
+        "y_needle_top": sy.y_needle_top,
+        "y_barrel_bottom": sy.y_barrel_bottom,
+        "max_radius": rmax,
+        "max_piston_force": p["max_piston_pressure"] * p["barrel_width"] * p["thickness"],
+        "force_filter": min(1.0, dt / p["sample_interval"]),
+        "needle_half_width": 0.5 * p["nozzle_diameter"],
+        "barrel_half_width": 0.5 * p["barrel_width"],
+    }
     spec = WorldSpec(
         mat, x, radii, lo=sy.lo(), hi=sy.hi(), dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh
     )
@@ -681,7 +717,7 @@ def _build(case: Case) -> _World:
         ),
     )
     spec.max_steps = grow + relax + max_settle + BOND_STEPS + rest_steps + extrude_steps + 1000
-    return _World(spec, cfg_i, cfg_f, p, case, sy, field)
+    return _World(spec, cfg, p, case, sy, field)
 
 
 class ExtrusionBatch:
@@ -696,19 +732,17 @@ class ExtrusionBatch:
         self.device = device
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
-        cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
-        cfg_i[:, 7:9] += batch.np_world_wall_start[:, None]  # wall indices are global in the batch
-        self.cfg_i = cfg_i
-        self.samples = S = int(cfg_i[:, 6].max())
-        self.cfg_i_d = wp.array(cfg_i, dtype=int, device=device)
-        self.cfg_f_d = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
-        self.state_i = wp.zeros((W, 5), dtype=int, device=device)
-        self.state_f = wp.zeros((W, 9), dtype=float, device=device)
+        # Model: wall indices made global in the batch
+        self.cfg = global_walls([w.cfg for w in worlds], batch.np_world_wall_start, ("piston_wall", "outlet_wall"))
+        self.model = struct_array(ExtrusionConfig, self.cfg, device)
+        self.samples = S = max(c["samples"] for c in self.cfg)
+        self.progress = wp.zeros(W, dtype=ExtrusionProgress, device=device)  # State
         batch.world_ext_on.zero_()  # adhesion (and the other contact extensions) act once the syringe is primed
         self.series = wp.zeros((W, S, len(SERIES_COLUMNS)), dtype=float, device=device)
         self.sample_slot = wp.array(np.full(W, -1, np.int32), dtype=int, device=device)
         self.field_from = np.array(
-            [int(math.floor((w.cfg_i[6] - 1) * (1.0 - w.params["steady_fraction"]))) for w in worlds], dtype=np.int32
+            [int(math.floor((w.cfg["samples"] - 1) * (1.0 - w.params["steady_fraction"]))) for w in worlds],
+            dtype=np.int32,
         )
         regions = np.stack([w.syringe.regions() for w in worlds])
         self.sampler = ContactSampler(batch, regions, S, [w.field for w in worlds], self.field_from)
@@ -739,8 +773,7 @@ class ExtrusionBatch:
                 b.world_alpha,
                 b.world_time,
                 b.wall_f,
-                self.cfg_i_d,
-                self.cfg_f_d,
+                self.model,
             ],
             outputs=[
                 b.world_status,
@@ -761,8 +794,7 @@ class ExtrusionBatch:
                 b.world_ext_on,
                 b.world_dt,
                 self.sample_slot,
-                self.state_i,
-                self.state_f,
+                self.progress,
                 self.series,
             ],
             device=self.device,
@@ -782,7 +814,7 @@ class ExtrusionBatch:
                     b.world_thickness,
                     b.world_mass_model,
                     self.sample_slot,
-                    self.cfg_f_d,
+                    self.model,
                 ],
                 outputs=[self.series],
                 device=self.device,
@@ -791,23 +823,24 @@ class ExtrusionBatch:
 
     def run(self, progress=None) -> float:
         W = len(self.worlds)
-        cfg_i = self.cfg_i
+        samples = np.array([c["samples"] for c in self.cfg])
 
-        # snapshots (when asked) at the force samples: their count is state_i[:, 2]
-        snap = snapshots.recorder_for(self.batch, [w.case.id for w in self.worlds], lambda: self.state_i.numpy()[:, 2])
+        # snapshots (when asked) at the force samples: their count is progress.sample
+        snap = snapshots.recorder_for(
+            self.batch, [w.case.id for w in self.worlds], lambda: self.progress.numpy()["sample"]
+        )
 
         def report(status):
             if snap is not None:
                 snap.poll()
             if progress is None:
                 return
-            st = self.state_i.numpy()
+            st = self.progress.numpy()
+            phase = st["phase"]
             frac = np.where(
                 status != 0,
                 1.0,
-                np.where(
-                    st[:, 0] == EXTRUDE, 0.2 + 0.8 * st[:, 2] / np.maximum(cfg_i[:, 6], 1), 0.2 * st[:, 0] / EXTRUDE
-                ),
+                np.where(phase == EXTRUDE, 0.2 + 0.8 * st["sample"] / np.maximum(samples, 1), 0.2 * phase / EXTRUDE),
             )
             progress(float(frac.mean()), f"extrusion: {int(np.count_nonzero(status))}/{W} worlds finished")
 
@@ -826,8 +859,7 @@ class ExtrusionBatch:
         status = batch.world_status.numpy()
         reasons = self.sim.failure_reasons()
         steps = batch.world_step.numpy()
-        si = self.state_i.numpy()
-        sf = self.state_f.numpy()
+        st = self.progress.numpy()
         ser = self.series.numpy().astype(float)
         rs, fs = self.sampler.read()
         outs = []
@@ -836,7 +868,7 @@ class ExtrusionBatch:
                 outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
                 continue
             p, sy = w.params, w.syringe
-            n_s = int(si[k, 2])
+            n_s = int(st["sample"][k])
             cols = {c: ser[k, :n_s, j] for j, c in enumerate(SERIES_COLUMNS)}
             t = cols["time_s"]
             reg = rs[k, :n_s]  # (samples, R, 4)
@@ -858,14 +890,14 @@ class ExtrusionBatch:
             fp = cols["piston_force_N"]
             tw = t[first:]
             rate = float(np.polyfit(tw, ext[first:], 1)[0]) if len(tw) >= 3 else float("nan")
-            mass0 = float(sf[k, 1])
-            top = float(sf[k, 4])
+            mass0 = float(st["mass"][k])
+            top = float(st["material_top"][k])
             solid = mass0 / (p["density"] * p["thickness"]) if p["mass_model"] == "disc" else float("nan")
             phi = solid / sy.interior_area(top)
             expected = p["density"] * p["thickness"] * phi * p["barrel_width"] * p["piston_speed"]
             total = cols["barrel_mass_kg"] + cols["needle_mass_kg"] + ext
             contact = float(np.mean(fp[first:] > 0.0)) if n_s > first else float("nan")
-            metrics.update(ink_metrics(p, sy, w.cfg_i, w.cfg_f, si[k], sf[k], float(ext[-1]) if n_s else 0.0))
+            metrics.update(ink_metrics(p, sy, w.cfg, st[k], float(ext[-1]) if n_s else 0.0))
             metrics.update(
                 {
                     "piston_contact_fraction": contact,
@@ -887,14 +919,14 @@ class ExtrusionBatch:
                     "flow_rate_m3_per_s": rate / (p["density"] * phi) if phi > 0 else float("nan"),
                     "piston_flow_rate_m3_per_s": p["barrel_width"] * p["thickness"] * p["piston_speed"],
                     "packing_fraction": phi,
-                    "coordination": float(sf[k, 3]),
-                    "settle_unbalanced_ratio": float(sf[k, 2]),
-                    "piston_bottomed": bool(si[k, 3]),
+                    "coordination": float(st["coordination"][k]),
+                    "settle_unbalanced_ratio": float(st["unbalanced"][k]),
+                    "piston_bottomed": bool(st["bottomed"][k]),
                     "steady_from_s": float(t[first]) if n_s > first else float("nan"),
                     "duration_s": float(t[-1]) if n_s else 0.0,
                     "samples": n_s,
                     "particle_count": int(w.spec.n),
-                    "dt_s": float(w.cfg_f[8]),
+                    "dt_s": float(w.cfg["genesis"]["dt_test"]),
                     "genesis_dt_s": float(w.spec.dt),
                     "steps": int(steps[k]),
                     "particle_steps": int(steps[k]) * int(w.spec.n),

@@ -29,7 +29,7 @@ def tiny_run():
     snaps = {"genesis": [], "extrude": []}
     while sim.steps_taken < eb.max_steps:
         sim.steps(250)
-        phase = int(eb.state_i.numpy()[0, 0])
+        phase = int(eb.progress.numpy()["phase"][0])
         snap = (b.particle_x.numpy().copy(), b.particle_active.numpy().copy())
         snaps["extrude" if phase >= REST else "genesis"].append(snap)  # the outlet is open from the rest on
         if b.world_status.numpy()[0] != 0:
@@ -48,7 +48,7 @@ def inside_syringe(sy, x, tol):
 def test_walls_are_closed_material_leaves_only_through_the_outlet(tiny_run):
     eb, sy, snaps, out = tiny_run
     assert out["status"] == "done", out.get("error")
-    rmax = eb.worlds[0].cfg_f[7]
+    rmax = eb.worlds[0].cfg["max_radius"]
     y_top = sy.y_fill_top
     # a disc touching a wall has its centre a radius minus its overlap from it; overlaps stay
     # below overlap_limit·r = 0.5 r, so the centre is at least 0.5·r_min inside: tolerance 0
