@@ -72,6 +72,8 @@ BATCHES = [
     ("compression-bonded", "compression", [("bonded", BONDED, 1)]),
     ("extrusion", "extrusion", [("syringe-1", TINY_SYRINGE, 1), ("syringe-2", dict(TINY_SYRINGE, adhesion=0.0), 2)]),
     ("repose", "repose", [("rough", REPOSE, 1), ("smooth", dict(REPOSE, friction=0.05, wall_friction=0.05), 2)]),
+    # still after its 5 fall times, before max_time (the heaps above run to max_time)
+    ("repose-still", "repose", [("still", dict(REPOSE, still_speed=5.0), 3)]),
     ("collision", "collision", [("cor-0.5", {}, 0), ("cor-0.1", {"cor": 0.1}, 0)]),
 ]
 

@@ -171,26 +171,3 @@ def start_test_law(
     world_capillary[w] = gc.capillary
     world_vdw[w] = gc.vdw
     world_dt[w] = gc.dt_test
-
-
-@wp.func
-def genesis_from_columns(
-    cfg_i: wp.array2d(dtype=int), cfg_f: wp.array2d(dtype=float), w: int, damping: int, dt_test: int, capillary: int
-):
-    """Transitional (issue #29): the GenesisConfig of a scenario that still numbers its columns
-    (grow, relax, check, min_settle, max_settle in int columns 0-4; s0, tolerance in float 0-1;
-    damping, the test's step at float columns ``damping``, ``dt_test``; capillary, vdW at int
-    columns ``capillary``, ``capillary`` + 1)."""
-    gc = GenesisConfig()
-    gc.grow_steps = cfg_i[w, 0]
-    gc.relax_steps = cfg_i[w, 1]
-    gc.check_every = cfg_i[w, 2]
-    gc.min_settle_steps = cfg_i[w, 3]
-    gc.max_settle_steps = cfg_i[w, 4]
-    gc.s0 = cfg_f[w, 0]
-    gc.settle_tolerance = cfg_f[w, 1]
-    gc.damping = cfg_f[w, damping]
-    gc.dt_test = cfg_f[w, dt_test]
-    gc.capillary = cfg_i[w, capillary]
-    gc.vdw = cfg_i[w, capillary + 1]
-    return gc

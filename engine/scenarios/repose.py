@@ -15,9 +15,10 @@ import numpy as np
 import warp as wp
 
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
-from ..kernels_genesis import genesis_from_columns, genesis_phase, start_test_law
+from ..kernels_genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
+from ..structs import global_walls, struct_array
 from .base import Case, Scenario, require
 from .common import run_batch, time_steps, with_overrides
 
@@ -61,6 +62,27 @@ PARAMS = (
 )
 
 
+@wp.struct
+class ReposeConfig:
+    """Model: one repose world's column release, fixed for the run (SI units; steps are counts)."""
+
+    genesis: GenesisConfig
+    left_wall: int  # the column's walls' indices (global in the batch), removed at the release
+    right_wall: int
+    min_collapse_steps: int  # the heap collapses at least this many steps (5 fall times)
+    max_collapse_steps: int  # and at most this many (max_time)
+    still_speed: float  # mean particle speed below which the heap is still [m/s]
+
+
+@wp.struct
+class ReposeProgress:
+    """State: one repose world's phase and the heap's motion."""
+
+    phase: int  # GROW, SETTLE, COLLAPSE
+    phase_step: int  # steps in the phase so far
+    mean_speed: float  # mean particle speed at the last check [m/s]
+
+
 @wp.kernel
 def update_repose_worlds(
     world_particle_start: wp.array(dtype=int),
@@ -77,10 +99,7 @@ def update_repose_worlds(
     world_mu: wp.array(dtype=float),
     world_mu_wall: wp.array(dtype=float),
     world_alpha: wp.array(dtype=float),
-    cfg_i: wp.array2d(
-        dtype=int
-    ),  # grow, relax, check, min_settle, max_settle, left wall, right wall, min_collapse, max_collapse, capillary, vdw
-    cfg_f: wp.array2d(dtype=float),  # s0, settle tolerance, still speed [m/s], genesis damping, test dt [s]
+    cfg: wp.array(dtype=ReposeConfig),
     # outputs
     world_status: wp.array(dtype=int),
     world_gravity_now: wp.array(dtype=float),
@@ -92,15 +111,16 @@ def update_repose_worlds(
     world_vdw: wp.array(dtype=int),
     wall_active: wp.array(dtype=int),
     world_dt: wp.array(dtype=float),
-    state_i: wp.array2d(dtype=int),  # phase, phase_step
-    state_f: wp.array2d(dtype=float),  # mean speed at the end
+    progress: wp.array(dtype=ReposeProgress),
 ):
     w = wp.tid()
     if world_status[w] != 0:
         return
-    phase = state_i[w, 0]
-    ps = state_i[w, 1] + 1
-    state_i[w, 1] = ps
+    c = cfg[w]
+    st = progress[w]  # a copy: written back at the end
+    phase = st.phase
+    ps = st.phase_step + 1
+    st.phase_step = ps
     start = world_particle_start[w]
     count = world_particle_count[w]
     g = world_gravity[w]
@@ -111,7 +131,7 @@ def update_repose_worlds(
             ps,
             start,
             count,
-            genesis_from_columns(cfg_i, cfg_f, w, 3, 4, 9),
+            c.genesis,
             g,
             world_density[w],
             world_thickness[w],
@@ -129,15 +149,15 @@ def update_repose_worlds(
             world_vdw,
         )
         if phase == 0 and gen[0] > 0.0:
-            state_i[w, 0] = 1
-            state_i[w, 1] = 0
+            st.phase = 1
+            st.phase_step = 0
         if phase == 1 and gen[0] > 0.0:
             # release: the column walls go, the test's contact law comes on
-            wall_active[cfg_i[w, 5]] = 0
-            wall_active[cfg_i[w, 6]] = 0
+            wall_active[c.left_wall] = 0
+            wall_active[c.right_wall] = 0
             start_test_law(
                 w,
-                genesis_from_columns(cfg_i, cfg_f, w, 3, 4, 9),
+                c.genesis,
                 world_mu,
                 world_mu_wall,
                 world_alpha,
@@ -148,10 +168,10 @@ def update_repose_worlds(
                 world_capillary,
                 world_vdw,
             )
-            state_i[w, 0] = 2
-            state_i[w, 1] = 0
+            st.phase = 2
+            st.phase_step = 0
     else:
-        if ps % cfg_i[w, 2] == 0:
+        if ps % c.genesis.check_every == 0:
             speed = float(0.0)
             n = int(0)
             for k in range(count):
@@ -160,14 +180,21 @@ def update_repose_worlds(
                     speed += wp.length(particle_v[i])
                     n += 1
             speed = speed / float(wp.max(n, 1))
-            state_f[w, 0] = speed
-            if (ps >= cfg_i[w, 7] and speed < cfg_f[w, 2]) or ps >= cfg_i[w, 8]:
+            st.mean_speed = speed
+            if (ps >= c.min_collapse_steps and speed < c.still_speed) or ps >= c.max_collapse_steps:
                 world_status[w] = 1
+    progress[w] = st
 
 
 class _World:
-    def __init__(self, spec, cfg_i, cfg_f, params, case):
-        self.spec, self.cfg_i, self.cfg_f, self.params, self.case = spec, cfg_i, cfg_f, params, case
+    """Host-side description of one repose world.
+
+    ``cfg``: its ReposeConfig as field name → value (float64 host values, wall indices the
+    world's own), for the device (struct_array) and for the metrics.
+    """
+
+    def __init__(self, spec, cfg, params, case):
+        self.spec, self.cfg, self.params, self.case = spec, cfg, params, case
 
 
 def _build(case: Case) -> _World:
@@ -187,31 +214,25 @@ def _build(case: Case) -> _World:
     lo, hi = (-0.5 * F - 4 * r, -2.0 * Hc), (0.5 * F + 4 * r, 1.6 * Hc)
     g = max(mat.gravity, 1e-12)
     fall = math.sqrt(2.0 * Hc / g)
-    check = 100
+    grow, relax, check = 2000, 1000, 100
     min_settle = int(fall / dt_gen)
     max_settle = max(20 * min_settle, 20000)
     min_collapse = int(5 * fall / dt)
     max_collapse = int(p["max_time"] / dt)
     still = p["still_speed"] * math.sqrt(g * r)
-    cfg_i = [
-        2000,
-        1000,
-        check,
-        min_settle,
-        max_settle,
-        1,
-        2,
-        min_collapse,
-        max_collapse,
-        int(coh.capillary),
-        int(coh.vdw),
-    ]
-    cfg_f = [s0, 1e-3, still, GENESIS_DAMPING, dt]
+    cfg = {
+        "genesis": genesis_config(grow, relax, check, min_settle, max_settle, s0, 1e-3, GENESIS_DAMPING, dt, coh),
+        "left_wall": 1,
+        "right_wall": 2,
+        "min_collapse_steps": min_collapse,
+        "max_collapse_steps": max_collapse,
+        "still_speed": still,
+    }
     spec = WorldSpec(
         mat, x, radii, lo=lo, hi=hi, dt=dt_gen, walls=walls, radius_scale=s0, escape_remove=True, cohesion=coh
     )
     spec.max_steps = 3000 + max_settle + max_collapse + 2 * check
-    return _World(spec, cfg_i, cfg_f, p, case)
+    return _World(spec, cfg, p, case)
 
 
 def bond_number(p: dict) -> float:
@@ -277,12 +298,10 @@ class ReposeBatch:
         self.worlds, self.device = worlds, device
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
-        cfg_i = np.array([w.cfg_i for w in worlds], dtype=np.int32)
-        cfg_i[:, 5:7] += batch.np_world_wall_start[:, None]
-        self.cfg_i = wp.array(cfg_i, dtype=int, device=device)
-        self.cfg_f = wp.array(np.array([w.cfg_f for w in worlds], dtype=np.float32), dtype=float, device=device)
-        self.state_i = wp.zeros((W, 2), dtype=int, device=device)
-        self.state_f = wp.zeros((W, 1), dtype=float, device=device)
+        # Model: wall indices made global in the batch
+        cfg = global_walls([w.cfg for w in worlds], batch.np_world_wall_start, ("left_wall", "right_wall"))
+        self.model = struct_array(ReposeConfig, cfg, device)
+        self.progress = wp.zeros(W, dtype=ReposeProgress, device=device)  # State
         self.sim = Simulator(batch, self.update)
         self.max_steps = max(w.spec.max_steps for w in worlds)
 
@@ -306,8 +325,7 @@ class ReposeBatch:
                 b.world_mu,
                 b.world_mu_wall,
                 b.world_alpha,
-                self.cfg_i,
-                self.cfg_f,
+                self.model,
             ],
             outputs=[
                 b.world_status,
@@ -320,8 +338,7 @@ class ReposeBatch:
                 b.world_vdw,
                 b.wall_active,
                 b.world_dt,
-                self.state_i,
-                self.state_f,
+                self.progress,
             ],
             device=self.device,
         )
@@ -331,7 +348,7 @@ class ReposeBatch:
 
         def report(status):
             if progress is not None:
-                ph = self.state_i.numpy()[:, 0]
+                ph = self.progress.numpy()["phase"]
                 frac = np.where(status != 0, 1.0, 0.3 * ph)
                 progress(float(frac.mean()), f"repose: {int(np.count_nonzero(status))}/{W} heaps still")
 
@@ -346,7 +363,7 @@ class ReposeBatch:
         act = b.particle_active.numpy()
         fsum = b.particle_fsum.numpy().astype(float)
         steps = b.world_step.numpy()
-        speed = self.state_f.numpy()[:, 0]
+        speed = self.progress.numpy()["mean_speed"]
         outs = []
         for k, w in enumerate(self.worlds):
             s0, n = int(b.np_world_particle_start[k]), int(b.np_world_particle_count[k])
@@ -357,7 +374,7 @@ class ReposeBatch:
             on = (act[sl] != 0) & (x[sl, 1] > -r[sl])
             xs, ys, rs = x[sl, 0][on], x[sl, 1][on], r[sl][on]
             m = free_surface_angle(xs, ys, rs, 2.0 * w.params["radius"])
-            still = speed[k] < w.cfg_f[2]
+            still = speed[k] < w.cfg["still_speed"]
             metrics = {
                 "repose_angle_deg": m["repose_angle_deg"],
                 "heap_height_m": m["heap_height_m"],
@@ -368,7 +385,7 @@ class ReposeBatch:
                 "particles_lost": int(n - np.count_nonzero(on)),
                 "still": bool(still),
                 "final_mean_speed_m_per_s": float(speed[k]),
-                "dt_s": float(w.cfg_f[4]),
+                "dt_s": float(w.cfg["genesis"]["dt_test"]),
                 "genesis_dt_s": float(w.spec.dt),
                 "steps": int(steps[k]),
                 "particle_steps": int(steps[k]) * n,
