@@ -24,33 +24,17 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "engine"))
+
+from dem_helpers import TINY_SYRINGE  # noqa: E402  (the tests' tiny syringe, one definition)
+from device_parity import BONDED  # noqa: E402  (its bonded unconfined specimen, the tests' tiny box)
 
 TIMING_KEYS = {"wall_time_s", "batch_wall_time_s"}
 
-# the tests' CPU-sized specimens (tests/engine/test_compression.py, test_bonds.py, dem_helpers.py, test_repose.py)
+# the tests' CPU-sized specimens (tests/engine/test_compression.py, test_repose.py)
 BOX = dict(width=5e-3, height=2.5e-3, platen_speed=2e-3, max_strain=0.03, strain_increment=2e-3)
 TINY_BOX = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.03, strain_increment=2e-3)
 SHEAR = dict(loading="shear", max_strain=0.1, strain_increment=5e-3, friction=0.5, wall_friction=0.1)
-BONDED = dict(
-    TINY_BOX,
-    max_strain=0.1,
-    mode="unconfined",
-    bond_modulus=3.9e3,
-    bond_tensile_strength=100.0,
-    bond_shear_strength=100.0,
-)
-TINY_SYRINGE = dict(
-    barrel_width=0.3e-3,
-    nozzle_diameter=0.1e-3,
-    needle_length=0.1e-3,
-    fill_height=0.3e-3,
-    standoff=0.1e-3,
-    substrate_width=0.6e-3,
-    piston_speed=5e-3,
-    piston_travel=0.15e-3,
-    sample_interval=2e-4,
-    steady_fraction=0.4,
-)
 REPOSE = dict(column_width=3e-3, column_height=3e-3, floor_width=20e-3, max_time=0.3)
 
 # batches: (label, scenario, [(case id, parameters, seed), ...])
