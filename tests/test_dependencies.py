@@ -29,15 +29,12 @@ ALLOWED_CYCLES: list[set[str]] = []  # none: a cycle is a module pair that canno
 
 @pytest.fixture(scope="module")
 def graph():
-    sys.path.insert(0, str(ROOT))  # this checkout's packages, not an installed copy's
-    try:
-        return grimp.build_graph(*OURS, include_external_packages=True, cache_dir=None)
-    finally:
-        sys.path.remove(str(ROOT))
+    # the installed packages (pip install -e . of this checkout); grimp takes a namespace's portions
+    return grimp.build_graph(*OURS, include_external_packages=True, cache_dir=None)
 
 
 def _ours(module: str) -> bool:
-    return module.split(".")[0] in OURS
+    return any(module == p or module.startswith(p + ".") for p in OURS)
 
 
 @pytest.mark.parametrize(
@@ -131,14 +128,14 @@ def test_service_commands_listed_without_the_service_are_the_registered_ones():
     assert sorted(group.commands) == sorted(SERVICE_COMMANDS)
 
 
-# Blocks top-level modules by name (env GELSWEEP_BLOCK, comma-separated) before anything is
-# imported, as if they were not installed, then runs the module argv[1] as `python -m` would.
+# Blocks packages by name (env GELSWEEP_BLOCK, comma-separated: a package and its submodules) before
+# anything is imported, as if they were not installed, then runs the module argv[1] as `python -m` would.
 BLOCKER = """
 import os, runpy, sys
 class Block:
-    names = set(os.environ["GELSWEEP_BLOCK"].split(","))
+    names = os.environ["GELSWEEP_BLOCK"].split(",")
     def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in self.names:
+        if any(name == n or name.startswith(n + ".") for n in self.names):
             raise ModuleNotFoundError(f"No module named {name!r} (blocked)", name=name)
         return None
 sys.meta_path.insert(0, Block())
