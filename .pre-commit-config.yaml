@@ -1,4 +1,5 @@
-# Local hooks: they run the ruff and mypy that `pip install -e '.[test]'` installs, so no hook
+# Local hooks: they run the ruff and mypy that `pip install -e '.[test]' --config-settings editable_mode=strict`
+# installs (strict: mypy reads the installed gelsweep.api and gelsweep.db), so no hook
 # repository has to be fetched. Install with `pre-commit install`; run on everything with
 # `pre-commit run --all-files`.
 repos:
@@ -17,8 +18,8 @@ repos:
         types_or: [python, pyi]
         require_serial: true
       - id: mypy
-        name: mypy api db
-        entry: mypy api db
+        name: mypy (gelsweep.api, gelsweep.db)
+        entry: mypy
         language: system
         files: ^(api|db)/
         pass_filenames: false
