@@ -1,6 +1,6 @@
 """gelsweep service: FastAPI app, worker, pages, client and CLI commands.
 
-Heavy imports are lazy: ``import api`` does not import FastAPI, SQLAlchemy or Warp.
+Heavy imports are lazy: ``import gelsweep.api`` does not import FastAPI, SQLAlchemy or Warp.
 """
 
 __all__ = ["create_app", "Client"]

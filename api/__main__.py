@@ -1,4 +1,4 @@
-"""``python -m api serve|worker|submit|status|results`` (the same commands as ``gelsweep``)."""
+"""``python -m gelsweep.api serve|worker|submit|status|results`` (the same commands as ``gelsweep``)."""
 
 from .cli import main
 

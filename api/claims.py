@@ -19,8 +19,8 @@ from datetime import timedelta
 from sqlalchemy import and_, delete, or_, select, update
 from sqlalchemy.orm import Session, undefer
 
-from db.models import Case, CaseStatus, Diagnosis, DiagnosisFile, DiagnosisStatus, Result, utcnow
-from engine.jsonsafe import plain
+from gelsweep.db.models import Case, CaseStatus, Diagnosis, DiagnosisFile, DiagnosisStatus, Result, utcnow
+from gelsweep.engine.jsonsafe import plain
 
 from .store import refresh_study_status, rowcount
 
@@ -192,7 +192,7 @@ def serve_from_cache(
     """Finish the cases whose params hash + engine version match a stored done result; return the rest.
 
     A case in ``wants_snapshots`` (ids) is served only with its donor's snapshots, copied by
-    ``snapshots`` (an api.snapshots.SnapshotStore); a donor without them (files removed, or over
+    ``snapshots`` (a gelsweep.api.snapshots.SnapshotStore); a donor without them (files removed, or over
     the size limit) leaves it to run.
     """
     hashes = {c.params_hash for c in cases}

@@ -115,7 +115,7 @@ def serve(host, port, device, database_url, worker, jobs):
 @jobs_option
 def worker(device, database_url, jobs):
     """Run a worker alone against the store (scale-out: one per GPU machine)."""
-    from db import Database
+    from gelsweep.db import Database
 
     from .worker import Worker
 

@@ -1,6 +1,6 @@
 """Python client of the gelsweep service.
 
->>> from api.client import Client
+>>> from gelsweep.api.client import Client
 >>> c = Client("http://127.0.0.1:8000")            # token=... or env GELSWEEP_API_TOKEN where the server needs one
 >>> sid = c.submit("examples/cor_sweep.yaml")       # a path, a YAML/JSON string or a dict
 >>> c.wait(sid)                                     # progress bar on stderr

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import statistics
 
-from db.models import Case, Study
+from gelsweep.db.models import Case, Study
 
 
 def _number(v) -> float | None:

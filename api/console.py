@@ -1,4 +1,4 @@
-"""The ``gelsweep`` command: the engine's commands (``engine.cli``) and the service's (``api.cli``).
+"""The ``gelsweep`` command: the engine's commands (``gelsweep.engine.cli``) and the service's (``gelsweep.api.cli``).
 
 The command line is assembled here, where both packages are visible, so that the engine never
 imports the service. The engine's commands need only the engine's dependencies. The service's
@@ -13,7 +13,7 @@ import sys
 
 import click
 
-from engine.cli import main as engine_main
+from gelsweep.engine.cli import main as engine_main
 
 __all__ = ["main", "SERVICE_COMMANDS", "SERVICE_MODULES", "missing_service_modules"]
 
@@ -33,8 +33,8 @@ SERVICE_MODULES = {
     "markdown_it": "markdown-it-py",
     "plotly": "plotly",
 }
-# the names api.cli.register adds (tests/test_dependencies.py checks them against it), known
-# here without importing api.cli, which needs the service's dependencies
+# the names gelsweep.api.cli.register adds (tests/test_dependencies.py checks them against it), known
+# here without importing gelsweep.api.cli, which needs the service's dependencies
 SERVICE_COMMANDS = (
     "serve",
     "worker",

@@ -1,7 +1,7 @@
-"""The service's side of ``engine.diagnosis``: check an upload, run one diagnosis, collect its report.
+"""The service's side of ``gelsweep.engine.diagnosis``: check an upload, run one diagnosis, collect its report.
 
 Engine imports happen at call time, so the service imports and serves its other routes while
-parts of ``engine.diagnosis`` are still missing (submissions then get a 503 saying which).
+parts of ``gelsweep.engine.diagnosis`` are still missing (submissions then get a 503 saying which).
 
 :func:`execute` is what a worker runs, in the engine child process (``settings.engine_process``)
 or in its own thread: it parses the stored upload again with the engine's parser (the exact
@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from engine.jsonsafe import plain
+from gelsweep.engine.jsonsafe import plain
 
 log = logging.getLogger("gelsweep.diagnosis")
 
@@ -37,7 +37,7 @@ ENGINE_PARTS = ("measured", "candidates", "analysis", "report")
 
 
 class EngineMissing(RuntimeError):
-    """A part of engine.diagnosis that this call needs is not installed here."""
+    """A part of gelsweep.engine.diagnosis that this call needs is not installed here."""
 
 
 class UploadError(ValueError):
@@ -49,12 +49,12 @@ class UploadError(ValueError):
 
 
 def engine_missing() -> str | None:
-    """Which modules of engine.diagnosis are not installed (None: all of them are)."""
+    """Which modules of gelsweep.engine.diagnosis are not installed (None: all of them are)."""
     import importlib.util
 
     gone = []
     for part in ENGINE_PARTS:
-        name = f"engine.diagnosis.{part}"
+        name = f"gelsweep.engine.diagnosis.{part}"
         if name in sys.modules:
             continue
         try:
@@ -73,7 +73,7 @@ def _missing(exc: ImportError) -> EngineMissing:
 def parse_upload(fmt: str, text: str, source: str = "upload"):
     """The engine's MeasuredSet from an upload; UploadError naming the bad field, or EngineMissing."""
     try:
-        from engine.diagnosis.measured import MeasuredDataError, parse_measured
+        from gelsweep.engine.diagnosis.measured import MeasuredDataError, parse_measured
     except ImportError as exc:
         raise _missing(exc) from None
     try:
@@ -91,7 +91,7 @@ def parse_upload(fmt: str, text: str, source: str = "upload"):
 
 def parse_options(options: dict[str, Any] | None):
     """Checked DiagnosisOptions; UploadError naming the option (ParamError.field), or EngineMissing."""
-    from engine.params import ParamError
+    from gelsweep.engine.params import ParamError
 
     fixed = options.get("fixed") if isinstance(options, dict) else None
     if isinstance(fixed, dict) and fixed.get("packing"):  # the engine would read it as a path on the server
@@ -99,7 +99,7 @@ def parse_options(options: dict[str, Any] | None):
             ["options", "fixed", "packing"], "a diagnosis makes its own packings; the server reads no packing path"
         )
     try:
-        from engine.diagnosis import DiagnosisOptions
+        from gelsweep.engine.diagnosis import DiagnosisOptions
 
         return DiagnosisOptions.from_json({} if options is None else options)
     except ParamError as exc:
@@ -122,7 +122,7 @@ def execute(job: dict, device: str = "cpu", progress: Callable[[float, str], Non
     ``job`` holds ``format``, ``text``, ``source`` (the upload) and ``options`` (stored JSON);
     ``files`` is a list of ``(name, media_type, bytes)`` written by ``write_report``.
     """
-    import engine.diagnosis as dx
+    import gelsweep.engine.diagnosis as dx
 
     measured = parse_upload(job["format"], job["text"], job.get("source") or "upload")
     options = parse_options(job.get("options") or {})
@@ -137,7 +137,7 @@ def execute(job: dict, device: str = "cpu", progress: Callable[[float, str], Non
 def write_report_files(result: dict) -> tuple[list[tuple[str, str, bytes]], str | None]:
     """``write_report`` into a temporary folder; the files' (name, media type, bytes) and why any are missing."""
     try:
-        import engine.diagnosis as dx
+        import gelsweep.engine.diagnosis as dx
 
         from .plots import _lock  # matplotlib is not thread-safe: a worker thread beside the pages' plots
 

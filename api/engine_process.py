@@ -8,12 +8,12 @@ cases again under the attempt limit (:class:`EngineDied`), and the next batch st
 The child ends with its parent (within a second of the worker's death, even mid-batch).
 
 A batch message is ``("batch", scenario, cases, device, snapshots)``: ``snapshots`` is an
-engine.snapshots.SnapshotRequest (interval and folder) or None; the child runs the batch
+gelsweep.engine.snapshots.SnapshotRequest (interval and folder) or None; the child runs the batch
 inside it, so the VTK files land in that folder (``case_<id>/``) on the worker's file
 system, where the worker picks them up: the reply stays the list of results.
 
 A diagnosis (one long job of many batches) runs in the same child: the parent names the
-runner (``api.diagnosis:execute``) and the job; the child sends its progress, fraction and
+runner (``gelsweep.api.diagnosis:execute``) and the job; the child sends its progress, fraction and
 message, over the pipe before the result.
 """
 
@@ -95,7 +95,7 @@ def _serve(conn, progress, nice: int, parent: int | None = None) -> None:  # in 
                 _, runner, job, device = message
                 out = resolve(runner)(job, device=device, progress=_PipeProgress(conn))
             else:
-                from engine import scenarios, snapshots
+                from gelsweep.engine import scenarios, snapshots
 
                 _, name, cases, device, request = message
                 with snapshots.recording(request):
@@ -132,7 +132,7 @@ class EngineProcess:
     ) -> list:
         """One engine batch: the scenario's results, or RuntimeError with the reason (at once if ``cancel`` is set).
 
-        ``snapshots``: an engine.snapshots.SnapshotRequest, whose folder receives the cases' VTK files."""
+        ``snapshots``: a gelsweep.engine.snapshots.SnapshotRequest, whose folder receives the cases' VTK files."""
         return self._call(("batch", scenario, cases, device, snapshots), progress, shared_progress=True, cancel=cancel)
 
     def run_diagnosis(self, runner: str, job: dict, device: str, progress: Callable[[float, str], None]) -> Any:
@@ -190,7 +190,7 @@ class EnginePool:
     """Engine child processes that split a CPU batch between them (``engine_jobs``).
 
     Warp runs a CPU batch on one thread; the cases are dealt round-robin into one sub-batch
-    per child (engine.scenarios.parallel.deal), which batch invariance makes exact: each
+    per child (gelsweep.engine.scenarios.parallel.deal), which batch invariance makes exact: each
     case's result is what it would be in one batch, but for ``batch_size`` and
     ``batch_wall_time_s``. The children live across batches, so a batch pays no start-up.
     A diagnosis runs in the first child. If a sub-batch fails, the other children are
@@ -207,7 +207,7 @@ class EnginePool:
         """One engine batch over the children: one result per case, in order, or RuntimeError with the reason.
 
         ``snapshots`` (a SnapshotRequest or None) goes to every child: each writes its own cases' folders."""
-        from engine.scenarios.parallel import deal
+        from gelsweep.engine.scenarios.parallel import deal
 
         extra = {} if snapshots is None else {"snapshots": snapshots}
         groups = deal(len(cases), len(self.procs) if device == "cpu" else 1)

@@ -16,7 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from db import Database
+from gelsweep.db import Database
 
 from .outage import OUTAGES, store_outage
 from .registry import Registry

@@ -56,8 +56,8 @@ def stored_text(spec: dict, label: str) -> str | None:
 
 
 def _parse(name: str, text: str, loc: list) -> Packing:
-    from engine.genesis import parse_packing
-    from engine.params import ParamError
+    from gelsweep.engine.genesis import parse_packing
+    from gelsweep.engine.params import ParamError
 
     try:
         x, _ = parse_packing(text)
@@ -175,7 +175,7 @@ def _case_count(spec, scenario, c: CaseSpec, resolver: Resolver, settings, label
         pk = resolver.get(name, loc)
         key = id(p)
         if key not in labelled:  # the seeds of one parameter set share their dict
-            from engine.params import ParamError
+            from gelsweep.engine.params import ParamError
 
             try:
                 scenario.check_packing(pk.text)  # the scenario's own format (a periodic cell's sides)

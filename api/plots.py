@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 
-from engine.plots import axis_label, plot_scale  # noqa: E402  (the command line's labels and units)
+from gelsweep.engine.plots import axis_label, plot_scale  # noqa: E402  (the command line's labels and units)
 
 # metrics shown against the swept parameter, per scenario (others: the first numeric ones)
 PREFERRED_METRICS = {

@@ -23,7 +23,7 @@ class Registry:
 
     def _all(self) -> dict[str, Any]:
         if self._scenarios is None:
-            from engine import scenarios
+            from gelsweep.engine import scenarios
 
             self._scenarios = dict(scenarios.registry())
         return self._scenarios
@@ -39,6 +39,6 @@ class Registry:
 
 
 def engine_version() -> str:
-    from engine import __version__
+    from gelsweep.engine import __version__
 
     return __version__

@@ -58,7 +58,7 @@ class Settings(BaseSettings):
         description="an idle keep-alive connection is closed after this long [s]; "
         "behind a proxy, make it longer than the proxy's idle timeout to its upstream",
     )
-    # memory: a particle of a batch takes about engine.genesis.BYTES_PER_PARTICLE (2 KiB); the
+    # memory: a particle of a batch takes about gelsweep.engine.genesis.BYTES_PER_PARTICLE (2 KiB); the
     # defaults fit a 24 GiB machine that also runs the API and the store
     max_case_particles: int = Field(
         2_000_000,

@@ -1,6 +1,6 @@
 """The service's particle snapshots: a study asks with ``snapshots: N``; each case keeps a zip.
 
-The engine writes a batch's VTK files (engine.snapshots: a .pvd series of .vtu files per
+The engine writes a batch's VTK files (gelsweep.engine.snapshots: a .pvd series of .vtu files per
 case) into a folder of its own under ``<root>/.incoming/<lease token>``; when the batch ends
 the worker packs each case's files into ``<root>/<study id>/<case id>.zip``, or, for a case
 over ``max_snapshot_bytes``, writes ``<case id>.not-kept.txt`` with the reason instead, and

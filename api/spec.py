@@ -1,4 +1,4 @@
-"""Study specs: their model and expansion live in ``engine.spec`` (the CLI runs the same specs);
+"""Study specs: their model and expansion live in ``gelsweep.engine.spec`` (the CLI runs the same specs);
 here the service's own request bodies beside them.
 
 Errors are :class:`SpecError` with the field's path (``["sweep", "cor", 2]``) and reason.
@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from engine.spec import (  # noqa: F401  (the service's names for them)
+from gelsweep.engine.spec import (  # noqa: F401  (the service's names for them)
     CaseSpec,
     LoneSurrogate,
     RangeAxis,
@@ -37,7 +37,7 @@ class MeasuredUpload(BaseModel):
 
 
 class DiagnosisRequest(UnicodeBody):
-    """A diagnosis: measured curves and the options of the analysis (see engine.diagnosis.DiagnosisOptions)."""
+    """A diagnosis: measured curves and the options of the analysis (see gelsweep.engine.diagnosis.DiagnosisOptions)."""
 
     model_config = ConfigDict(extra="forbid")
     measured: MeasuredUpload

@@ -11,7 +11,17 @@ from sqlalchemy.engine import CursorResult
 from sqlalchemy.engine import Result as SqlResult
 from sqlalchemy.orm import Session
 
-from db.models import FINISHED, Case, CaseStatus, Diagnosis, DiagnosisStatus, Study, StudyStatus, StudyTag, utcnow
+from gelsweep.db.models import (
+    FINISHED,
+    Case,
+    CaseStatus,
+    Diagnosis,
+    DiagnosisStatus,
+    Study,
+    StudyStatus,
+    StudyTag,
+    utcnow,
+)
 
 from .spec import CaseSpec, StudySpec
 
@@ -27,7 +37,7 @@ def new_id(prefix: str) -> str:
 
 def create_study(session: Session, spec: StudySpec, scenario, cases: list[CaseSpec], engine_version: str) -> Study:
     """Store a validated study and its queued cases in one transaction."""
-    from engine.scenarios import params_hash
+    from gelsweep.engine.scenarios import params_hash
 
     from .snapshots import batch_key, case_hash
 
@@ -183,7 +193,7 @@ def cancel_study(session: Session, study: Study) -> int:
 
 def rerun_failed(session: Session, study: Study) -> int:
     """Queue the study's failed cases again (attempts reset, their partial results deleted); returns how many."""
-    from db.models import Result
+    from gelsweep.db.models import Result
 
     ids = session.scalars(
         select(Case.id).where(Case.study_id == study.id, Case.status == CaseStatus.failed.value)
@@ -223,7 +233,7 @@ def delete_study(session: Session, study: Study) -> int:
     ON DELETE unless asked, and loading every case to delete it costs a query each. A case
     of it still running on a worker is simply gone: the worker's writes match no row.
     """
-    from db.models import Result
+    from gelsweep.db.models import Result
 
     cases = select(Case.id).where(Case.study_id == study.id)
     n = session.scalar(select(func.count()).select_from(cases.subquery())) or 0

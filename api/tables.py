@@ -10,7 +10,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session, joinedload
 
-from db.models import Case, Result, Study
+from gelsweep.db.models import Case, Result, Study
 
 from .schemas import Column, Table
 

@@ -17,8 +17,8 @@ import traceback
 from dataclasses import dataclass, field
 from typing import cast
 
-from db import Database
-from db.models import Case, Diagnosis, Study
+from gelsweep.db import Database
+from gelsweep.db.models import Case, Diagnosis, Study
 
 from .claims import (
     claim_batch,
@@ -80,7 +80,7 @@ class Worker:
     settings: Settings
     registry: Registry = field(default_factory=Registry)
     stats: WorkerStats = field(default_factory=WorkerStats)
-    diagnosis_runner: str = "api.diagnosis:execute"
+    diagnosis_runner: str = "gelsweep.api.diagnosis:execute"
     """``module:function`` run for a diagnosis (in the engine child process when there is one)."""
 
     def __post_init__(self):
@@ -149,8 +149,8 @@ class Worker:
         store); cases beyond the memory budget go back to the queue for the next batch, and a
         case alone over it fails, naming the budget.
         """
-        from engine.genesis import BYTES_PER_PARTICLE, memory_bytes, parse_packing
-        from engine.params import ParamError
+        from gelsweep.engine.genesis import BYTES_PER_PARTICLE, memory_bytes, parse_packing
+        from gelsweep.engine.params import ParamError
 
         from .packings import stored_text
 
@@ -213,8 +213,8 @@ class Worker:
     def _run(
         self, cases: list[Case], token: str, inputs: dict[str, dict] | None = None, snapshot_every: int = 0
     ) -> None:
-        from engine import snapshots
-        from engine.scenarios import Case as EngineCase
+        from gelsweep.engine import snapshots
+        from gelsweep.engine.scenarios import Case as EngineCase
 
         if self._stop.is_set():  # stopped between the claim and the run: give the batch back unrun
             with self.db.session() as session:
@@ -292,7 +292,7 @@ class Worker:
     def _write(self, session, cases: list[Case], results, token: str, wall: float, snapshot_every: int) -> None:
         """Store the results; with snapshots, each case's zip first (a done case never lacks it),
         removed again for a case whose lease was lost (cancelled, deleted, re-leased)."""
-        from engine.snapshots import case_folder
+        from gelsweep.engine.snapshots import case_folder
 
         if snapshot_every:
             folder = self.snapshots.incoming(token)

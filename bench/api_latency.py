@@ -1,6 +1,6 @@
 """API latency under load: 50 concurrent clients read study pages while the worker runs a batch.
 
-Starts `gelsweep serve` (python -m api serve) on a free loopback port with a temporary SQLite
+Starts `gelsweep serve` (python -m gelsweep.api serve) on a free loopback port with a temporary SQLite
 file, submits a CPU-sized compression study so the in-process worker is busy, and has N
 clients (asyncio + httpx, loopback only) GET the study JSON, the study page and the case
 list in a bounded loop. Prints p50/p95/p99 per route and writes JSON. Target: GET p95 < 50 ms.
@@ -46,7 +46,7 @@ def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
     port = free_port()
     env = {**os.environ, "DATABASE_URL": f"sqlite:///{db}", "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "api", "serve", "--host", "127.0.0.1", "--port", str(port)],
+        [sys.executable, "-m", "gelsweep.api", "serve", "--host", "127.0.0.1", "--port", str(port)],
         cwd=ROOT,
         env=env,
         stdout=open(log, "wb"),

@@ -70,9 +70,9 @@ def digest(result) -> str:
 
 def packing_batch(folder: Path):
     """A compression case started from a packing CSV that ``make_packings`` (genesis only) wrote."""
-    from engine import scenarios
-    from engine.scenarios import Case
-    from engine.scenarios.compression import make_packings
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
+    from gelsweep.engine.scenarios.compression import make_packings
 
     sc = scenarios.get("compression")
     made = dict(TINY_BOX, mode="unconfined", friction=0.0, timestep_factor=0.5)
@@ -87,8 +87,8 @@ def run_all(only: set[str] | None = None) -> dict[str, str]:
     import warp as wp
 
     wp.config.quiet = True
-    from engine import scenarios
-    from engine.scenarios import Case
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
 
     out: dict[str, str] = {}
     for label, name, cases in BATCHES:

@@ -71,9 +71,9 @@ def _number(v) -> bool:
 
 
 def run_cases(device: str) -> dict:
-    from engine import scenarios
-    from engine.scenarios import Case
-    from engine.scenarios.periodic import make_cell_packings
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
+    from gelsweep.engine.scenarios.periodic import make_cell_packings
 
     per = scenarios.get("periodic")
     jobs = {

@@ -51,11 +51,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     a = ap.parse_args(argv)
 
-    from engine.diagnosis import run_diagnosis
-    from engine.diagnosis.analysis import EngineSimulator
-    from engine.diagnosis.commands import default_jobs, diagnose_options
-    from engine.diagnosis.presets import get_preset
-    from engine.diagnosis.synthetic import synthesize
+    from gelsweep.engine.diagnosis import run_diagnosis
+    from gelsweep.engine.diagnosis.analysis import EngineSimulator
+    from gelsweep.engine.diagnosis.commands import default_jobs, diagnose_options
+    from gelsweep.engine.diagnosis.presets import get_preset
+    from gelsweep.engine.diagnosis.synthetic import synthesize
 
     jobs = a.jobs or default_jobs()
     pre = get_preset(a.preset)
@@ -141,7 +141,7 @@ def main(argv=None) -> dict:
     print(f"cause {r['cause']}: {out['parameters']} intervals {out['intervals']} gain {r['heldout_gain']:.3f}")
     Path(a.out).mkdir(parents=True, exist_ok=True)
     name = f"diagnosis_{a.preset}_{opts.strategy}{'_' + a.label if a.label else ''}.json"
-    from engine.jsonsafe import plain
+    from gelsweep.engine.jsonsafe import plain
 
     (Path(a.out) / name).write_text(json.dumps(plain(out), indent=1))
     return out

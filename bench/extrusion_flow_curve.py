@@ -43,10 +43,10 @@ def main(argv=None) -> int:
     import numpy as np
     import warp as wp
 
-    from engine import scenarios
-    from engine.cli import expand_cli_cases
-    from engine.params import ParamError
-    from engine.rheology import bootstrap_herschel_bulkley, fit_herschel_bulkley
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.cli import expand_cli_cases
+    from gelsweep.engine.params import ParamError
+    from gelsweep.engine.rheology import bootstrap_herschel_bulkley, fit_herschel_bulkley
 
     wp.config.quiet = True
     overrides = dict(s.split("=", 1) for s in args.set)

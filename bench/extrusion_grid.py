@@ -6,7 +6,7 @@ The grid is 4 nozzle diameters (200, 300, 400, 500 µm) × 3 needle lengths (0.2
     gelsweep run extrusion --sweep nozzle_diameter=200e-6,300e-6,400e-6,500e-6 \\
         --sweep needle_length=0.25e-3,0.5e-3,1e-3 --seeds 3
 
-does (engine.cli.expand_cli_cases → Scenario.validate → Case) and run through the same
+does (gelsweep.engine.cli.expand_cli_cases → Scenario.validate → Case) and run through the same
 ``Scenario.run``. Three timings:
 
 - warm-up: Warp's kernel compile (or load from its kernel cache) and first launch, on
@@ -77,7 +77,7 @@ def warm_up(case, device: str) -> dict:
     """Compile/load and first-launch every kernel of an extrusion step on a 1-world batch."""
     import warp as wp
 
-    from engine.scenarios.extrusion import ExtrusionBatch, _build
+    from gelsweep.engine.scenarios.extrusion import ExtrusionBatch, _build
 
     t0 = time.perf_counter()
     eb = ExtrusionBatch([_build(case)], device)
@@ -95,7 +95,7 @@ def warm_up(case, device: str) -> dict:
 
 def run_cases(sc, cases, device: str) -> dict:
     """One ``Scenario.run`` of ``cases`` as one batch; wall time and per-case steps."""
-    from engine.scenarios.extrusion import _build
+    from gelsweep.engine.scenarios.extrusion import _build
 
     t0 = time.perf_counter()
     results = sc.run(cases, device=device)
@@ -164,9 +164,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import warp as wp
 
-    from engine import scenarios
-    from engine.cli import expand_cli_cases
-    from engine.params import ParamError
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.cli import expand_cli_cases
+    from gelsweep.engine.params import ParamError
 
     wp.config.quiet = True
     if args.device == "cuda" and not wp.is_cuda_available():

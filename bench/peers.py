@@ -95,9 +95,9 @@ def geometry(n: int, porosity: float = 0.18, aspect: float = 0.6) -> tuple[float
 
 def make_packing(n: int, folder: Path) -> tuple[Path, dict]:
     """One packing by gelsweep's genesis, as x,y,r CSV [m]; returns it and the box."""
-    from engine import scenarios
-    from engine.scenarios import Case
-    from engine.scenarios.compression import make_packings
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
+    from gelsweep.engine.scenarios.compression import make_packings
 
     width, height = geometry(n)
     params = scenarios.get("compression").validate(
@@ -120,10 +120,10 @@ def make_packing_yade(n: int, folder: Path) -> tuple[Path, dict]:
 
     A frictional packing is looser than gelsweep's frictionless genesis makes, and it holds
     only if the re-settle keeps the friction (the outside check's case)."""
-    from engine import scenarios
-    from engine.genesis import random_radii
-    from engine.params import material_from
-    from engine.scenarios.common import time_steps
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.genesis import random_radii
+    from gelsweep.engine.params import material_from
+    from gelsweep.engine.scenarios.common import time_steps
 
     rng = np.random.default_rng(0)
     r = random_radii(rng, n, BASE["radius"], BASE["radius_spread"])
@@ -183,8 +183,8 @@ def gelsweep_law() -> dict:
 
 def gelsweep_case(packing: Path, box: dict, mean_radius: float, speed: float, seat: float, max_strain: float):
     """The compression case gelsweep runs on the packing (validated parameters)."""
-    from engine import scenarios
-    from engine.scenarios import Case
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
 
     params = scenarios.get("compression").validate(
         {
@@ -204,8 +204,8 @@ def gelsweep_case(packing: Path, box: dict, mean_radius: float, speed: float, se
 
 def test_setup(packing: Path, box: dict, inertial: float, max_strain: float, seating_factor: float) -> dict:
     """The test every code runs: time step, settle bounds, platen speed and seating stress [SI]."""
-    from engine.genesis import read_packing
-    from engine.scenarios.compression import _build
+    from gelsweep.engine.genesis import read_packing
+    from gelsweep.engine.scenarios.compression import _build
 
     x, r = read_packing(str(packing))
     top = float((x[:, 1] + r).max())
@@ -251,7 +251,7 @@ def test_setup(packing: Path, box: dict, inertial: float, max_strain: float, sea
 def run_gelsweep(packing: Path, box: dict, test: dict) -> dict:
     import warp as wp
 
-    from engine import scenarios
+    from gelsweep.engine import scenarios
 
     wp.config.quiet = True
     wp.force_load(device="cpu")  # load every compiled module before the clock starts
@@ -368,7 +368,7 @@ def run_lammps(packing: Path, box: dict, test: dict, folder: Path) -> dict:
     whole force, gravity included, as in gelsweep and YADE); the platen is a moving plane region
     (``fix wall/gran/region``), its force the sum of its contact forces (``contacts``).
     """
-    from engine.genesis import read_packing
+    from gelsweep.engine.genesis import read_packing
 
     lammps = load_lammps()
     x, r = read_packing(str(packing))
@@ -517,7 +517,7 @@ def window_mean(strain: np.ndarray, stress: np.ndarray, at: float) -> float:
 
 def curve_differences(ref: dict, other: dict) -> dict:
     """Relative differences of ``other``'s curve from ``ref``'s: modulus (0-0.1) and stresses."""
-    from engine.scenarios.compression import fit_slope
+    from gelsweep.engine.scenarios.compression import fit_slope
 
     out = {}
     ea, sa = np.asarray(ref["strain"]), np.asarray(ref["stress_Pa"])

@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 
-from engine import scenarios
-from engine.scenarios import Case
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
 
 COMMON = {"modulus": 5e3, "friction": 0.5, "max_strain": 0.05, "strain_increment": 1e-3, "max_inertial_number": 1e-3}
 STRAINS = (0.01, 0.025, 0.05)

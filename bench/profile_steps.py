@@ -37,9 +37,9 @@ from extrusion_grid import NEEDLE_LENGTHS, NOZZLE_DIAMETERS  # noqa: E402  (the 
 
 
 def compression_batch(n_worlds: int, device: str, overrides: dict):
-    from engine import scenarios
-    from engine.scenarios import Case
-    from engine.scenarios.compression import CompressionBatch, _build
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
+    from gelsweep.engine.scenarios.compression import CompressionBatch, _build
 
     params = scenarios.get("compression").validate(overrides)
     cb = CompressionBatch([_build(Case(str(k), params, k)) for k in range(n_worlds)], device)
@@ -48,9 +48,9 @@ def compression_batch(n_worlds: int, device: str, overrides: dict):
 
 
 def extrusion_batch(n_worlds: int, device: str, overrides: dict, skip: int):
-    from engine import scenarios
-    from engine.cli import expand_cli_cases
-    from engine.scenarios.extrusion import EXTRUDE, ExtrusionBatch, _build
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.cli import expand_cli_cases
+    from gelsweep.engine.scenarios.extrusion import EXTRUDE, ExtrusionBatch, _build
 
     sc = scenarios.get("extrusion")
     seeds = max(1, -(-n_worlds // (len(NOZZLE_DIAMETERS) * len(NEEDLE_LENGTHS))))

@@ -36,7 +36,7 @@ from pg_cluster import Cluster, available  # noqa: E402
 def reset_schema(url: str):
     from sqlalchemy import text
 
-    from db import Database
+    from gelsweep.db import Database
 
     d = Database(url, apply_migrations=False)
     with d.engine.begin() as c:
@@ -61,9 +61,9 @@ def submit(url: str, n: int) -> str:
     from fake_scenario import FakeScenario
     from fastapi.testclient import TestClient
 
-    from api.main import create_app
-    from api.registry import Registry
-    from api.settings import Settings
+    from gelsweep.api.main import create_app
+    from gelsweep.api.registry import Registry
+    from gelsweep.api.settings import Settings
 
     app = create_app(
         Settings(database_url=url, worker=False, max_cases=max(10_000, n)), Registry({"fake": FakeScenario()})
@@ -78,7 +78,7 @@ def submit(url: str, n: int) -> str:
 def counts(db, sid) -> dict[str, int]:
     from sqlalchemy import func, select
 
-    from db.models import Case
+    from gelsweep.db.models import Case
 
     with db.session() as s:
         return dict(
@@ -89,7 +89,7 @@ def counts(db, sid) -> dict[str, int]:
 def span_s(db, sid) -> float:
     from sqlalchemy import func, select
 
-    from db.models import Case
+    from gelsweep.db.models import Case
 
     with db.session() as s:
         t0, t1 = s.execute(

@@ -31,9 +31,9 @@ GRID = "extrusion_grid"
 
 
 def cases_of(name: str, seeds: int):
-    from engine import scenarios
-    from engine.scenarios import Case
-    from engine.spec import expand, load_spec_file
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
+    from gelsweep.engine.spec import expand, load_spec_file
 
     spec = load_spec_file(ROOT / "examples" / f"{name}.yaml").model_copy(update={"seeds": seeds})
     sc = scenarios.get(spec.scenario)

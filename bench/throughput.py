@@ -59,9 +59,9 @@ def measure(
 ) -> dict:
     import warp as wp
 
-    from engine import scenarios
-    from engine.scenarios import Case
-    from engine.scenarios.compression import CompressionBatch, _build
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
+    from gelsweep.engine.scenarios.compression import CompressionBatch, _build
 
     sc = scenarios.get("compression")
     params = sc.validate(overrides)
@@ -74,7 +74,7 @@ def measure(
     build_s = time.perf_counter() - t0
     sim = cb.sim
     if registers:
-        from engine import kernels_contact as kc
+        from gelsweep.engine import kernels_contact as kc
 
         assert sim.contact_kernel is kc.eval_contacts_plain, "--contact-registers applies to the plain contact kernel"
         sim.contact_kernel = kc._make_eval_contacts(False, False, max_registers=registers)
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
         "same_packing": args.same_packing,
         "results": [],
     }
-    from engine import kernels_contact as kc
+    from gelsweep.engine import kernels_contact as kc
 
     rows = out["results"]
     variants = [True, False] if args.ab_pairs_once and args.device == "cpu" else [kc.PAIRS_ONCE_ON_CPU]

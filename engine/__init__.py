@@ -10,7 +10,7 @@ __all__ = ["__version__", "run_cases"]
 
 
 def run_cases(scenario: str, cases, device: str = "cpu", progress=None):
-    """Run ``cases`` (list of :class:`engine.scenarios.Case`) of one scenario as one batch."""
+    """Run ``cases`` (list of :class:`gelsweep.engine.scenarios.Case`) of one scenario as one batch."""
     from . import scenarios
 
     return scenarios.get(scenario).run(cases, device=device, progress=progress)

@@ -1,7 +1,7 @@
 """The engine's commands: run a sweep in batches, list a scenario's parameters, diagnose measured curves.
 
 ``gelsweep`` (api/console.py) adds the service's commands (serve, worker, submit, status, ...) to
-these; the engine imports nothing of the service. ``python -m engine.cli`` runs these alone.
+these; the engine imports nothing of the service. ``python -m gelsweep.engine.cli`` runs these alone.
 """
 
 from __future__ import annotations

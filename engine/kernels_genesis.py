@@ -43,8 +43,8 @@ def genesis_config(
     dt_test: float,
     cohesion,
 ) -> dict:
-    """A GenesisConfig row for engine.structs.struct_array (host values; ``cohesion``: the test's
-    engine.params.Cohesion, whose capillary and van der Waals switches come on with its law)."""
+    """A GenesisConfig row for gelsweep.engine.structs.struct_array (host values; ``cohesion``: the test's
+    gelsweep.engine.params.Cohesion, whose capillary and van der Waals switches come on with its law)."""
     return {
         "grow_steps": grow,
         "relax_steps": relax,

@@ -167,7 +167,7 @@ def force_chain_ratio(sum_fx, sum_fy):
 
 
 class ContactSampler:
-    """Output arrays and the launch of :func:`eval_contact_stats` for a :class:`~engine.model.Batch`.
+    """Output arrays and the launch of :func:`eval_contact_stats` for a :class:`~gelsweep.engine.model.Batch`.
 
     ``regions``: boxes (x0, y0, x1, y1) [m], shape (worlds, R, 4); ``samples``: slots per
     world; ``field``: per world ((x0, y0), (x1, y1), (nx, ny)) of the binned field, and

@@ -226,7 +226,7 @@ def expand(spec: StudySpec, scenario, max_cases: int) -> list[CaseSpec]:
         values.update({a: axes[a][i] for a, i in origin.items()})
         try:
             params = scenario.validate(values)
-        except Exception as exc:  # engine.params.ParamError: .field, .reason
+        except Exception as exc:  # gelsweep.engine.params.ParamError: .field, .reason
             field = getattr(exc, "field", None)
             reason = getattr(exc, "reason", str(exc))
             loc = locate(field, origin, spec)

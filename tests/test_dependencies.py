@@ -23,7 +23,7 @@ import grimp  # the test extra's: a missing one fails here rather than skipping 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-OURS = ("engine", "api", "db")
+OURS = ("gelsweep.engine", "gelsweep.api", "gelsweep.db")
 ALLOWED_CYCLES: list[set[str]] = []  # none: a cycle is a module pair that cannot be changed alone
 
 
@@ -38,7 +38,13 @@ def _ours(module: str) -> bool:
 
 
 @pytest.mark.parametrize(
-    ("importer", "imported"), [("engine", "api"), ("engine", "db"), ("db", "api"), ("db", "engine")]
+    ("importer", "imported"),
+    [
+        ("gelsweep.engine", "gelsweep.api"),
+        ("gelsweep.engine", "gelsweep.db"),
+        ("gelsweep.db", "gelsweep.api"),
+        ("gelsweep.db", "gelsweep.engine"),
+    ],
 )
 def test_dependencies_point_one_way(graph, importer, imported):
     chains = graph.find_shortest_chains(importer=importer, imported=imported, as_packages=True)
@@ -98,20 +104,20 @@ def _distributions(graph, package: str) -> set[str]:
 
 def test_the_engine_install_is_what_the_engine_imports(graph):
     core, extras = _declared()
-    engine = _distributions(graph, "engine")
+    engine = _distributions(graph, "gelsweep.engine")
     # meshio: `run --snapshots` checks for it and names the vtk extra (tests/engine/test_snapshots.py)
     assert engine - core == extras["vtk"], "the engine imports what its install does not bring"
     assert core - engine == set(), "the engine's install brings what the engine does not import"
 
 
 def test_the_service_extra_is_what_the_service_adds(graph):
-    from api.console import SERVICE_MODULES
+    from gelsweep.api.console import SERVICE_MODULES
 
     core, extras = _declared()
-    service = _distributions(graph, "api") | _distributions(graph, "db")
+    service = _distributions(graph, "gelsweep.api") | _distributions(graph, "gelsweep.db")
     optional = extras["frames"]  # client.results(as_frame=True), ?format=parquet: imported where used
     # needed without an import statement: jinja2 by starlette's Jinja2Templates (the pages),
-    # plotly for the plotly.min.js it bundles (served to the pages, found by api.main.plotly_assets)
+    # plotly for the plotly.min.js it bundles (served to the pages, found by gelsweep.api.main.plotly_assets)
     unimported = {"jinja2", "plotly"}
     assert (service - core - optional) | unimported == extras["service"]
     assert {_name(d) for d in SERVICE_MODULES.values()} == extras["service"]
@@ -120,8 +126,8 @@ def test_the_service_extra_is_what_the_service_adds(graph):
 def test_service_commands_listed_without_the_service_are_the_registered_ones():
     import click
 
-    from api.cli import register
-    from api.console import SERVICE_COMMANDS
+    from gelsweep.api.cli import register
+    from gelsweep.api.console import SERVICE_COMMANDS
 
     group = click.Group()
     register(group)
@@ -176,13 +182,20 @@ def test_the_engine_runs_without_the_service(tmp_path):
     # packages absent: a two-disc collision runs to its summary
     out = tmp_path / "out"
     r = _blocked(
-        "engine.cli", "run", "collision", "--quiet", "--out", str(out), block=[*SERVICE_ONLY, "api", "db"], cwd=tmp_path
+        "gelsweep.engine.cli",
+        "run",
+        "collision",
+        "--quiet",
+        "--out",
+        str(out),
+        block=[*SERVICE_ONLY, "gelsweep.api", "gelsweep.db"],
+        cwd=tmp_path,
     )
     assert r.returncode == 0, r.stderr
     (case,) = json.loads((out / "summary.json").read_text())["cases"]
     assert case["status"] == "done" and 0.4 < case["metrics"]["measured_cor"] < 0.6, case
     # a service command is not silently missing: the engine says where it is
-    r = _blocked("engine.cli", "serve", block=[*SERVICE_ONLY, "api", "db"], cwd=tmp_path)
+    r = _blocked("gelsweep.engine.cli", "serve", block=[*SERVICE_ONLY, "gelsweep.api", "gelsweep.db"], cwd=tmp_path)
     assert r.returncode == 2 and "gelsweep[service]" in r.stderr, r.stderr
 
 
@@ -194,17 +207,17 @@ def _one_line(text: str) -> str:
 
 @pytest.mark.parametrize("block", [SERVICE_ONLY, ["fastapi"], ["sqlalchemy", "alembic"]], ids=["all", "fastapi", "db"])
 def test_gelsweep_without_the_service_keeps_the_engine_and_names_what_is_missing(tmp_path, block):
-    r = _blocked("api.console", "--help", block=block, cwd=tmp_path)
+    r = _blocked("gelsweep.api.console", "--help", block=block, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     listed = set(re.findall(r"^  ([a-z-]+) ", r.stdout, re.M))
     assert {"run", "params", "diagnose", "serve", "submit", "worker", "backup"} <= listed, r.stdout
     assert "not installed" in r.stdout
     missing = [m for m in block if m in ("fastapi", "sqlalchemy", "alembic", "httpx")]
     for command in ("serve", "submit", "status", "worker"):
-        r = _blocked("api.console", command, "--url", "http://127.0.0.1:9", "s0001", block=block, cwd=tmp_path)
+        r = _blocked("gelsweep.api.console", command, "--url", "http://127.0.0.1:9", "s0001", block=block, cwd=tmp_path)
         line = _one_line(r.stderr)
         assert r.returncode == 1 and f"gelsweep {command} is a service command" in line, r.stderr
         assert all(m in line for m in missing) and "pip install 'gelsweep[service]'" in line, line
     # the engine's commands are unaffected
-    r = _blocked("api.console", "params", "collision", "--json", block=block, cwd=tmp_path)
+    r = _blocked("gelsweep.api.console", "params", "collision", "--json", block=block, cwd=tmp_path)
     assert r.returncode == 0 and json.loads(r.stdout)["name"] == "collision", r.stderr

@@ -3,7 +3,7 @@
 from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse
 
-from db.models import Case, Study
+from gelsweep.db.models import Case, Study
 
 from ..deps import SessionDep, SettingsDep
 from ..schemas import CasePublic

@@ -19,8 +19,8 @@ from fastapi.templating import Jinja2Templates
 from sqlalchemy import func, select
 from sqlalchemy.orm import undefer
 
-from db.models import Diagnosis, DiagnosisFile, DiagnosisStatus
-from engine.jsonsafe import plain
+from gelsweep.db.models import Diagnosis, DiagnosisFile, DiagnosisStatus
+from gelsweep.engine.jsonsafe import plain
 
 from ..deps import SessionDep, SettingsDep
 from ..diagnosis import MEDIA_TYPES, EngineMissing, UploadError, measured_json, parse_options, parse_upload

@@ -21,7 +21,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Resp
 from fastapi.templating import Jinja2Templates
 from sqlalchemy import select
 
-from db.models import Case, Diagnosis, Study
+from gelsweep.db.models import Case, Diagnosis, Study
 
 from .. import compare, plots
 from ..demo import DEMO_SPEC, DEMO_SUMMARY

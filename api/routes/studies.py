@@ -15,7 +15,7 @@ from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
 from sqlalchemy import func, select
 
-from db.models import Case, Study, StudyTag
+from gelsweep.db.models import Case, Study, StudyTag
 
 from ..deps import RegistryDep, SessionDep, SettingsDep
 from ..packings import resolve_and_count

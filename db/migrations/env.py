@@ -1,9 +1,9 @@
-"""Alembic environment: runs on the connection that db.session.migrate passes in."""
+"""Alembic environment: runs on the connection that gelsweep.db.session.migrate passes in."""
 
 from alembic import context
 from sqlalchemy import create_engine
 
-from db.models import Base
+from gelsweep.db.models import Base
 
 config = context.config
 target_metadata = Base.metadata

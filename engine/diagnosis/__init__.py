@@ -2,7 +2,7 @@
 
 Public interface (used by the CLI ``gelsweep diagnose`` and the API's ``POST /diagnoses``):
 
-- :func:`engine.diagnosis.measured.load_measured` / ``parse_measured``: measured curves
+- :func:`gelsweep.engine.diagnosis.measured.load_measured` / ``parse_measured``: measured curves
   with units → :class:`MeasuredSet` (SI inside).
 - :class:`DiagnosisOptions`: what to calibrate, which candidates to try, budget.
 - :func:`run_diagnosis` ``(measured, options, device, progress) -> dict``: the content of

@@ -74,7 +74,7 @@ class EngineSimulator:
     """Runs a list of jobs as one batch of the scenario; returns (strain, stress [Pa]) or None per job.
 
     On CPU, ``processes`` > 1 splits each batch (not the common packings' genesis) into that
-    many sub-batches run side by side (same results bit for bit, see ``engine.scenarios.parallel``).
+    many sub-batches run side by side (same results bit for bit, see ``gelsweep.engine.scenarios.parallel``).
 
     Tests that differ only in their nominal rate are one simulation under the quasi-static
     speed-up: every one of them runs at the rate whose inertial number is the target (the
@@ -756,7 +756,7 @@ def run_diagnosis(
 ) -> dict:
     """The whole analysis by the iterative filter; returns diagnosis.json's content (see the module docstring).
 
-    ``partial`` is the staged strategy's (engine.diagnosis.staged); this one ignores it.
+    ``partial`` is the staged strategy's (gelsweep.engine.diagnosis.staged); this one ignores it.
     """
     t_start = time.perf_counter()
     options.check()

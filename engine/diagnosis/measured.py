@@ -1,7 +1,7 @@
 """Measured uniaxial-compression curves with units in the header → SI (:class:`MeasuredSet`).
 
 A researcher's stress-strain curves come as CSV or JSON with their own units; everything
-is converted to SI here, so the rest of :mod:`engine.diagnosis` only sees
+is converted to SI here, so the rest of :mod:`gelsweep.engine.diagnosis` only sees
 strain [-] (a fraction, never %), stress [Pa] (compressive positive) and per-test
 conditions keyed by the scenario parameter they set (``platen_speed`` [m/s],
 ``strain_rate`` [1/s], ``radius``/``width``/``height``/``thickness`` [m], ...).

@@ -25,7 +25,7 @@ class DiagnosisOptions:
     calibrate: dict[str, tuple[float, float]] = field(default_factory=lambda: {"modulus": (1e3, 1e5)})
     """Baseline parameters to calibrate, name → (low, high) in the parameter's SI unit."""
     candidates: tuple[str, ...] | None = None
-    """Candidate causes to try (names from :data:`engine.diagnosis.candidates.CANDIDATES`); None = all."""
+    """Candidate causes to try (names from :data:`gelsweep.engine.diagnosis.candidates.CANDIDATES`); None = all."""
     seeds: int = 2
     """Packings averaged per simulated curve [-]."""
     samples: int = 12

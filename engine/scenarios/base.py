@@ -61,7 +61,7 @@ class Scenario(abc.ABC):
 
     name: str = ""
     description: str = ""
-    #: whether ``run`` takes particle snapshots (engine.snapshots) when a request is active
+    #: whether ``run`` takes particle snapshots (gelsweep.engine.snapshots) when a request is active
     takes_snapshots: bool = False
     params: tuple[Param, ...] = ()
     #: series that ``run`` fills, with their columns (for CSV export and plots)

@@ -223,7 +223,7 @@ class PeriodicWorld:
 
 
 def particle_mass_host(mat, r: float) -> float:
-    """Disc ρπr²t or sphere 4/3·ρπr³ [kg], as engine.contact.particle_mass."""
+    """Disc ρπr²t or sphere 4/3·ρπr³ [kg], as gelsweep.engine.contact.particle_mass."""
     if mat.mass_model == "sphere":
         return mat.density * 4.0 / 3.0 * math.pi * r**3
     return mat.density * math.pi * r * r * mat.thickness

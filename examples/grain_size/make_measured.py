@@ -12,8 +12,8 @@ baseline names `stiffness_law` as the cause (see README.md next to this file).
 import argparse
 from pathlib import Path
 
-from engine.diagnosis.measured import write_measured_csv
-from engine.diagnosis.synthetic import synthesize
+from gelsweep.engine.diagnosis.measured import write_measured_csv
+from gelsweep.engine.diagnosis.synthetic import synthesize
 
 FIXED = {"width": 8e-3, "height": 4e-3, "friction": 0.5, "wall_friction": 0.1}
 

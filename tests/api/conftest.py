@@ -2,10 +2,10 @@ import pytest
 from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
-from api.main import create_app
-from api.registry import Registry
-from api.settings import Settings
-from api.worker import Worker
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.settings import Settings
+from gelsweep.api.worker import Worker
 
 
 @pytest.fixture

@@ -1,8 +1,8 @@
 """A fast stand-in for the engine's diagnosis: a measured-data parser, run_diagnosis and write_report.
 
-``install(monkeypatch)`` puts this module in place of ``engine.diagnosis.measured`` (and
-``engine.diagnosis.candidates``: the fake's CANDIDATES are what options may name) and patches
-``engine.diagnosis.run_diagnosis`` / ``write_report``, so the service's own code
+``install(monkeypatch)`` puts this module in place of ``gelsweep.engine.diagnosis.measured`` (and
+``gelsweep.engine.diagnosis.candidates``: the fake's CANDIDATES are what options may name) and patches
+``gelsweep.engine.diagnosis.run_diagnosis`` / ``write_report``, so the service's own code
 (api/diagnosis.py) runs unchanged on top of it. Measured CSV: ``test_id,strain,stress_kPa``;
 JSON: ``{"tests": [{"id", "strain": [...], "stress_Pa": [...]}]}``.
 """
@@ -152,10 +152,10 @@ def write_report(result: dict, out_dir) -> list[Path]:
 
 
 def install(monkeypatch) -> None:
-    import engine.diagnosis as dx
+    import gelsweep.engine.diagnosis as dx
 
-    monkeypatch.setitem(sys.modules, "engine.diagnosis.measured", sys.modules[__name__])
-    monkeypatch.setitem(sys.modules, "engine.diagnosis.candidates", sys.modules[__name__])
+    monkeypatch.setitem(sys.modules, "gelsweep.engine.diagnosis.measured", sys.modules[__name__])
+    monkeypatch.setitem(sys.modules, "gelsweep.engine.diagnosis.candidates", sys.modules[__name__])
     monkeypatch.setattr(dx, "run_diagnosis", run_diagnosis)
     monkeypatch.setattr(dx, "write_report", write_report)
     CALLS.clear()
@@ -163,10 +163,12 @@ def install(monkeypatch) -> None:
 
 def execute_in_child(job, device="cpu", progress=None):
     """The worker's runner inside the spawned engine process: the fakes in place, then the service's own code."""
-    import engine.diagnosis as dx
+    import gelsweep.engine.diagnosis as dx
 
-    sys.modules["engine.diagnosis.measured"] = sys.modules["engine.diagnosis.candidates"] = sys.modules[__name__]
+    sys.modules["gelsweep.engine.diagnosis.measured"] = sys.modules["gelsweep.engine.diagnosis.candidates"] = (
+        sys.modules[__name__]
+    )
     dx.run_diagnosis, dx.write_report = run_diagnosis, write_report
-    from api.diagnosis import execute
+    from gelsweep.api.diagnosis import execute
 
     return execute(job, device=device, progress=progress)

@@ -5,8 +5,8 @@ Its metrics are closed-form in the parameters (so tests can check them), and it 
 
 from __future__ import annotations
 
-from engine.params import Param, material_params
-from engine.scenarios.base import CaseResult, Scenario, require
+from gelsweep.engine.params import Param, material_params
+from gelsweep.engine.scenarios.base import CaseResult, Scenario, require
 
 
 class FakeScenario(Scenario):

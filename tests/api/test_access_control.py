@@ -4,9 +4,9 @@ import pytest
 from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
-from api.client import Client, ServiceError
-from api.main import create_app
-from api.registry import Registry
+from gelsweep.api.client import Client, ServiceError
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
 
 SPEC = {"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}}
 TOKEN = "s3cret-token"
@@ -114,7 +114,7 @@ def test_python_client_sends_the_token_from_the_environment(locked, monkeypatch)
 def test_cli_takes_the_token_from_the_option_or_the_environment(locked, monkeypatch, tmp_path):
     from click.testing import CliRunner
 
-    import api.cli as cli
+    import gelsweep.api.cli as cli
 
     real = cli.Client
 
@@ -170,7 +170,7 @@ def test_wait_for_db_returns_when_the_store_answers_and_fails_after_its_timeout(
 
     from click.testing import CliRunner
 
-    import api.cli as cli
+    import gelsweep.api.cli as cli
 
     runner = CliRunner()
     ok = runner.invoke(cli.main, ["wait-for-db", "--database-url", f"sqlite:///{tmp_path / 'x.db'}"])

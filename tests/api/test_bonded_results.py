@@ -4,9 +4,9 @@ unbonded case of the same study (and any result stored before bonds) has them bl
 import pytest
 from fastapi.testclient import TestClient
 
-from api.main import create_app
-from api.registry import Registry
-from api.worker import Worker
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.worker import Worker
 
 # a CPU-sized unconfined compression (~60 discs) at a fast platen, as tests/engine/test_bonds.py's
 TINY = {
@@ -21,8 +21,8 @@ TINY = {
 
 @pytest.fixture(scope="module")
 def bonded_study(tmp_path_factory):
-    from api.settings import Settings
-    from engine import scenarios
+    from gelsweep.api.settings import Settings
+    from gelsweep.engine import scenarios
 
     db = tmp_path_factory.mktemp("bonds") / "t.db"
     settings = Settings(database_url=f"sqlite:///{db}", worker=False, worker_id="t", engine_process=False)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from api.client import Client, ServiceError, load_spec
+from gelsweep.api.client import Client, ServiceError, load_spec
 
 
 @pytest.fixture

@@ -4,9 +4,9 @@ specimen, several packings per restitution."""
 import numpy as np
 import pytest
 
-from api.demo import DEMO_SPEC
-from api.spec import StudySpec, expand
-from engine import scenarios
+from gelsweep.api.demo import DEMO_SPEC
+from gelsweep.api.spec import StudySpec, expand
+from gelsweep.engine import scenarios
 
 SC = scenarios.get("compression")
 QUASI_STATIC = 1e-3  # compression's bound on inertial_number_max for quasi_static (README, step 3)
@@ -30,7 +30,7 @@ def test_demo_is_set_up_quasi_static_tall_and_with_seeds():
 @pytest.mark.slow
 def test_demo_results_are_quasi_static_and_show_the_packing_spread():
     # the demo as the worker runs it (one batch, CPU): about a minute
-    from engine.scenarios import Case
+    from gelsweep.engine.scenarios import Case
 
     cases = [Case(f"{k:04d}", c.params, c.seed) for k, c in enumerate(demo_cases())]
     out = SC.run(cases, device="cpu")

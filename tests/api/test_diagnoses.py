@@ -12,15 +12,15 @@ import pytest
 from fake_diagnosis import CSV
 from sqlalchemy import select, update
 
-from api.claims import claim_diagnosis, requeue_expired_diagnoses, write_diagnosis
-from api.registry import Registry
-from api.worker import Worker
-from db.models import Diagnosis, DiagnosisFile, utcnow
+from gelsweep.api.claims import claim_diagnosis, requeue_expired_diagnoses, write_diagnosis
+from gelsweep.api.registry import Registry
+from gelsweep.api.worker import Worker
+from gelsweep.db.models import Diagnosis, DiagnosisFile, utcnow
 
 
 @pytest.fixture(autouse=True)
 def engine_diagnosis(monkeypatch):
-    """The fake parser, run_diagnosis and write_report in place of engine.diagnosis' (fast, no simulation)."""
+    """The fake parser, run_diagnosis and write_report in place of gelsweep.engine.diagnosis' (fast, no simulation)."""
     fake_diagnosis.install(monkeypatch)
     return fake_diagnosis
 
@@ -104,7 +104,7 @@ def test_bad_measured_data_is_422_naming_the_field(client):
 
 
 def test_without_the_diagnosis_engine_submissions_are_503(client, monkeypatch):
-    monkeypatch.setitem(sys.modules, "engine.diagnosis.measured", None)  # import fails
+    monkeypatch.setitem(sys.modules, "gelsweep.engine.diagnosis.measured", None)  # import fails
     r = client.post("/diagnoses", json=body())
     assert r.status_code == 503 and "diagnosis engine is not installed" in r.json()["detail"]
 
@@ -134,7 +134,7 @@ def test_worker_runs_a_queued_diagnosis_and_stores_result_report_and_progress(cl
         seen["row"] = client.get(f"/diagnoses/{did}").json()
         return out
 
-    import engine.diagnosis as dx
+    import gelsweep.engine.diagnosis as dx
 
     dx.run_diagnosis = slow  # monkeypatched by the fixture: restored after the test
     assert worker.run_once() is True
@@ -186,7 +186,7 @@ def test_a_failing_analysis_fails_the_diagnosis_with_the_reason(client, worker):
 
 
 def test_a_failing_report_keeps_the_result(client, worker):
-    import engine.diagnosis as dx
+    import gelsweep.engine.diagnosis as dx
 
     def broken(result, out_dir):
         raise OSError("disk full")
@@ -245,7 +245,7 @@ def test_a_heartbeat_keeps_a_long_diagnosis_leased(client, app, settings, fake):
                 assert requeue_expired_diagnoses(s, short.lease_s, short.max_attempts) == 0
         return run(*a, **k)
 
-    import engine.diagnosis as dx
+    import gelsweep.engine.diagnosis as dx
 
     dx.run_diagnosis = long
     w.run_once()
@@ -333,7 +333,7 @@ def test_writes_need_the_token_reads_follow_the_setting_and_bodies_are_bounded(s
     from fastapi.testclient import TestClient
     from pydantic import SecretStr
 
-    from api.main import create_app
+    from gelsweep.api.main import create_app
 
     token = {"Authorization": "Bearer tok"}
     with TestClient(
@@ -397,7 +397,7 @@ def test_the_engine_child_process_runs_a_diagnosis(client, app, settings, fake):
 
 @pytest.fixture
 def api(client):
-    from api.client import Client
+    from gelsweep.api.client import Client
 
     c = Client("http://testserver")
     c.http = client
@@ -405,7 +405,7 @@ def api(client):
 
 
 def test_client_round_trip(api, worker, tmp_path):
-    from api.client import ServiceError
+    from gelsweep.api.client import ServiceError
 
     path = tmp_path / "gel.csv"
     path.write_text(CSV)
@@ -436,7 +436,7 @@ def test_cli_submit_diagnosis_and_status(api, worker, tmp_path, monkeypatch):
 
     from click.testing import CliRunner
 
-    import api.cli as cli
+    import gelsweep.api.cli as cli
 
     monkeypatch.setattr(cli, "Client", lambda url, token=None: api)
     monkeypatch.setattr(api, "close", lambda: None)

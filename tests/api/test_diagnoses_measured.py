@@ -1,8 +1,8 @@
-"""POST /diagnoses with the engine's real measured-data parser (engine.diagnosis.measured): SI stored, 422 names the column."""
+"""POST /diagnoses with the engine's real measured-data parser (gelsweep.engine.diagnosis.measured): SI stored, 422 names the column."""
 
 import pytest
 
-pytest.importorskip("engine.diagnosis.measured")
+pytest.importorskip("gelsweep.engine.diagnosis.measured")
 
 CSV = "test_id,strain [%],stress [kPa]\n" + "".join(
     f"{t},{e},{k * e / 10}\n" for t, k in (("A", 1.0), ("B", 1.2)) for e in (0, 2, 4, 6, 8)

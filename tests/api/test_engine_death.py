@@ -7,8 +7,8 @@ import fake_diagnosis
 import pytest
 from fake_diagnosis import CSV
 
-from api.engine_process import EngineDied, EngineError
-from api.worker import Worker
+from gelsweep.api.engine_process import EngineDied, EngineError
+from gelsweep.api.worker import Worker
 
 
 class DyingEngine:
@@ -27,7 +27,7 @@ class DyingEngine:
         self.calls += 1
         if self.calls <= self.deaths:
             raise self.error("engine process died (exit code -9)")
-        from api.diagnosis import resolve
+        from gelsweep.api.diagnosis import resolve
 
         return resolve(runner)(job, device=device, progress=progress)
 
@@ -36,7 +36,7 @@ class DyingEngine:
 
 
 def dying_worker(app, settings, fake, deaths, error=EngineDied):
-    from api.registry import Registry
+    from gelsweep.api.registry import Registry
 
     w = Worker(app.state.db, settings, Registry({"fake": fake}))
     w._engine = DyingEngine(w.registry, deaths, error)

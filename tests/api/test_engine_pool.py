@@ -10,14 +10,14 @@ from click.testing import CliRunner
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from api.engine_process import EngineError, EnginePool, EngineProcess
-from api.main import create_app
-from api.registry import Registry
-from api.settings import Settings
-from api.worker import Worker
-from db.models import Case
-from engine import scenarios
-from engine.scenarios import Case as EngineCase
+from gelsweep.api.engine_process import EngineError, EnginePool, EngineProcess
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.settings import Settings
+from gelsweep.api.worker import Worker
+from gelsweep.db.models import Case
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case as EngineCase
 
 
 class FakeProc:
@@ -90,7 +90,7 @@ def test_engine_jobs_is_for_the_cpu_device_only():
         Settings(engine_jobs=2, device="cuda")
     with pytest.raises(ValueError, match="engine_jobs: more than 1 needs engine_process"):
         Settings(engine_jobs=2, engine_process=False)
-    from api.console import main
+    from gelsweep.api.console import main
 
     r = CliRunner().invoke(main, ["worker", "--jobs", "0"])
     assert r.exit_code == 2 and "engine_jobs" in r.output

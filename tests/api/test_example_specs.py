@@ -4,9 +4,9 @@ from pathlib import Path
 
 import pytest
 
-from api.client import load_spec
-from api.registry import Registry, UnknownScenario
-from api.spec import StudySpec, expand
+from gelsweep.api.client import load_spec
+from gelsweep.api.registry import Registry, UnknownScenario
+from gelsweep.api.spec import StudySpec, expand
 
 EXAMPLES = sorted((Path(__file__).resolve().parents[2] / "examples").glob("*.yaml"))
 SEED_STUDIES = {"cor_sweep", "friction_sweep", "stiffness_ratio_sweep", "particle_size", "extrusion_grid"}

@@ -6,7 +6,7 @@ import io
 
 import pytest
 
-from api.client import Client
+from gelsweep.api.client import Client
 
 pd = pytest.importorskip("pandas", reason="the frames extra (pip install -e '.[test]')")
 pytest.importorskip("pyarrow", reason="the frames extra (pip install -e '.[test]')")
@@ -57,7 +57,7 @@ def test_parquet_export_matches_the_frames(api, client, study):
 
 
 def test_a_null_metric_is_nan_and_a_duplicated_header_is_refused():
-    from api.frames import table_frame
+    from gelsweep.api.frames import table_frame
 
     t = {
         "table": "cases",

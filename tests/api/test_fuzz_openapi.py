@@ -13,8 +13,8 @@ scenarios plus the fake one, no worker. Three passes, counted:
 4. hypothesis, diagnosis uploads aimed at the engine's measured-data parser: real column names
    and units, hostile cells, odd JSON.
 
-POST /diagnoses may answer 503 only while a module it needs (engine.diagnosis.measured,
-.candidates) is not installed (api.diagnosis.engine_missing); those are counted apart.
+POST /diagnoses may answer 503 only while a module it needs (gelsweep.engine.diagnosis.measured,
+.candidates) is not installed (gelsweep.api.diagnosis.engine_missing); those are counted apart.
 
 GELSWEEP_FUZZ_EXAMPLES (default 80) is the hypothesis budget per operation and mode; the
 default run sends ~1,500 requests in well under a minute. The run asserts >= 1,000.
@@ -56,7 +56,7 @@ def count(status: int) -> None:
 
 def engine_missing_503(method: str, path: str, r) -> bool:
     """A 503 from POST /diagnoses while the diagnosis engine is really missing here: expected, counted apart."""
-    from api.diagnosis import engine_missing
+    from gelsweep.api.diagnosis import engine_missing
 
     if not (r.status_code == 503 and method.upper() == "POST" and path.rstrip("/") == "/diagnoses"):
         return False
@@ -80,10 +80,10 @@ def live(tmp_path_factory):
     """(base url, app, existing ids) of a loopback uvicorn serving the app."""
     import uvicorn
 
-    from api.main import create_app
-    from api.registry import Registry
-    from api.settings import Settings
-    from engine import scenarios
+    from gelsweep.api.main import create_app
+    from gelsweep.api.registry import Registry
+    from gelsweep.api.settings import Settings
+    from gelsweep.engine import scenarios
 
     d = tmp_path_factory.mktemp("fuzz")
     settings = Settings(
@@ -112,7 +112,7 @@ def live(tmp_path_factory):
         ).json()["id"]
         sid2 = c.post("/studies", json={"scenario": "collision", "sweep": {"cor": [0.5]}}).json()["id"]
         # one finished case with a result, so the result and plot routes have something to render
-        from api.worker import Worker
+        from gelsweep.api.worker import Worker
 
         w = Worker(app.state.db, settings.model_copy(update={"batch_size": 2}), Registry({"fake": FakeScenario()}))
         assert w.run_once()
@@ -135,9 +135,9 @@ def _diagnoses(app) -> tuple[str, str]:
     """A done diagnosis (result and report files, as the fake engine makes them) and a queued one, stored directly."""
     import fake_diagnosis
 
-    from api.claims import claim_diagnosis, write_diagnosis
-    from api.store import create_diagnosis
-    from engine.jsonsafe import plain
+    from gelsweep.api.claims import claim_diagnosis, write_diagnosis
+    from gelsweep.api.store import create_diagnosis
+    from gelsweep.engine.jsonsafe import plain
 
     measured = fake_diagnosis.parse_measured(fake_diagnosis.CSV, "csv", "fuzz.csv")
     with app.state.db.session() as s:

@@ -9,8 +9,8 @@ import pytest
 from fastapi.testclient import TestClient
 from pydantic import SecretStr
 
-from api.main import create_app
-from api.registry import Registry
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
 
 
 def zoned(text: str) -> bool:

@@ -7,11 +7,11 @@ import pytest
 from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
-from api.main import create_app
-from api.registry import Registry
-from api.worker import Worker
-from engine import scenarios
-from engine.params import Param
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.worker import Worker
+from gelsweep.engine import scenarios
+from gelsweep.engine.params import Param
 
 SECRET = "s3cr3t-line-of-a-server-file"
 PACKING = "x,y,r\n1e-3,1e-3,2e-4\n2e-3,1e-3,2e-4\n3e-3,1e-3,2e-4\n"
@@ -153,7 +153,7 @@ def test_a_packing_from_the_operator_folder_is_read_at_submission_and_stored(set
 
 
 def test_the_worker_hands_the_stored_text_to_the_engine_and_never_a_path(settings, tmp_path):
-    from db.models import Case
+    from gelsweep.db.models import Case
 
     with make_client(settings) as c:
         app = c.app
@@ -202,7 +202,7 @@ def test_a_study_implying_too_many_particles_in_all_is_a_422(settings):
 
 
 def test_the_worker_splits_a_batch_over_its_memory_budget_and_fails_a_case_alone_over_it(settings):
-    from engine.genesis import BYTES_PER_PARTICLE
+    from gelsweep.engine.genesis import BYTES_PER_PARTICLE
 
     budget = 250 * BYTES_PER_PARTICLE  # two cases of 100 particles fit, three do not
     with make_client(settings, worker_memory_bytes=budget) as c:

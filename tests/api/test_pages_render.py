@@ -4,9 +4,9 @@ import re
 
 from fastapi.testclient import TestClient
 
-from api.demo import DEMO_SPEC
-from api.main import create_app
-from api.registry import Registry
+from gelsweep.api.demo import DEMO_SPEC
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
 
 
 def test_front_page_lists_studies_and_offers_the_demo(client):
@@ -50,7 +50,7 @@ def test_case_page_shows_params_metrics_and_its_curve(client, worker):
 
 
 def test_demo_button_submits_the_cor_sweep(settings):
-    from engine import scenarios  # the real parameter table (validation needs no Warp kernels)
+    from gelsweep.engine import scenarios  # the real parameter table (validation needs no Warp kernels)
 
     app = create_app(settings, Registry({"compression": scenarios.get("compression")}))
     with TestClient(app) as c:
@@ -88,7 +88,7 @@ def test_a_failed_case_curve_is_plotted_dashed_and_exported(client, app, setting
     # page draws it (dashed, legend "(failed)") and the curves CSV carries its rows
     from fake_scenario import FakeScenario
 
-    from api.worker import Worker
+    from gelsweep.api.worker import Worker
 
     w = Worker(app.state.db, settings, Registry({"fake": FakeScenario(fail_cor=0.4)}))
     sid = client.post("/studies", json={"scenario": "fake", "sweep": {"cor": [0.2, 0.4]}}).json()["id"]

@@ -4,9 +4,9 @@ import re
 
 from fake_scenario import FakeScenario
 
-from api.registry import Registry
-from api.worker import Worker
-from engine.scenarios.base import CaseResult
+from gelsweep.api.registry import Registry
+from gelsweep.api.worker import Worker
+from gelsweep.engine.scenarios.base import CaseResult
 
 
 class FailsInGenesis(FakeScenario):
@@ -92,7 +92,7 @@ def test_plot_axes_are_symbols_with_units(client, worker):
 
 
 def test_shear_curves_are_gamma_and_tau():
-    from api import plots
+    from gelsweep.api import plots
 
     svg = plots.curves_svg(
         [("a", {"strain": [0, 0.1], "stress_Pa": [0, 50]})], "strain", "stress_Pa", "-", "Pa", "t", loading="shear"

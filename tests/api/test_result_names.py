@@ -3,11 +3,11 @@
 import pytest
 from fastapi.testclient import TestClient
 
-from api.client import Client
-from api.main import create_app
-from api.registry import Registry
-from api.tables import unit_of
-from api.worker import Worker
+from gelsweep.api.client import Client
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.tables import unit_of
+from gelsweep.api.worker import Worker
 
 # a CPU-sized compression (~60 discs, 3 % strain), as tests/engine/test_compression.py's TINY
 TINY = {"width": 4e-3, "height": 3e-3, "platen_speed": 2e-3, "max_strain": 0.03, "strain_increment": 2e-3}
@@ -16,8 +16,8 @@ TINY = {"width": 4e-3, "height": 3e-3, "platen_speed": 2e-3, "max_strain": 0.03,
 @pytest.fixture(scope="module")
 def compression_study(tmp_path_factory):
     """One real compression case run by the worker: its stored result and the app that serves it."""
-    from api.settings import Settings
-    from engine import scenarios
+    from gelsweep.api.settings import Settings
+    from gelsweep.engine import scenarios
 
     db = tmp_path_factory.mktemp("names") / "t.db"
     settings = Settings(database_url=f"sqlite:///{db}", worker=False, worker_id="t", engine_process=False)

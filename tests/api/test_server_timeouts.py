@@ -12,9 +12,9 @@ import time
 
 import pytest
 
-from api.main import create_app
-from api.registry import Registry
-from api.server import config
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.server import config
 
 HEADER_S, KEEP_ALIVE_S = 1.0, 2
 

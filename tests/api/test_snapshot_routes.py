@@ -1,7 +1,7 @@
 """A study's `snapshots: N`: validated, stored, batched and cached apart, kept per case, bounded in size.
 
 The engine is a stand-in (SnapFake) that writes a case's files where the active snapshot
-request says, as engine.snapshots does, so the worker's side runs in milliseconds; the real
+request says, as gelsweep.engine.snapshots does, so the worker's side runs in milliseconds; the real
 engine through a real server is tests/e2e/test_e2e_snapshots.py.
 """
 
@@ -13,12 +13,12 @@ import pytest
 from fake_scenario import FakeScenario
 from fastapi.testclient import TestClient
 
-from api.main import create_app
-from api.registry import Registry
-from api.settings import Settings
-from api.snapshots import SnapshotStore, default_root
-from api.worker import Worker
-from db.models import Case
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.settings import Settings
+from gelsweep.api.snapshots import SnapshotStore, default_root
+from gelsweep.api.worker import Worker
+from gelsweep.db.models import Case
 
 BASE = {"scenario": "snapfake", "base": {"cor": 0.5}}
 
@@ -34,7 +34,7 @@ class SnapFake(FakeScenario):
         self.nbytes, self.frames, self.requests = nbytes, frames, []
 
     def run(self, cases, device="cpu", progress=None):
-        from engine import snapshots
+        from gelsweep.engine import snapshots
 
         req = snapshots.active()
         self.requests.append(None if req is None else req.every)

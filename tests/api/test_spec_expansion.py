@@ -3,7 +3,7 @@
 import pytest
 from fake_scenario import FakeScenario
 
-from api.spec import SpecError, StudySpec, count_cases, expand
+from gelsweep.api.spec import SpecError, StudySpec, count_cases, expand
 
 SC = FakeScenario()
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from api.spec import axis_values
+from gelsweep.api.spec import axis_values
 
 
 @pytest.mark.parametrize("start", [0.1, 0.2])

@@ -12,7 +12,7 @@ def n_studies(client) -> int:
 def n_cases(app) -> int:
     from sqlalchemy import func, select
 
-    from db.models import Case
+    from gelsweep.db.models import Case
 
     with app.state.db.session() as s:
         return s.scalar(select(func.count()).select_from(Case))

@@ -7,10 +7,10 @@ from fastapi.testclient import TestClient
 from pydantic import SecretStr
 from sqlalchemy import func, select
 
-from api.main import create_app
-from api.registry import Registry
-from api.worker import Worker
-from db.models import Case, Result, StudyTag
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.worker import Worker
+from gelsweep.db.models import Case, Result, StudyTag
 
 SPEC = {"scenario": "fake", "sweep": {"cor": [0.2, 0.6, 1.0]}, "seeds": 2, "tags": ["m"]}
 TOKEN = "tok-123"
@@ -158,7 +158,7 @@ class HeldEngine:
         self.started, self.stopped = threading.Event(), threading.Event()
 
     def run(self, scenario, cases, device, progress):
-        from api.engine_process import EngineDied
+        from gelsweep.api.engine_process import EngineDied
 
         self.started.set()
         if not self.stopped.wait(20):
@@ -189,7 +189,7 @@ def test_cli_cancel_rerun_delete(client, monkeypatch):
 
     from click.testing import CliRunner
 
-    import api.cli as cli
+    import gelsweep.api.cli as cli
 
     real = cli.Client
 

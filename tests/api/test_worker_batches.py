@@ -4,11 +4,11 @@ from datetime import timedelta
 
 from sqlalchemy import select, update
 
-from api.claims import claim_batch, requeue_expired
-from api.registry import Registry
-from api.settings import Settings
-from api.worker import Worker
-from db.models import Case, utcnow
+from gelsweep.api.claims import claim_batch, requeue_expired
+from gelsweep.api.registry import Registry
+from gelsweep.api.settings import Settings
+from gelsweep.api.worker import Worker
+from gelsweep.db.models import Case, utcnow
 
 
 def submit(client, **spec) -> str:
@@ -115,7 +115,7 @@ def test_lease_expired_too_often_fails_the_case(client, app, settings):
 
 
 def test_late_results_of_a_lost_lease_are_dropped(client, app, settings, fake):
-    from api.claims import write_results
+    from gelsweep.api.claims import write_results
 
     sid = submit(client, sweep={"cor": [0.2]})
     with app.state.db.session() as s:
@@ -131,7 +131,7 @@ def test_late_results_of_a_lost_lease_are_dropped(client, app, settings, fake):
 
 
 def _engine_case(c):
-    from engine.scenarios.base import Case as EngineCase
+    from gelsweep.engine.scenarios.base import Case as EngineCase
 
     return EngineCase(c.id, dict(c.params), c.seed)
 
@@ -189,7 +189,7 @@ def test_numpy_and_nan_metrics_are_stored_as_plain_json(client, app, settings, f
 def test_start_requeues_cases_of_dead_local_processes_at_once(client, app, settings, fake):
     import socket
 
-    from api.claims import requeue_orphans
+    from gelsweep.api.claims import requeue_orphans
 
     sid = submit(client, sweep={"cor": [0.2, 0.4, 0.6]})
     host = socket.gethostname()

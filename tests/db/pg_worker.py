@@ -21,10 +21,10 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "api")]
 
 from fake_scenario import FakeScenario  # noqa: E402
 
-from api.registry import Registry  # noqa: E402
-from api.settings import Settings  # noqa: E402
-from api.worker import Worker  # noqa: E402
-from db import Database  # noqa: E402
+from gelsweep.api.registry import Registry  # noqa: E402
+from gelsweep.api.settings import Settings  # noqa: E402
+from gelsweep.api.worker import Worker  # noqa: E402
+from gelsweep.db import Database  # noqa: E402
 
 
 class LoggedFake(FakeScenario):

@@ -9,7 +9,7 @@ import sys
 import threading
 from pathlib import Path
 
-from db import Database
+from gelsweep.db import Database
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "api"))
@@ -31,7 +31,7 @@ def gelsweep(*args, env=None):
         [
             sys.executable,
             "-m",
-            "api.console",
+            "gelsweep.api.console",
             *args,
         ],
         capture_output=True,
@@ -46,10 +46,10 @@ def test_backup_of_a_running_store_restores_every_row(tmp_path):
     from fake_scenario import FakeScenario
     from fastapi.testclient import TestClient
 
-    from api.main import create_app
-    from api.registry import Registry
-    from api.settings import Settings
-    from api.worker import Worker
+    from gelsweep.api.main import create_app
+    from gelsweep.api.registry import Registry
+    from gelsweep.api.settings import Settings
+    from gelsweep.api.worker import Worker
 
     db_path, out = tmp_path / "live.db", tmp_path / "copy.db"
     settings = Settings(database_url=f"sqlite:///{db_path}", worker=False, engine_process=False, worker_id="w")
@@ -100,7 +100,7 @@ def test_backup_of_a_running_store_restores_every_row(tmp_path):
     assert len(copy["results"]) == len(live["results"]) == 10
     restored = Database(f"sqlite:///{out}")  # a restored copy opens as a store (migrations: nothing to do)
     with restored.session() as s:
-        from db.models import Study
+        from gelsweep.db.models import Study
 
         ids = [x.id for x in s.query(Study)]
     restored.dispose()

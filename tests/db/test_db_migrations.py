@@ -5,8 +5,8 @@ from alembic.migration import MigrationContext
 from sqlalchemy import inspect, text
 from sqlalchemy.exc import StatementError
 
-from db import Base, Case, Database, Diagnosis, DiagnosisFile, Result, Study, StudyTag
-from db.session import make_engine, migrate
+from gelsweep.db import Base, Case, Database, Diagnosis, DiagnosisFile, Result, Study, StudyTag
+from gelsweep.db.session import make_engine, migrate
 
 HEAD = "0003_metric_names"
 
@@ -85,7 +85,7 @@ def _downgrade(engine, revision: str) -> None:
     from alembic import command
     from alembic.config import Config
 
-    from db.session import MIGRATIONS
+    from gelsweep.db.session import MIGRATIONS
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS))

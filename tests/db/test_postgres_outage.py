@@ -9,7 +9,7 @@ import pytest
 from pg_cluster import Cluster, available
 from sqlalchemy import text
 
-from db import Database
+from gelsweep.db import Database
 
 REASON = available()
 # skipped where PostgreSQL or psycopg is missing, except in CI (CI=true): there the cluster fixture fails
@@ -31,9 +31,9 @@ def test_a_stopped_postgresql_is_a_503_with_its_cause_and_health_reports_it(clus
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "api"))
     from fake_scenario import FakeScenario
 
-    from api.main import create_app
-    from api.registry import Registry
-    from api.settings import Settings
+    from gelsweep.api.main import create_app
+    from gelsweep.api.registry import Registry
+    from gelsweep.api.settings import Settings
 
     d = Database(cluster.url, apply_migrations=False)
     with d.engine.begin() as c:

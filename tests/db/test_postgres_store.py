@@ -9,7 +9,7 @@ import pytest
 from pg_cluster import Cluster, available
 from sqlalchemy import text
 
-from db import Base, Database
+from gelsweep.db import Base, Database
 
 
 def _head() -> str:
@@ -17,7 +17,7 @@ def _head() -> str:
     from alembic.config import Config
     from alembic.script import ScriptDirectory
 
-    from db.session import MIGRATIONS
+    from gelsweep.db.session import MIGRATIONS
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS))
@@ -66,10 +66,10 @@ def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "api"))
     from fake_scenario import FakeScenario, drain_concurrently, slowed
 
-    from api.main import create_app
-    from api.registry import Registry
-    from api.settings import Settings
-    from api.worker import Worker
+    from gelsweep.api.main import create_app
+    from gelsweep.api.registry import Registry
+    from gelsweep.api.settings import Settings
+    from gelsweep.api.worker import Worker
 
     settings = Settings(database_url=pg_url, worker=False, engine_process=False, batch_size=3)
     app = create_app(settings, Registry({"fake": FakeScenario()}))
@@ -96,7 +96,7 @@ def test_submit_run_results_and_concurrent_workers(db, pg_url, tmp_path):
 
 
 def _queued_diagnoses(db, n: int) -> list[str]:
-    from api.store import create_diagnosis
+    from gelsweep.api.store import create_diagnosis
 
     with db.session() as s:
         return [
@@ -118,8 +118,8 @@ def test_a_diagnosis_locked_by_one_claim_is_skipped_by_another(db):
     """FOR UPDATE SKIP LOCKED: a second worker claims the next diagnosis instead of waiting on the first's lock."""
     from sqlalchemy import select
 
-    from api.claims import claim_diagnosis
-    from db.models import Diagnosis
+    from gelsweep.api.claims import claim_diagnosis
+    from gelsweep.db.models import Diagnosis
 
     first, second, _ = _queued_diagnoses(db, 3)
     with db.session() as holder, db.session() as other:
@@ -135,7 +135,7 @@ def test_a_diagnosis_locked_by_one_claim_is_skipped_by_another(db):
 def test_concurrent_workers_claim_each_diagnosis_once(db):
     import threading
 
-    from api.claims import claim_diagnosis
+    from gelsweep.api.claims import claim_diagnosis
 
     ids = _queued_diagnoses(db, 12)
     claimed, lock = [], threading.Lock()

@@ -37,7 +37,7 @@ def cluster():
 
 @pytest.fixture
 def db(cluster):
-    from db import Database
+    from gelsweep.db import Database
 
     d = Database(cluster.url, apply_migrations=False)
     with d.engine.begin() as c:  # a clean schema per test
@@ -55,9 +55,9 @@ def submit(db, cluster):
     from fake_scenario import FakeScenario
     from fastapi.testclient import TestClient
 
-    from api.main import create_app
-    from api.registry import Registry
-    from api.settings import Settings
+    from gelsweep.api.main import create_app
+    from gelsweep.api.registry import Registry
+    from gelsweep.api.settings import Settings
 
     def go(n: int = N) -> str:
         app = create_app(
@@ -117,7 +117,7 @@ def workers(cluster, tmp_path):
 
 
 def counts(db, sid) -> dict[str, int]:
-    from db.models import Case
+    from gelsweep.db.models import Case
 
     with db.session() as s:
         return dict(
@@ -140,7 +140,7 @@ def wait_done(db, sid, workers, timeout_s: float) -> dict[str, int]:
 
 def assert_complete(db, sid) -> None:
     """Every case done, exactly one result each, the study done."""
-    from db.models import Case, Result, Study
+    from gelsweep.db.models import Case, Result, Study
 
     with db.session() as s:
         assert s.get(Study, sid).status == "done"
@@ -170,7 +170,7 @@ def test_two_worker_processes_drain_200_cases_each_exactly_once(db, submit, work
 
 
 def test_a_worker_killed_mid_batch_loses_nothing_its_cases_run_again_after_the_lease(db, submit, workers):
-    from db.models import Case
+    from gelsweep.db.models import Case
 
     sid = submit()
     lease = 2.0
@@ -182,7 +182,7 @@ def test_a_worker_killed_mid_batch_loses_nothing_its_cases_run_again_after_the_l
     claimed = workers.runs("pgDoomed", "start")
     doomed.send_signal(signal.SIGKILL)
     doomed.wait(10)
-    from db.models import utcnow
+    from gelsweep.db.models import utcnow
 
     killed_at = utcnow()
     with db.session() as s:

@@ -3,13 +3,13 @@
 import pytest
 from e2e_support import COLLISION_SWEEP, TINY_COMPRESSION, Server
 
-from api.client import Client
+from gelsweep.api.client import Client
 
 
 @pytest.fixture(scope="session")
 def engine_runs():
     """The real engine must run a collision (fails, not skips: e2e tests need the engine)."""
-    from engine import scenarios
+    from gelsweep.engine import scenarios
 
     sc = scenarios.get("collision")
     (r,) = sc.run([scenarios.Case("probe", sc.validate({}), 0)])

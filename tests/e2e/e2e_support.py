@@ -59,7 +59,7 @@ class Server:
         cmd = [
             sys.executable,
             "-m",
-            "api",
+            "gelsweep.api",
             "serve",
             "--host",
             "127.0.0.1",
@@ -96,7 +96,7 @@ class Server:
 
 def direct_run(scenario: str, cases: list[dict]) -> dict[str, dict]:
     """Run cases (as the service lists them) with the engine in this process: id → metrics."""
-    from engine import scenarios
+    from gelsweep.engine import scenarios
 
     sc = scenarios.get(scenario)
     out = sc.run([scenarios.Case(c["id"], sc.validate(c["params"]), c["seed"]) for c in cases])

@@ -14,11 +14,11 @@ from pathlib import Path
 import pytest
 from sqlalchemy import func, select
 
-from api.main import create_app
-from api.registry import Registry
-from api.settings import Settings
-from api.worker import Worker
-from db.models import Case, Result
+from gelsweep.api.main import create_app
+from gelsweep.api.registry import Registry
+from gelsweep.api.settings import Settings
+from gelsweep.api.worker import Worker
+from gelsweep.db.models import Case, Result
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -110,8 +110,8 @@ def test_cases_whose_engine_dies_at_every_attempt_fail_at_the_limit(store):
 
 PARENT = """
 import sys, time
-from api.engine_process import EngineProcess
-from engine import scenarios
+from gelsweep.api.engine_process import EngineProcess
+from gelsweep.engine import scenarios
 sc = scenarios.get("compression")
 cases = [scenarios.Case(f"c{k}", sc.validate({}), k) for k in range(4)]  # minutes on a CPU core
 p = EngineProcess()
@@ -151,8 +151,8 @@ def test_the_engine_process_ends_with_its_parent_mid_batch(engine_runs):
 def test_a_child_started_from_a_thread_that_ended_lives_on(engine_runs):
     # a sub-batch's child is started from a short-lived thread: the child must follow the
     # worker process, not that thread (prctl's PR_SET_PDEATHSIG would kill it with the thread)
-    from api.engine_process import EngineProcess
-    from engine import scenarios
+    from gelsweep.api.engine_process import EngineProcess
+    from gelsweep.engine import scenarios
 
     p = EngineProcess(poll_s=0.05)
     try:

@@ -7,7 +7,7 @@ import threading
 import pytest
 from e2e_support import comparable
 
-from api.engine_process import EngineProcess
+from gelsweep.api.engine_process import EngineProcess
 
 
 @pytest.fixture
@@ -18,14 +18,14 @@ def proc():
 
 
 def collision_cases(cors):
-    from engine import scenarios
+    from gelsweep.engine import scenarios
 
     sc = scenarios.get("collision")
     return [scenarios.Case(f"c{k}", sc.validate({"cor": c}), 0) for k, c in enumerate(cors)]
 
 
 def test_child_results_equal_in_process_results_and_errors_come_back(engine_runs, proc):
-    from engine import scenarios
+    from gelsweep.engine import scenarios
 
     cases = collision_cases([0.3, 0.9])
     out = proc.run("collision", cases, "cpu", lambda f, m: None)

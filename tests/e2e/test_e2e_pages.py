@@ -163,10 +163,10 @@ def test_a_running_study_page_is_updated_by_server_sent_events(tmp_path):
     from e2e_support import free_port
     from fake_scenario import FakeScenario
 
-    from api.main import create_app
-    from api.registry import Registry
-    from api.settings import Settings
-    from api.worker import Worker
+    from gelsweep.api.main import create_app
+    from gelsweep.api.registry import Registry
+    from gelsweep.api.settings import Settings
+    from gelsweep.api.worker import Worker
 
     settings = Settings(
         database_url=f"sqlite:///{tmp_path / 'live.db'}",

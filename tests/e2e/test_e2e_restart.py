@@ -7,7 +7,7 @@ from datetime import UTC, datetime, timedelta
 import httpx
 from e2e_support import Server, comparable, direct_run
 
-from api.client import Client
+from gelsweep.api.client import Client
 
 SPEC = {"scenario": "collision", "name": "restart", "sweep": {"cor": [0.3, 0.6, 0.9], "speed": [0.01, 0.02]}}
 

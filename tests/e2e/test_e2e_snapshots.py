@@ -1,7 +1,7 @@
 """Snapshots through the service: a study that asks keeps a zip of VTK files per case, downloadable.
 
 A real `serve` (worker, engine child process) and the real compression engine at a tiny size
-(one case of 60 discs). The zip is read back with meshio (through engine.snapshots.read_series):
+(one case of 60 discs). The zip is read back with meshio (through gelsweep.engine.snapshots.read_series):
 every snapshot holds the case's particle count. A study without snapshots answers 404 with the
 reason; an identical case asked again with snapshots runs again (the cached result has none),
 and once more is served from the store with a copy of the zip; deleting a study removes its
@@ -18,7 +18,7 @@ import httpx
 import pytest
 from e2e_support import Server
 
-from api.client import Client, ServiceError
+from gelsweep.api.client import Client, ServiceError
 
 SPEC = {
     "scenario": "compression",
@@ -47,7 +47,7 @@ def run_study(c: Client, spec: dict) -> dict:
 
 
 def test_snapshots_are_kept_per_case_served_from_the_cache_and_deleted_with_the_study(snap_server, tmp_path):
-    from engine.snapshots import read_series
+    from gelsweep.engine.snapshots import read_series
 
     with Client(snap_server.url) as c:
         plain = run_study(c, SPEC)
@@ -99,7 +99,7 @@ def test_snapshots_are_kept_per_case_served_from_the_cache_and_deleted_with_the_
 
 def test_a_batch_split_over_engine_processes_keeps_every_case_s_snapshots(engine_runs, tmp_path):
     """GELSWEEP_ENGINE_JOBS=2: each child writes its own cases' files into the batch's folder."""
-    from engine.snapshots import read_series
+    from gelsweep.engine.snapshots import read_series
 
     s = Server(
         tmp_path / "gelsweep.db",

@@ -78,7 +78,7 @@ def test_cli_submit_wait_status_results(server, tmp_path, collision_study):
 
     def run(*a):
         return subprocess.run(
-            [sys.executable, "-m", "api", *a, "--url", server.url],
+            [sys.executable, "-m", "gelsweep.api", *a, "--url", server.url],
             cwd=ROOT,
             capture_output=True,
             text=True,

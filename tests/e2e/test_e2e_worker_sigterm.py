@@ -18,8 +18,8 @@ def rows(db):
 def test_sigterm_releases_the_batch_in_flight(engine_runs, tmp_path):
     from fastapi.testclient import TestClient
 
-    from api.main import create_app
-    from api.settings import Settings
+    from gelsweep.api.main import create_app
+    from gelsweep.api.settings import Settings
 
     db = tmp_path / "w.db"
     with TestClient(create_app(Settings(database_url=f"sqlite:///{db}", worker=False))) as c:
@@ -33,7 +33,7 @@ def test_sigterm_releases_the_batch_in_flight(engine_runs, tmp_path):
         "GELSWEEP_WORKER_ID": "sigterm-test",
     }
     p = subprocess.Popen(
-        [sys.executable, "-m", "api", "worker", "--database-url", f"sqlite:///{db}"],
+        [sys.executable, "-m", "gelsweep.api", "worker", "--database-url", f"sqlite:///{db}"],
         cwd=ROOT,
         env=env,
         stdout=log,

@@ -24,8 +24,8 @@ def run_free(specs, n_steps: int, every: int, device: str = "cpu"):
 
     Returns (t [s] per world, x, v, w) with x/v shaped (samples, particles, 2).
     """
-    from engine.model import Batch
-    from engine.solver import Simulator
+    from gelsweep.engine.model import Batch
+    from gelsweep.engine.solver import Simulator
 
     b = Batch(specs, device=device)
     sim = Simulator(b)

@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pytest
 
-from engine.bonds import Bonds, bond_area
-from engine.model import Batch, WorldSpec, bonded_timestep, critical_timestep
-from engine.params import Material
-from engine.solver import Simulator
+from gelsweep.engine.bonds import Bonds, bond_area
+from gelsweep.engine.model import Batch, WorldSpec, bonded_timestep, critical_timestep
+from gelsweep.engine.params import Material
+from gelsweep.engine.solver import Simulator
 
 E, T, R, RHO = 3.9e3, 1.0, 2e-4, 1140.0
 GAP = 1e-3 * R  # grains placed just touching: float32 rounding may leave a gap of an ulp
@@ -220,8 +220,8 @@ def test_no_bonds_no_bond_arrays():
 
 
 def _tiny_cases(**over):
-    from engine import scenarios
-    from engine.scenarios import Case
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
 
     sc = scenarios.get("compression")
     tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.1, strain_increment=2e-3, mode="unconfined")
@@ -277,9 +277,9 @@ def test_a_bonded_specimen_alone_and_in_a_batch_is_bit_identical():
 
 def test_curves_csv_carries_bonds_broken_beside_the_stress(tmp_path):
     # the CLI's curves.csv: the declared columns, then a column some cases add (blank for the rest)
-    from engine import scenarios
-    from engine.cli import write_outputs
-    from engine.scenarios.base import CaseResult
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.cli import write_outputs
+    from gelsweep.engine.scenarios.base import CaseResult
 
     sc = scenarios.get("compression")
     p = sc.validate({})
@@ -303,7 +303,7 @@ def test_failure_is_the_largest_peak_the_curve_softens_from():
     # a seating blip (18 Pa, under twice the 15 Pa the curve starts at: a grain of the rough
     # top breaks off), the real peak, then debris compacted past it at the end: the failure is
     # the real peak; no softening, no failure
-    from engine.scenarios.compression import bond_metrics
+    from gelsweep.engine.scenarios.compression import bond_metrics
 
     e = np.linspace(0.0, 0.1, 11)
     s = np.array([15.0, 18.0, 0.0, 10.0, 40.0, 60.0, 20.0, 10.0, 30.0, 70.0, 80.0])

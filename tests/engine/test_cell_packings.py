@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine import scenarios
-from engine.scenarios import Case
-from engine.scenarios.periodic import make_cell_packings
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
+from gelsweep.engine.scenarios.periodic import make_cell_packings
 
 SC = scenarios.get("periodic")
 BASE = dict(

@@ -8,7 +8,7 @@ import socket
 import pytest
 from click.testing import CliRunner
 
-from engine.cli import EXIT_BAD_INPUT, EXIT_CASES_FAILED, main
+from gelsweep.engine.cli import EXIT_BAD_INPUT, EXIT_CASES_FAILED, main
 
 # a CPU-sized compression (~60 discs) whose contacts cannot carry its weight (SPEC erratum 11,
 # the seed's eq 2.8): it fails in genesis, within a few thousand steps
@@ -63,7 +63,7 @@ def _closed_port() -> int:
 
 
 def test_submit_of_malformed_yaml_is_one_line(tmp_path):
-    gelsweep = pytest.importorskip("api.console").main  # the service's commands are the service's
+    gelsweep = pytest.importorskip("gelsweep.api.console").main  # the service's commands are the service's
     spec = tmp_path / "bad.yaml"
     spec.write_text("scenario: compression\nsweep: {cor: [0.2,\n")
     r = CliRunner().invoke(gelsweep, ["submit", str(spec), "--url", f"http://127.0.0.1:{_closed_port()}"])
@@ -75,7 +75,7 @@ def test_submit_of_malformed_yaml_is_one_line(tmp_path):
 
 @pytest.mark.parametrize("command", ["status", "submit", "results", "submit-diagnosis", "diagnosis-status"])
 def test_no_server_is_one_line(command, tmp_path):
-    gelsweep = pytest.importorskip("api.console").main
+    gelsweep = pytest.importorskip("gelsweep.api.console").main
     spec = tmp_path / "ok.yaml"
     spec.write_text("scenario: collision\n")
     measured = tmp_path / "measured.csv"

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from engine.contact import VDW_CUTOFF, VDW_SEED, capillary_force, rupture_distance, vdw_force
-from engine.genesis import jittered_positions
-from engine.model import Batch, WorldSpec, critical_timestep
-from engine.params import Cohesion, Material, water_content_from_humidity
-from engine.solver import Simulator
+from gelsweep.engine.contact import VDW_CUTOFF, VDW_SEED, capillary_force, rupture_distance, vdw_force
+from gelsweep.engine.genesis import jittered_positions
+from gelsweep.engine.model import Batch, WorldSpec, critical_timestep
+from gelsweep.engine.params import Cohesion, Material, water_content_from_humidity
+from gelsweep.engine.solver import Simulator
 
 R = 0.2e-3
 GAMMA = 0.072
@@ -217,8 +217,8 @@ def test_compression_strength_grows_with_water_content(device):
     # No closed form gives the strength; the test asks for the ordering, per packing and in the
     # mean, and for a rise from ω_c = 0.001 to 0.05 larger than twice the packing scatter.
     # (Measured on CPU, 163 discs: mean peaks 379 / 513 / 616 Pa, each seed in order.)
-    from engine import scenarios
-    from engine.scenarios import Case
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
 
     sc = scenarios.get("compression")
     base = dict(

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from engine import scenarios
-from engine.params import cor_to_damping_ratio
-from engine.scenarios import Case
+from gelsweep.engine import scenarios
+from gelsweep.engine.params import cor_to_damping_ratio
+from gelsweep.engine.scenarios import Case
 
 SC = scenarios.get("collision")
 

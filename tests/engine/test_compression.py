@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine import scenarios
-from engine.params import ParamError
-from engine.scenarios import Case
+from gelsweep.engine import scenarios
+from gelsweep.engine.params import ParamError
+from gelsweep.engine.scenarios import Case
 
 SC = scenarios.get("compression")
 # a CPU-sized specimen: ~60 discs, a short test
@@ -141,7 +141,7 @@ def test_invalid_parameters_name_the_field(over, field):
 
 
 def test_packing_from_csv_is_used_exactly(tmp_path, device):
-    from engine.genesis import jittered_positions
+    from gelsweep.engine.genesis import jittered_positions
 
     rng = np.random.default_rng(3)
     radii = rng.uniform(0.18e-3, 0.22e-3, 40)
@@ -152,7 +152,7 @@ def test_packing_from_csv_is_used_exactly(tmp_path, device):
     assert r.status == "done", r.error
     assert r.metrics["particle_count"] == 40
     with pytest.raises(ParamError) as e:
-        from engine.genesis import read_packing
+        from gelsweep.engine.genesis import read_packing
 
         bad = tmp_path / "bad.csv"
         bad.write_text("x,y\n1,2\n")
@@ -178,7 +178,7 @@ def test_quasi_static_speed_up_is_bounded_and_reported(device):
 def test_quasi_static_bound_is_inclusive_within_round_off():
     # a platen at max_inertial_number=1e-3 (the largest allowed) reads 1e-3 within float32
     # round-off; it is quasi-static. Clearly above (0.2 %) or no sample at all is not.
-    from engine.scenarios.compression import is_quasi_static
+    from gelsweep.engine.scenarios.compression import is_quasi_static
 
     assert is_quasi_static([5e-4, 1.00000001e-3])
     assert not is_quasi_static([1.002e-3])
@@ -190,7 +190,7 @@ def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
     # that takes longer, the packing is the same (the early one is not loaded by its platen
     # meanwhile, nor, unconfined, left to spread without its side walls), and it fits the box.
     # Frictionless: the shear mode that sets the test's step carries no force, so 0.5 is safe.
-    from engine.scenarios.compression import make_packings
+    from gelsweep.engine.scenarios.compression import make_packings
 
     cases = [case(f"u{s}", seed=s, mode="unconfined", friction=0.0, timestep_factor=0.5) for s in (1, 2)]
     together = make_packings(cases, "cpu", tmp_path)
@@ -208,7 +208,7 @@ def test_packings_are_the_specimens_as_genesis_left_them(tmp_path):
 def test_trim_cuts_the_specimen_flat_and_keeps_the_rest_as_made(tmp_path):
     # genesis is the same up to the cut, so the trimmed specimen is the untrimmed one less
     # exactly the discs whose top y + r lies above (highest top − trim), to the bit on CPU
-    from engine.scenarios.compression import make_packings
+    from gelsweep.engine.scenarios.compression import make_packings
 
     d = 2 * TINY.get("radius", 2e-4)
     (tmp_path / "cut").mkdir()
@@ -281,7 +281,7 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     # at or after 5 × min_settle, where min_settle = fall time sqrt(2H/g) / dt; the floater
     # phase then checks once, 200 steps on, and the world is done. Stiff enough that 5 fall
     # times exceed the 20 000-step floor, so the 5× branch is the one tested.
-    from engine.scenarios.compression import CompressionBatch, make_packings
+    from gelsweep.engine.scenarios.compression import CompressionBatch, make_packings
 
     (path,) = make_packings([case("p")], "cpu", tmp_path)
     w = SC.build(case("stiff", packing=path, modulus=2e5, settle_tolerance=1e-12))
@@ -320,8 +320,8 @@ def test_a_frictional_packing_from_csv_keeps_its_porosity(tmp_path):
     # gravity strain), so the height may change by ~0.5·0.5·7e-3/2 ≈ 1e-3 of itself and the
     # porosity by (1-n) of that, 7e-4: the tolerance is 2e-3 (measured: 7e-5), far below the
     # 0.066 the frictionless re-settle lost.
-    from engine.genesis import jittered_positions
-    from engine.scenarios.compression import make_packings
+    from gelsweep.engine.genesis import jittered_positions
+    from gelsweep.engine.scenarios.compression import make_packings
 
     box = dict(width=4e-3, height=6e-3)
     rng = np.random.default_rng(3)
@@ -357,7 +357,7 @@ def test_genesis_leaves_no_disc_in_flight():
     # has no disc without a contact, and none moving at more than 1 % of sqrt(2 g r) (the
     # speed of a fall through one radius, 0.089 m/s): each round waits for the unbalanced
     # force to settle, for at most one fall time.
-    from engine.scenarios.compression import CompressionBatch
+    from gelsweep.engine.scenarios.compression import CompressionBatch
 
     w = SC.build(
         Case(
@@ -409,7 +409,7 @@ def test_max_overlap_is_the_largest_overlap_of_the_test(device):
     # the step sees the walls before they move that step, the reference after: the platen
     # moves v·dt, which shifts δ/R by v·dt/R_min; the float32 |x_b - x_a| (coordinates
     # ~1e-2 m, a few ulps ≈ 1e-9 m) by ~5e-6 more: tolerance 1e-4 + v·dt/R_min.
-    from engine.scenarios.compression import OVERLAP_EVERY, CompressionBatch
+    from gelsweep.engine.scenarios.compression import OVERLAP_EVERY, CompressionBatch
 
     def make():
         return [SC.build(case("soft", modulus=2e3, max_strain=0.04)), SC.build(case("stiff", seed=2, modulus=2e4))]
@@ -441,7 +441,7 @@ def test_a_case_failing_mid_load_keeps_its_curve_to_the_failure(tmp_path, device
     # (the runaway failure) part-way. The failed case keeps its curve to the failure: the
     # same samples, bit for bit on CPU, as a run of the same case stopped earlier (the
     # trajectory does not depend on where the test ends), and its batch-mate is untouched.
-    from engine.cli import write_outputs
+    from gelsweep.engine.cli import write_outputs
 
     doomed = case("doomed", modulus=2e3, max_strain=0.6)
     early = case("early", modulus=2e3, max_strain=0.06)
@@ -486,7 +486,7 @@ def test_a_case_failing_mid_load_keeps_its_curve_to_the_failure(tmp_path, device
 def test_a_curve_cut_short_supports_only_the_fits_it_covers():
     # modulus_Pa is the fit over 0-0.1, modulus_1pct_Pa over 0-0.01: a failed case's curve
     # that stops before a window's end has no such modulus (a shorter fit is another number)
-    from engine.scenarios.compression import partial_curve_metrics
+    from gelsweep.engine.scenarios.compression import partial_curve_metrics
 
     short = partial_curve_metrics(np.arange(0.0, 0.0605, 1e-3))
     assert np.isnan(short["modulus_Pa"]) and "modulus_1pct_Pa" not in short and np.isnan(short["residual_stress_Pa"])
@@ -499,7 +499,7 @@ def test_the_modulus_fit_includes_its_last_sample():
     # SPEC §6: the modulus is the least-squares slope over 0 <= ε <= 0.1. The samples sit at
     # or just past their targets k·Δε (float32, plus a step's platen travel), so the one for
     # 0.1 lies a hair above 0.1 and must still count: the fit equals polyfit over samples 0-100
-    from engine.scenarios.compression import fit_slope
+    from gelsweep.engine.scenarios.compression import fit_slope
 
     rng = np.random.default_rng(3)
     strain = (np.arange(121, dtype=np.float32) * np.float32(1e-3) + np.float32(2e-7)).astype(float)

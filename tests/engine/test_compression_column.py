@@ -33,8 +33,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine import scenarios
-from engine.scenarios import Case
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
 
 SC = scenarios.get("compression")
 R = 0.2e-3  # m

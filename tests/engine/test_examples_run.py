@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from engine import scenarios
-from engine.scenarios import Case
-from engine.spec import expand, load_spec_file
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
+from gelsweep.engine.spec import expand, load_spec_file
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -116,7 +116,7 @@ def test_grain_size_example_diagnoses_at_a_tiny_size(tmp_path):
         *("--seeds", "1", "--samples", "2", "--iterations", "1", "--quiet", "--out", str(out)),
     ]
     r = subprocess.run(
-        [sys.executable, "-m", "engine.cli", "diagnose", str(measured), *args],
+        [sys.executable, "-m", "gelsweep.engine.cli", "diagnose", str(measured), *args],
         capture_output=True,
         text=True,
         timeout=900,
@@ -132,7 +132,7 @@ def test_grain_size_script_makes_its_measured_curves_at_a_tiny_size():
     # measured.csv (ids, conditions), each a curve of finite stresses
     import numpy as np
 
-    from engine.diagnosis.measured import load_measured
+    from gelsweep.engine.diagnosis.measured import load_measured
 
     script = runpy.run_path(str(EXAMPLES / "grain_size" / "make_measured.py"))
     tiny = script["make"](fixed={**script["FIXED"], "width": 4e-3, "height": 2e-3}, max_strain=0.02)

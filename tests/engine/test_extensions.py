@@ -10,10 +10,10 @@ import pytest
 import warp as wp
 from test_incline import G, R, along_slope_acceleration, incline_world
 
-from engine.contact import maxwell_arm
-from engine.model import Batch, WorldSpec, critical_timestep
-from engine.params import Material, ParamError
-from engine.solver import Simulator
+from gelsweep.engine.contact import maxwell_arm
+from gelsweep.engine.model import Batch, WorldSpec, critical_timestep
+from gelsweep.engine.params import Material, ParamError
+from gelsweep.engine.solver import Simulator
 
 
 def resting_disc(mat: Material, device: str, t_end: float = 0.03):

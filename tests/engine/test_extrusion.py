@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from dem_helpers import TINY_SYRINGE
 
-from engine import scenarios
-from engine.geometry import REGIONS
-from engine.params import ParamError
-from engine.scenarios import Case
-from engine.scenarios.extrusion import PISTON_GAP, REST, ExtrusionBatch, syringe_from
+from gelsweep.engine import scenarios
+from gelsweep.engine.geometry import REGIONS
+from gelsweep.engine.params import ParamError
+from gelsweep.engine.scenarios import Case
+from gelsweep.engine.scenarios.extrusion import PISTON_GAP, REST, ExtrusionBatch, syringe_from
 
 SC = scenarios.get("extrusion")
 TINY = TINY_SYRINGE  # ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke

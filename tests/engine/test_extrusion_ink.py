@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from dem_helpers import TINY_SYRINGE
 
-from engine import scenarios
-from engine.params import ParamError
-from engine.rheology import bootstrap_herschel_bulkley, fit_herschel_bulkley, herschel_bulkley, slot_wall_form
-from engine.scenarios import Case
-from engine.scenarios.extrusion import HOLD_LIMIT
+from gelsweep.engine import scenarios
+from gelsweep.engine.params import ParamError
+from gelsweep.engine.rheology import bootstrap_herschel_bulkley, fit_herschel_bulkley, herschel_bulkley, slot_wall_form
+from gelsweep.engine.scenarios import Case
+from gelsweep.engine.scenarios.extrusion import HOLD_LIMIT
 
 SC = scenarios.get("extrusion")
 TINY = TINY_SYRINGE  # ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke

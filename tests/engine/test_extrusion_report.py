@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from engine import scenarios
-from engine.geometry import REGIONS
-from engine.report_extrusion import SEED_TABLE, group_results, percentage_rows, write_report
-from engine.scenarios import CaseResult
+from gelsweep.engine import scenarios
+from gelsweep.engine.geometry import REGIONS
+from gelsweep.engine.report_extrusion import SEED_TABLE, group_results, percentage_rows, write_report
+from gelsweep.engine.scenarios import CaseResult
 
 SC = scenarios.get("extrusion")
 SWEPT = ["nozzle_diameter", "needle_length"]

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from engine.geometry import REGIONS, Syringe
-from engine.kernels_sampling import ContactSampler, force_chain_ratio
-from engine.model import Batch, WorldSpec
-from engine.params import Material
+from gelsweep.engine.geometry import REGIONS, Syringe
+from gelsweep.engine.kernels_sampling import ContactSampler, force_chain_ratio
+from gelsweep.engine.model import Batch, WorldSpec
+from gelsweep.engine.params import Material
 
 R = 10e-6
 OVERLAP = 0.02 * R
@@ -29,7 +29,7 @@ def sample_once(x, regions, device="cpu", field=None):
     """Build rows for the discs at x, then sample them into slot 0 (no step: forces from the positions)."""
     import warp as wp
 
-    from engine.solver import Simulator
+    from gelsweep.engine.solver import Simulator
 
     x = np.asarray(x, float)
     mat = Material(gravity=0.0, friction=0.0)
@@ -94,7 +94,7 @@ def test_vertical_chain_under_a_loaded_piston_has_positive_ratio(device):
     # every contact is vertical, so μ_c = +1 (seed eq 5.1: chains along y give μ_c > 0)
     import warp as wp
 
-    from engine.solver import Simulator
+    from gelsweep.engine.solver import Simulator
 
     n = 8
     x = np.array([[0.0, R + k * (2 * R - 0.01 * R)] for k in range(n)])

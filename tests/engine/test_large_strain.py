@@ -14,16 +14,16 @@ import numpy as np
 import pytest
 from dem_helpers import run_free
 
-from engine.large_strain import (
+from gelsweep.engine.large_strain import (
     TATARA_OVERLAP_LIMIT,
     TATARA_STEP_OVERLAP,
     tatara_force,
     tatara_overlap,
     tatara_peak_stiffness,
 )
-from engine.model import Batch, WorldSpec, critical_timestep
-from engine.params import Material, ParamError
-from engine.solver import Simulator
+from gelsweep.engine.model import Batch, WorldSpec, critical_timestep
+from gelsweep.engine.params import Material, ParamError
+from gelsweep.engine.solver import Simulator
 
 E, NU, T = 3.9e3, 0.5, 1.0
 
@@ -214,7 +214,7 @@ def test_contact_law_validation():
 
 
 def test_linear_runaway_message_names_the_large_deformation_law():
-    from engine.model import FAIL_REASONS
+    from gelsweep.engine.model import FAIL_REASONS
 
     assert "contact_law=tatara" in FAIL_REASONS[2]
 
@@ -223,8 +223,8 @@ def test_tatara_and_linear_cases_are_batch_invariant():
     # a tatara mate compiles the law into the batch's (extended) contact kernel: a linear
     # case must come out of it bit-identical to its run alone (plain kernel), and a tatara
     # case alike alone and among linear and tatara mates (CPU: bit-identical)
-    from engine import scenarios
-    from engine.scenarios import Case
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
 
     sc = scenarios.get("compression")
     tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.03, strain_increment=2e-3)
@@ -260,7 +260,7 @@ def test_contact_force_sampling_reports_the_tatara_force(device):
     # δ = 0.3 R). One pair, a vanishing step (rows built, positions kept to float32)
     import warp as wp
 
-    from engine.kernels_sampling import ContactSampler
+    from gelsweep.engine.kernels_sampling import ContactSampler
 
     R = 2e-4
     d = 0.3 * R
@@ -300,8 +300,8 @@ def test_a_confined_specimen_compresses_to_half_strain_under_tatara_and_not_line
     # (a J-shaped curve: the secant modulus at 0.5 above that at 0.1) and within its limit.
     # A CPU-sized specimen (~60 discs) at a fast platen: the point is the overlap, not
     # quasi-statics
-    from engine import scenarios
-    from engine.scenarios import Case
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.scenarios import Case
 
     sc = scenarios.get("compression")
     tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.5, strain_increment=1e-2)

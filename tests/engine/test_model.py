@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from dem_helpers import run_free
 
-from engine.model import Batch, WorldSpec, critical_timestep
-from engine.params import Material
-from engine.solver import Simulator
+from gelsweep.engine.model import Batch, WorldSpec, critical_timestep
+from gelsweep.engine.params import Material
+from gelsweep.engine.solver import Simulator
 
 R = 1e-4
 

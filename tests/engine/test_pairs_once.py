@@ -13,9 +13,9 @@ import json
 import numpy as np
 import pytest
 
-import engine.kernels_contact as kc
-from engine import scenarios
-from engine.scenarios import Case
+import gelsweep.engine.kernels_contact as kc
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
 
 SMALL = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.03, strain_increment=2e-3)
 VARIANTS = {
@@ -55,7 +55,7 @@ def test_the_cpu_gets_the_pairs_once_kernel_and_cuda_does_not():
     assert kc.contact_kernel(True, False, "cpu", pairs_once=False) is kc.eval_contacts
     # the accumulators are left at zero for the next launch
     sc = scenarios.get("compression")
-    from engine.scenarios.compression import CompressionBatch, _build
+    from gelsweep.engine.scenarios.compression import CompressionBatch, _build
 
     cb = CompressionBatch([_build(Case("a", sc.validate(SMALL), 1))], "cpu")
     cb.sim.steps(50)

@@ -7,9 +7,9 @@ import json
 import pytest
 from click.testing import CliRunner
 
-from engine.cli import main
-from engine.scenarios import Case, get
-from engine.scenarios.parallel import deal, run_split
+from gelsweep.engine.cli import main
+from gelsweep.engine.scenarios import Case, get
+from gelsweep.engine.scenarios.parallel import deal, run_split
 
 
 def _physics(case: dict) -> dict:

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from engine import scenarios
-from engine.scenarios import Case
-from engine.scenarios import periodic as P
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
+from gelsweep.engine.scenarios import periodic as P
 
 SC = scenarios.get("periodic")
 R = 0.2e-3  # disc radius [m]
@@ -199,7 +199,7 @@ def test_validation_names_the_field():
 
 def test_diagnosis_engine_simulator_runs_periodic():
     # the diagnosis's simulator takes scenario="periodic" as it is: curves as compression's
-    from engine.diagnosis.analysis import EngineSimulator
+    from gelsweep.engine.diagnosis.analysis import EngineSimulator
 
     sim = EngineSimulator(scenario="periodic")
     good = {"particles": 64, "max_strain": 0.01, "max_inertial_number": 1e-3, "friction": 0.3}

@@ -5,9 +5,9 @@ from __future__ import annotations
 import matplotlib
 import pytest
 
-from engine import scenarios
-from engine.plots import axis_label, plot_results
-from engine.scenarios.base import CaseResult
+from gelsweep.engine import scenarios
+from gelsweep.engine.plots import axis_label, plot_results
+from gelsweep.engine.scenarios.base import CaseResult
 
 matplotlib.use("Agg")
 SC = scenarios.get("compression")

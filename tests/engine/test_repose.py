@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine import scenarios
-from engine.scenarios import Case
-from engine.scenarios.repose import free_surface_angle
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
+from gelsweep.engine.scenarios.repose import free_surface_angle
 
 SC = scenarios.get("repose")
 SMALL = dict(column_width=3e-3, column_height=6e-3, floor_width=30e-3, max_time=0.6)

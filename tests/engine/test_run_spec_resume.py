@@ -12,7 +12,7 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from engine.cli import EXIT_BAD_INPUT, main
+from gelsweep.engine.cli import EXIT_BAD_INPUT, main
 
 ROOT = Path(__file__).resolve().parents[2]
 # CPU-sized compression cases (~60 discs, a few seconds each)
@@ -47,8 +47,8 @@ def _same_results(a: list[dict], b: list[dict]) -> None:
 
 
 def test_spec_runs_as_the_service_expands_it(tmp_path):
-    from api.spec import StudySpec, expand
-    from engine import scenarios
+    from gelsweep.api.spec import StudySpec, expand
+    from gelsweep.engine import scenarios
 
     r = CliRunner().invoke(main, ["run", str(_spec(tmp_path)), "--quiet", "--out", str(tmp_path / "out")])
     assert r.exit_code == 0, r.output
@@ -114,7 +114,7 @@ def _start_and_stop(cmd, env, journal: Path, sig) -> subprocess.Popen:
 def test_resume_after_a_kill_has_every_case_exactly_once(tmp_path):
     spec, out, ref = _spec(tmp_path), tmp_path / "out", tmp_path / "ref"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "engine.cli", "run", str(spec), "--chunk", "1", "--quiet", "--out", str(out)]
+    cmd = [sys.executable, "-m", "gelsweep.engine.cli", "run", str(spec), "--chunk", "1", "--quiet", "--out", str(out)]
     journal = out / "cases.jsonl"
     _start_and_stop(cmd, env, journal, signal.SIGKILL)
     done_before = [json.loads(ln)["id"] for ln in journal.read_text().splitlines()]
@@ -170,7 +170,7 @@ def test_ctrl_c_keeps_the_finished_cases_and_says_how_to_resume(tmp_path):
     cmd = [
         sys.executable,
         "-m",
-        "engine.cli",
+        "gelsweep.engine.cli",
         "run",
         str(_spec(tmp_path)),
         "--chunk",

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine import scenarios
-from engine.scenarios import Case
+from gelsweep.engine import scenarios
+from gelsweep.engine.scenarios import Case
 
 SC = scenarios.get("compression")
 RADII = (0.1e-3, 0.2e-3, 0.4e-3)  # powers of two apart: scaling by them is exact in floating point

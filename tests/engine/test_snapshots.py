@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from dem_helpers import TINY_SYRINGE
 
-from engine import scenarios, snapshots
-from engine.scenarios import Case
+from gelsweep.engine import scenarios, snapshots
+from gelsweep.engine.scenarios import Case
 
 meshio = pytest.importorskip("meshio", reason="the vtk extra (pip install -e '.[test]')")
 
@@ -81,7 +81,7 @@ def test_animation_of_a_case(tmp_path):
 
 
 def test_every_must_be_positive():
-    from engine.params import ParamError
+    from gelsweep.engine.params import ParamError
 
     with pytest.raises(ParamError, match="snapshots"):
         snapshots.SnapshotRequest(every=0, folder=".")
@@ -108,7 +108,7 @@ def test_extrusion_snapshots_leave_results_unchanged(tmp_path):
 def test_run_command_writes_snapshots_and_an_animation(tmp_path):
     from click.testing import CliRunner
 
-    from engine.cli import main
+    from gelsweep.engine.cli import main
 
     sets = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
     r = CliRunner().invoke(
@@ -128,7 +128,7 @@ def test_run_command_without_meshio_stops_before_running(tmp_path, monkeypatch):
 
     from click.testing import CliRunner
 
-    from engine.cli import EXIT_BAD_INPUT, main
+    from gelsweep.engine.cli import EXIT_BAD_INPUT, main
 
     monkeypatch.setitem(sys.modules, "meshio", None)  # import meshio raises ImportError
     r = CliRunner().invoke(main, ["run", "compression", "--snapshots", "3", "--quiet", "--out", str(tmp_path / "o")])
@@ -142,7 +142,7 @@ def test_run_command_takes_the_spec_files_snapshots_field(tmp_path):
     import yaml
     from click.testing import CliRunner
 
-    from engine.cli import EXIT_BAD_INPUT, main
+    from gelsweep.engine.cli import EXIT_BAD_INPUT, main
 
     spec = tmp_path / "s.yaml"
     spec.write_text(yaml.safe_dump({"scenario": "compression", "base": {**TINY, "cor": 0.5}, "snapshots": 3}))

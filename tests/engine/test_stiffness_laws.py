@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from dem_helpers import run_free
 
-from engine.model import WorldSpec, critical_timestep
-from engine.params import Material
+from gelsweep.engine.model import WorldSpec, critical_timestep
+from gelsweep.engine.params import Material
 
 G = 9.81
 

@@ -2,7 +2,7 @@
 
 A disc squeezed between two fixed walls is a linear oscillator while its perturbation
 stays far below the preload overlap δ0. Its two modes are the ones
-:func:`engine.model.critical_timestep` bounds for a pair, with wall masses:
+:func:`gelsweep.engine.model.critical_timestep` bounds for a pair, with wall masses:
 
 - normal (walls at x = ±(R - δ0), kick v_x): m x'' = -2 k_n x - 2 η_n x', η_n = 2 β_n
   sqrt(m k_n), so ω = sqrt(2 k_n/m) and ζ = sqrt(2) β_n;
@@ -10,7 +10,7 @@ stays far below the preload overlap δ0. Its two modes are the ones
   I = m R²/2, so ω = 2 sqrt(k_s/m) and ζ = 2 β_s.
 
 The leapfrog step with the dashpot on v_(n-1/2) is stable for ω·dt < 2(sqrt(1+ζ²) - ζ)
-(:func:`engine.model._damped_limit`). At 0.9 of that limit every root has |λ| < 1, so the
+(:func:`gelsweep.engine.model._damped_limit`). At 0.9 of that limit every root has |λ| < 1, so the
 kick's amplitude cannot grow; at 1.1 one root is below -1 and the amplitude grows as
 |λ|ⁿ, |λ| >= 1.27 for the damping ratios tested (the roots are computed in the test).
 """
@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 from dem_helpers import run_free
 
-from engine.model import WorldSpec, _damped_limit, critical_timestep
-from engine.params import Material, cor_to_damping_ratio
+from gelsweep.engine.model import WorldSpec, _damped_limit, critical_timestep
+from gelsweep.engine.params import Material, cor_to_damping_ratio
 
 R = 2e-4
 DELTA0 = 0.02 * R
@@ -120,7 +120,7 @@ def test_rolling_resistance_adds_its_spring_mode():
 
 def _hanging(A: float, z0: float, dt: float, amp: float) -> WorldSpec:
     """A disc held under a ceiling wall (y = 0) by van der Waals against gravity, kicked."""
-    from engine.params import Cohesion
+    from gelsweep.engine.params import Cohesion
 
     mat = Material(local_damping=0.0)
     m = mat.density * math.pi * R * R * mat.thickness
@@ -163,8 +163,8 @@ def test_the_seed_vdw_ramp_is_a_spring_the_step_must_resolve(device):
     # critical_timestep takes the ramp as a pair mode: R_eq = r_max/2 on the reduced mass
     # m_min/2, so ω² = 2 k_v/m. At A = 1e-19 J, z0 = 0.5 nm, r_max = 0.4 mm, k_v = 6.8 k_n:
     # the stiffest mode, undamped (its limit 2/ω), with cor 1 and k_n/k_s = 4.5 as above
-    from engine.params import material_from, validate_params
-    from engine.scenarios.repose import PARAMS
+    from gelsweep.engine.params import material_from, validate_params
+    from gelsweep.engine.scenarios.repose import PARAMS
 
     values = validate_params(PARAMS, {"vdw": True, "hamaker": 1e-19, "z0": 0.5e-9, "cor": 1.0, "stiffness_ratio": 4.5})
     ramp_mat = material_from(values)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from engine import scenarios
-from engine.params import ParamError
+from gelsweep.engine import scenarios
+from gelsweep.engine.params import ParamError
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -51,7 +51,7 @@ def test_discs_that_would_cover_more_than_the_box_are_refused_naming_the_paramet
 def test_a_count_below_the_densest_packing_passes():
     import math
 
-    from engine.genesis import DENSEST_DISC_PACKING
+    from gelsweep.engine.genesis import DENSEST_DISC_PACKING
 
     area, r, s = 20e-3 * 10e-3, 0.2e-3, 0.2
     n = int(0.9 * DENSEST_DISC_PACKING * area / (math.pi * r * r * (1 + s * s / 3)))
@@ -59,7 +59,7 @@ def test_a_count_below_the_densest_packing_passes():
 
 
 def test_a_batch_over_the_memory_budget_is_refused():
-    from engine.genesis import BYTES_PER_PARTICLE, check_batch_memory
+    from gelsweep.engine.genesis import BYTES_PER_PARTICLE, check_batch_memory
 
     check_batch_memory([1000, 1000], {"particles": 1000}, 2000 * BYTES_PER_PARTICLE, "the budget")
     with pytest.raises(ParamError) as e:
@@ -68,7 +68,7 @@ def test_a_batch_over_the_memory_budget_is_refused():
 
 
 def test_packing_errors_never_quote_the_content():
-    from engine.genesis import parse_packing
+    from gelsweep.engine.genesis import parse_packing
 
     secret = "s3cr3t-line-of-a-file"
     for text in (f"x,y,r\n{secret},1,1\n", f"{secret}\n1,2,3\n", "x,y,r\n1,2\n"):
@@ -89,7 +89,7 @@ def test_packing_errors_never_quote_the_content():
 )
 def test_gelsweep_run_exits_2_naming_the_parameter_and_writes_nothing(tmp_path, sets, field):
     out = tmp_path / "out"
-    args = [sys.executable, "-m", "engine.cli", "run", "compression", "--out", str(out), "--quiet"]
+    args = [sys.executable, "-m", "gelsweep.engine.cli", "run", "compression", "--out", str(out), "--quiet"]
     for s in sets:
         args += ["--set", s]
     r = subprocess.run(
@@ -105,8 +105,8 @@ def test_a_packing_given_as_content_runs_like_the_same_file(tmp_path):
     # parameter; the engine must start from exactly the packing it would read from the file
     import numpy as np
 
-    from engine.genesis import jittered_positions
-    from engine.scenarios import Case
+    from gelsweep.engine.genesis import jittered_positions
+    from gelsweep.engine.scenarios import Case
 
     sc = scenarios.get("compression")
     tiny = dict(width=4e-3, height=3e-3, platen_speed=2e-3, max_strain=0.03, strain_increment=2e-3)

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.diagnosis import DiagnosisOptions, run_diagnosis, write_report
-from engine.diagnosis.analysis import relative_error
-from engine.diagnosis.synthetic import synthesize
-from engine.params import ParamError
+from gelsweep.engine.diagnosis import DiagnosisOptions, run_diagnosis, write_report
+from gelsweep.engine.diagnosis.analysis import relative_error
+from gelsweep.engine.diagnosis.synthetic import synthesize
+from gelsweep.engine.params import ParamError
 
 HEIGHT = 3e-3
 
@@ -214,7 +214,7 @@ def test_a_gain_must_beat_the_packing_noise_of_the_mean_of_the_verification_pack
     # packings): baseline 0.524 with packing spread 0.512, the size-free law 0.142, ΔBIC 32.
     # The absolute gain 0.382 is above 0.512/sqrt(2) = 0.362 (the noise of a mean of two
     # packings), below 0.512 (the old bar, one packing's spread): named now, vetoed before.
-    from engine.diagnosis.analysis import justification
+    from gelsweep.engine.diagnosis.analysis import justification
 
     v = justification(0.524, 0.142, 32.2, 0.512, 2)
     assert v["packing_noise"] == pytest.approx(0.512 / 2**0.5)
@@ -312,8 +312,8 @@ def test_staged_calibrates_the_modulus_only():
 
 
 def test_periodic_cell_takes_rate_and_confining_stress_and_has_no_platens():
-    from engine.diagnosis.analysis import _test_params
-    from engine.diagnosis.measured import MeasuredTest
+    from gelsweep.engine.diagnosis.analysis import _test_params
+    from gelsweep.engine.diagnosis.measured import MeasuredTest
 
     o = DiagnosisOptions(scenario="periodic", fixed={"particles": 64}).check()
     assert "platen_friction" not in o.candidate_names() and "power_law_stiffness" in o.candidate_names()
@@ -333,7 +333,7 @@ def test_periodic_cell_takes_rate_and_confining_stress_and_has_no_platens():
 def test_a_cause_within_the_packing_noise_of_the_best_is_picked_by_its_information_criterion():
     # held-out errors closer than the packing noise cannot tell two causes apart: the one
     # with the larger ΔBIC is named; one clearly better on held-out data is named whatever its ΔBIC
-    from engine.diagnosis.staged import pick_cause
+    from gelsweep.engine.diagnosis.staged import pick_cause
 
     a = {"name": "a", "heldout_error": 0.050, "delta_bic": 21.0}
     b = {"name": "b", "heldout_error": 0.051, "delta_bic": 28.6}

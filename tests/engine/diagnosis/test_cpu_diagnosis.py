@@ -31,12 +31,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.diagnosis import run_diagnosis
-from engine.diagnosis.analysis import EngineSimulator
-from engine.diagnosis.commands import default_jobs, diagnose_options
-from engine.diagnosis.presets import get_preset
-from engine.diagnosis.synthetic import synthesize
-from engine.jsonsafe import plain
+from gelsweep.engine.diagnosis import run_diagnosis
+from gelsweep.engine.diagnosis.analysis import EngineSimulator
+from gelsweep.engine.diagnosis.commands import default_jobs, diagnose_options
+from gelsweep.engine.diagnosis.presets import get_preset
+from gelsweep.engine.diagnosis.synthetic import synthesize
+from gelsweep.engine.jsonsafe import plain
 
 TRUE_MODULUS = 5e3
 RATES = [{"id": f"rate{r:g}", "strain_rate": r} for r in (1e-3, 3e-3, 1e-2)]

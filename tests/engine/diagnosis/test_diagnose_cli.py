@@ -7,7 +7,7 @@ import json
 import pytest
 from click.testing import CliRunner
 
-from engine.cli import main
+from gelsweep.engine.cli import main
 
 # two lab-style tests: strain in %, stress in kPa, platen speed in mm/min (60 discs, 5 % strain);
 # at a coarse step (0.6 of the critical one; near-frictionless discs barely load the shear

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import pytest
 
-from engine.diagnosis import DiagnosisOptions, run_diagnosis
-from engine.diagnosis.synthetic import synthesize
-from engine.jsonsafe import plain
+from gelsweep.engine.diagnosis import DiagnosisOptions, run_diagnosis
+from gelsweep.engine.diagnosis.synthetic import synthesize
+from gelsweep.engine.jsonsafe import plain
 
 pytestmark = pytest.mark.slow
 

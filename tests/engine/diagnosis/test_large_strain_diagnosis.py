@@ -27,12 +27,12 @@ import secrets
 import numpy as np
 import pytest
 
-from engine.diagnosis import run_diagnosis
-from engine.diagnosis.analysis import FAILED_ERROR, EngineSimulator
-from engine.diagnosis.commands import default_jobs, diagnose_options
-from engine.diagnosis.measured import MeasuredSet, MeasuredTest
-from engine.diagnosis.presets import get_preset
-from engine.diagnosis.synthetic import synthesize
+from gelsweep.engine.diagnosis import run_diagnosis
+from gelsweep.engine.diagnosis.analysis import FAILED_ERROR, EngineSimulator
+from gelsweep.engine.diagnosis.commands import default_jobs, diagnose_options
+from gelsweep.engine.diagnosis.measured import MeasuredSet, MeasuredTest
+from gelsweep.engine.diagnosis.presets import get_preset
+from gelsweep.engine.diagnosis.synthetic import synthesize
 
 RATES = (1e-3, 3e-3, 1e-2)
 DATA_SEEDS = (1000, 1001, 1002, 1003)

@@ -7,10 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.diagnosis import DiagnosisOptions, run_diagnosis, write_report
-from engine.diagnosis.limits import fit_within_reach, strain_reach, unreached
-from engine.diagnosis.measured import MeasuredSet, MeasuredTest
-from engine.params import ParamError
+from gelsweep.engine.diagnosis import DiagnosisOptions, run_diagnosis, write_report
+from gelsweep.engine.diagnosis.limits import fit_within_reach, strain_reach, unreached
+from gelsweep.engine.diagnosis.measured import MeasuredSet, MeasuredTest
+from gelsweep.engine.params import ParamError
 
 
 def _test(tid, emax, n=26, stress_scale=1e3):
@@ -106,8 +106,8 @@ def test_with_the_large_deformation_candidate_a_deep_curve_is_fitted_to_its_rang
 
 
 def test_large_deformation_and_bond_strength_candidates():
-    from engine import scenarios
-    from engine.diagnosis.candidates import Dimension, candidate_space
+    from gelsweep.engine import scenarios
+    from gelsweep.engine.diagnosis.candidates import Dimension, candidate_space
 
     base = scenarios.get("compression").validate({})
     dims = [Dimension("modulus", 1e3, 1e5, log=True)]
@@ -120,7 +120,7 @@ def test_large_deformation_and_bond_strength_candidates():
     d = bond.dims[-1]
     assert d.name == "bond_tensile_strength" and d.log and d.low == pytest.approx(10.0) and d.high == pytest.approx(3e3)
     # the engine takes both: bond_shear_strength 0 is the tensile strength
-    from engine.bonds import bonds_from
+    from gelsweep.engine.bonds import bonds_from
 
     b = bonds_from(scenarios.get("compression").validate({"bond_modulus": 3.9e3, "bond_tensile_strength": 42.0}))
     assert b.shear_strength == 42.0

@@ -8,7 +8,7 @@ import pickle
 import numpy as np
 import pytest
 
-from engine.diagnosis.measured import (
+from gelsweep.engine.diagnosis.measured import (
     MeasuredDataError,
     MeasuredSet,
     MeasuredTest,

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.diagnosis.analysis import EngineSimulator
-from engine.scenarios import Case, get
-from engine.scenarios.compression import make_packings
+from gelsweep.engine.diagnosis.analysis import EngineSimulator
+from gelsweep.engine.scenarios import Case, get
+from gelsweep.engine.scenarios.compression import make_packings
 
 # a small specimen (~30 discs) to a small strain: the sharing is exact at any size
 FIXED = {

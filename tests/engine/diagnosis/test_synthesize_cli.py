@@ -6,8 +6,8 @@ import json
 
 from click.testing import CliRunner
 
-from engine.cli import main
-from engine.diagnosis.measured import load_measured
+from gelsweep.engine.cli import main
+from gelsweep.engine.diagnosis.measured import load_measured
 
 # the smallest specimen that runs (~60 discs), a coarse step: the plumbing, not the physics
 TINY = ["--set", "width=4e-3", "--set", "height=3e-3", "--set", "timestep_factor=0.6"]
