@@ -81,8 +81,17 @@ def summary_line(result: dict, out) -> str:
             continue
         lo, hi = iv.get(k, (None, None))
         parts.append(f"{k} {v:.4g}" + (f" (90 % {lo:.4g}-{hi:.4g})" if lo is not None else ""))
+    base = result.get("baseline") or {}
+    if "heldout_error_within_fit" in base:
+        # a baseline that cannot follow the measured range: its charged error says nothing more
+        before = (
+            f"baseline cannot follow past strain {base['simulated_to_strain']:g} "
+            f"({base['heldout_error_within_fit']:.1%} to {base['fitted_to_strain']:g})"
+        )
+    else:
+        before = f"{result['baseline_error']:.1%}"
     return (
-        f"cause: {cause}; {', '.join(parts)}; held-out error {result['baseline_error']:.1%} -> "
+        f"cause: {cause}; {', '.join(parts)}; held-out error {before} -> "
         f"{result['extended_error']:.1%}; {_simulations(result)} in {result['wall_time_s']:.0f} s; "
         f"wrote {out}/report.md"
     )

@@ -182,8 +182,8 @@ def unreached(result: dict) -> list[dict]:
                         "test_id": tid,
                         "kind": "strain",
                         "message": f"test {tid}: {who} is simulated to strain {reach:g} of the "
-                        f"{float(strain.max()):.3g} fitted ({simulated_to(model.get('parameters') or {})[1]}): "
-                        "its points beyond count as misfits",
+                        f"{float(strain.max()):.3g} fitted (the range its contact law is fitted on): its points "
+                        "beyond count as misfits",
                     }
                 )
                 inside = strain <= reach * (1 + 1e-9)

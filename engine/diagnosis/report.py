@@ -21,6 +21,17 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _baseline_error(result: dict) -> str:
+    """The baseline's held-out error; for one that cannot follow the measured range, what it is charged and why."""
+    b = result.get("baseline") or {}
+    if "heldout_error_within_fit" in b:
+        return (
+            f"{_pct(result['baseline_error'])}, charged as failed past strain {b['simulated_to_strain']:g}, where "
+            f"it stops ({_pct(b['heldout_error_within_fit'])} up to it)"
+        )
+    return _pct(result["baseline_error"])
+
+
 def _pct(v) -> str:
     return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{100 * v:.1f} %"
 
@@ -42,7 +53,7 @@ def report_markdown(result: dict, plots: list[str]) -> str:
             + ", ".join(f"`{k}` = {_fmt(v)}{_iv(result, k)}" for k, v in result["parameters"].items())
             + ".",
             "",
-            f"Held-out error: {_pct(result['baseline_error'])} (baseline) → {_pct(result['extended_error'])} (extended), "
+            f"Held-out error: {_baseline_error(result)} (baseline) → {_pct(result['extended_error'])} (extended), "
             f"a gain of {_pct(result['heldout_gain'])} on data the fits never saw.",
             "",
         ]
@@ -52,7 +63,7 @@ def report_markdown(result: dict, plots: list[str]) -> str:
             f"{_pct(result['criteria']['min_heldout_gain'])} with ΔBIC ≥ {result['criteria']['min_delta_bic']:g}. "
             "The baseline's misfit is within what its parameters and the packing noise explain.",
             "",
-            f"Baseline held-out error: {_pct(result['baseline_error'])}.",
+            f"Baseline held-out error: {_baseline_error(result)}.",
             "",
         ]
     from .limits import limits_markdown

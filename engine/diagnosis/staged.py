@@ -433,6 +433,8 @@ def run_staged(
             p = dict(x.params)
             p.update(params)
             r = reach_of(params)[0]
+            if r < data_max:  # it cannot follow the measured range: simulated where it is fitted
+                r = strain_reach({**options.fixed, **params})[0]
             if p["max_strain"] > 1.02 * r:  # past its reach it would only fail: stop there
                 p["max_strain"] = 1.02 * r
                 p["strain_increment"] = min(float(p["strain_increment"]), p["max_strain"] / 40.0)
@@ -478,9 +480,9 @@ def run_staged(
             {
                 "name": "beyond_the_baseline_range",
                 "detected": True,
-                "evidence": f"the measured curves run to strain {data_max:.3g}; the baseline's modulus is "
-                f"fitted to {fit_reach:g} and it is simulated to {base_reach:g} ({base_why}). Past it every model "
-                "of its contact law is charged as failed "
+                "evidence": f"the measured curves run to strain {data_max:.3g}; no model of the baseline's "
+                f"contact law follows past {base_reach:g} ({base_why}), so the baseline is simulated and its "
+                f"modulus fitted to {fit_reach:g}, and every model of its law is charged as failed beyond "
                 f"({FAILED_ERROR:g} relative error per test)"
                 + (f": {', '.join(skipped)} not simulated" if skipped else ""),
             }
@@ -820,7 +822,7 @@ def run_staged(
         "samples": 2,
         "anchor_modulus": E1,
         "modulus_scaling_error": scaling_error,
-        "simulated_to_strain": base_reach,
+        "simulated_to_strain": fit_reach if beyond else base_reach,
         "fitted_to_strain": fit_reach if beyond else data_max,
     }
     if beyond:  # its fit where it can follow, beside the errors charged over the whole range
