@@ -373,10 +373,10 @@ def run_staged(
     names = options.candidate_names()
     base_params = sc.validate(dict(options.fixed))
     models: dict[str, Model] = {n: candidate_space(n, [mod_dim], base_params, scale) for n in names}
-    # what each model can follow (limits.strain_reach: its contact law's range). A model that
-    # cannot follow the measured range fails past its reach whatever its parameters, so it is
-    # charged as failed there without being simulated; the baseline, the reference of every
-    # gain, is simulated to its reach and its modulus fitted on the strains it follows.
+    # what each model can follow (limits.simulated_to: past it every specimen of its contact law
+    # measured had failed). A candidate that cannot follow the measured range would fail there
+    # whatever its parameter: it is charged as failed without being simulated. The baseline, the
+    # reference of every gain, is simulated and fitted over its law's range (limits.strain_reach).
     data_max = max(float(x.test.max_strain) for x in tests)
 
     def reach_of(params: dict) -> tuple[float, str]:
