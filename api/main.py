@@ -98,7 +98,9 @@ def create_app(
     for module in (studies, manage, cases, diagnoses, scenarios, health, pages):
         app.include_router(module.router)
     app.mount("/static/vendor/plotly", StaticFiles(directory=plotly_assets()), name="plotly")
-    app.mount("/static", StaticFiles(directory=Path(__file__).with_name("static")), name="static")
+    # resolved: an editable install in strict mode links each file, and StaticFiles refuses a
+    # file whose real path is outside its folder
+    app.mount("/static", StaticFiles(directory=Path(__file__).resolve().with_name("static")), name="static")
     return app
 
 
