@@ -48,9 +48,6 @@ __all__ = ["run_diagnosis", "EngineSimulator", "MIN_DELTA_BIC", "MIN_HELDOUT_GAI
 MIN_DELTA_BIC = 6.0  # "strong" evidence on Kass & Raftery's scale
 MIN_HELDOUT_GAIN = 0.10  # at least 10 % lower error on data the fit never saw
 TRAIN_STRAIN_FRACTION = 0.75  # points above this fraction of a test's largest strain are held out
-PEAK_DROP = 0.2
-"""A curve that falls this far below its largest stress after it (as engine/bonds.py's failure)
-has a peak: it is fitted whole, and the held-out test validates it (below)."""
 FAILED_ERROR = 10.0  # relative error charged to a sample whose simulation failed
 
 Job = tuple[dict, int]  # (scenario parameters, packing seed)
@@ -291,12 +288,15 @@ def _split(ms: MeasuredSet, options: DiagnosisOptions) -> list[_Test]:
 
 
 def has_peak(stress: np.ndarray) -> bool:
-    """Whether a curve falls ``PEAK_DROP`` below its largest stress after it (a peak, not the end)."""
+    """Whether a curve falls below (1 − SOFTENING) of its largest stress after it (a peak, not
+    the end): the softening rule of a bonded specimen's failure (scenarios.compression)."""
+    from ..scenarios.compression import SOFTENING
+
     s = np.asarray(stress, dtype=float)
     if len(s) < 3:
         return False
     k = int(np.argmax(s))
-    return 0 < k < len(s) - 1 and s[k] > 0 and float(s[k:].min()) <= (1.0 - PEAK_DROP) * float(s[k])
+    return 0 < k < len(s) - 1 and s[k] > 0 and float(s[k:].min()) <= (1.0 - SOFTENING) * float(s[k])
 
 
 def _lhs(rng: np.random.Generator, n: int, d: int) -> np.ndarray:

@@ -388,7 +388,7 @@ def run_staged(
     base_reach, base_why = reach_of({})
     beyond = base_reach < data_max
     fit_reach = strain_reach(options.fixed)[0]  # where the baseline's curve is worth fitting
-    unfollowed = {n: reach_of(models[n].fixed) for n in names if reach_of(models[n].fixed)[0] < data_max}
+    unfollowed = {n: r for n in names if (r := reach_of(models[n].fixed))[0] < data_max}
     skipped = list(unfollowed)
     names = [n for n in names if n not in unfollowed]
     seeds = [options.seed_offset + q for q in range(options.seeds)]
