@@ -99,7 +99,16 @@ def test_spec_with_a_bad_value_names_its_path(tmp_path):
 
 def _start_and_stop(cmd, env, journal: Path, sig) -> subprocess.Popen:
     """Start ``cmd``, send ``sig`` once its first case is in the journal; returns the ended process."""
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # a shell without job control starts background jobs with SIGINT ignored, and a child
+    # inherits that: the run is given Ctrl-C's default, as a terminal's foreground job has
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
         if journal.exists() and journal.read_text().count("\n") >= 1:
