@@ -74,7 +74,7 @@ def measure(
     build_s = time.perf_counter() - t0
     sim = cb.sim
     if registers:
-        from gelsweep.engine import kernels_contact as kc
+        from gelsweep.engine.kernels import contact as kc
 
         assert sim.contact_kernel is kc.eval_contacts_plain, "--contact-registers applies to the plain contact kernel"
         sim.contact_kernel = kc._make_eval_contacts(False, False, max_registers=registers)
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
         "same_packing": args.same_packing,
         "results": [],
     }
-    from gelsweep.engine import kernels_contact as kc
+    from gelsweep.engine.kernels import contact as kc
 
     rows = out["results"]
     variants = [True, False] if args.ab_pairs_once and args.device == "cpu" else [kc.PAIRS_ONCE_ON_CPU]

@@ -25,7 +25,7 @@ scenario asks (the compression scenario: at the end of genesis, as PFC bonds a s
 once it is made). Each bond is held by both its grains in their own rows (slot-major, as
 the neighbour rows), and both copies are advanced alike in canonical order (lower index
 first), so each grain sums its bonds' forces itself: no float atomics, and a world's result
-does not depend on what else shares the batch (engine/kernels_bonds.py).
+does not depend on what else shares the batch (engine/kernels/bonds.py).
 """
 
 from __future__ import annotations

@@ -218,7 +218,7 @@ class Batch:
         import warp as wp
 
         from .contact import DASHPOT_CODES, LAW_CODES, MASS_CODES, VDW_LAW_CODES
-        from .kernels_neighbors import ROW_MAX
+        from .kernels.neighbors import ROW_MAX
         from .large_strain import CONTACT_LAW_CODES
 
         if not 1 <= row_capacity <= int(ROW_MAX):
@@ -281,7 +281,7 @@ class Batch:
         self.particle_fsum = wp.zeros(N, dtype=float, device=device)
         self.particle_ncontact = wp.zeros(N, dtype=int, device=device)
         # a partner's share of the pairs computed by lower-index particles (the CPU's contact
-        # kernel, kernels_contact.contact_kernel); zero between launches
+        # kernel, kernels.contact.contact_kernel); zero between launches
         self.pair_f = wp.zeros(N, dtype=wp.vec2, device=device)
         self.pair_t = wp.zeros(N, dtype=float, device=device)
         self.pair_n = wp.zeros(N, dtype=int, device=device)

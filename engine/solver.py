@@ -11,10 +11,10 @@ from collections.abc import Callable
 import numpy as np
 import warp as wp
 
-from . import kernels_contact as kc
-from . import kernels_integrate as ki
-from . import kernels_neighbors as kn
-from .kernels_bonds import launch_bonds
+from .kernels import contact as kc
+from .kernels import integrate as ki
+from .kernels import neighbors as kn
+from .kernels.bonds import launch_bonds
 from .large_strain import CONTACT_LAW_CODES
 from .model import FAIL_REASONS, TATARA_OVERLAP_REASON, Batch
 

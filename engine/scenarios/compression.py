@@ -13,7 +13,6 @@ import math
 import numpy as np
 import warp as wp
 
-from .. import kernels_contact as kc
 from .. import snapshots
 from ..bonds import bond_params, bonds_from
 from ..genesis import (
@@ -25,8 +24,9 @@ from ..genesis import (
     random_radii,
     read_packing,
 )
-from ..kernels_genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law, unbalanced_force_ratio
-from ..kernels_sampling import track_largest_overlap
+from ..kernels import contact as kc
+from ..kernels.genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law, unbalanced_force_ratio
+from ..kernels.sampling import track_largest_overlap
 from ..model import WorldSpec, bonded_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height

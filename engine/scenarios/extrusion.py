@@ -78,7 +78,7 @@ from .. import snapshots
 from ..contact import particle_mass
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
-from ..kernels_genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
+from ..kernels.genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
@@ -724,7 +724,7 @@ class ExtrusionBatch:
     """The device side of an extrusion batch: arrays, the per-world kernel, the sampler, collection."""
 
     def __init__(self, worlds: list[_World], device: str):
-        from ..kernels_sampling import ContactSampler
+        from ..kernels.sampling import ContactSampler
         from ..model import Batch
         from ..solver import Simulator
 
@@ -853,7 +853,7 @@ class ExtrusionBatch:
         return wall
 
     def collect(self, wall: float) -> list[dict]:
-        from ..kernels_sampling import force_chain_ratio
+        from ..kernels.sampling import force_chain_ratio
 
         batch, worlds = self.batch, self.worlds
         status = batch.world_status.numpy()

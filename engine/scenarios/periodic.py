@@ -1,7 +1,7 @@
 """Scenario ``periodic``: element tests in a periodic cell (no walls), strain-controlled.
 
 A representative volume of a few hundred discs with periodic boundaries in both directions
-(engine/kernels_periodic.py; YADE's periodic ``Cell``, LAMMPS ``fix deform``). Genesis,
+(engine/kernels/periodic.py; YADE's periodic ``Cell``, LAMMPS ``fix deform``). Genesis,
 without gravity: random discs grown frictionless in the cell, then an isotropic servo of
 the cell to ``confining_stress`` (as YADE's PeriIsoCompressor); then the test's friction and
 model extensions are switched on and the cell re-balanced at that stress. The test deforms
@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from .. import kernels_contact as kc
-from .. import kernels_periodic as kp
 from ..contact import DASHPOT_CODES, LAW_CODES, MASS_CODES
 from ..genesis import jittered_positions, mean_disc_area, packing_text, random_radii
+from ..kernels import contact as kc
+from ..kernels import periodic as kp
 from ..large_strain import CONTACT_LAW_CODES
 from ..model import FAIL_REASONS
 from ..params import Param, ParamError, material_from, material_params
@@ -630,7 +630,7 @@ _CONTACT_KERNELS: dict[tuple[bool, bool], wp.Kernel] = {}
 
 
 def periodic_contact_kernel(extensions: bool, device, pairs_once: bool | None = None):
-    """The cell's contact kernel for ``device``: pairs computed once on the CPU (see kernels_periodic)."""
+    """The cell's contact kernel for ``device``: pairs computed once on the CPU (see kernels.periodic)."""
     once = kc.pairs_once_on(device) if pairs_once is None else pairs_once
     key = (extensions, once)
     if key not in _CONTACT_KERNELS:

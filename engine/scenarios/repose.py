@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
-from ..kernels_genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
+from ..kernels.genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..structs import global_walls, struct_array

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gelsweep.engine.geometry import REGIONS, Syringe
-from gelsweep.engine.kernels_sampling import ContactSampler, force_chain_ratio
+from gelsweep.engine.kernels.sampling import ContactSampler, force_chain_ratio
 from gelsweep.engine.model import Batch, WorldSpec
 from gelsweep.engine.params import Material
 

@@ -260,7 +260,7 @@ def test_contact_force_sampling_reports_the_tatara_force(device):
     # δ = 0.3 R). One pair, a vanishing step (rows built, positions kept to float32)
     import warp as wp
 
-    from gelsweep.engine.kernels_sampling import ContactSampler
+    from gelsweep.engine.kernels.sampling import ContactSampler
 
     R = 2e-4
     d = 0.3 * R

@@ -3,7 +3,7 @@
 Reference: rows are sorted by partner index and a launch's CPU threads run in index order,
 so a particle's force, torque, contact count and force sum see the same terms in the same
 order whether it computes every pair itself or receives the lower partners' shares
-(kernels_contact.contact_kernel). Tolerance: none, every metric and curve bit for bit.
+(kernels.contact.contact_kernel). Tolerance: none, every metric and curve bit for bit.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 
-import gelsweep.engine.kernels_contact as kc
+import gelsweep.engine.kernels.contact as kc
 from gelsweep.engine import scenarios
 from gelsweep.engine.scenarios import Case
 
@@ -73,7 +73,7 @@ def test_the_cpu_gets_the_pairs_once_kernel_and_cuda_does_not():
     ids=["oedometric", "shear", "biaxial_extensions"],
 )
 def test_periodic_cell_pairs_once_is_bit_identical(monkeypatch, extra):
-    """The cell's kernel (kernels_periodic) on the same rule: stress, force and torque sums in row order."""
+    """The cell's kernel (kernels.periodic) on the same rule: stress, force and torque sums in row order."""
     sc = scenarios.get("periodic")
     params = sc.validate(
         {"particles": 100, "friction": 0.5, "max_strain": 0.01, "strain_increment": 0.002, "modulus": 5e3, **extra}

@@ -18,9 +18,9 @@ particle state is in plain arrays.
 
 import warp as wp
 
-from .contact import particle_inertia, particle_mass, perp
-from .kernels_contact import make_pair_force, take_pair_shares
-from .kernels_integrate import local_damping
+from ..contact import particle_inertia, particle_mass, perp
+from .contact import make_pair_force, take_pair_shares
+from .integrate import local_damping
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -227,7 +227,7 @@ def make_periodic_contacts(extensions: bool, pairs_once: bool = False):
 
     ``pairs_once`` (the CPU): each pair is computed by its lower-index disc, which leaves the
     partner's share in the ``pair_*`` accumulators, as in the walled kernel
-    (kernels_contact._make_eval_contacts): bit-identical, since rows are in index order and
+    (kernels.contact._make_eval_contacts): bit-identical, since rows are in index order and
     the CPU runs a launch's threads in index order.
     """
     pair_force = make_pair_force(extensions)

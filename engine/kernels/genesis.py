@@ -9,7 +9,7 @@ per-world kernels and take over once it reports the settle finished.
 
 import warp as wp
 
-from .contact import particle_mass
+from ..contact import particle_mass
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 

@@ -2,8 +2,8 @@
 
 import warp as wp
 
-from .contact import particle_inertia, particle_mass
-from .kernels_neighbors import needs_rebuild
+from ..contact import particle_inertia, particle_mass
+from .neighbors import needs_rebuild
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 

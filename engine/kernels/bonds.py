@@ -9,7 +9,7 @@ atomics. Only the lower copy counts a formation or a break (integer atomics: exa
 
 import warp as wp
 
-from .contact import perp
+from ..contact import perp
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 

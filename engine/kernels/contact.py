@@ -8,7 +8,7 @@ Wall reactions are summed with atomics: they are outputs, not dynamics.
 
 import warp as wp
 
-from .contact import (
+from ..contact import (
     bridge_volume,
     capillary_force,
     dashpot_coefficient,
@@ -23,7 +23,7 @@ from .contact import (
     rupture_distance,
     vdw_force,
 )
-from .contact_tatara import CONTACT_TATARA, tatara_contact, tatara_wall_limit
+from ..contact_tatara import CONTACT_TATARA, tatara_contact, tatara_wall_limit
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 

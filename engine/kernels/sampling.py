@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .contact import normal_stiffness, perp
-from .contact_tatara import CONTACT_TATARA, tatara_contact
-from .kernels_contact import closest_on_segment
-from .kernels_genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
+from ..contact import normal_stiffness, perp
+from ..contact_tatara import CONTACT_TATARA, tatara_contact
+from .contact import closest_on_segment
+from .genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
