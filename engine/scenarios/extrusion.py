@@ -1077,6 +1077,6 @@ class ExtrusionScenario(Scenario):
         return run_batch(cases, _build, _simulate, device, progress)
 
     def write_report(self, results, out, swept):
-        from ..report_extrusion import write_report
+        from .extrusion_report import write_report
 
         return write_report(self, results, out, swept)

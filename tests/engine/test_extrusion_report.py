@@ -10,8 +10,8 @@ import pytest
 
 from gelsweep.engine import scenarios
 from gelsweep.engine.geometry import REGIONS
-from gelsweep.engine.report_extrusion import SEED_TABLE, group_results, percentage_rows, write_report
 from gelsweep.engine.scenarios import CaseResult
+from gelsweep.engine.scenarios.extrusion_report import SEED_TABLE, group_results, percentage_rows, write_report
 
 SC = scenarios.get("extrusion")
 SWEPT = ["nozzle_diameter", "needle_length"]

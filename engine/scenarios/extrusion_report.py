@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import REGIONS, Syringe
+from ..geometry import REGIONS, Syringe
 
 __all__ = ["SEED_TABLE", "group_results", "force_rows", "percentage_rows", "write_report"]
 
