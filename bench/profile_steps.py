@@ -65,7 +65,7 @@ def extrusion_batch(n_worlds: int, device: str, overrides: dict, skip: int):
     while sim.steps_taken < eb.max_steps:
         sim.steps(chunk)
         phase = eb.progress.numpy()["phase"]
-        status = eb.batch.world_status.numpy()
+        status = eb.batch.state.world_status.numpy()
         if np.all((phase == EXTRUDE) | (status != 0)):
             break
     done = 0
@@ -120,7 +120,7 @@ def profile(sim, steps: int, device: str) -> dict:
     sim.steps(steps)
     wp.synchronize_device(device)
     wall = time.perf_counter() - t0
-    running = int(np.count_nonzero(b.world_status.numpy() == 0))
+    running = int(np.count_nonzero(b.state.world_status.numpy() == 0))
 
     per_kernel = collections.defaultdict(lambda: [0.0, 0])
     rebuilt = 0
@@ -130,7 +130,7 @@ def profile(sim, steps: int, device: str) -> dict:
     t0 = time.perf_counter()
     for _ in range(steps):
         sim.step()
-        rebuilt += int(np.count_nonzero(b.world_rebuild.numpy()))  # after a step it holds the next step's flag
+        rebuilt += int(np.count_nonzero(b.state.world_rebuild.numpy()))  # after a step it holds the next step's flag
     wp.synchronize_device(device)
     eager = time.perf_counter() - t0
     if cuda:

@@ -76,8 +76,10 @@ def measure(
     if registers:
         from gelsweep.engine.kernels import contact as kc
 
-        assert sim.contact_kernel is kc.eval_contacts_plain, "--contact-registers applies to the plain contact kernel"
-        sim.contact_kernel = kc._make_eval_contacts(False, False, max_registers=registers)
+        assert sim.solver.contact_kernel is kc.eval_contacts_plain, (
+            "--contact-registers applies to the plain contact kernel"
+        )
+        sim.solver.contact_kernel = kc._make_eval_contacts(False, False, max_registers=registers)
     chunk = 500 if device != "cpu" else 100
     t0 = time.perf_counter()
     if phase == "load":
@@ -87,7 +89,7 @@ def measure(
         warm = chunk
     wp.synchronize_device(device)
     warm_s = time.perf_counter() - t0
-    running = int(np.count_nonzero(cb.batch.world_status.numpy() == 0))
+    running = int(np.count_nonzero(cb.batch.state.world_status.numpy() == 0))
     n_particles = cb.batch.particle_count
     sim.steps(chunk)  # graph capture (CUDA) happens outside the timed window
     wp.synchronize_device(device)
@@ -98,7 +100,7 @@ def measure(
         done += chunk
     wp.synchronize_device(device)
     dt = time.perf_counter() - t0
-    running_after = int(np.count_nonzero(cb.batch.world_status.numpy() == 0))
+    running_after = int(np.count_nonzero(cb.batch.state.world_status.numpy() == 0))
     profiled = kernel_times(sim, profile) if profile and device != "cpu" else None
     return {
         "worlds": n_worlds,

@@ -15,7 +15,7 @@ import numpy as np
 from .bonds import BondArrays, Bonds
 from .params import Cohesion, Material
 
-__all__ = ["WorldSpec", "Batch", "critical_timestep", "FAIL_REASONS"]
+__all__ = ["WorldSpec", "Batch", "Model", "State", "Control", "critical_timestep", "FAIL_REASONS"]
 
 NO_STEP_LIMIT = 2**31 - 1
 FAIL_REASONS = {
@@ -211,8 +211,38 @@ def _cat(parts, dtype, shape_tail=()):
     return np.concatenate([np.asarray(p, dtype=dtype).reshape((-1,) + shape_tail) for p in parts])
 
 
+class Model:
+    """What does not change during a run, per world and per particle: sizes, host copies of
+    the layout (``np_*``), each world's material and cohesion parameters, domain, cell grid,
+    overlap and step limits (``world_*``), each particle's world and full radius. Written
+    once, by :class:`Batch`."""
+
+
+class State:
+    """What a step advances: particle kinematics and radii (``particle_*``), the force each
+    gathered, contact history (neighbour rows ``nbr_*``, their rebuild buffers ``tmp_*``, wall
+    slots ``pw_*``), cell lists, each world's clock, status and failure code (``world_*``), and
+    the force on each wall (``wall_f``). The integrator updates it in place: every array is
+    read and written by the particle's own thread, so an in/out pair would add a copy, not
+    remove one (the neighbour rows are double-buffered where a rebuild needs it, ``tmp_*``)."""
+
+
+class Control:
+    """What a scenario drives between and inside steps: the walls (anchors, velocities, start
+    times, activity, own friction; ``wall_p0``/``wall_p1`` follow from them at each step) and
+    the per-world values a phase changes: friction, damping and gravity (``*_now``), the time
+    step (genesis runs at the frictionless limit, the test at the full one: ``world_dt``),
+    cohesion on or off (``world_capillary``, ``world_vdw``: off while a specimen grows), the
+    radius scale of a growing specimen, whether the model extensions act (``world_ext_on``)
+    and the quasi-static time scale (``world_time_scale``). The material's own values stay in
+    the Model (``world_mu``, ``world_gravity``, ...): a phase's ``*_now`` starts from them."""
+
+
 class Batch:
-    """Device arrays for a list of worlds."""
+    """Device arrays for a list of worlds: ``model``, ``state`` and ``control``, in the manner
+    of Newton's Model/State/Control; ``bonds`` (engine/bonds.py, None without bonds) keeps its
+    own parameters and state together. ``device``, ``worlds``, ``world_count`` and
+    ``particle_count`` describe the batch."""
 
     def __init__(self, worlds: list[WorldSpec], device: str = "cpu", row_capacity: int = 16):
         import warp as wp
@@ -225,19 +255,22 @@ class Batch:
             raise ValueError(
                 f"row_capacity: must be 1-{int(ROW_MAX)} partners (the neighbour kernel's local row); got {row_capacity}"
             )
-        self.device = device
+        self.model = m = Model()
+        self.state = st = State()
+        self.control = c = Control()
+        self.device = m.device = device
         self.worlds = worlds
-        self.world_count = W = len(worlds)
-        self.row_capacity = row_capacity
+        self.world_count = m.world_count = W = len(worlds)
+        m.row_capacity = row_capacity
         counts = np.array([s.n for s in worlds], dtype=np.int32)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
-        self.particle_count = N = int(counts.sum())
+        self.particle_count = m.particle_count = N = int(counts.sum())
         wcounts = np.array([len(s.walls) for s in worlds], dtype=np.int32)
         wstarts = np.concatenate([[0], np.cumsum(wcounts)[:-1]]).astype(np.int32)
-        self.np_world_particle_start = starts
-        self.np_world_particle_count = counts
-        self.np_world_wall_start = wstarts
-        self.np_world_wall_count = wcounts
+        m.np_world_particle_start = starts
+        m.np_world_particle_count = counts
+        m.np_world_wall_start = wstarts
+        m.np_world_wall_count = wcounts
 
         # cell grids, one per world
         lo, gn, csize, cstart, skins = [], [], [], [], []
@@ -257,153 +290,153 @@ class Batch:
             total_cells += nx * ny
             rsmall = rmin * min(1.0, s.radius_scale)
             cap = max(cap, int(math.ceil(1.2 * size * size / (math.pi * rsmall * rsmall))) + 2)
-        self.cell_capacity = cap
+        m.cell_capacity = cap
 
         def arr(a, dtype):
             return wp.array(a, dtype=dtype, device=device)
 
         f32, i32 = np.float32, np.int32
         mats = [s.material for s in worlds]
-        self.particle_world = arr(np.repeat(np.arange(W, dtype=i32), counts), int)
-        self.particle_radius0 = arr(_cat([s.radius for s in worlds], f32), float)
-        self.particle_radius = arr(_cat([s.radius * s.radius_scale for s in worlds], f32), float)
-        self.particle_growth = arr(np.ones(N, f32), float)
-        self.particle_active = arr(np.ones(N, i32), int)
-        self.particle_x = arr(_cat([s.x for s in worlds], f32, (2,)), wp.vec2)
+        m.particle_world = arr(np.repeat(np.arange(W, dtype=i32), counts), int)
+        m.particle_radius0 = arr(_cat([s.radius for s in worlds], f32), float)
+        st.particle_radius = arr(_cat([s.radius * s.radius_scale for s in worlds], f32), float)
+        st.particle_growth = arr(np.ones(N, f32), float)
+        st.particle_active = arr(np.ones(N, i32), int)
+        st.particle_x = arr(_cat([s.x for s in worlds], f32, (2,)), wp.vec2)
         # what float32 rounding took from particle_x [m], given back at the next step (Kahan)
-        self.particle_x_lo = wp.zeros(N, dtype=wp.vec2, device=device)
-        self.particle_v = arr(
-            _cat([s.v if s.v is not None else np.zeros((s.n, 2)) for s in worlds], f32, (2,)), wp.vec2
-        )
-        self.particle_w = arr(_cat([s.w if s.w is not None else np.zeros(s.n) for s in worlds], f32), float)
-        self.particle_f = wp.zeros(N, dtype=wp.vec2, device=device)
-        self.particle_t = wp.zeros(N, dtype=float, device=device)
-        self.particle_fsum = wp.zeros(N, dtype=float, device=device)
-        self.particle_ncontact = wp.zeros(N, dtype=int, device=device)
+        st.particle_x_lo = wp.zeros(N, dtype=wp.vec2, device=device)
+        st.particle_v = arr(_cat([s.v if s.v is not None else np.zeros((s.n, 2)) for s in worlds], f32, (2,)), wp.vec2)
+        st.particle_w = arr(_cat([s.w if s.w is not None else np.zeros(s.n) for s in worlds], f32), float)
+        st.particle_f = wp.zeros(N, dtype=wp.vec2, device=device)
+        st.particle_t = wp.zeros(N, dtype=float, device=device)
+        st.particle_fsum = wp.zeros(N, dtype=float, device=device)
+        st.particle_ncontact = wp.zeros(N, dtype=int, device=device)
         # a partner's share of the pairs computed by lower-index particles (the CPU's contact
         # kernel, kernels.contact.contact_kernel); zero between launches
-        self.pair_f = wp.zeros(N, dtype=wp.vec2, device=device)
-        self.pair_t = wp.zeros(N, dtype=float, device=device)
-        self.pair_n = wp.zeros(N, dtype=int, device=device)
-        self.pair_fsum = wp.zeros(N, dtype=float, device=device)
-        self.particle_x_ref = wp.zeros(N, dtype=wp.vec2, device=device)
-        self.particle_r_ref = wp.zeros(N, dtype=float, device=device)
+        st.pair_f = wp.zeros(N, dtype=wp.vec2, device=device)
+        st.pair_t = wp.zeros(N, dtype=float, device=device)
+        st.pair_n = wp.zeros(N, dtype=int, device=device)
+        st.pair_fsum = wp.zeros(N, dtype=float, device=device)
+        st.particle_x_ref = wp.zeros(N, dtype=wp.vec2, device=device)
+        st.particle_r_ref = wp.zeros(N, dtype=float, device=device)
 
         K = row_capacity
         # neighbour rows and wall slots are slot-major (slot s of particle i at s·N + i)
-        self.nbr_count = wp.zeros(N, dtype=int, device=device)
-        self.nbr_index = wp.zeros(N * K, dtype=int, device=device)
-        self.nbr_shear = wp.zeros(N * K, dtype=float, device=device)
-        self.nbr_state = wp.zeros(N * K, dtype=int, device=device)
-        self.tmp_count = wp.zeros(N, dtype=int, device=device)
-        self.tmp_index = wp.zeros(N * K, dtype=int, device=device)
-        self.tmp_shear = wp.zeros(N * K, dtype=float, device=device)
-        self.tmp_state = wp.zeros(N * K, dtype=int, device=device)
-        self.pw_id = arr(np.full(N * 4, -1, i32), int)
-        self.pw_shear = wp.zeros(N * 4, dtype=float, device=device)
-        self.pw_state = wp.zeros(N * 4, dtype=int, device=device)
+        st.nbr_count = wp.zeros(N, dtype=int, device=device)
+        st.nbr_index = wp.zeros(N * K, dtype=int, device=device)
+        st.nbr_shear = wp.zeros(N * K, dtype=float, device=device)
+        st.nbr_state = wp.zeros(N * K, dtype=int, device=device)
+        st.tmp_count = wp.zeros(N, dtype=int, device=device)
+        st.tmp_index = wp.zeros(N * K, dtype=int, device=device)
+        st.tmp_shear = wp.zeros(N * K, dtype=float, device=device)
+        st.tmp_state = wp.zeros(N * K, dtype=int, device=device)
+        st.pw_id = arr(np.full(N * 4, -1, i32), int)
+        st.pw_shear = wp.zeros(N * 4, dtype=float, device=device)
+        st.pw_state = wp.zeros(N * 4, dtype=int, device=device)
         # extension history per contact: (rolling moment on the lower index [N m], Maxwell arm force [N])
-        self.nbr_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
-        self.tmp_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
-        self.pw_aux = wp.zeros(N * 4, dtype=wp.vec2, device=device)
-        self.particle_nbridge = wp.zeros(N, dtype=int, device=device)
-        self.particle_nbridge_next = wp.zeros(N, dtype=int, device=device)
+        st.nbr_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
+        st.tmp_aux = wp.zeros(N * K, dtype=wp.vec2, device=device)
+        st.pw_aux = wp.zeros(N * 4, dtype=wp.vec2, device=device)
+        st.particle_nbridge = wp.zeros(N, dtype=int, device=device)
+        st.particle_nbridge_next = wp.zeros(N, dtype=int, device=device)
 
-        self.cell_count = wp.zeros(total_cells, dtype=int, device=device)
-        self.cell_items = wp.zeros(total_cells * cap, dtype=int, device=device)
+        st.cell_count = wp.zeros(total_cells, dtype=int, device=device)
+        st.cell_items = wp.zeros(total_cells * cap, dtype=int, device=device)
 
         walls = _cat([s.walls for s in worlds], f32, (4,))
-        self.wall_count = len(walls)
+        m.wall_count = len(walls)
         wv = _cat([s.wall_v if s.wall_v is not None else np.zeros((len(s.walls), 2)) for s in worlds], f32, (2,))
-        self.np_walls = walls
-        self.wall_p0 = arr(walls[:, 0:2], wp.vec2)
-        self.wall_p1 = arr(walls[:, 2:4], wp.vec2)
-        self.wall_anchor0 = arr(walls[:, 0:2], wp.vec2)
-        self.wall_anchor1 = arr(walls[:, 2:4], wp.vec2)
-        self.wall_t0 = wp.zeros(len(walls), dtype=wp.float64, device=device)
-        self.wall_v = arr(wv, wp.vec2)
-        self.wall_active = arr(np.ones(len(walls), i32), int)
-        self.wall_mu = arr(np.full(len(walls), -1.0, f32), float)  # per-wall friction; < 0: the world's wall friction
-        self.wall_f = wp.zeros(len(walls), dtype=wp.vec2, device=device)
+        m.np_walls = walls
+        c.wall_p0 = arr(walls[:, 0:2], wp.vec2)
+        c.wall_p1 = arr(walls[:, 2:4], wp.vec2)
+        c.wall_anchor0 = arr(walls[:, 0:2], wp.vec2)
+        c.wall_anchor1 = arr(walls[:, 2:4], wp.vec2)
+        c.wall_t0 = wp.zeros(len(walls), dtype=wp.float64, device=device)
+        c.wall_v = arr(wv, wp.vec2)
+        c.wall_active = arr(np.ones(len(walls), i32), int)
+        c.wall_mu = arr(np.full(len(walls), -1.0, f32), float)  # per-wall friction; < 0: the world's wall friction
+        st.wall_f = wp.zeros(len(walls), dtype=wp.vec2, device=device)
 
         def per_world(values, dtype):
             return arr(np.asarray(values, dtype=f32 if dtype is float else i32), dtype)
 
-        self.world_particle_start = per_world(starts, int)
-        self.world_particle_count = per_world(counts, int)
-        self.world_wall_start = per_world(wstarts, int)
-        self.world_wall_count = per_world(wcounts, int)
-        self.world_law = per_world([LAW_CODES[m.stiffness_law] for m in mats], int)
-        self.world_modulus = per_world([m.modulus for m in mats], float)
-        self.world_kn_ks = per_world([m.stiffness_ratio for m in mats], float)
-        self.world_beta_n = per_world([m.beta_n for m in mats], float)
-        self.world_beta_s = per_world([m.beta_s for m in mats], float)
-        self.world_mu = per_world([m.friction for m in mats], float)
-        self.world_mu_wall = per_world([m.wall_friction for m in mats], float)
-        self.world_alpha = per_world([m.local_damping for m in mats], float)
-        self.world_gravity = per_world([m.gravity for m in mats], float)
-        self.world_mu_now = per_world([m.friction for m in mats], float)
-        self.world_mu_wall_now = per_world([m.wall_friction for m in mats], float)
-        self.world_alpha_now = per_world([m.local_damping for m in mats], float)
-        self.world_gravity_now = per_world([m.gravity for m in mats], float)
-        self.world_density = per_world([m.density for m in mats], float)
-        self.world_thickness = per_world([m.thickness for m in mats], float)
-        self.world_mass_model = per_world([MASS_CODES[m.mass_model] for m in mats], int)
-        self.world_dashpot = per_world([DASHPOT_CODES[m.dashpot] for m in mats], int)
-        self.world_rotation = per_world([1 if m.rotation else 0 for m in mats], int)
-        self.world_exponent = per_world([m.stiffness_exponent for m in mats], float)
-        self.world_tau = per_world([m.relaxation_time for m in mats], float)
-        self.world_relax_ratio = per_world([m.relaxing_ratio for m in mats], float)
-        self.world_mu_roll = per_world([m.rolling_friction for m in mats], float)
-        self.world_adhesion = per_world([m.adhesion for m in mats], float)
+        m.world_particle_start = per_world(starts, int)
+        m.world_particle_count = per_world(counts, int)
+        m.world_wall_start = per_world(wstarts, int)
+        m.world_wall_count = per_world(wcounts, int)
+        m.world_law = per_world([LAW_CODES[mat.stiffness_law] for mat in mats], int)
+        m.world_modulus = per_world([mat.modulus for mat in mats], float)
+        m.world_kn_ks = per_world([mat.stiffness_ratio for mat in mats], float)
+        m.world_beta_n = per_world([mat.beta_n for mat in mats], float)
+        m.world_beta_s = per_world([mat.beta_s for mat in mats], float)
+        m.world_mu = per_world([mat.friction for mat in mats], float)
+        m.world_mu_wall = per_world([mat.wall_friction for mat in mats], float)
+        m.world_alpha = per_world([mat.local_damping for mat in mats], float)
+        m.world_gravity = per_world([mat.gravity for mat in mats], float)
+        c.world_mu_now = per_world([mat.friction for mat in mats], float)
+        c.world_mu_wall_now = per_world([mat.wall_friction for mat in mats], float)
+        c.world_alpha_now = per_world([mat.local_damping for mat in mats], float)
+        c.world_gravity_now = per_world([mat.gravity for mat in mats], float)
+        m.world_density = per_world([mat.density for mat in mats], float)
+        m.world_thickness = per_world([mat.thickness for mat in mats], float)
+        m.world_mass_model = per_world([MASS_CODES[mat.mass_model] for mat in mats], int)
+        m.world_dashpot = per_world([DASHPOT_CODES[mat.dashpot] for mat in mats], int)
+        m.world_rotation = per_world([1 if mat.rotation else 0 for mat in mats], int)
+        m.world_exponent = per_world([mat.stiffness_exponent for mat in mats], float)
+        m.world_tau = per_world([mat.relaxation_time for mat in mats], float)
+        m.world_relax_ratio = per_world([mat.relaxing_ratio for mat in mats], float)
+        m.world_mu_roll = per_world([mat.rolling_friction for mat in mats], float)
+        m.world_adhesion = per_world([mat.adhesion for mat in mats], float)
         # scenarios may hold the extensions off while a specimen is made (0) and set the
         # factor by which a quasi-static speed-up shortens physical relaxation times
-        self.world_ext_on = per_world(np.ones(W), int)
-        self.world_time_scale = per_world(np.ones(W), float)
-        self.any_extension = any(
-            m.rolling_friction > 0 or m.relaxation_time > 0 or m.stiffness_exponent != 1.0 or m.adhesion > 0
-            for m in mats
-        ) or any(m.contact_law != "linear" for m in mats)  # the tatara law is compiled into the extended kernel only
-        self.world_dt = per_world([s.dt for s in worlds], float)
-        self.world_overlap_limit = per_world(
+        c.world_ext_on = per_world(np.ones(W), int)
+        c.world_time_scale = per_world(np.ones(W), float)
+        m.any_extension = any(
+            mat.rolling_friction > 0 or mat.relaxation_time > 0 or mat.stiffness_exponent != 1.0 or mat.adhesion > 0
+            for mat in mats
+        ) or any(
+            mat.contact_law != "linear" for mat in mats
+        )  # the tatara law is compiled into the extended kernel only
+        c.world_dt = per_world([s.dt for s in worlds], float)
+        m.world_overlap_limit = per_world(
             [s.material.overlap_limit if s.overlap_limit is None else s.overlap_limit for s in worlds], float
         )
-        self.world_contact_law = per_world([CONTACT_LAW_CODES[m.contact_law] for m in mats], int)
-        self.world_poisson = per_world([m.poisson_ratio for m in mats], float)
-        self.world_skin = per_world(skins, float)
-        self.world_range = per_world([s.reach() for s in worlds], float)
+        m.world_contact_law = per_world([CONTACT_LAW_CODES[mat.contact_law] for mat in mats], int)
+        m.world_poisson = per_world([mat.poisson_ratio for mat in mats], float)
+        m.world_skin = per_world(skins, float)
+        m.world_range = per_world([s.reach() for s in worlds], float)
         coh = [s.cohesion or Cohesion() for s in worlds]
-        self.any_capillary = any(c.capillary for c in coh)
-        self.any_cohesion = any(c.capillary or c.vdw for c in coh)
-        self.world_capillary = per_world([int(c.capillary) for c in coh], int)
-        self.world_water_content = per_world([c.water_content for c in coh], float)
-        self.world_gamma = per_world([c.surface_tension for c in coh], float)
-        self.world_theta = per_world([c.contact_angle for c in coh], float)
-        self.world_vdw = per_world([int(c.vdw) for c in coh], int)
-        self.world_hamaker = per_world([c.hamaker for c in coh], float)
-        self.world_z0 = per_world([c.z0 for c in coh], float)
-        self.world_vdw_law = per_world([VDW_LAW_CODES[c.vdw_law] for c in coh], int)
-        self.world_wall_cohesion = per_world([int(c.walls) for c in coh], int)
-        self.world_radius_scale = per_world([s.radius_scale for s in worlds], float)
-        self.world_escape_remove = per_world([1 if s.escape_remove else 0 for s in worlds], int)
-        self.world_max_steps = per_world(
+        m.any_capillary = any(co.capillary for co in coh)
+        m.any_cohesion = any(co.capillary or co.vdw for co in coh)
+        c.world_capillary = per_world([int(co.capillary) for co in coh], int)
+        m.world_water_content = per_world([co.water_content for co in coh], float)
+        m.world_gamma = per_world([co.surface_tension for co in coh], float)
+        m.world_theta = per_world([co.contact_angle for co in coh], float)
+        c.world_vdw = per_world([int(co.vdw) for co in coh], int)
+        m.world_hamaker = per_world([co.hamaker for co in coh], float)
+        m.world_z0 = per_world([co.z0 for co in coh], float)
+        m.world_vdw_law = per_world([VDW_LAW_CODES[co.vdw_law] for co in coh], int)
+        m.world_wall_cohesion = per_world([int(co.walls) for co in coh], int)
+        c.world_radius_scale = per_world([s.radius_scale for s in worlds], float)
+        m.world_escape_remove = per_world([1 if s.escape_remove else 0 for s in worlds], int)
+        m.world_max_steps = per_world(
             [NO_STEP_LIMIT if s.max_steps is None else min(int(s.max_steps), NO_STEP_LIMIT) for s in worlds], int
         )
-        self.world_lo = arr(np.array([s.lo for s in worlds], f32), wp.vec2)
-        self.world_hi = arr(np.array([s.hi for s in worlds], f32), wp.vec2)
-        self.world_grid_lo = arr(np.array(lo, f32), wp.vec2)
-        self.world_grid_n = arr(np.array(gn, i32), wp.vec2i)
-        self.world_cell_size = per_world(csize, float)
-        self.world_cell_start = per_world(cstart, int)
+        m.world_lo = arr(np.array([s.lo for s in worlds], f32), wp.vec2)
+        m.world_hi = arr(np.array([s.hi for s in worlds], f32), wp.vec2)
+        m.world_grid_lo = arr(np.array(lo, f32), wp.vec2)
+        m.world_grid_n = arr(np.array(gn, i32), wp.vec2i)
+        m.world_cell_size = per_world(csize, float)
+        m.world_cell_start = per_world(cstart, int)
 
         # parallel bonds: arrays only where a world has them (the solver launches their kernels then)
         self.bonds = BondArrays(worlds, N, device) if any(s.bonds is not None for s in worlds) else None
 
-        self.world_status = wp.zeros(W, dtype=int, device=device)
-        self.world_fail = wp.zeros(W, dtype=int, device=device)
-        self.world_rebuild = arr(np.ones(W, i32), int)  # every world builds its rows at the first step
-        self.world_rebuild_next = wp.zeros(
+        st.world_status = wp.zeros(W, dtype=int, device=device)
+        st.world_fail = wp.zeros(W, dtype=int, device=device)
+        st.world_rebuild = arr(np.ones(W, i32), int)  # every world builds its rows at the first step
+        st.world_rebuild_next = wp.zeros(
             W, dtype=int, device=device
         )  # raised by the integrator, handed over at the step's end
-        self.world_time = wp.zeros(W, dtype=wp.float64, device=device)
-        self.world_step = wp.zeros(W, dtype=int, device=device)
+        st.world_time = wp.zeros(W, dtype=wp.float64, device=device)
+        st.world_step = wp.zeros(W, dtype=int, device=device)

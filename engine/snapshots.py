@@ -86,7 +86,7 @@ class Recorder:
     def finish(self) -> None:
         """The state each world stopped in (if not just written), then the .pvd files."""
         counts = np.asarray(self.sample_count())
-        steps = self.batch.world_step.numpy()
+        steps = self.batch.state.world_step.numpy()
         self._write(np.nonzero(steps != self.last_step)[0], counts, final=True)
         for w, cid in enumerate(self.case_ids):
             write_pvd(case_folder(self.req.folder, cid) / "particles.pvd", self.frames[w])
@@ -95,13 +95,13 @@ class Recorder:
         import meshio
 
         b = self.batch
-        x, v = b.particle_x.numpy(), b.particle_v.numpy()
-        r, om = b.particle_radius.numpy(), b.particle_w.numpy()
-        f, fsum = b.particle_f.numpy(), b.particle_fsum.numpy()
-        nc, act = b.particle_ncontact.numpy(), b.particle_active.numpy()
-        t, steps = b.world_time.numpy(), b.world_step.numpy()
+        x, v = b.state.particle_x.numpy(), b.state.particle_v.numpy()
+        r, om = b.state.particle_radius.numpy(), b.state.particle_w.numpy()
+        f, fsum = b.state.particle_f.numpy(), b.state.particle_fsum.numpy()
+        nc, act = b.state.particle_ncontact.numpy(), b.state.particle_active.numpy()
+        t, steps = b.state.world_time.numpy(), b.state.world_step.numpy()
         for w in worlds:
-            s0, n = int(b.np_world_particle_start[w]), int(b.np_world_particle_count[w])
+            s0, n = int(b.model.np_world_particle_start[w]), int(b.model.np_world_particle_count[w])
             sel = np.arange(s0, s0 + n)[act[s0 : s0 + n] != 0]
             pts = np.zeros((len(sel), 3))
             pts[:, :2] = x[sel]

@@ -15,12 +15,13 @@ from .kernels import contact as kc
 from .kernels import integrate as ki
 from .kernels import neighbors as kn
 from .kernels.bonds import launch_bonds
+from .kernels.views import WallArrays
 from .large_strain import CONTACT_LAW_CODES
-from .model import FAIL_REASONS, TATARA_OVERLAP_REASON, Batch
+from .model import FAIL_REASONS, TATARA_OVERLAP_REASON, Batch, Control, Model, State
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
-__all__ = ["Simulator", "RUNNING", "DONE", "FAILED"]
+__all__ = ["Solver", "Simulator", "RUNNING", "DONE", "FAILED"]
 
 RUNNING, DONE, FAILED = 0, 1, 2
 GRAPH_STEPS = 1000  # steps per captured graph: longer calls replay it
@@ -107,296 +108,119 @@ def freeze_failed_worlds(
 
 
 @wp.func
-def restart_wall_at_height(
-    k: int,
-    y: float,
-    t: wp.float64,
-    v: wp.vec2,
-    wall_anchor0: wp.array(dtype=wp.vec2),
-    wall_anchor1: wp.array(dtype=wp.vec2),
-    wall_t0: wp.array(dtype=wp.float64),
-    wall_v: wp.array(dtype=wp.vec2),
-    wall_p0: wp.array(dtype=wp.vec2),
-    wall_p1: wp.array(dtype=wp.vec2),
-):
+def restart_wall_at_height(k: int, y: float, t: wp.float64, v: wp.vec2, walls: WallArrays):
     """Put horizontal wall ``k`` (platen, piston) at height ``y`` [m] at time ``t`` and
     move it on at ``v`` [m/s] from there (move_wall measures from this anchor)."""
-    a0 = wall_anchor0[k]
-    a1 = wall_anchor1[k]
-    wall_anchor0[k] = wp.vec2(a0[0], y)
-    wall_anchor1[k] = wp.vec2(a1[0], y)
-    wall_p0[k] = wp.vec2(a0[0], y)
-    wall_p1[k] = wp.vec2(a1[0], y)
-    wall_t0[k] = t
-    wall_v[k] = v
+    a0 = walls.anchor0[k]
+    a1 = walls.anchor1[k]
+    walls.anchor0[k] = wp.vec2(a0[0], y)
+    walls.anchor1[k] = wp.vec2(a1[0], y)
+    walls.p0[k] = wp.vec2(a0[0], y)
+    walls.p1[k] = wp.vec2(a1[0], y)
+    walls.t0[k] = t
+    walls.v[k] = v
+
+
+def launch_freeze_failed_worlds(m, st) -> None:
+    """A world whose kernels raised a failure this step stops here (its status reads FAILED)."""
+    wp.launch(freeze_failed_worlds, m.world_count, inputs=[st.world_fail], outputs=[st.world_status], device=m.device)
+
+
+def launch_advance_world_time(m, st, c) -> None:
+    """Each running world's clock and step count on by one step, its walls moved to the new time."""
+    wp.launch(
+        advance_world_time,
+        m.world_count,
+        inputs=[
+            st.world_status,
+            c.world_dt,
+            m.world_wall_start,
+            m.world_wall_count,
+            c.wall_anchor0,
+            c.wall_anchor1,
+            c.wall_t0,
+            c.wall_v,
+            m.world_max_steps,
+        ],
+        outputs=[
+            st.world_time,
+            st.world_step,
+            st.world_rebuild_next,
+            st.world_rebuild,
+            c.wall_p0,
+            c.wall_p1,
+            st.world_fail,
+        ],
+        device=m.device,
+    )
+
+
+class Solver:
+    """One step of a :class:`Model`'s worlds: ``step(state, control)``.
+
+    The stages, one launch each: cell lists and neighbour rows (where a world rebuilds),
+    capillary bridges, contact forces, bonds, integration, the failure freeze, the scenario's
+    hook, then each world's clock and walls. Each world's time step is its own
+    (``control.world_dt``: genesis and test differ), so there is no step argument. The contact kernel is compiled with
+    the model extensions and cohesion only where a world (or a wall's own friction) uses them.
+    """
+
+    def __init__(self, model: Model, bonds=None, wall_friction: bool = False):
+        """``bonds``: the batch's BondArrays (None: none); ``wall_friction``: a scenario will give
+        walls their own friction (``control.wall_mu``), which the extended kernel reads."""
+        self.model = model
+        self.bonds = bonds
+        self.wall_friction = wall_friction or model.any_extension
+        # a Simulator's captured graphs keep the kernel they were recorded with: replace it
+        # (benchmarks do) before the first steps
+        self.contact_kernel = kc.contact_kernel(self.wall_friction, model.any_cohesion, model.device)
+
+    def step(self, state: State, control: Control, world_update: Callable[[], None] | None = None) -> None:
+        """Advance ``state`` by one step of each running world under ``control``; ``world_update``
+        launches the scenario's per-world kernel after the integrator."""
+        m = self.model
+        if m.particle_count:
+            kn.launch_bin_particles(m, state)
+            kn.launch_build_neighbor_rows(m, state)
+            kn.launch_commit_neighbor_rows(m, state)
+            if m.any_capillary:
+                kc.launch_eval_bridges(m, state, control)
+            kc.launch_eval_contacts(self.contact_kernel, m, state, control)
+            if self.bonds is not None:
+                # bond forces add to the contacts' before the integrator reads them
+                launch_bonds(m, state, control, self.bonds)
+            ki.launch_integrate_particles(m, state, control)
+        launch_freeze_failed_worlds(m, state)
+        if world_update is not None:
+            world_update()
+        launch_advance_world_time(m, state, control)
 
 
 class Simulator:
-    """Advances a :class:`Batch`; ``world_update(sim)`` launches the scenario's per-world kernel."""
+    """Drives a :class:`Batch`: its :class:`Solver`, captured graphs of many steps, the run
+    loop and the failure reasons. ``world_update(sim)`` launches the scenario's per-world kernel."""
 
-    def __init__(self, batch: Batch, world_update: Callable[[Simulator], None] | None = None):
+    def __init__(
+        self, batch: Batch, world_update: Callable[[Simulator], None] | None = None, wall_friction: bool = False
+    ):
         self.b = batch
         self.device = batch.device
         self._graphs: dict[int, wp.Graph] = {}
         self.world_update = world_update
         self.steps_taken = 0
-        # compile in the model extensions and cohesion only where a world (or a wall's own friction) uses them
-        extensions = batch.any_extension or (batch.wall_count > 0 and bool(np.any(batch.wall_mu.numpy() >= 0)))
-        self.contact_kernel = kc.contact_kernel(extensions, batch.any_cohesion, self.device)
+        self.solver = Solver(batch.model, batch.bonds, wall_friction)
 
     def __setattr__(self, name, value):
-        # a captured graph holds the kernels and callbacks it was recorded with: changing
-        # one drops the graphs, so the next steps() records the new ones
-        if name in ("contact_kernel", "world_update") and "_graphs" in self.__dict__:
+        # a captured graph holds the callbacks it was recorded with: changing one drops the
+        # graphs, so the next steps() records the new ones
+        if name == "world_update" and "_graphs" in self.__dict__:
             self._graphs.clear()
         super().__setattr__(name, value)
 
-    # -- one step -----------------------------------------------------------------
     def step(self) -> None:
-        b = self.b
-        d = self.device
-        N, W = b.particle_count, b.world_count
-        K = b.row_capacity
-        if N:
-            grid = [b.world_grid_lo, b.world_grid_n, b.world_cell_size, b.world_cell_start]
-            wp.launch(
-                kn.bin_particles,
-                max(N, b.wall_count),
-                inputs=[
-                    b.particle_world,
-                    b.particle_active,
-                    b.particle_x,
-                    b.world_status,
-                    b.world_rebuild,
-                    *grid,
-                    b.cell_capacity,
-                    N,
-                ],
-                outputs=[b.cell_count, b.cell_items, b.world_fail, b.wall_f],
-                device=d,
-            )
-            wp.launch(
-                kn.build_neighbor_rows,
-                N,
-                inputs=[
-                    b.particle_world,
-                    b.particle_active,
-                    b.particle_x,
-                    b.particle_radius,
-                    b.world_status,
-                    b.world_rebuild,
-                    *grid,
-                    b.world_skin,
-                    b.world_range,
-                    b.cell_capacity,
-                    b.cell_count,
-                    b.cell_items,
-                    K,
-                    b.nbr_count,
-                    b.nbr_index,
-                    b.nbr_shear,
-                    b.nbr_state,
-                    b.nbr_aux,
-                ],
-                outputs=[b.tmp_count, b.tmp_index, b.tmp_shear, b.tmp_state, b.tmp_aux, b.world_fail],
-                device=d,
-            )
-            wp.launch(
-                kn.commit_neighbor_rows,
-                N,
-                inputs=[
-                    b.particle_world,
-                    b.particle_x,
-                    b.particle_radius,
-                    b.world_status,
-                    b.world_rebuild,
-                    *grid,
-                    K,
-                    b.tmp_count,
-                    b.tmp_index,
-                    b.tmp_shear,
-                    b.tmp_state,
-                    b.tmp_aux,
-                ],
-                outputs=[
-                    b.nbr_count,
-                    b.nbr_index,
-                    b.nbr_shear,
-                    b.nbr_state,
-                    b.nbr_aux,
-                    b.particle_x_ref,
-                    b.particle_r_ref,
-                    b.cell_count,
-                ],
-                device=d,
-            )
-        if N and b.any_capillary:
-            wp.launch(
-                kc.eval_bridges,
-                N,
-                inputs=[
-                    b.particle_world,
-                    b.particle_active,
-                    b.particle_x,
-                    b.particle_radius,
-                    b.particle_nbridge,
-                    b.world_status,
-                    b.world_capillary,
-                    b.world_water_content,
-                    b.world_theta,
-                    K,
-                    b.nbr_count,
-                    b.nbr_index,
-                ],
-                outputs=[b.nbr_state, b.particle_nbridge_next],
-                device=d,
-            )
-        if N:
-            wp.launch(
-                self.contact_kernel,
-                N,
-                inputs=[
-                    b.particle_world,
-                    b.particle_active,
-                    b.particle_x,
-                    b.particle_v,
-                    b.particle_w,
-                    b.particle_radius,
-                    b.particle_radius0,
-                    b.particle_growth,
-                    b.world_status,
-                    b.world_law,
-                    b.world_modulus,
-                    b.world_kn_ks,
-                    b.world_beta_n,
-                    b.world_beta_s,
-                    b.world_mu_now,
-                    b.world_mu_wall_now,
-                    b.world_density,
-                    b.world_thickness,
-                    b.world_mass_model,
-                    b.world_dashpot,
-                    b.world_dt,
-                    b.world_overlap_limit,
-                    b.world_capillary,
-                    b.world_water_content,
-                    b.world_gamma,
-                    b.world_theta,
-                    b.world_vdw,
-                    b.world_hamaker,
-                    b.world_z0,
-                    b.world_vdw_law,
-                    b.world_wall_cohesion,
-                    b.world_exponent,
-                    b.world_tau,
-                    b.world_relax_ratio,
-                    b.world_mu_roll,
-                    b.world_adhesion,
-                    b.world_ext_on,
-                    b.world_time_scale,
-                    b.world_contact_law,
-                    b.world_poisson,
-                    b.world_wall_start,
-                    b.world_wall_count,
-                    b.wall_p0,
-                    b.wall_p1,
-                    b.wall_v,
-                    b.wall_active,
-                    b.wall_mu,
-                    K,
-                    b.nbr_count,
-                    b.nbr_index,
-                    b.nbr_state,
-                    b.particle_nbridge_next,
-                ],
-                outputs=[
-                    b.nbr_shear,
-                    b.nbr_aux,
-                    b.pw_id,
-                    b.pw_shear,
-                    b.pw_state,
-                    b.pw_aux,
-                    b.particle_nbridge,
-                    b.particle_f,
-                    b.particle_t,
-                    b.particle_ncontact,
-                    b.particle_fsum,
-                    b.pair_f,
-                    b.pair_t,
-                    b.pair_n,
-                    b.pair_fsum,
-                    b.wall_f,
-                    b.world_fail,
-                ],
-                device=d,
-            )
-            if b.bonds is not None:
-                launch_bonds(b, d)  # bond forces add to the contacts' before the integrator reads them
-            wp.launch(
-                ki.integrate_particles,
-                N,
-                inputs=[
-                    b.particle_world,
-                    b.particle_radius0,
-                    b.particle_growth,
-                    b.particle_f,
-                    b.particle_t,
-                    b.world_status,
-                    b.world_dt,
-                    b.world_gravity_now,
-                    b.world_alpha_now,
-                    b.world_density,
-                    b.world_thickness,
-                    b.world_mass_model,
-                    b.world_rotation,
-                    b.world_radius_scale,
-                    b.world_lo,
-                    b.world_hi,
-                    b.world_escape_remove,
-                    b.particle_x_ref,
-                    b.particle_r_ref,
-                    b.world_skin,
-                ],
-                outputs=[
-                    b.particle_active,
-                    b.particle_x,
-                    b.particle_x_lo,
-                    b.particle_v,
-                    b.particle_w,
-                    b.particle_radius,
-                    b.world_rebuild_next,
-                    b.world_fail,
-                ],
-                device=d,
-            )
-        wp.launch(freeze_failed_worlds, W, inputs=[b.world_fail], outputs=[b.world_status], device=d)
-        if self.world_update is not None:
-            self.world_update(self)
-        wp.launch(
-            advance_world_time,
-            W,
-            inputs=[
-                b.world_status,
-                b.world_dt,
-                b.world_wall_start,
-                b.world_wall_count,
-                b.wall_anchor0,
-                b.wall_anchor1,
-                b.wall_t0,
-                b.wall_v,
-                b.world_max_steps,
-            ],
-            outputs=[
-                b.world_time,
-                b.world_step,
-                b.world_rebuild_next,
-                b.world_rebuild,
-                b.wall_p0,
-                b.wall_p1,
-                b.world_fail,
-            ],
-            device=d,
-        )
+        """One step of the batch (``Solver.step`` on its state and control)."""
+        hook = self.world_update
+        self.solver.step(self.b.state, self.b.control, None if hook is None else lambda: hook(self))
 
     def rebuild_neighbors(self) -> None:
         """Rebuild every world's neighbour rows at the next step.
@@ -405,7 +229,7 @@ class Simulator:
         engine tests for a rebuild where it moves particles (in the integrator), so it does
         not see a host's writes by itself.
         """
-        self.b.world_rebuild.fill_(1)
+        self.b.state.world_rebuild.fill_(1)
 
     def steps(self, n: int) -> None:
         """Advance exactly ``n`` steps, replaying captured graphs of at most ``GRAPH_STEPS`` steps.
@@ -426,6 +250,7 @@ class Simulator:
     def _graph_of(self, length: int):
         g = self._graphs.get(length)
         if g is None:
+            self._check_wall_friction()
             if len(self._graphs) >= 4:  # callers use one or two lengths; bound the rest
                 self._graphs.pop(next(iter(self._graphs)))
             # recording does not run the steps; modules load as they are first launched
@@ -436,12 +261,21 @@ class Simulator:
             g = self._graphs[length] = cap.graph
         return g
 
+    def _check_wall_friction(self) -> None:
+        # the plain kernel ignores a wall's own friction: a host write to control.wall_mu
+        # without wall_friction=True would be dropped without a word
+        c = self.b.control
+        if not self.solver.wall_friction and self.b.model.wall_count and bool(np.any(c.wall_mu.numpy() >= 0)):
+            raise ValueError(
+                "control.wall_mu: a wall has its own friction; build the Simulator with wall_friction=True"
+            )
+
     def run(self, max_steps: int, chunk: int = 200, progress: Callable[[np.ndarray], None] | None = None) -> float:
         """Run until every world is done or failed, or ``max_steps``; returns wall time [s]."""
         t0 = time.perf_counter()
         while self.steps_taken < max_steps:
             self.steps(min(chunk, max_steps - self.steps_taken))
-            status = self.b.world_status.numpy()
+            status = self.b.state.world_status.numpy()
             if progress is not None:
                 progress(status)
             if np.all(status != RUNNING):
@@ -450,9 +284,9 @@ class Simulator:
         return time.perf_counter() - t0
 
     def failure_reasons(self) -> list[str | None]:
-        status = self.b.world_status.numpy()
-        fail = self.b.world_fail.numpy()
-        laws = self.b.world_contact_law.numpy()
+        status = self.b.state.world_status.numpy()
+        fail = self.b.state.world_fail.numpy()
+        laws = self.b.model.world_contact_law.numpy()
         out = []
         for s, f, law in zip(status, fail, laws):
             if s == FAILED or f:

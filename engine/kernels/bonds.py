@@ -190,24 +190,24 @@ def eval_bonds(
     particle_t[i] = particle_t[i] + tq
 
 
-def launch_bonds(b, device) -> None:
+def launch_bonds(m, st, c, bd) -> None:
     """The bond launches of one step (after the contact kernel, before the integrator)."""
-    bd = b.bonds
-    N, W = b.particle_count, b.world_count
+    N, W = m.particle_count, m.world_count
+    device = m.device
     wp.launch(
         form_bonds,
         N,
         inputs=[
-            b.particle_world,
-            b.particle_active,
-            b.particle_x,
-            b.particle_radius,
-            b.world_status,
+            m.particle_world,
+            st.particle_active,
+            st.particle_x,
+            st.particle_radius,
+            st.world_status,
             bd.world_form,
             bd.world_modulus,
             bd.world_gap,
-            b.nbr_count,
-            b.nbr_index,
+            st.nbr_count,
+            st.nbr_index,
             bd.slots,
         ],
         outputs=[
@@ -218,24 +218,24 @@ def launch_bonds(b, device) -> None:
             bd.shear,
             bd.moment,
             bd.world_formed,
-            b.world_fail,
+            st.world_fail,
         ],
         device=device,
     )
-    wp.launch(finish_bond_forming, W, inputs=[b.world_status], outputs=[bd.world_form], device=device)
+    wp.launch(finish_bond_forming, W, inputs=[st.world_status], outputs=[bd.world_form], device=device)
     wp.launch(
         eval_bonds,
         N,
         inputs=[
-            b.particle_world,
-            b.particle_active,
-            b.particle_x,
-            b.particle_v,
-            b.particle_w,
-            b.particle_radius,
-            b.world_status,
-            b.world_thickness,
-            b.world_dt,
+            m.particle_world,
+            st.particle_active,
+            st.particle_x,
+            st.particle_v,
+            st.particle_w,
+            st.particle_radius,
+            st.world_status,
+            m.world_thickness,
+            c.world_dt,
             bd.world_modulus,
             bd.world_ratio,
             bd.world_tensile,
@@ -249,8 +249,8 @@ def launch_bonds(b, device) -> None:
             bd.rest,
             bd.shear,
             bd.moment,
-            b.particle_f,
-            b.particle_t,
+            st.particle_f,
+            st.particle_t,
             bd.world_broken,
         ],
         device=device,

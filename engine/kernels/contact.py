@@ -633,9 +633,8 @@ def _make_eval_contacts(extensions: bool, cohesion: bool, max_registers: int | N
 
 eval_contacts = _make_eval_contacts(True, True)
 eval_contacts_cohesive = _make_eval_contacts(False, True)
-# 87 registers uncapped on sm_90: two 256-thread blocks per SM; at 64, four. Measured on an
-# H200 (same batch, one warm machine): 1.78e9 → 2.00e9 particle-steps/s at 256 worlds, 2.11e9 →
-# 2.68e9 at 1024 (80 registers: 1.91e9 and 2.50e9)
+# 87 registers uncapped on sm_90 (two 256-thread blocks per SM), four blocks at 64: the
+# gather-bound kernel gains from the resident threads (docs/performance.md, the register cap)
 eval_contacts_plain = _make_eval_contacts(False, False, max_registers=64)
 
 _PAIRS_ONCE: dict[tuple[bool, bool], wp.Kernel] = {}
@@ -662,3 +661,109 @@ def contact_kernel(extensions: bool, cohesion: bool, device, pairs_once: bool | 
     if key not in _PAIRS_ONCE:
         _PAIRS_ONCE[key] = _make_eval_contacts(extensions, cohesion, pairs_once=True)
     return _PAIRS_ONCE[key]
+
+
+def launch_eval_bridges(m, st, c) -> None:
+    """Which capillary bridges exist this step (formation on contact, rupture past their distance)."""
+    wp.launch(
+        eval_bridges,
+        m.particle_count,
+        inputs=[
+            m.particle_world,
+            st.particle_active,
+            st.particle_x,
+            st.particle_radius,
+            st.particle_nbridge,
+            st.world_status,
+            c.world_capillary,
+            m.world_water_content,
+            m.world_theta,
+            m.row_capacity,
+            st.nbr_count,
+            st.nbr_index,
+        ],
+        outputs=[st.nbr_state, st.particle_nbridge_next],
+        device=m.device,
+    )
+
+
+def launch_eval_contacts(kernel, m, st, c) -> None:
+    """Contact, cohesion and wall forces on every particle with ``kernel`` (:func:`contact_kernel`)."""
+    wp.launch(
+        kernel,
+        m.particle_count,
+        inputs=[
+            m.particle_world,
+            st.particle_active,
+            st.particle_x,
+            st.particle_v,
+            st.particle_w,
+            st.particle_radius,
+            m.particle_radius0,
+            st.particle_growth,
+            st.world_status,
+            m.world_law,
+            m.world_modulus,
+            m.world_kn_ks,
+            m.world_beta_n,
+            m.world_beta_s,
+            c.world_mu_now,
+            c.world_mu_wall_now,
+            m.world_density,
+            m.world_thickness,
+            m.world_mass_model,
+            m.world_dashpot,
+            c.world_dt,
+            m.world_overlap_limit,
+            c.world_capillary,
+            m.world_water_content,
+            m.world_gamma,
+            m.world_theta,
+            c.world_vdw,
+            m.world_hamaker,
+            m.world_z0,
+            m.world_vdw_law,
+            m.world_wall_cohesion,
+            m.world_exponent,
+            m.world_tau,
+            m.world_relax_ratio,
+            m.world_mu_roll,
+            m.world_adhesion,
+            c.world_ext_on,
+            c.world_time_scale,
+            m.world_contact_law,
+            m.world_poisson,
+            m.world_wall_start,
+            m.world_wall_count,
+            c.wall_p0,
+            c.wall_p1,
+            c.wall_v,
+            c.wall_active,
+            c.wall_mu,
+            m.row_capacity,
+            st.nbr_count,
+            st.nbr_index,
+            st.nbr_state,
+            st.particle_nbridge_next,
+        ],
+        outputs=[
+            st.nbr_shear,
+            st.nbr_aux,
+            st.pw_id,
+            st.pw_shear,
+            st.pw_state,
+            st.pw_aux,
+            st.particle_nbridge,
+            st.particle_f,
+            st.particle_t,
+            st.particle_ncontact,
+            st.particle_fsum,
+            st.pair_f,
+            st.pair_t,
+            st.pair_n,
+            st.pair_fsum,
+            st.wall_f,
+            st.world_fail,
+        ],
+        device=m.device,
+    )

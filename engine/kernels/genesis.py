@@ -10,6 +10,7 @@ per-world kernels and take over once it reports the settle finished.
 import warp as wp
 
 from ..contact import particle_mass
+from .views import MaterialArrays, ParticleArrays, PhaseArrays
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -61,113 +62,64 @@ def genesis_config(
 
 
 @wp.func
-def unbalanced_force_ratio(
-    start: int,
-    count: int,
-    particle_active: wp.array(dtype=int),
-    particle_radius0: wp.array(dtype=float),
-    particle_growth: wp.array(dtype=float),
-    particle_f: wp.array(dtype=wp.vec2),
-    density: float,
-    thickness: float,
-    mass_model: int,
-    gravity: float,
-):
-    """Σ|F_i + m_i g| / Σ m_i g over one world's active particles [-]: 0 at static equilibrium."""
+def unbalanced_force_ratio(w: int, parts: ParticleArrays, mat: MaterialArrays, gravity: float):
+    """Σ|F_i + m_i g| / Σ m_i g over world ``w``'s active particles at gravity ``gravity`` [-]: 0 at static equilibrium."""
+    start = parts.start[w]
+    density = mat.density[w]
+    thickness = mat.thickness[w]
+    mass_model = mat.mass_model[w]
     unbal = float(0.0)
     weight = float(0.0)
-    for k in range(count):
+    for k in range(parts.count[w]):
         i = start + k
-        if particle_active[i] != 0:
-            m = particle_mass(particle_radius0[i] * particle_growth[i], density, thickness, mass_model)
-            unbal += wp.length(particle_f[i] + wp.vec2(0.0, -m * gravity))
+        if parts.active[i] != 0:
+            m = particle_mass(parts.radius0[i] * parts.growth[i], density, thickness, mass_model)
+            unbal += wp.length(parts.f[i] + wp.vec2(0.0, -m * gravity))
             weight += m * gravity
     return unbal / wp.max(weight, 1e-30)
 
 
 @wp.func
 def genesis_phase(
-    w: int,
-    phase: int,
-    ps: int,
-    start: int,
-    count: int,
-    gc: GenesisConfig,
-    gravity: float,
-    density: float,
-    thickness: float,
-    mass_model: int,
-    particle_active: wp.array(dtype=int),
-    particle_radius0: wp.array(dtype=float),
-    particle_growth: wp.array(dtype=float),
-    particle_f: wp.array(dtype=wp.vec2),
-    world_radius_scale: wp.array(dtype=float),
-    world_gravity_now: wp.array(dtype=float),
-    world_mu_now: wp.array(dtype=float),
-    world_mu_wall_now: wp.array(dtype=float),
-    world_alpha_now: wp.array(dtype=float),
-    world_capillary: wp.array(dtype=int),
-    world_vdw: wp.array(dtype=int),
+    w: int, phase: int, ps: int, gc: GenesisConfig, parts: ParticleArrays, mat: MaterialArrays, ctl: PhaseArrays
 ):
     """One step of phase 0 (grow) or 1 (settle) for world ``w`` at phase step ``ps``.
 
     Returns (1 if the phase ended this step else 0, the unbalanced-force ratio when it
     was evaluated this step, else -1).
     """
-    world_capillary[w] = 0
-    world_vdw[w] = 0
-    world_mu_now[w] = 0.0
-    world_mu_wall_now[w] = 0.0
-    world_alpha_now[w] = gc.damping
+    ctl.capillary[w] = 0
+    ctl.vdw[w] = 0
+    ctl.mu_now[w] = 0.0
+    ctl.mu_wall_now[w] = 0.0
+    ctl.alpha_now[w] = gc.damping
     done = float(0.0)
     ratio = float(-1.0)
     if phase == 0:
-        world_gravity_now[w] = 0.0
-        world_radius_scale[w] = gc.s0 + (1.0 - gc.s0) * wp.min(1.0, float(ps) / float(wp.max(gc.grow_steps, 1)))
+        ctl.gravity_now[w] = 0.0
+        ctl.radius_scale[w] = gc.s0 + (1.0 - gc.s0) * wp.min(1.0, float(ps) / float(wp.max(gc.grow_steps, 1)))
         if ps >= gc.grow_steps + gc.relax_steps:
-            world_radius_scale[w] = 1.0
+            ctl.radius_scale[w] = 1.0
             done = 1.0
     else:
-        world_gravity_now[w] = gravity
+        gravity = mat.gravity[w]
+        ctl.gravity_now[w] = gravity
         if ps % gc.check_every == 0:
-            ratio = unbalanced_force_ratio(
-                start,
-                count,
-                particle_active,
-                particle_radius0,
-                particle_growth,
-                particle_f,
-                density,
-                thickness,
-                mass_model,
-                gravity,
-            )
+            ratio = unbalanced_force_ratio(w, parts, mat, gravity)
             if (ps >= gc.min_settle_steps and ratio < gc.settle_tolerance) or ps >= gc.max_settle_steps:
                 done = 1.0
     return wp.vec2(done, ratio)
 
 
 @wp.func
-def start_test_law(
-    w: int,
-    gc: GenesisConfig,
-    world_mu: wp.array(dtype=float),
-    world_mu_wall: wp.array(dtype=float),
-    world_alpha: wp.array(dtype=float),
-    world_dt: wp.array(dtype=float),
-    world_mu_now: wp.array(dtype=float),
-    world_mu_wall_now: wp.array(dtype=float),
-    world_alpha_now: wp.array(dtype=float),
-    world_capillary: wp.array(dtype=int),
-    world_vdw: wp.array(dtype=int),
-):
+def start_test_law(w: int, gc: GenesisConfig, mat: MaterialArrays, ctl: PhaseArrays):
     """Specimen made: the test's friction, local damping, cohesion and time step ``gc.dt_test`` [s] come on.
 
     Genesis ran at a longer step: without friction no shear mode bounds it.
     """
-    world_mu_now[w] = world_mu[w]
-    world_mu_wall_now[w] = world_mu_wall[w]
-    world_alpha_now[w] = world_alpha[w]
-    world_capillary[w] = gc.capillary
-    world_vdw[w] = gc.vdw
-    world_dt[w] = gc.dt_test
+    ctl.mu_now[w] = mat.mu[w]
+    ctl.mu_wall_now[w] = mat.mu_wall[w]
+    ctl.alpha_now[w] = mat.alpha[w]
+    ctl.capillary[w] = gc.capillary
+    ctl.vdw[w] = gc.vdw
+    ctl.dt[w] = gc.dt_test

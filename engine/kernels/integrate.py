@@ -105,3 +105,44 @@ def integrate_particles(
     # update; a host that writes positions asks for a rebuild: Simulator.rebuild_neighbors)
     if particle_active[i] != 0 and needs_rebuild(x, r, particle_x_ref[i], particle_r_ref[i], world_skin[w]):
         world_rebuild_next[w] = 1
+
+
+def launch_integrate_particles(m, st, c) -> None:
+    """Advance every particle of the running worlds by its world's step."""
+    wp.launch(
+        integrate_particles,
+        m.particle_count,
+        inputs=[
+            m.particle_world,
+            m.particle_radius0,
+            st.particle_growth,
+            st.particle_f,
+            st.particle_t,
+            st.world_status,
+            c.world_dt,
+            c.world_gravity_now,
+            c.world_alpha_now,
+            m.world_density,
+            m.world_thickness,
+            m.world_mass_model,
+            m.world_rotation,
+            c.world_radius_scale,
+            m.world_lo,
+            m.world_hi,
+            m.world_escape_remove,
+            st.particle_x_ref,
+            st.particle_r_ref,
+            m.world_skin,
+        ],
+        outputs=[
+            st.particle_active,
+            st.particle_x,
+            st.particle_x_lo,
+            st.particle_v,
+            st.particle_w,
+            st.particle_radius,
+            st.world_rebuild_next,
+            st.world_fail,
+        ],
+        device=m.device,
+    )

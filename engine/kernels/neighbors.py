@@ -208,3 +208,90 @@ def commit_neighbor_rows(
     nbr_count[i] = n
     particle_x_ref[i] = particle_x[i]
     particle_r_ref[i] = particle_radius[i]
+
+
+def _grid(m) -> list:
+    return [m.world_grid_lo, m.world_grid_n, m.world_cell_size, m.world_cell_start]
+
+
+def launch_bin_particles(m, st) -> None:
+    """Bin the particles of the worlds that rebuild (and clear the wall forces: one launch fewer)."""
+    wp.launch(
+        bin_particles,
+        max(m.particle_count, m.wall_count),
+        inputs=[
+            m.particle_world,
+            st.particle_active,
+            st.particle_x,
+            st.world_status,
+            st.world_rebuild,
+            *_grid(m),
+            m.cell_capacity,
+            m.particle_count,
+        ],
+        outputs=[st.cell_count, st.cell_items, st.world_fail, st.wall_f],
+        device=m.device,
+    )
+
+
+def launch_build_neighbor_rows(m, st) -> None:
+    """New rows of the rebuilding worlds into ``tmp_*``, carrying each kept contact's history."""
+    wp.launch(
+        build_neighbor_rows,
+        m.particle_count,
+        inputs=[
+            m.particle_world,
+            st.particle_active,
+            st.particle_x,
+            st.particle_radius,
+            st.world_status,
+            st.world_rebuild,
+            *_grid(m),
+            m.world_skin,
+            m.world_range,
+            m.cell_capacity,
+            st.cell_count,
+            st.cell_items,
+            m.row_capacity,
+            st.nbr_count,
+            st.nbr_index,
+            st.nbr_shear,
+            st.nbr_state,
+            st.nbr_aux,
+        ],
+        outputs=[st.tmp_count, st.tmp_index, st.tmp_shear, st.tmp_state, st.tmp_aux, st.world_fail],
+        device=m.device,
+    )
+
+
+def launch_commit_neighbor_rows(m, st) -> None:
+    """The rebuilt rows become the rows (and the reference positions of the skin test)."""
+    wp.launch(
+        commit_neighbor_rows,
+        m.particle_count,
+        inputs=[
+            m.particle_world,
+            st.particle_x,
+            st.particle_radius,
+            st.world_status,
+            st.world_rebuild,
+            *_grid(m),
+            m.row_capacity,
+            st.tmp_count,
+            st.tmp_index,
+            st.tmp_shear,
+            st.tmp_state,
+            st.tmp_aux,
+        ],
+        outputs=[
+            st.nbr_count,
+            st.nbr_index,
+            st.nbr_shear,
+            st.nbr_state,
+            st.nbr_aux,
+            st.particle_x_ref,
+            st.particle_r_ref,
+            st.cell_count,
+        ],
+        device=m.device,
+    )

@@ -115,8 +115,15 @@ def _simulate(specs, device, progress):
         wp.launch(
             update_collision_worlds,
             W,
-            inputs=[b.world_particle_start, b.particle_x, b.particle_v, b.particle_w, b.particle_radius, b.world_time],
-            outputs=[b.world_status, phase, vn, tt],
+            inputs=[
+                b.model.world_particle_start,
+                b.state.particle_x,
+                b.state.particle_v,
+                b.state.particle_w,
+                b.state.particle_radius,
+                b.state.world_time,
+            ],
+            outputs=[b.state.world_status, phase, vn, tt],
             device=device,
         )
 
@@ -126,11 +133,11 @@ def _simulate(specs, device, progress):
         chunk=500,
         progress=(lambda st: progress(float(np.mean(st != 0)), "collision")) if progress else None,
     )
-    status = batch.world_status.numpy()
+    status = batch.state.world_status.numpy()
     reasons = sim.failure_reasons()
-    vn_np, tt_np, steps = vn.numpy(), tt.numpy(), batch.world_step.numpy()
-    v_final = batch.particle_v.numpy()
-    w_final = batch.particle_w.numpy()
+    vn_np, tt_np, steps = vn.numpy(), tt.numpy(), batch.state.world_step.numpy()
+    v_final = batch.state.particle_v.numpy()
+    w_final = batch.state.particle_w.numpy()
     outs = []
     for k, s in enumerate(specs):
         if status[k] != 1:

@@ -80,3 +80,41 @@ def progress_bar(total_worlds: int, label: str, user: ProgressFn | None, enabled
             user(f, f"{label}: {done}/{total_worlds} worlds finished")
 
     return cb
+
+
+def run_sampled_batch(sb, test_phase: int, label: str, progress: ProgressFn | None, before_snapshots_end=None) -> float:
+    """Run a walled scenario's batch ``sb`` (its ``sim``, ``batch``, ``worlds``, ``cfg`` rows with
+    ``samples``, ``progress`` struct array with ``phase`` and ``sample``, ``max_steps``, ``device``)
+    to its end; returns the wall time [s].
+
+    Progress is 0.2 over the phases before ``test_phase`` and 0.8 over the test's samples;
+    snapshots (when asked) are taken at the samples. ``before_snapshots_end()`` runs after
+    the last step, before the snapshots close (the state each world stopped in).
+    """
+    from .. import snapshots
+
+    W = len(sb.worlds)
+    samples = np.array([c["samples"] for c in sb.cfg])
+    snap = snapshots.recorder_for(sb.batch, [w.case.id for w in sb.worlds], lambda: sb.progress.numpy()["sample"])
+
+    def report(status):
+        if snap is not None:
+            snap.poll()
+        if progress is None:
+            return
+        st = sb.progress.numpy()
+        phase = st["phase"]
+        frac = np.where(
+            status != 0,
+            1.0,
+            np.where(phase == test_phase, 0.2 + 0.8 * st["sample"] / np.maximum(samples, 1), 0.2 * phase / test_phase),
+        )
+        progress(float(frac.mean()), f"{label}: {int(np.count_nonzero(status))}/{W} worlds finished")
+
+    chunk = 200 if sb.device == "cpu" else 1000
+    wall = sb.sim.run(sb.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None)
+    if before_snapshots_end is not None:
+        before_snapshots_end()
+    if snap is not None:
+        snap.finish()
+    return wall

@@ -13,7 +13,6 @@ import math
 import numpy as np
 import warp as wp
 
-from .. import snapshots
 from ..bonds import bond_params, bonds_from
 from ..genesis import (
     check_fill,
@@ -24,15 +23,15 @@ from ..genesis import (
     random_radii,
     read_packing,
 )
-from ..kernels import contact as kc
 from ..kernels.genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law, unbalanced_force_ratio
 from ..kernels.sampling import track_largest_overlap
+from ..kernels.views import MaterialArrays, ParticleArrays, PhaseArrays, WallArrays, scenario_views
 from ..model import WorldSpec, bonded_timestep
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
 from ..structs import global_walls, struct_array
 from .base import Case, Scenario, require
-from .common import run_batch, time_steps
+from .common import run_batch, run_sampled_batch, time_steps
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -221,45 +220,14 @@ class CompressionProgress:
 
 @wp.kernel
 def update_compression_worlds(
-    world_particle_start: wp.array(dtype=int),
-    world_particle_count: wp.array(dtype=int),
-    particle_active: wp.array(dtype=int),
-    particle_x: wp.array(dtype=wp.vec2),
-    particle_radius: wp.array(dtype=float),
-    particle_radius0: wp.array(dtype=float),
-    particle_f: wp.array(dtype=wp.vec2),
-    particle_ncontact: wp.array(dtype=int),
-    world_density: wp.array(dtype=float),
-    world_thickness: wp.array(dtype=float),
-    world_mass_model: wp.array(dtype=int),
-    world_gravity: wp.array(dtype=float),
-    world_mu: wp.array(dtype=float),
-    world_mu_wall: wp.array(dtype=float),
-    world_alpha: wp.array(dtype=float),
+    parts: ParticleArrays,
+    mat: MaterialArrays,
+    ctl: PhaseArrays,
+    walls: WallArrays,
     world_time: wp.array(dtype=wp.float64),
-    wall_f: wp.array(dtype=wp.vec2),
     cfg: wp.array(dtype=CompressionConfig),
     # outputs
     world_status: wp.array(dtype=int),
-    world_gravity_now: wp.array(dtype=float),
-    world_mu_now: wp.array(dtype=float),
-    world_mu_wall_now: wp.array(dtype=float),
-    world_alpha_now: wp.array(dtype=float),
-    world_radius_scale: wp.array(dtype=float),
-    particle_growth: wp.array(dtype=float),
-    wall_anchor0: wp.array(dtype=wp.vec2),
-    wall_anchor1: wp.array(dtype=wp.vec2),
-    wall_t0: wp.array(dtype=wp.float64),
-    wall_v: wp.array(dtype=wp.vec2),
-    wall_p0: wp.array(dtype=wp.vec2),
-    wall_p1: wp.array(dtype=wp.vec2),
-    wall_active: wp.array(dtype=int),
-    world_capillary: wp.array(dtype=int),
-    world_vdw: wp.array(dtype=int),
-    world_ext_on: wp.array(dtype=int),
-    world_time_scale: wp.array(dtype=float),
-    wall_mu: wp.array(dtype=float),
-    world_dt: wp.array(dtype=float),
     progress: wp.array(dtype=CompressionProgress),
     world_seated: wp.array(dtype=int),  # 1 once the platen carries the seating stress (track_largest_overlap reads it)
     curve: wp.array2d(dtype=wp.vec2),
@@ -272,55 +240,20 @@ def update_compression_worlds(
     phase = st.phase
     ps = st.phase_step + 1
     st.phase_step = ps
-    start = world_particle_start[w]
-    count = world_particle_count[w]
-    rho = world_density[w]
-    th = world_thickness[w]
-    mm = world_mass_model[w]
-    g = world_gravity[w]
+    start = parts.start[w]
+    count = parts.count[w]
+    rho = mat.density[w]
+    th = mat.thickness[w]
+    g = mat.gravity[w]
 
     if phase < 2:
         # made dry and frictionless; cohesion and friction belong to the test's contact law
-        gen = genesis_phase(
-            w,
-            phase,
-            ps,
-            start,
-            count,
-            c.genesis,
-            g,
-            rho,
-            th,
-            mm,
-            particle_active,
-            particle_radius0,
-            particle_growth,
-            particle_f,
-            world_radius_scale,
-            world_gravity_now,
-            world_mu_now,
-            world_mu_wall_now,
-            world_alpha_now,
-            world_capillary,
-            world_vdw,
-        )
+        gen = genesis_phase(w, phase, ps, c.genesis, parts, mat, ctl)
         if c.resettle != 0:
             # a packing read from CSV re-settles at the test's friction, damping, cohesion and
             # step: a frictional packing, settled frictionless, would collapse into a denser one
-            start_test_law(
-                w,
-                c.genesis,
-                world_mu,
-                world_mu_wall,
-                world_alpha,
-                world_dt,
-                world_mu_now,
-                world_mu_wall_now,
-                world_alpha_now,
-                world_capillary,
-                world_vdw,
-            )
-            world_ext_on[w] = 1
+            start_test_law(w, c.genesis, mat, ctl)
+            ctl.ext_on[w] = 1
         if gen[1] >= 0.0:
             st.unbalanced = gen[1]
         if gen[0] > 0.0:
@@ -334,9 +267,7 @@ def update_compression_worlds(
             # a floater round (and the end of genesis) waits for the last round's growth to
             # settle, for at most one fall time: grown discs push their neighbours apart and,
             # with stiff contacts, launch some, and a disc in flight must not set the top
-            ratio = unbalanced_force_ratio(
-                start, count, particle_active, particle_radius0, particle_growth, particle_f, rho, th, mm, g
-            )
+            ratio = unbalanced_force_ratio(w, parts, mat, g)
             st.unbalanced = ratio
             if ratio >= c.genesis.settle_tolerance and ps < c.genesis.min_settle_steps:
                 quiet = 0
@@ -345,10 +276,10 @@ def update_compression_worlds(
             floaters = int(0)
             for k in range(count):
                 i = start + k
-                if particle_active[i] != 0 and particle_ncontact[i] < 3:
+                if parts.active[i] != 0 and parts.ncontact[i] < 3:
                     floaters += 1
                     if st.floater_round < c.floater_rounds:
-                        particle_growth[i] = wp.min(particle_growth[i] * c.floater_growth, c.max_growth)
+                        parts.growth[i] = wp.min(parts.growth[i] * c.floater_growth, c.max_growth)
             st.floaters = float(floaters) / float(wp.max(count, 1))
             st.floater_round = st.floater_round + 1
             if floaters == 0 or st.floater_round > c.floater_rounds:
@@ -361,31 +292,31 @@ def update_compression_worlds(
                     cut = float(-1e30)
                     for k in range(count):
                         i = start + k
-                        if particle_active[i] != 0:
-                            cut = wp.max(cut, particle_x[i][1] + particle_radius[i])
+                        if parts.active[i] != 0:
+                            cut = wp.max(cut, parts.x[i][1] + parts.radius[i])
                     cut -= c.trim
                     for k in range(count):
                         i = start + k
-                        if particle_active[i] != 0 and particle_x[i][1] + particle_radius[i] > cut:
-                            particle_active[i] = 0
+                        if parts.active[i] != 0 and parts.x[i][1] + parts.radius[i] > cut:
+                            parts.active[i] = 0
                 top = float(-1e30)
                 area = float(0.0)
                 nc = int(0)
                 na = int(0)
                 for k in range(count):
                     i = start + k
-                    if particle_active[i] != 0:
-                        r = particle_radius[i]
-                        top = wp.max(top, particle_x[i][1] + r)
+                    if parts.active[i] != 0:
+                        r = parts.radius[i]
+                        top = wp.max(top, parts.x[i][1] + r)
                         area += wp.pi * r * r
-                        nc += particle_ncontact[i]
+                        nc += parts.ncontact[i]
                         na += 1
                 yb = c.y_bottom
                 h0 = top - yb
                 tw = c.top_wall
                 if c.unconfined != 0:
-                    wall_active[c.left_wall] = 0
-                    wall_active[c.right_wall] = 0
+                    walls.active[c.left_wall] = 0
+                    walls.active[c.right_wall] = 0
                 st.h0 = h0
                 st.porosity = 1.0 - area / (c.width * h0)
                 st.coordination = float(nc) / float(wp.max(na, 1))
@@ -397,46 +328,23 @@ def update_compression_worlds(
                 # whose inertial number I = (v/H0) d sqrt(ρ/p) at the seating stress p equals
                 # the target (approaching at a slow nominal speed could take longer than the test)
                 speed = quasi_static_speed(c.platen_speed, c.max_inertial_number, h0, c.mean_radius, rho, seat)
-                restart_wall_at_height(
-                    tw,
-                    top,
-                    world_time[w],
-                    wp.vec2(0.0, -speed),
-                    wall_anchor0,
-                    wall_anchor1,
-                    wall_t0,
-                    wall_v,
-                    wall_p0,
-                    wall_p1,
-                )
+                restart_wall_at_height(tw, top, world_time[w], wp.vec2(0.0, -speed), walls)
                 st.platen_speed = speed
                 # quasi-static time scaling: a physical relaxation time shrinks with the speed-up
-                world_time_scale[w] = c.platen_speed / speed
-                start_test_law(
-                    w,
-                    c.genesis,
-                    world_mu,
-                    world_mu_wall,
-                    world_alpha,
-                    world_dt,
-                    world_mu_now,
-                    world_mu_wall_now,
-                    world_alpha_now,
-                    world_capillary,
-                    world_vdw,
-                )
-                world_ext_on[w] = 1
+                ctl.time_scale[w] = c.platen_speed / speed
+                start_test_law(w, c.genesis, mat, ctl)
+                ctl.ext_on[w] = 1
                 if c.platen_friction >= 0.0:
-                    wall_mu[tw] = c.platen_friction
-                    wall_mu[c.bottom_wall] = c.platen_friction
+                    walls.mu[tw] = c.platen_friction
+                    walls.mu[c.bottom_wall] = c.platen_friction
                 st.phase = 3
                 st.phase_step = 0
                 if c.genesis_only != 0:
                     world_status[w] = 1  # genesis only: the specimen as made, before any platen moves
     else:
         tw = c.top_wall
-        h = wall_p0[tw][1] - c.y_bottom
-        stress = wall_f[tw][1] / (c.width * th)
+        h = walls.p0[tw][1] - c.y_bottom
+        stress = walls.f[tw][1] / (c.width * th)
         if world_seated[w] == 0:
             # seating: strain counts from the moment the platen carries the seating
             # stress, so the rough free surface does not pass for a soft material
@@ -454,42 +362,20 @@ def update_compression_worlds(
                     c.platen_speed, c.max_inertial_number, h, c.mean_radius, rho, st.seating_stress
                 )
                 st.platen_speed = speed
-                world_time_scale[w] = c.platen_speed / speed
+                ctl.time_scale[w] = c.platen_speed / speed
             if c.shear != 0:
                 # shear: the platen holds the seated height and moves sideways; the shear
                 # strain counts from here (the anchor is the platen's x at this moment)
-                restart_wall_at_height(
-                    tw,
-                    wall_p0[tw][1],
-                    world_time[w],
-                    wp.vec2(speed, 0.0),
-                    wall_anchor0,
-                    wall_anchor1,
-                    wall_t0,
-                    wall_v,
-                    wall_p0,
-                    wall_p1,
-                )
+                restart_wall_at_height(tw, walls.p0[tw][1], world_time[w], wp.vec2(speed, 0.0), walls)
             elif rescale:
-                restart_wall_at_height(
-                    tw,
-                    wall_p0[tw][1],
-                    world_time[w],
-                    wp.vec2(0.0, -speed),
-                    wall_anchor0,
-                    wall_anchor1,
-                    wall_t0,
-                    wall_v,
-                    wall_p0,
-                    wall_p1,
-                )
+                restart_wall_at_height(tw, walls.p0[tw][1], world_time[w], wp.vec2(0.0, -speed), walls)
         h0 = st.h0
         strain = (h0 - h) / h0
         if c.shear != 0:
             # the particles' force on the platen opposes its motion (+x)
             st.normal_stress = stress
-            strain = (wall_p0[tw][0] - wall_anchor0[tw][0]) / h0
-            stress = -wall_f[tw][0] / (c.width * th)
+            strain = (walls.p0[tw][0] - walls.anchor0[tw][0]) / h0
+            stress = -walls.f[tw][0] / (c.width * th)
         k = st.sample
         if k < c.samples and strain >= float(k) * c.strain_increment:
             curve[w, k] = wp.vec2(strain, stress)
@@ -648,10 +534,10 @@ class CompressionBatch:
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
         # Model: wall indices made global in the batch
-        self.cfg = global_walls([w.cfg for w in worlds], batch.np_world_wall_start, WALLS)
+        self.cfg = global_walls([w.cfg for w in worlds], batch.model.np_world_wall_start, WALLS)
         self.model = struct_array(CompressionConfig, self.cfg, device)
         S = max(c["samples"] for c in self.cfg)
-        batch.world_ext_on.zero_()  # model extensions act in the test, not while the specimen is made
+        batch.control.world_ext_on.zero_()  # model extensions act in the test, not while the specimen is made
         # State: a packing from CSV starts at its re-settle
         self.progress = struct_array(
             CompressionProgress, [{"phase": SETTLE if w.params["packing"] else GROW} for w in worlds], device, True
@@ -662,10 +548,9 @@ class CompressionBatch:
         if batch.bonds is not None:
             self.curve_bonds = wp.zeros((W, S), dtype=int, device=device)
         self._updates = 0
-        self.sim = Simulator(batch, self.update)
-        if any(w.params["platen_friction"] >= 0 for w in worlds):
-            # the platens' own friction is set on the device, at loading
-            self.sim.contact_kernel = kc.contact_kernel(True, True, device)
+        # the platens' own friction is set on the device, at loading
+        self.views = scenario_views(batch)  # the update kernel's Model/State/Control arrays
+        self.sim = Simulator(batch, self.update, wall_friction=any(w.params["platen_friction"] >= 0 for w in worlds))
         self.max_steps = max(w.spec.max_steps for w in worlds)
 
     def update(self, sim) -> None:
@@ -674,46 +559,12 @@ class CompressionBatch:
             update_compression_worlds,
             b.world_count,
             inputs=[
-                b.world_particle_start,
-                b.world_particle_count,
-                b.particle_active,
-                b.particle_x,
-                b.particle_radius,
-                b.particle_radius0,
-                b.particle_f,
-                b.particle_ncontact,
-                b.world_density,
-                b.world_thickness,
-                b.world_mass_model,
-                b.world_gravity,
-                b.world_mu,
-                b.world_mu_wall,
-                b.world_alpha,
-                b.world_time,
-                b.wall_f,
+                *self.views,
+                b.state.world_time,
                 self.model,
             ],
             outputs=[
-                b.world_status,
-                b.world_gravity_now,
-                b.world_mu_now,
-                b.world_mu_wall_now,
-                b.world_alpha_now,
-                b.world_radius_scale,
-                b.particle_growth,
-                b.wall_anchor0,
-                b.wall_anchor1,
-                b.wall_t0,
-                b.wall_v,
-                b.wall_p0,
-                b.wall_p1,
-                b.wall_active,
-                b.world_capillary,
-                b.world_vdw,
-                b.world_ext_on,
-                b.world_time_scale,
-                b.wall_mu,
-                b.world_dt,
+                b.state.world_status,
                 self.progress,
                 self.seated,
                 self.curve,
@@ -741,42 +592,14 @@ class CompressionBatch:
             self.sim.steps(chunk)
             taken += chunk
             phase = self.progress.numpy()["phase"]
-            status = self.batch.world_status.numpy()
+            status = self.batch.state.world_status.numpy()
             if np.all((phase == LOAD) | (status != 0)):
                 break
         return taken
 
     def run(self, progress=None) -> float:
-        W = len(self.worlds)
-        samples = np.array([c["samples"] for c in self.cfg])
-
-        # snapshots (when asked) at the curve's sample points: their count is progress.sample
-        snap = snapshots.recorder_for(
-            self.batch, [w.case.id for w in self.worlds], lambda: self.progress.numpy()["sample"]
-        )
-
-        def report(status):
-            if snap is not None:
-                snap.poll()
-            if progress is None:
-                return
-            st = self.progress.numpy()
-            phase = st["phase"]
-            frac = np.where(
-                status != 0,
-                1.0,
-                np.where(phase == LOAD, 0.2 + 0.8 * st["sample"] / np.maximum(samples, 1), 0.2 * phase / LOAD),
-            )
-            progress(float(frac.mean()), f"compression: {int(np.count_nonzero(status))}/{W} worlds finished")
-
-        chunk = 200 if self.device == "cpu" else 1000
-        wall = self.sim.run(
-            self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None
-        )
-        self.track_overlap()  # and the state each world stopped in
-        if snap is not None:
-            snap.finish()
-        return wall
+        # the largest overlap is tracked once more, in the state each world stopped in
+        return run_sampled_batch(self, LOAD, "compression", progress, self.track_overlap)
 
     def track_overlap(self) -> None:
         """Fold the present state's largest overlap into ``overlap_max``, for the seated worlds."""
@@ -785,18 +608,18 @@ class CompressionBatch:
             track_largest_overlap,
             b.particle_count,
             inputs=[
-                b.particle_world,
-                b.particle_active,
-                b.particle_x,
-                b.particle_radius,
+                b.model.particle_world,
+                b.state.particle_active,
+                b.state.particle_x,
+                b.state.particle_radius,
                 self.seated,
-                b.nbr_count,
-                b.nbr_index,
-                b.world_wall_start,
-                b.world_wall_count,
-                b.wall_p0,
-                b.wall_p1,
-                b.wall_active,
+                b.state.nbr_count,
+                b.state.nbr_index,
+                b.model.world_wall_start,
+                b.model.world_wall_count,
+                b.control.wall_p0,
+                b.control.wall_p1,
+                b.control.wall_active,
             ],
             outputs=[self.overlap_max],
             device=self.device,
@@ -804,14 +627,14 @@ class CompressionBatch:
 
     def collect(self, wall: float) -> list[dict]:
         batch, sim, worlds = self.batch, self.sim, self.worlds
-        status = batch.world_status.numpy()
+        status = batch.state.world_status.numpy()
         reasons = sim.failure_reasons()
-        steps = batch.world_step.numpy()
+        steps = batch.state.world_step.numpy()
         st = self.progress.numpy()
         cv = self.curve.numpy()
         om = self.overlap_max.numpy()
-        active = batch.particle_active.numpy()
-        wall_p0, wall_a0 = batch.wall_p0.numpy(), batch.wall_anchor0.numpy()
+        active = batch.state.particle_active.numpy()
+        wall_p0, wall_a0 = batch.control.wall_p0.numpy(), batch.control.wall_anchor0.numpy()
         if batch.bonds is not None:
             cb_all = self.curve_bonds.numpy()
             formed, broken = batch.bonds.world_formed.numpy(), batch.bonds.world_broken.numpy()
@@ -844,8 +667,8 @@ class CompressionBatch:
             speed = float(st["platen_speed"][k])
             rate = speed / h0
             inertial = rate * 2 * float(w.cfg["mean_radius"]) * np.sqrt(p["density"] / pressure)
-            s0 = batch.np_world_particle_start[k]
-            kept = int(active[s0 : s0 + batch.np_world_particle_count[k]].sum())
+            s0 = batch.model.np_world_particle_start[k]
+            kept = int(active[s0 : s0 + batch.model.np_world_particle_count[k]].sum())
             m.update(
                 {
                     "porosity_reached": float(st["porosity"][k]),
@@ -906,16 +729,16 @@ def make_packings(cases: list[Case], device: str, folder) -> list[str]:
         w.cfg["genesis_only"] = 1
     cb = CompressionBatch(worlds, device)
     cb.run_genesis(cb.max_steps, 200 if device == "cpu" else 1000)
-    status = cb.batch.world_status.numpy()
+    status = cb.batch.state.world_status.numpy()
     reasons = cb.sim.failure_reasons()
-    x = cb.batch.particle_x.numpy()
-    r = cb.batch.particle_radius.numpy()
-    active = cb.batch.particle_active.numpy()
+    x = cb.batch.state.particle_x.numpy()
+    r = cb.batch.state.particle_radius.numpy()
+    active = cb.batch.state.particle_active.numpy()
     out = []
     for k, c in enumerate(cases):
         if status[k] not in (0, 1):
             raise RuntimeError(f"genesis of case {c.id} failed: {reasons[k]}")
-        s0, n = cb.batch.np_world_particle_start[k], cb.batch.np_world_particle_count[k]
+        s0, n = cb.batch.model.np_world_particle_start[k], cb.batch.model.np_world_particle_count[k]
         sel = slice(s0, s0 + n)
         keep = active[sel] != 0
         path = Path(folder) / f"packing_{k}.csv"

@@ -74,17 +74,17 @@ import math
 import numpy as np
 import warp as wp
 
-from .. import snapshots
 from ..contact import particle_mass
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..geometry import REGIONS, Syringe
 from ..kernels.genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
+from ..kernels.views import MaterialArrays, ParticleArrays, PhaseArrays, WallArrays, scenario_views
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..solver import restart_wall_at_height
 from ..structs import global_walls, struct_array
 from .base import Case, Scenario, require
-from .common import run_batch, time_steps, with_overrides
+from .common import run_batch, run_sampled_batch, time_steps, with_overrides
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -353,43 +353,14 @@ class ExtrusionProgress:
 
 @wp.kernel
 def update_extrusion_worlds(
-    world_particle_start: wp.array(dtype=int),
-    world_particle_count: wp.array(dtype=int),
-    particle_active: wp.array(dtype=int),
-    particle_x: wp.array(dtype=wp.vec2),
-    particle_radius: wp.array(dtype=float),
-    particle_radius0: wp.array(dtype=float),
-    particle_growth: wp.array(dtype=float),
-    particle_f: wp.array(dtype=wp.vec2),
-    particle_ncontact: wp.array(dtype=int),
-    world_density: wp.array(dtype=float),
-    world_thickness: wp.array(dtype=float),
-    world_mass_model: wp.array(dtype=int),
-    world_gravity: wp.array(dtype=float),
-    world_mu: wp.array(dtype=float),
-    world_mu_wall: wp.array(dtype=float),
-    world_alpha: wp.array(dtype=float),
+    parts: ParticleArrays,
+    mat: MaterialArrays,
+    ctl: PhaseArrays,
+    walls: WallArrays,
     world_time: wp.array(dtype=wp.float64),
-    wall_f: wp.array(dtype=wp.vec2),
     cfg: wp.array(dtype=ExtrusionConfig),
     # outputs
     world_status: wp.array(dtype=int),
-    world_gravity_now: wp.array(dtype=float),
-    world_mu_now: wp.array(dtype=float),
-    world_mu_wall_now: wp.array(dtype=float),
-    world_alpha_now: wp.array(dtype=float),
-    world_radius_scale: wp.array(dtype=float),
-    wall_anchor0: wp.array(dtype=wp.vec2),
-    wall_anchor1: wp.array(dtype=wp.vec2),
-    wall_t0: wp.array(dtype=wp.float64),
-    wall_v: wp.array(dtype=wp.vec2),
-    wall_p0: wp.array(dtype=wp.vec2),
-    wall_p1: wp.array(dtype=wp.vec2),
-    wall_active: wp.array(dtype=int),
-    world_capillary: wp.array(dtype=int),
-    world_vdw: wp.array(dtype=int),
-    world_ext_on: wp.array(dtype=int),
-    world_dt: wp.array(dtype=float),
     world_sample_slot: wp.array(dtype=int),
     progress: wp.array(dtype=ExtrusionProgress),
     series: wp.array3d(dtype=float),
@@ -403,38 +374,15 @@ def update_extrusion_worlds(
     phase = st.phase
     ps = st.phase_step + 1
     st.phase_step = ps
-    start = world_particle_start[w]
-    count = world_particle_count[w]
-    rho = world_density[w]
-    th = world_thickness[w]
-    mm = world_mass_model[w]
-    g = world_gravity[w]
+    start = parts.start[w]
+    count = parts.count[w]
+    rho = mat.density[w]
+    th = mat.thickness[w]
+    mm = mat.mass_model[w]
     pw = c.piston_wall
 
     if phase < BOND:
-        gen = genesis_phase(
-            w,
-            phase,
-            ps,
-            start,
-            count,
-            c.genesis,
-            g,
-            rho,
-            th,
-            mm,
-            particle_active,
-            particle_radius0,
-            particle_growth,
-            particle_f,
-            world_radius_scale,
-            world_gravity_now,
-            world_mu_now,
-            world_mu_wall_now,
-            world_alpha_now,
-            world_capillary,
-            world_vdw,
-        )
+        gen = genesis_phase(w, phase, ps, c.genesis, parts, mat, ctl)
         if gen[1] >= 0.0:
             st.unbalanced = gen[1]
         if phase == 0 and gen[0] > 0.0:
@@ -444,7 +392,7 @@ def update_extrusion_worlds(
             # settled dry, so the cone and the needle are full: the ink's adhesion (and any
             # other contact extension) comes on with the outlet still closed, and genesis's
             # damping absorbs the jolt of the sudden pull before the outlet opens
-            world_ext_on[w] = 1
+            ctl.ext_on[w] = 1
             st.phase = BOND
             st.phase_step = 0
     elif phase == BOND or phase == REST:
@@ -462,12 +410,12 @@ def update_extrusion_worlds(
                 c.y_needle_top,
                 c.barrel_half_width,
                 c.y_barrel_bottom,
-                particle_active,
-                particle_x,
-                particle_radius,
-                particle_radius0,
-                particle_growth,
-                particle_ncontact,
+                parts.active,
+                parts.x,
+                parts.radius,
+                parts.radius0,
+                parts.growth,
+                parts.ncontact,
                 rho,
                 th,
                 mm,
@@ -477,20 +425,8 @@ def update_extrusion_worlds(
             if opening:
                 # syringe filled: Table 4 parameters and cohesion on, outlet open, the piston
                 # held still for the rest
-                wall_active[c.outlet_wall] = 0
-                start_test_law(
-                    w,
-                    c.genesis,
-                    world_mu,
-                    world_mu_wall,
-                    world_alpha,
-                    world_dt,
-                    world_mu_now,
-                    world_mu_wall_now,
-                    world_alpha_now,
-                    world_capillary,
-                    world_vdw,
-                )
+                walls.active[c.outlet_wall] = 0
+                start_test_law(w, c.genesis, mat, ctl)
                 st.mass = inv[4]
                 st.coordination = inv[5]
                 st.material_top = inv[0]
@@ -504,36 +440,25 @@ def update_extrusion_worlds(
                 v_piston = -c.piston_speed
                 st.push_start = float(world_time[w])
                 st.phase = EXTRUDE
-            restart_wall_at_height(
-                pw,
-                y_piston + c.piston_gap,
-                world_time[w],
-                wp.vec2(0.0, v_piston),
-                wall_anchor0,
-                wall_anchor1,
-                wall_t0,
-                wall_v,
-                wall_p0,
-                wall_p1,
-            )
+            restart_wall_at_height(pw, y_piston + c.piston_gap, world_time[w], wp.vec2(0.0, v_piston), walls)
             st.phase_step = 0
     else:
         k = st.sample
         if (ps - 1) % c.sample_every == 0 and k < c.samples:
             # the masses of this sample are summed over the particles by accumulate_sample_masses
             series[w, k, 0] = float(world_time[w]) - st.push_start
-            series[w, k, 1] = wall_p0[pw][1]
-            series[w, k, 2] = wall_f[pw][1]
+            series[w, k, 1] = walls.p0[pw][1]
+            series[w, k, 2] = walls.f[pw][1]
             world_sample_slot[w] = k
             st.sample = k + 1
         # piston force low-passed over a sample interval: the limit is on the pushing load,
         # not on the contact impacts of single grains
-        ff = st.piston_force + c.force_filter * (wall_f[pw][1] - st.piston_force)
+        ff = st.piston_force + c.force_filter * (walls.f[pw][1] - st.piston_force)
         st.piston_force = ff
         if ff > c.max_piston_force:
             st.pressure_limited = 1  # the ink resists the largest piston force allowed: stop pushing
             world_status[w] = 1
-        if wp.min(wall_p0[pw][1], wall_p1[pw][1]) < c.y_barrel_bottom + 2.0 * c.max_radius:
+        if wp.min(walls.p0[pw][1], walls.p1[pw][1]) < c.y_barrel_bottom + 2.0 * c.max_radius:
             st.bottomed = 1  # the piston reached the nozzle: stop before it crushes the cone's material
             world_status[w] = 1
         if ps >= c.extrude_steps:
@@ -733,11 +658,13 @@ class ExtrusionBatch:
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
         # Model: wall indices made global in the batch
-        self.cfg = global_walls([w.cfg for w in worlds], batch.np_world_wall_start, ("piston_wall", "outlet_wall"))
+        self.cfg = global_walls(
+            [w.cfg for w in worlds], batch.model.np_world_wall_start, ("piston_wall", "outlet_wall")
+        )
         self.model = struct_array(ExtrusionConfig, self.cfg, device)
         self.samples = S = max(c["samples"] for c in self.cfg)
         self.progress = wp.zeros(W, dtype=ExtrusionProgress, device=device)  # State
-        batch.world_ext_on.zero_()  # adhesion (and the other contact extensions) act once the syringe is primed
+        batch.control.world_ext_on.zero_()  # adhesion (and the other contact extensions) act once the syringe is primed
         self.series = wp.zeros((W, S, len(SERIES_COLUMNS)), dtype=float, device=device)
         self.sample_slot = wp.array(np.full(W, -1, np.int32), dtype=int, device=device)
         self.field_from = np.array(
@@ -746,6 +673,7 @@ class ExtrusionBatch:
         )
         regions = np.stack([w.syringe.regions() for w in worlds])
         self.sampler = ContactSampler(batch, regions, S, [w.field for w in worlds], self.field_from)
+        self.views = scenario_views(batch)  # the update kernel's Model/State/Control arrays
         self.sim = Simulator(batch, self.update)
         self.max_steps = max(w.spec.max_steps for w in worlds)
 
@@ -755,44 +683,12 @@ class ExtrusionBatch:
             update_extrusion_worlds,
             b.world_count,
             inputs=[
-                b.world_particle_start,
-                b.world_particle_count,
-                b.particle_active,
-                b.particle_x,
-                b.particle_radius,
-                b.particle_radius0,
-                b.particle_growth,
-                b.particle_f,
-                b.particle_ncontact,
-                b.world_density,
-                b.world_thickness,
-                b.world_mass_model,
-                b.world_gravity,
-                b.world_mu,
-                b.world_mu_wall,
-                b.world_alpha,
-                b.world_time,
-                b.wall_f,
+                *self.views,
+                b.state.world_time,
                 self.model,
             ],
             outputs=[
-                b.world_status,
-                b.world_gravity_now,
-                b.world_mu_now,
-                b.world_mu_wall_now,
-                b.world_alpha_now,
-                b.world_radius_scale,
-                b.wall_anchor0,
-                b.wall_anchor1,
-                b.wall_t0,
-                b.wall_v,
-                b.wall_p0,
-                b.wall_p1,
-                b.wall_active,
-                b.world_capillary,
-                b.world_vdw,
-                b.world_ext_on,
-                b.world_dt,
+                b.state.world_status,
                 self.sample_slot,
                 self.progress,
                 self.series,
@@ -804,15 +700,15 @@ class ExtrusionBatch:
                 accumulate_sample_masses,
                 b.particle_count,
                 inputs=[
-                    b.particle_world,
-                    b.particle_active,
-                    b.particle_x,
-                    b.particle_radius0,
-                    b.particle_growth,
-                    b.particle_ncontact,
-                    b.world_density,
-                    b.world_thickness,
-                    b.world_mass_model,
+                    b.model.particle_world,
+                    b.state.particle_active,
+                    b.state.particle_x,
+                    b.model.particle_radius0,
+                    b.state.particle_growth,
+                    b.state.particle_ncontact,
+                    b.model.world_density,
+                    b.model.world_thickness,
+                    b.model.world_mass_model,
                     self.sample_slot,
                     self.model,
                 ],
@@ -822,43 +718,15 @@ class ExtrusionBatch:
         self.sampler.launch(self.sample_slot)
 
     def run(self, progress=None) -> float:
-        W = len(self.worlds)
-        samples = np.array([c["samples"] for c in self.cfg])
-
-        # snapshots (when asked) at the force samples: their count is progress.sample
-        snap = snapshots.recorder_for(
-            self.batch, [w.case.id for w in self.worlds], lambda: self.progress.numpy()["sample"]
-        )
-
-        def report(status):
-            if snap is not None:
-                snap.poll()
-            if progress is None:
-                return
-            st = self.progress.numpy()
-            phase = st["phase"]
-            frac = np.where(
-                status != 0,
-                1.0,
-                np.where(phase == EXTRUDE, 0.2 + 0.8 * st["sample"] / np.maximum(samples, 1), 0.2 * phase / EXTRUDE),
-            )
-            progress(float(frac.mean()), f"extrusion: {int(np.count_nonzero(status))}/{W} worlds finished")
-
-        chunk = 200 if self.device == "cpu" else 1000
-        wall = self.sim.run(
-            self.max_steps, chunk=chunk, progress=report if progress is not None or snap is not None else None
-        )
-        if snap is not None:
-            snap.finish()
-        return wall
+        return run_sampled_batch(self, EXTRUDE, "extrusion", progress)
 
     def collect(self, wall: float) -> list[dict]:
         from ..kernels.sampling import force_chain_ratio
 
         batch, worlds = self.batch, self.worlds
-        status = batch.world_status.numpy()
+        status = batch.state.world_status.numpy()
         reasons = self.sim.failure_reasons()
-        steps = batch.world_step.numpy()
+        steps = batch.state.world_step.numpy()
         st = self.progress.numpy()
         ser = self.series.numpy().astype(float)
         rs, fs = self.sampler.read()

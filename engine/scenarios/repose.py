@@ -16,6 +16,7 @@ import warp as wp
 
 from ..genesis import check_fill, implied_particles, jittered_positions, particle_count, random_radii
 from ..kernels.genesis import GenesisConfig, genesis_config, genesis_phase, start_test_law
+from ..kernels.views import MaterialArrays, ParticleArrays, PhaseArrays, WallArrays, scenario_views
 from ..model import WorldSpec
 from ..params import Param, cohesion_from, cohesion_params, material_from, material_params
 from ..structs import global_walls, struct_array
@@ -85,32 +86,13 @@ class ReposeProgress:
 
 @wp.kernel
 def update_repose_worlds(
-    world_particle_start: wp.array(dtype=int),
-    world_particle_count: wp.array(dtype=int),
-    particle_active: wp.array(dtype=int),
-    particle_v: wp.array(dtype=wp.vec2),
-    particle_radius0: wp.array(dtype=float),
-    particle_growth: wp.array(dtype=float),
-    particle_f: wp.array(dtype=wp.vec2),
-    world_density: wp.array(dtype=float),
-    world_thickness: wp.array(dtype=float),
-    world_mass_model: wp.array(dtype=int),
-    world_gravity: wp.array(dtype=float),
-    world_mu: wp.array(dtype=float),
-    world_mu_wall: wp.array(dtype=float),
-    world_alpha: wp.array(dtype=float),
+    parts: ParticleArrays,
+    mat: MaterialArrays,
+    ctl: PhaseArrays,
+    walls: WallArrays,
     cfg: wp.array(dtype=ReposeConfig),
     # outputs
     world_status: wp.array(dtype=int),
-    world_gravity_now: wp.array(dtype=float),
-    world_mu_now: wp.array(dtype=float),
-    world_mu_wall_now: wp.array(dtype=float),
-    world_alpha_now: wp.array(dtype=float),
-    world_radius_scale: wp.array(dtype=float),
-    world_capillary: wp.array(dtype=int),
-    world_vdw: wp.array(dtype=int),
-    wall_active: wp.array(dtype=int),
-    world_dt: wp.array(dtype=float),
     progress: wp.array(dtype=ReposeProgress),
 ):
     w = wp.tid()
@@ -121,53 +103,18 @@ def update_repose_worlds(
     phase = st.phase
     ps = st.phase_step + 1
     st.phase_step = ps
-    start = world_particle_start[w]
-    count = world_particle_count[w]
-    g = world_gravity[w]
+    start = parts.start[w]
+    count = parts.count[w]
     if phase < 2:
-        gen = genesis_phase(
-            w,
-            phase,
-            ps,
-            start,
-            count,
-            c.genesis,
-            g,
-            world_density[w],
-            world_thickness[w],
-            world_mass_model[w],
-            particle_active,
-            particle_radius0,
-            particle_growth,
-            particle_f,
-            world_radius_scale,
-            world_gravity_now,
-            world_mu_now,
-            world_mu_wall_now,
-            world_alpha_now,
-            world_capillary,
-            world_vdw,
-        )
+        gen = genesis_phase(w, phase, ps, c.genesis, parts, mat, ctl)
         if phase == 0 and gen[0] > 0.0:
             st.phase = 1
             st.phase_step = 0
         if phase == 1 and gen[0] > 0.0:
             # release: the column walls go, the test's contact law comes on
-            wall_active[c.left_wall] = 0
-            wall_active[c.right_wall] = 0
-            start_test_law(
-                w,
-                c.genesis,
-                world_mu,
-                world_mu_wall,
-                world_alpha,
-                world_dt,
-                world_mu_now,
-                world_mu_wall_now,
-                world_alpha_now,
-                world_capillary,
-                world_vdw,
-            )
+            walls.active[c.left_wall] = 0
+            walls.active[c.right_wall] = 0
+            start_test_law(w, c.genesis, mat, ctl)
             st.phase = 2
             st.phase_step = 0
     else:
@@ -176,8 +123,8 @@ def update_repose_worlds(
             n = int(0)
             for k in range(count):
                 i = start + k
-                if particle_active[i] != 0:
-                    speed += wp.length(particle_v[i])
+                if parts.active[i] != 0:
+                    speed += wp.length(parts.v[i])
                     n += 1
             speed = speed / float(wp.max(n, 1))
             st.mean_speed = speed
@@ -299,9 +246,10 @@ class ReposeBatch:
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
         # Model: wall indices made global in the batch
-        cfg = global_walls([w.cfg for w in worlds], batch.np_world_wall_start, ("left_wall", "right_wall"))
+        cfg = global_walls([w.cfg for w in worlds], batch.model.np_world_wall_start, ("left_wall", "right_wall"))
         self.model = struct_array(ReposeConfig, cfg, device)
         self.progress = wp.zeros(W, dtype=ReposeProgress, device=device)  # State
+        self.views = scenario_views(batch)  # the update kernel's Model/State/Control arrays
         self.sim = Simulator(batch, self.update)
         self.max_steps = max(w.spec.max_steps for w in worlds)
 
@@ -311,33 +259,11 @@ class ReposeBatch:
             update_repose_worlds,
             b.world_count,
             inputs=[
-                b.world_particle_start,
-                b.world_particle_count,
-                b.particle_active,
-                b.particle_v,
-                b.particle_radius0,
-                b.particle_growth,
-                b.particle_f,
-                b.world_density,
-                b.world_thickness,
-                b.world_mass_model,
-                b.world_gravity,
-                b.world_mu,
-                b.world_mu_wall,
-                b.world_alpha,
+                *self.views,
                 self.model,
             ],
             outputs=[
-                b.world_status,
-                b.world_gravity_now,
-                b.world_mu_now,
-                b.world_mu_wall_now,
-                b.world_alpha_now,
-                b.world_radius_scale,
-                b.world_capillary,
-                b.world_vdw,
-                b.wall_active,
-                b.world_dt,
+                b.state.world_status,
                 self.progress,
             ],
             device=self.device,
@@ -356,17 +282,17 @@ class ReposeBatch:
 
     def collect(self, wall: float) -> list[dict]:
         b = self.batch
-        status = b.world_status.numpy()
+        status = b.state.world_status.numpy()
         reasons = self.sim.failure_reasons()
-        x = b.particle_x.numpy().astype(float)
-        r = b.particle_radius.numpy().astype(float)
-        act = b.particle_active.numpy()
-        fsum = b.particle_fsum.numpy().astype(float)
-        steps = b.world_step.numpy()
+        x = b.state.particle_x.numpy().astype(float)
+        r = b.state.particle_radius.numpy().astype(float)
+        act = b.state.particle_active.numpy()
+        fsum = b.state.particle_fsum.numpy().astype(float)
+        steps = b.state.world_step.numpy()
         speed = self.progress.numpy()["mean_speed"]
         outs = []
         for k, w in enumerate(self.worlds):
-            s0, n = int(b.np_world_particle_start[k]), int(b.np_world_particle_count[k])
+            s0, n = int(b.model.np_world_particle_start[k]), int(b.model.np_world_particle_count[k])
             if status[k] != 1:
                 outs.append({"status": "failed", "error": reasons[k], "metrics": {"steps": int(steps[k])}})
                 continue

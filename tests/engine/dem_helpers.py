@@ -32,8 +32,8 @@ def run_free(specs, n_steps: int, every: int, device: str = "cpu"):
     xs, vs, ws, ts = [], [], [], []
     for _ in range(n_steps // every):
         sim.steps(every)
-        xs.append(b.particle_x.numpy().copy())
-        vs.append(b.particle_v.numpy().copy())
-        ws.append(b.particle_w.numpy().copy())
-        ts.append(b.world_time.numpy().copy())
+        xs.append(b.state.particle_x.numpy().copy())
+        vs.append(b.state.particle_v.numpy().copy())
+        ws.append(b.state.particle_w.numpy().copy())
+        ts.append(b.state.world_time.numpy().copy())
     return np.array(ts), np.array(xs), np.array(vs), np.array(ws), b, sim

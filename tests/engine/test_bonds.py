@@ -52,8 +52,8 @@ def _track(b, sim, steps):
     """Run one step at a time: positions and spins before each step, and the lower copy's intact flag after it."""
     xs, ws, intact = [], [], []
     for _ in range(steps):
-        xs.append(b.particle_x.numpy().astype(float))
-        ws.append(b.particle_w.numpy().astype(float))
+        xs.append(b.state.particle_x.numpy().astype(float))
+        ws.append(b.state.particle_w.numpy().astype(float))
         sim.steps(1)
         intact.append(int(b.bonds.intact.numpy()[0]))
     return np.array(xs), np.array(ws), np.array(intact)
@@ -100,8 +100,8 @@ def test_one_bond_in_tension_oscillates_at_its_stiffness_and_breaks_at_its_stren
     assert int(b.bonds.world_formed.numpy()[0]) == 1
     # broken for good: the grains fly apart at a constant speed, no force between them
     sim.steps(200)
-    vv = b.particle_v.numpy()
-    assert vv[1, 0] - vv[0, 0] > 0 and abs(float(b.particle_f.numpy()[1, 0])) == 0.0
+    vv = b.state.particle_v.numpy()
+    assert vv[1, 0] - vv[0, 0] > 0 and abs(float(b.state.particle_f.numpy()[1, 0])) == 0.0
     assert int(b.bonds.intact.numpy()[0]) == 0
 
 
@@ -174,8 +174,8 @@ def test_compressed_chain_has_the_series_stiffness(device, bonded):
     D, F = [], []
     for _ in range(steps // every):
         sim.steps(every)
-        F.append(float(b.wall_f.numpy()[1, 1]))
-        D.append(float(b.world_time.numpy()[0]) * speed)
+        F.append(float(b.state.wall_f.numpy()[1, 1]))
+        D.append(float(b.state.world_time.numpy()[0]) * speed)
     D, F = np.array(D), np.array(F)
     k_c = E * T
     k_b = ebar * T if bonded else 0.0
@@ -208,8 +208,8 @@ def test_bonded_world_alone_and_in_a_batch_is_bit_identical():
     batch = Batch(mates, device="cpu")
     sb = Simulator(batch)
     sb.steps(3000)
-    assert np.array_equal(alone.particle_x.numpy(), batch.particle_x.numpy()[2:4])
-    assert np.array_equal(alone.particle_w.numpy(), batch.particle_w.numpy()[2:4])
+    assert np.array_equal(alone.state.particle_x.numpy(), batch.state.particle_x.numpy()[2:4])
+    assert np.array_equal(alone.state.particle_w.numpy(), batch.state.particle_w.numpy()[2:4])
     assert int(alone.bonds.world_broken.numpy()[0]) == int(batch.bonds.world_broken.numpy()[1])
 
 

@@ -87,11 +87,11 @@ def force_at_gaps(spec, gaps, device):
     sim = Simulator(b)
     out = []
     for g in gaps:
-        b.particle_x.assign(np.array([[0.0, 0.0], [2 * R + g, 0.0]], dtype=np.float32))
-        b.particle_v.zero_()
+        b.state.particle_x.assign(np.array([[0.0, 0.0], [2 * R + g, 0.0]], dtype=np.float32))
+        b.state.particle_v.zero_()
         sim.rebuild_neighbors()
         sim.step()
-        out.append(b.particle_f.numpy()[0, 0])
+        out.append(b.state.particle_f.numpy()[0, 0])
     return np.array(out)
 
 
@@ -138,7 +138,7 @@ def test_vdw_laws_between_discs_and_on_walls(device, law):
         )
         b = Batch([spec], device=device)
         Simulator(b).step()
-        assert -b.particle_f.numpy()[0, 0] == pytest.approx(expect, rel=1e-3), (gap, expect)
+        assert -b.state.particle_f.numpy()[0, 0] == pytest.approx(expect, rel=1e-3), (gap, expect)
 
 
 def test_bridge_hysteresis(device):
@@ -183,13 +183,13 @@ def test_liquid_is_conserved_over_bridges(device):
     b = Batch([spec], device=device)
     sim = Simulator(b)
     sim.steps(int(0.2 / spec.dt))  # 0.2 s: the pile has fallen and bridged
-    assert b.world_status.numpy()[0] == 0, b.world_fail.numpy()
-    K = b.row_capacity
-    state = b.nbr_state.numpy().reshape(K, n).T  # rows are slot-major
-    idx = b.nbr_index.numpy().reshape(K, n).T
-    cnt = b.nbr_count.numpy()
-    nb = b.particle_nbridge.numpy()
-    r = b.particle_radius.numpy().astype(float)
+    assert b.state.world_status.numpy()[0] == 0, b.state.world_fail.numpy()
+    K = b.model.row_capacity
+    state = b.state.nbr_state.numpy().reshape(K, n).T  # rows are slot-major
+    idx = b.state.nbr_index.numpy().reshape(K, n).T
+    cnt = b.state.nbr_count.numpy()
+    nb = b.state.particle_nbridge.numpy()
+    r = b.state.particle_radius.numpy().astype(float)
     vl = wc * 4 / 3 * math.pi * r**3
     pairs = {}
     for i in range(n):

@@ -290,7 +290,7 @@ def test_a_packing_from_csv_resettles_for_at_most_five_fall_times(tmp_path):
     w.cfg["genesis_only"] = 1  # stop when the specimen is made
     cb = CompressionBatch([w], "cpu")
     cb.run_genesis(cb.max_steps, 500)
-    steps = int(cb.batch.world_step.numpy()[0])
+    steps = int(cb.batch.state.world_step.numpy()[0])
     settle_end = -(-max_settle // 100) * 100
     assert settle_end <= steps <= settle_end + 200, (steps, settle_end)
     # the metrics say that the cap, not the tolerance, ended it
@@ -371,27 +371,27 @@ def test_genesis_leaves_no_disc_in_flight():
     w.cfg["genesis_only"] = 1  # stop when the specimen is made
     cb = CompressionBatch([w], "cpu")
     cb.run_genesis(cb.max_steps, 500)
-    assert cb.batch.world_status.numpy()[0] == 1
-    active = cb.batch.particle_active.numpy() != 0
-    assert np.all(cb.batch.particle_ncontact.numpy()[active] > 0)
-    speed = np.linalg.norm(cb.batch.particle_v.numpy()[active], axis=1)
+    assert cb.batch.state.world_status.numpy()[0] == 1
+    active = cb.batch.state.particle_active.numpy() != 0
+    assert np.all(cb.batch.state.particle_ncontact.numpy()[active] > 0)
+    speed = np.linalg.norm(cb.batch.state.particle_v.numpy()[active], axis=1)
     assert speed.max() < 0.01 * np.sqrt(2 * 9.81 * 0.4e-3), speed.max()
 
 
 def _overlap_ratio_now(b, world):
     """max δ/min(R_a, R_b) of one world's present state, brute force in float64: pairs
     δ = R_a + R_b - |x_b - x_a|; walls δ = R - (distance to the segment)."""
-    s0, n = b.np_world_particle_start[world], b.np_world_particle_count[world]
-    on = b.particle_active.numpy()[s0 : s0 + n] != 0
-    x = b.particle_x.numpy()[s0 : s0 + n][on].astype(float)
-    r = b.particle_radius.numpy()[s0 : s0 + n][on].astype(float)
+    s0, n = b.model.np_world_particle_start[world], b.model.np_world_particle_count[world]
+    on = b.state.particle_active.numpy()[s0 : s0 + n] != 0
+    x = b.state.particle_x.numpy()[s0 : s0 + n][on].astype(float)
+    r = b.state.particle_radius.numpy()[s0 : s0 + n][on].astype(float)
     d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
     pair = (r[:, None] + r[None, :] - d) / np.minimum(r[:, None], r[None, :])
     np.fill_diagonal(pair, 0.0)
     worst = pair.max()
-    k0, kn = b.np_world_wall_start[world], b.np_world_wall_count[world]
-    p0, p1 = b.wall_p0.numpy().astype(float), b.wall_p1.numpy().astype(float)
-    active = b.wall_active.numpy()
+    k0, kn = b.model.np_world_wall_start[world], b.model.np_world_wall_count[world]
+    p0, p1 = b.control.wall_p0.numpy().astype(float), b.control.wall_p1.numpy().astype(float)
+    active = b.control.wall_active.numpy()
     for k in range(k0, k0 + kn):
         if active[k]:
             seg = p1[k] - p0[k]
@@ -418,7 +418,7 @@ def test_max_overlap_is_the_largest_overlap_of_the_test(device):
     out = cb.collect(cb.run())
     ref = CompressionBatch(make(), device)
     peak, final = np.zeros(2), np.zeros(2)
-    while np.any(ref.batch.world_status.numpy() == 0) and ref.sim.steps_taken < ref.max_steps:
+    while np.any(ref.batch.state.world_status.numpy() == 0) and ref.sim.steps_taken < ref.max_steps:
         ref.sim.steps(OVERLAP_EVERY)
         for k in np.flatnonzero(ref.seated.numpy()):
             final[k] = _overlap_ratio_now(ref.batch, k)

@@ -30,7 +30,7 @@ def resting_disc(mat: Material, device: str, t_end: float = 0.03):
     )
     b = Batch([spec], device=device)
     Simulator(b).steps(int(t_end / dt))
-    return R - float(b.particle_x.numpy()[0, 1]), spec
+    return R - float(b.state.particle_x.numpy()[0, 1]), spec
 
 
 def test_power_law_spring_rest_overlap(device):
@@ -117,7 +117,7 @@ def test_adhesion_pulls_touching_discs_to_their_overlap(device):
     spec = WorldSpec(mat, x, np.array([R, R]), lo=(-0.01, -0.01), hi=(0.01, 0.01), dt=dt)
     b = Batch([spec], device=device)
     Simulator(b).steps(int(0.02 / dt))
-    xs = b.particle_x.numpy()
+    xs = b.state.particle_x.numpy()
     delta = 2 * R - float(np.linalg.norm(xs[1] - xs[0]))
     assert delta == pytest.approx(100.0 * R / mat.modulus, rel=0.01)
 
@@ -128,14 +128,16 @@ def test_per_wall_friction_overrides_the_world(device):
     # platens' friction this way.
     spec, down = incline_world(30.0, 0.7, rotation=False)
     b = Batch([spec], device=device)
-    b.wall_mu.assign(np.array([0.2], dtype=np.float32))
-    sim = Simulator(b)
+    b.control.wall_mu.assign(np.array([0.2], dtype=np.float32))
+    with pytest.raises(ValueError, match="wall_friction=True"):
+        Simulator(b).steps(1)  # the plain kernel would ignore it
+    sim = Simulator(b, wall_friction=True)
     every, n = 20, int(0.04 / spec.dt)
     ts, ss = [], []
     for _ in range(n // every):
         sim.steps(every)
-        ts.append(float(b.world_time.numpy()[0]))
-        ss.append(float((b.particle_x.numpy()[0] - spec.x[0]) @ down))
+        ts.append(float(b.state.world_time.numpy()[0]))
+        ss.append(float((b.state.particle_x.numpy()[0] - spec.x[0]) @ down))
     t, s = np.array(ts), np.array(ss)
     sel = t > 0.01
     a = 2 * np.polyfit(t[sel], s[sel], 2)[0]

@@ -30,9 +30,9 @@ def tiny_run():
     while sim.steps_taken < eb.max_steps:
         sim.steps(250)
         phase = int(eb.progress.numpy()["phase"][0])
-        snap = (b.particle_x.numpy().copy(), b.particle_active.numpy().copy())
+        snap = (b.state.particle_x.numpy().copy(), b.state.particle_active.numpy().copy())
         snaps["extrude" if phase >= REST else "genesis"].append(snap)  # the outlet is open from the rest on
-        if b.world_status.numpy()[0] != 0:
+        if b.state.world_status.numpy()[0] != 0:
             break
     out = eb.collect(0.0)[0]
     return eb, sy, snaps, out

@@ -127,6 +127,6 @@ def test_vertical_chain_under_a_loaded_piston_has_positive_ratio(device):
     s.launch(wp.array(np.zeros(1, np.int32), dtype=int, device=device))
     rs, fs = s.read()
     assert rs[0, 0, 0, 1] == n - 1
-    assert b.wall_f.numpy()[3, 1] > 0.0  # the piston carries load
+    assert b.state.wall_f.numpy()[3, 1] > 0.0  # the piston carries load
     assert force_chain_ratio(rs[0, 0, 0, 2], rs[0, 0, 0, 3]) > 0.99
     assert fs[0, 0, 1] == n - 1  # the field bin holds the same contacts

@@ -107,10 +107,10 @@ def test_two_grains_to_half_compression_follow_the_closed_form(device, radii):
     D, F = [], []
     for _ in range(steps // every):
         sim.steps(every)
-        F.append(float(b.wall_f.numpy()[1, 1]))  # the particles push the platen up (+y): the load
-        D.append(float(b.world_time.numpy()[0]) * speed)
+        F.append(float(b.state.wall_f.numpy()[1, 1]))  # the particles push the platen up (+y): the load
+        D.append(float(b.state.world_time.numpy()[0]) * speed)
     D, F = np.array(D), np.array(F)
-    assert b.world_status.numpy()[0] == 0
+    assert b.state.world_status.numpy()[0] == 0
     # quasi-static error: the first touch leaves an oscillation of the chain, damped by local
     # damping, of amplitude at most 2v/ω (a grain hit by a wall at v leaves at <= 2v), ω the
     # chain's slowest mode, bounded below by its three contacts in series on the heavier
@@ -189,7 +189,7 @@ def test_time_step_covers_the_stiffening_at_the_overlap_limit(device):
     e = 0.5 * m * v[:, 0, 0] ** 2 + kt * x[:, 0, 0] ** 2
     assert e.max() < 1.8 * e[:10].max()
     # the linear law's step: the amplitude grows without bound (or the world fails)
-    assert xs[:, 1].max() > 100 * amp or b.world_status.numpy()[1] != 0
+    assert xs[:, 1].max() > 100 * amp or b.state.world_status.numpy()[1] != 0
 
 
 def test_peak_stiffness_is_the_wall_tangent_at_half_the_limit():
@@ -291,7 +291,7 @@ def test_a_tatara_world_fails_past_its_own_limit_with_its_own_reason(device, w0,
     if fails:
         assert reason is not None and "tatara law's limit" in reason and "switch" not in reason
     else:
-        assert b.world_status.numpy()[0] == 0 and b.world_fail.numpy()[0] == 0  # still running, no failure
+        assert b.state.world_status.numpy()[0] == 0 and b.state.world_fail.numpy()[0] == 0  # still running, no failure
 
 
 def test_a_confined_specimen_compresses_to_half_strain_under_tatara_and_not_linear():

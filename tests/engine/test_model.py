@@ -58,11 +58,11 @@ def test_a_teleported_disc_is_in_its_partners_row_at_the_next_step():
     b = Batch([spec])
     sim = Simulator(b)
     sim.step()
-    b.particle_x.assign(np.array([[-1.99 * R, 0.0], [0.0, 0.0]], dtype=np.float32))
+    b.state.particle_x.assign(np.array([[-1.99 * R, 0.0], [0.0, 0.0]], dtype=np.float32))
     sim.rebuild_neighbors()
     sim.step()
     kn = mat.modulus * mat.thickness
-    assert b.particle_f.numpy()[0, 0] == pytest.approx(-kn * 0.01 * R, rel=1e-3)
+    assert b.state.particle_f.numpy()[0, 0] == pytest.approx(-kn * 0.01 * R, rel=1e-3)
 
 
 def test_a_world_stops_at_its_own_step_limit_in_a_longer_batch(device):
@@ -85,7 +85,7 @@ def test_a_world_stops_at_its_own_step_limit_in_a_longer_batch(device):
     reason = "step limit reached before the scenario finished"
     assert a.failure_reasons() == [reason]
     assert s.failure_reasons() == [reason, reason]
-    assert both.world_step.numpy().tolist() == [300, 2000]
-    assert alone.world_step.numpy().tolist() == [300]
-    np.testing.assert_array_equal(both.particle_x.numpy()[:2], alone.particle_x.numpy())
-    np.testing.assert_array_equal(both.particle_v.numpy()[:2], alone.particle_v.numpy())
+    assert both.state.world_step.numpy().tolist() == [300, 2000]
+    assert alone.state.world_step.numpy().tolist() == [300]
+    np.testing.assert_array_equal(both.state.particle_x.numpy()[:2], alone.state.particle_x.numpy())
+    np.testing.assert_array_equal(both.state.particle_v.numpy()[:2], alone.state.particle_v.numpy())

@@ -55,12 +55,12 @@ def test_the_cpu_gets_the_pairs_once_kernel_and_cuda_does_not():
     assert kc.contact_kernel(True, False, "cpu", pairs_once=False) is kc.eval_contacts
     # the accumulators are left at zero for the next launch
     sc = scenarios.get("compression")
-    from gelsweep.engine.scenarios.compression import CompressionBatch, _build
+    from gelsweep.engine.scenarios.compression import CompressionBatch
 
-    cb = CompressionBatch([_build(Case("a", sc.validate(SMALL), 1))], "cpu")
+    cb = CompressionBatch([sc.build(Case("a", sc.validate(SMALL), 1))], "cpu")
     cb.sim.steps(50)
     for name in ("pair_f", "pair_t", "pair_n", "pair_fsum"):
-        assert not np.any(getattr(cb.batch, name).numpy()), name
+        assert not np.any(getattr(cb.batch.state, name).numpy()), name
 
 
 @pytest.mark.parametrize(

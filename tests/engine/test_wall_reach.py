@@ -36,7 +36,7 @@ def _force_on(x: float, y: float) -> np.ndarray:
     )
     b = Batch([spec], device="cpu")
     Simulator(b).step()
-    return b.particle_f.numpy()[0].astype(float)
+    return b.state.particle_f.numpy()[0].astype(float)
 
 
 @pytest.mark.parametrize("angle", [30.0, 45.0, 60.0, 89.0])
