@@ -35,22 +35,28 @@ weight (the granular Bond number) is
 Measured on the CPU syringe of tests/engine/test_extrusion_ink.py (one fall time at rest,
 seed 1): dry 16 %, ``vdw_law=cutoff`` 15 %, ``capillary`` (ω_c = 0.05) 14 %, adhesion
 10 Pa 11 %, 30-100 Pa 0 % of the ink extruded; docs/extrusion.md has the numbers. The hold
-is not the same in every packing (other seeds lose 1-2 %), and in long needles it fails:
-in the CPU grid (r = 20 µm) 6 of the 8 worlds with 1 mm needles lost 3-17 % at rest, a
-plug whose weight grows with d·L. Stronger adhesion does not simply help: above ~0.04 E_c
-(150 Pa) the pull itself shakes the packing and at 300 Pa the run fails on overlap.
+is not the same in every packing (another seed loses 1.3 %). In 1 mm needles (CPU grid,
+r = 20 µm) 6 of 8 worlds lost 3-17 % at rest while the outlet was pulled away at once;
+lowered slowly, no grain leaves those plugs, but they sag by one to two grain rows below
+the tip, which counts as extruded (0.1-4 %). Stronger adhesion does not simply help:
+above ~0.04 E_c (150 Pa) the pull itself shakes the packing and at 300 Pa the run fails on
+overlap.
 
 Protocol around it: the syringe is filled dry (so the cone and the needle fill), then the
 adhesion comes on with the outlet still closed for ``BOND_STEPS`` genesis steps (switched
-on at the opening, its sudden pull shakes a few grains out of the tip); the outlet opens
-with the piston held still just above the material for ``rest_falls`` fall times
-sqrt(2H/g) of the syringe height: ``extruded_fraction_at_rest`` (holds: below 1 %,
-``HOLD_LIMIT``); then the piston pushes at ``piston_speed``. The piston force, low-passed
-over a sample interval, may not exceed ``max_piston_pressure`` × B × t: the piston stops
-there. ``ink_regime`` and ``ink_message`` say per world whether the ink held and flowed
-(``extrudes``), drained at rest (``drains_at_rest``: cohesion too weak), did not flow
-within the pressure limit (``blocked``: too strong) or was cut short by it
-(``pressure_limited``). Contact forces (particle-particle only; wall contacts are left
+on at the opening, its sudden pull shakes a few grains out of the tip); the outlet wall is
+then lowered by ``RELEASE_DEPTH`` mean diameters over ``release_falls`` fall times
+sqrt(2H/g) of the syringe height and removed, as a cap comes off: the plug's weight, which
+the wall carried, passes to the ink's tension quasi-statically. Pulled away at once, it
+left the plug in near free fall (needle grains at 5-8 mm/s after 2 ms), its contacts
+opened and 1 mm plugs dripped 3-17 % (issue #33; docs/extrusion.md). Then the piston is
+held still just above the material for ``rest_falls`` fall times:
+``extruded_fraction_at_rest`` (holds: below 1 %, ``HOLD_LIMIT``); then the piston pushes
+at ``piston_speed``. The piston force, low-passed over a sample interval, may not exceed
+``max_piston_pressure`` × B × t: the piston stops there. ``ink_regime`` and
+``ink_message`` say per world whether the ink held and flowed (``extrudes``), drained at
+rest (``drains_at_rest``: cohesion too weak), did not flow within the pressure limit
+(``blocked``: too strong) or was cut short by it (``pressure_limited``). Contact forces (particle-particle only; wall contacts are left
 out of the region means) include the adhesion's pull.
 
 Defaults the seed does not give (particles of r = 10 µm, d = 20 µm):
@@ -96,6 +102,8 @@ FIELD_MAX_BINS = 160  # per axis
 DENSE_2D = 0.82  # random dense packing fraction of 2D discs [-]
 BOND_STEPS = 2000  # genesis steps with adhesion on and the outlet closed, before it opens [-]
 HOLD_LIMIT = 0.01  # extruded fraction at rest above which the ink is reported as draining [-]
+RELEASE_FALLS = 1.0  # default outlet release in fall times [-] (~2 mm/s), see the module docstring
+RELEASE_DEPTH = 1.0  # the outlet wall is lowered this many mean diameters while it is released [-]
 MAX_PISTON_PRESSURE = 1000.0  # default piston pressure limit [Pa], see the module docstring
 MAX_CELLS = 4_000_000  # cell-grid size of one world, so a mistyped length fails fast
 SERIES_COLUMNS = (
@@ -186,6 +194,15 @@ PARAMS = (
             float,
             low=0.0,
             high=20.0,
+        ),
+        Param(
+            "release_falls",
+            RELEASE_FALLS,
+            "-",
+            "time over which the outlet wall is lowered by RELEASE_DEPTH mean diameters before it is removed and the rest begins, in fall times sqrt(2H/g); 0 = removed at once",
+            float,
+            low=0.0,
+            high=5.0,
         ),
         Param(
             "max_piston_pressure",
@@ -318,7 +335,9 @@ class ExtrusionConfig:
     piston_wall: int  # the piston's wall index (global in the batch)
     outlet_wall: int  # the closed outlet's, removed when it opens
     extrude_steps: int  # steps the piston pushes at most
-    rest_steps: int  # steps the piston rests after the outlet opens
+    rest_steps: int  # steps the piston rests after the outlet is removed
+    release_steps: int  # steps the outlet wall is lowered before it is removed (0: removed at once)
+    release_speed: float  # the outlet wall's downward speed while it is lowered [m/s]
     bond_steps: int  # steps with the ink's cohesion on and the outlet still closed
     piston_speed: float  # [m/s]
     piston_gap: float  # the piston starts this far above the highest particle [m]
@@ -348,6 +367,8 @@ class ExtrusionProgress:
     rest_barrel_mass: float  # ink in the barrel at the end of the rest [kg]
     rest_needle_mass: float  # in the needle [kg]
     rest_extruded_mass: float  # out of it [kg]
+    outlet_force_open: float  # downward force of the ink on the outlet wall when it began to open [N]
+    outlet_force_removed: float  # the same when it was removed [N]
     piston_force: float  # the piston force, low-passed over a sample interval [N]
 
 
@@ -399,9 +420,15 @@ def update_extrusion_worlds(
         # the end of the bond (the outlet opens) or of the rest (the piston starts): both take
         # one inventory of the world and put the piston just above the material
         opening = phase == BOND
-        last = c.rest_steps
+        last = c.release_steps + c.rest_steps
         if opening:
             last = c.bond_steps
+        if phase == REST and ps == c.release_steps:
+            # lowered clear of a plug that hangs by its own tension: the wall goes
+            ow = c.outlet_wall
+            st.outlet_force_removed = -walls.f[ow][1]
+            walls.active[ow] = 0
+            restart_wall_at_height(ow, walls.p0[ow][1], world_time[w], wp.vec2(0.0, 0.0), walls)  # and stops there
         if ps >= last:
             inv = world_inventory(
                 start,
@@ -425,7 +452,16 @@ def update_extrusion_worlds(
             if opening:
                 # syringe filled: Table 4 parameters and cohesion on, outlet open, the piston
                 # held still for the rest
-                walls.active[c.outlet_wall] = 0
+                ow = c.outlet_wall
+                st.outlet_force_open = -walls.f[ow][1]
+                if c.release_steps > 0:
+                    # lowered slowly, as a cap comes off: the plug's weight passes from the wall
+                    # to the ink's tension quasi-statically. Pulled away at once, the wall leaves
+                    # the plug in near free fall (it reaches 5-8 mm/s in 2 ms) and its contacts open
+                    restart_wall_at_height(ow, walls.p0[ow][1], world_time[w], wp.vec2(0.0, -c.release_speed), walls)
+                else:
+                    st.outlet_force_removed = st.outlet_force_open
+                    walls.active[ow] = 0
                 start_test_law(w, c.genesis, mat, ctl)
                 st.mass = inv[4]
                 st.coordination = inv[5]
@@ -520,6 +556,7 @@ def ink_metrics(p: dict, sy: Syringe, cfg: dict, st, extruded_end: float) -> dic
     """
     mass0 = float(st["mass"])
     rest_steps = int(cfg["rest_steps"])
+    release_steps = int(cfg["release_steps"])
     dt = float(cfg["genesis"]["dt_test"])
     barrel, needle, out = (float(st[f]) for f in ("rest_barrel_mass", "rest_needle_mass", "rest_extruded_mass"))
     frac = out / mass0 if mass0 > 0 else float("nan")
@@ -531,7 +568,8 @@ def ink_metrics(p: dict, sy: Syringe, cfg: dict, st, extruded_end: float) -> dic
     if drains:
         regime = "drains_at_rest"
         msg = (
-            f"the ink drains at rest: {100 * frac:.3g} % left the needle in {rest_steps * dt:.3g} s with the piston still "
+            f"the ink drains at rest: {100 * frac:.3g} % left the needle in {release_steps * dt:.3g} s of the outlet's "
+            f"release and {rest_steps * dt:.3g} s with the piston still "
             f"(limit {100 * HOLD_LIMIT:g} %); its cohesion is too weak for this needle: raise adhesion"
         )
     elif blocked:
@@ -556,6 +594,11 @@ def ink_metrics(p: dict, sy: Syringe, cfg: dict, st, extruded_end: float) -> dic
     return {
         "fall_time_s": sy.fall_time(p["gravity"]) if p["gravity"] > 0 else float("nan"),
         "rest_time_s": rest_steps * dt,
+        "release_time_s": release_steps * dt,
+        # the ink's load on the outlet wall as it began to open and as it was removed: a plug
+        # that hangs by its own tension has left the lowered wall (0 N)
+        "outlet_force_open_N": float(st["outlet_force_open"]),
+        "outlet_force_removed_N": float(st["outlet_force_removed"]),
         "barrel_mass_at_rest_kg": barrel,
         "needle_mass_at_rest_kg": needle,
         "extruded_mass_at_rest_kg": out,
@@ -603,6 +646,8 @@ def _build(case: Case) -> _World:
     extrude_steps = int(math.ceil(p["piston_travel"] / p["piston_speed"] / dt))
     rest = p["rest_falls"] * sy.fall_time(mat.gravity) if mat.gravity > 0 else 0.0
     rest_steps = int(math.ceil(rest / dt))
+    release = p["release_falls"] * sy.fall_time(mat.gravity) if mat.gravity > 0 else 0.0
+    release_steps = int(math.ceil(release / dt))
     every = max(1, int(round(p["sample_interval"] / dt)))
     samples = extrude_steps // every + 2
     walls = sy.walls()
@@ -617,6 +662,8 @@ def _build(case: Case) -> _World:
         "outlet_wall": sy.wall_index("outlet"),
         "extrude_steps": extrude_steps,
         "rest_steps": rest_steps,
+        "release_steps": release_steps,
+        "release_speed": RELEASE_DEPTH * 2.0 * r / (release_steps * dt) if release_steps else 0.0,
         "bond_steps": BOND_STEPS,
         "piston_speed": p["piston_speed"],
         "piston_gap": PISTON_GAP * r,
@@ -641,7 +688,7 @@ def _build(case: Case) -> _World:
             min(FIELD_MAX_BINS, max(1, int(round((fy1 - fy0) / bin_)))),
         ),
     )
-    spec.max_steps = grow + relax + max_settle + BOND_STEPS + rest_steps + extrude_steps + 1000
+    spec.max_steps = grow + relax + max_settle + BOND_STEPS + release_steps + rest_steps + extrude_steps + 1000
     return _World(spec, cfg, p, case, sy, field)
 
 

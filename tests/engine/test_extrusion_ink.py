@@ -20,11 +20,14 @@ TINY = TINY_SYRINGE  # ~210 discs of r = 10 µm, a 5-diameter needle, a short fa
 
 @pytest.fixture(scope="module")
 def ink_runs():
-    """One batch: the default ink, the same grains without cohesion, and the ink behind a piston too weak to push it."""
+    """One batch: the default ink, the same grains without cohesion, the ink behind a piston too weak
+    to push it, and packing 2 with the outlet lowered slowly (the default) and pulled away at once."""
     cases = [
         Case("ink", SC.validate(dict(TINY)), 1),
         Case("dry", SC.validate({**TINY, "adhesion": 0.0}), 1),
         Case("weak_piston", SC.validate({**TINY, "max_piston_pressure": 10.0}), 1),
+        Case("ink_seed2", SC.validate(dict(TINY)), 2),
+        Case("ink_seed2_sudden", SC.validate({**TINY, "release_falls": 0.0}), 2),
     ]
     return {r.id: r for r in SC.run(cases, "cpu")}
 
@@ -35,15 +38,34 @@ def test_the_ink_holds_at_rest_and_the_cohesionless_fill_drains(ink_runs):
     assert ink["rest_time_s"] >= ink["fall_time_s"] > 0
     assert ink["rest_time_s"] == pytest.approx(ink["fall_time_s"], abs=ink["dt_s"])
     # the issue's hold criterion: under 1 % of the ink leaves the needle with the piston still.
-    # Packing 1 holds (0 %); packings 0 and 2 of this syringe lose 1.3 % and 1.9 % and are
-    # flagged (docs/extrusion.md): the test is of the mechanism, on a packing that holds
+    # Packing 1 holds (0 %); packing 0 of this syringe loses 1.3 % and is flagged, packing 2
+    # 0.36 % (1.9 % with the outlet pulled away at once; docs/extrusion.md): the test is of the
+    # mechanism, on a packing that holds
     assert ink["extruded_fraction_at_rest"] < HOLD_LIMIT
     assert ink["ink_holds_at_rest"] is True and ink["ink_regime"] == "extrudes"
-    # without cohesion the frictionless grains run out like an hourglass: 16 % of this fill
-    # in one fall time on CPU, far over the limit whatever the packing
+    # without cohesion the frictionless grains run out like an hourglass: 18 % of this fill
+    # in one fall time on CPU (16 % with the outlet pulled away at once), far over the limit
+    # whatever the packing
     assert dry["extruded_fraction_at_rest"] > 5 * HOLD_LIMIT
     assert dry["ink_holds_at_rest"] is False and dry["ink_regime"] == "drains_at_rest"
     assert "drains at rest" in dry["ink_message"] and "adhesion" in dry["ink_message"]
+
+
+def test_the_outlet_lowered_slowly_lets_the_plug_hang_where_pulled_away_it_drips(ink_runs):
+    slow, sudden = ink_runs["ink_seed2"].metrics, ink_runs["ink_seed2_sudden"].metrics
+    # the outlet is lowered one mean diameter over one fall time, then removed; the hold is
+    # tested over a full fall time after that
+    assert slow["release_time_s"] == pytest.approx(slow["fall_time_s"], abs=slow["dt_s"])
+    assert slow["rest_time_s"] == pytest.approx(slow["fall_time_s"], abs=slow["dt_s"])
+    assert sudden["release_time_s"] == 0.0
+    # the fill rests on the closed outlet with its plug's weight (~0.07 mN here); lowered slowly,
+    # the wall has left the plug when it is removed: the plug hangs by the ink's own tension
+    assert slow["outlet_force_open_N"] > 0.0
+    assert slow["outlet_force_removed_N"] < 0.1 * slow["outlet_force_open_N"]
+    # pulled away at once (the former protocol) the plug drops into near free fall, its contacts
+    # open and 1.9 % of this packing leaves the tip; lowered slowly, 0.36 % (docs/extrusion.md)
+    assert sudden["extruded_fraction_at_rest"] > HOLD_LIMIT and sudden["ink_regime"] == "drains_at_rest"
+    assert slow["extruded_fraction_at_rest"] < HOLD_LIMIT and slow["ink_regime"] == "extrudes"
 
 
 def test_the_ink_flows_under_the_piston_at_the_rate_it_sweeps(ink_runs):
@@ -86,7 +108,12 @@ def test_an_ink_that_does_not_flow_at_the_largest_piston_pressure_is_flagged(ink
 
 @pytest.mark.parametrize(
     "name,value,reason",
-    [("rest_falls", -1.0, ">= 0"), ("max_piston_pressure", 0.0, "> 0"), ("adhesion", -5.0, ">= 0")],
+    [
+        ("rest_falls", -1.0, ">= 0"),
+        ("release_falls", -1.0, ">= 0"),
+        ("max_piston_pressure", 0.0, "> 0"),
+        ("adhesion", -5.0, ">= 0"),
+    ],
 )
 def test_bad_ink_parameters_are_refused(name, value, reason):
     with pytest.raises(ParamError) as e:
