@@ -199,7 +199,7 @@ PARAMS = (
             "release_falls",
             RELEASE_FALLS,
             "-",
-            "time over which the outlet wall is lowered by RELEASE_DEPTH mean diameters before it is removed and the rest begins, in fall times sqrt(2H/g); 0 = removed at once",
+            "time over which the outlet wall is lowered by one mean diameter before it is removed and the rest begins, in fall times sqrt(2H/g) (the plug's weight passes to the ink quasi-statically); 0 = removed at once",
             float,
             low=0.0,
             high=5.0,
