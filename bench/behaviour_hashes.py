@@ -10,7 +10,8 @@ batch) is covered too. Each batch takes seconds to a minute on one core.
     python bench/behaviour_hashes.py --check before.json  # after: exit 1 if any hash differs
 
 Compare on one machine (the CPU kernels are compiled for it). bench/results/
-behaviour_hashes_cpu.json holds the hashes of the tree before issue #29's named structs.
+behaviour_hashes_cpu.json holds the hashes of the tree after issue #29's Model/State/Control split and
+the extrusion's slow outlet release (issue #33: the extrusion cases changed then, nothing else).
 """
 
 from __future__ import annotations

@@ -79,7 +79,7 @@ def measure(
         assert sim.solver.contact_kernel is kc.eval_contacts_plain, (
             "--contact-registers applies to the plain contact kernel"
         )
-        sim.solver.contact_kernel = kc._make_eval_contacts(False, False, max_registers=registers)
+        sim.set_contact_kernel(kc._make_eval_contacts(False, False, max_registers=registers))
     chunk = 500 if device != "cpu" else 100
     t0 = time.perf_counter()
     if phase == "load":

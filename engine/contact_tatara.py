@@ -5,7 +5,7 @@ import warp as wp
 CONTACT_LINEAR = wp.constant(0)
 CONTACT_TATARA = wp.constant(1)
 # from Hertz's a, float32 precision (relative 5e-7 in F and in dF/dδ, δ up to 1.4 R for a pair
-# and 0.7 R on a wall, radius ratios to 0.6) is reached in 4 steps; a fifth changes nothing
+# and 0.7 R on a wall, radius ratios 0.25-1) is reached in 4 steps; a fifth changes nothing
 NEWTON_STEPS = wp.constant(4)
 
 

@@ -222,15 +222,20 @@ class State:
     """What a step advances: particle kinematics and radii (``particle_*``), the force each
     gathered, contact history (neighbour rows ``nbr_*``, their rebuild buffers ``tmp_*``, wall
     slots ``pw_*``), cell lists, each world's clock, status and failure code (``world_*``), and
-    the force on each wall (``wall_f``). The integrator updates it in place: every array is
-    read and written by the particle's own thread, so an in/out pair would add a copy, not
-    remove one (the neighbour rows are double-buffered where a rebuild needs it, ``tmp_*``)."""
+    the force on each wall (``wall_f``). Written by the solver's kernels; a scenario's update
+    kernel also ends a world (``world_status``) and removes particles (``particle_active``).
+
+    Updated in place: the integrator reads and writes each particle's position, velocity and
+    spin in that particle's thread, and the contact kernel only reads them, so an in/out pair
+    would add a copy of each array a step and remove none. The neighbour rows are
+    double-buffered (``tmp_*``) where a rebuild needs the old rows."""
 
 
 class Control:
     """What a scenario drives between and inside steps: the walls (anchors, velocities, start
-    times, activity, own friction; ``wall_p0``/``wall_p1`` follow from them at each step) and
-    the per-world values a phase changes: friction, damping and gravity (``*_now``), the time
+    times, activity, own friction; ``wall_p0``/``wall_p1`` follow from them at each step), each
+    particle's floater growth factor (``particle_growth``, genesis), and the per-world values
+    a phase changes: friction, damping and gravity (``*_now``), the time
     step (genesis runs at the frictionless limit, the test at the full one: ``world_dt``),
     cohesion on or off (``world_capillary``, ``world_vdw``: off while a specimen grows), the
     radius scale of a growing specimen, whether the model extensions act (``world_ext_on``)
@@ -300,7 +305,7 @@ class Batch:
         m.particle_world = arr(np.repeat(np.arange(W, dtype=i32), counts), int)
         m.particle_radius0 = arr(_cat([s.radius for s in worlds], f32), float)
         st.particle_radius = arr(_cat([s.radius * s.radius_scale for s in worlds], f32), float)
-        st.particle_growth = arr(np.ones(N, f32), float)
+        c.particle_growth = arr(np.ones(N, f32), float)
         st.particle_active = arr(np.ones(N, i32), int)
         st.particle_x = arr(_cat([s.x for s in worlds], f32, (2,)), wp.vec2)
         # what float32 rounding took from particle_x [m], given back at the next step (Kahan)

@@ -171,13 +171,17 @@ class Solver:
         self.model = model
         self.bonds = bonds
         self.wall_friction = wall_friction or model.any_extension
-        # a Simulator's captured graphs keep the kernel they were recorded with: replace it
-        # (benchmarks do) before the first steps
+        # a Simulator's recorded graphs keep the kernel they were recorded with: replace it
+        # through Simulator.set_contact_kernel, which drops them
         self.contact_kernel = kc.contact_kernel(self.wall_friction, model.any_cohesion, model.device)
 
     def step(self, state: State, control: Control, world_update: Callable[[], None] | None = None) -> None:
         """Advance ``state`` by one step of each running world under ``control``; ``world_update``
-        launches the scenario's per-world kernel after the integrator."""
+        launches the scenario's per-world kernel after the integrator.
+
+        ``state`` and ``control`` are the Batch's own: the bonds, the scenarios' struct views and
+        their hooks hold that batch's arrays.
+        """
         m = self.model
         if m.particle_count:
             kn.launch_bin_particles(m, state)
@@ -208,6 +212,7 @@ class Simulator:
         self._graphs: dict[int, wp.Graph] = {}
         self.world_update = world_update
         self.steps_taken = 0
+        self._checked = False
         self.solver = Solver(batch.model, batch.bonds, wall_friction)
 
     def __setattr__(self, name, value):
@@ -217,8 +222,16 @@ class Simulator:
             self._graphs.clear()
         super().__setattr__(name, value)
 
+    def set_contact_kernel(self, kernel) -> None:
+        """Replace the contact kernel (benchmarks compare variants); recorded graphs are dropped."""
+        self._graphs.clear()
+        self.solver.contact_kernel = kernel
+
     def step(self) -> None:
-        """One step of the batch (``Solver.step`` on its state and control)."""
+        """One step of the batch (``Solver.step`` on its state and control), launched from Python."""
+        if not self._checked:
+            self._check_wall_friction()
+            self._checked = True
         hook = self.world_update
         self.solver.step(self.b.state, self.b.control, None if hook is None else lambda: hook(self))
 
@@ -263,7 +276,8 @@ class Simulator:
 
     def _check_wall_friction(self) -> None:
         # the plain kernel ignores a wall's own friction: a host write to control.wall_mu
-        # without wall_friction=True would be dropped without a word
+        # without wall_friction=True would be dropped without a word. Checked where the
+        # host's writes are seen: when a graph is recorded and at the first eager step
         c = self.b.control
         if not self.solver.wall_friction and self.b.model.wall_count and bool(np.any(c.wall_mu.numpy() >= 0)):
             raise ValueError(

@@ -700,7 +700,7 @@ def launch_eval_contacts(kernel, m, st, c) -> None:
             st.particle_w,
             st.particle_radius,
             m.particle_radius0,
-            st.particle_growth,
+            c.particle_growth,
             st.world_status,
             m.world_law,
             m.world_modulus,

@@ -115,7 +115,7 @@ def launch_integrate_particles(m, st, c) -> None:
         inputs=[
             m.particle_world,
             m.particle_radius0,
-            st.particle_growth,
+            c.particle_growth,
             st.particle_f,
             st.particle_t,
             st.world_status,

@@ -20,7 +20,6 @@ import warp as wp
 from ..contact import normal_stiffness, perp
 from ..contact_tatara import CONTACT_TATARA, tatara_contact
 from .contact import closest_on_segment
-from .genesis import unbalanced_force_ratio  # noqa: F401  (re-exported)
 
 wp.set_module_options({"enable_backward": False})  # no gradients are taken: skip compiling the adjoint kernels
 
@@ -29,7 +28,6 @@ __all__ = [
     "track_largest_overlap",
     "ContactSampler",
     "force_chain_ratio",
-    "unbalanced_force_ratio",
 ]
 
 

@@ -20,7 +20,7 @@ class ParticleArrays:
     x: wp.array(dtype=wp.vec2)  # state.particle_x [m]
     v: wp.array(dtype=wp.vec2)  # state.particle_v [m/s]
     radius: wp.array(dtype=float)  # state.particle_radius [m]
-    growth: wp.array(dtype=float)  # state.particle_growth: floater growth factor [-]
+    growth: wp.array(dtype=float)  # control.particle_growth: floater growth factor [-]
     f: wp.array(dtype=wp.vec2)  # state.particle_f: the step's contact force [N]
     ncontact: wp.array(dtype=int)  # state.particle_ncontact
 
@@ -83,7 +83,7 @@ def scenario_views(batch) -> tuple[ParticleArrays, MaterialArrays, PhaseArrays, 
             x=st.particle_x,
             v=st.particle_v,
             radius=st.particle_radius,
-            growth=st.particle_growth,
+            growth=c.particle_growth,
             f=st.particle_f,
             ncontact=st.particle_ncontact,
         ),

@@ -533,12 +533,12 @@ class CompressionBatch:
         self.device = device
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
-        # Model: wall indices made global in the batch
+        # per-world configuration, wall indices made global in the batch
         self.cfg = global_walls([w.cfg for w in worlds], batch.model.np_world_wall_start, WALLS)
-        self.model = struct_array(CompressionConfig, self.cfg, device)
+        self.config = struct_array(CompressionConfig, self.cfg, device)
         S = max(c["samples"] for c in self.cfg)
         batch.control.world_ext_on.zero_()  # model extensions act in the test, not while the specimen is made
-        # State: a packing from CSV starts at its re-settle
+        # per-world progress: a packing from CSV starts at its re-settle
         self.progress = struct_array(
             CompressionProgress, [{"phase": SETTLE if w.params["packing"] else GROW} for w in worlds], device, True
         )
@@ -561,7 +561,7 @@ class CompressionBatch:
             inputs=[
                 *self.views,
                 b.state.world_time,
-                self.model,
+                self.config,
             ],
             outputs=[
                 b.state.world_status,

@@ -704,13 +704,13 @@ class ExtrusionBatch:
         self.device = device
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
-        # Model: wall indices made global in the batch
+        # per-world configuration, wall indices made global in the batch
         self.cfg = global_walls(
             [w.cfg for w in worlds], batch.model.np_world_wall_start, ("piston_wall", "outlet_wall")
         )
-        self.model = struct_array(ExtrusionConfig, self.cfg, device)
+        self.config = struct_array(ExtrusionConfig, self.cfg, device)
         self.samples = S = max(c["samples"] for c in self.cfg)
-        self.progress = wp.zeros(W, dtype=ExtrusionProgress, device=device)  # State
+        self.progress = wp.zeros(W, dtype=ExtrusionProgress, device=device)  # per-world progress
         batch.control.world_ext_on.zero_()  # adhesion (and the other contact extensions) act once the syringe is primed
         self.series = wp.zeros((W, S, len(SERIES_COLUMNS)), dtype=float, device=device)
         self.sample_slot = wp.array(np.full(W, -1, np.int32), dtype=int, device=device)
@@ -732,7 +732,7 @@ class ExtrusionBatch:
             inputs=[
                 *self.views,
                 b.state.world_time,
-                self.model,
+                self.config,
             ],
             outputs=[
                 b.state.world_status,
@@ -751,13 +751,13 @@ class ExtrusionBatch:
                     b.state.particle_active,
                     b.state.particle_x,
                     b.model.particle_radius0,
-                    b.state.particle_growth,
+                    b.control.particle_growth,
                     b.state.particle_ncontact,
                     b.model.world_density,
                     b.model.world_thickness,
                     b.model.world_mass_model,
                     self.sample_slot,
-                    self.model,
+                    self.config,
                 ],
                 outputs=[self.series],
                 device=self.device,

@@ -245,10 +245,10 @@ class ReposeBatch:
         self.worlds, self.device = worlds, device
         self.batch = batch = Batch([w.spec for w in worlds], device=device)
         W = len(worlds)
-        # Model: wall indices made global in the batch
+        # per-world configuration, wall indices made global in the batch
         cfg = global_walls([w.cfg for w in worlds], batch.model.np_world_wall_start, ("left_wall", "right_wall"))
-        self.model = struct_array(ReposeConfig, cfg, device)
-        self.progress = wp.zeros(W, dtype=ReposeProgress, device=device)  # State
+        self.config = struct_array(ReposeConfig, cfg, device)
+        self.progress = wp.zeros(W, dtype=ReposeProgress, device=device)  # per-world progress
         self.views = scenario_views(batch)  # the update kernel's Model/State/Control arrays
         self.sim = Simulator(batch, self.update)
         self.max_steps = max(w.spec.max_steps for w in worlds)
@@ -260,7 +260,7 @@ class ReposeBatch:
             b.world_count,
             inputs=[
                 *self.views,
-                self.model,
+                self.config,
             ],
             outputs=[
                 b.state.world_status,
