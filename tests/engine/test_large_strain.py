@@ -12,8 +12,10 @@ import math
 
 import numpy as np
 import pytest
+import warp as wp
 from dem_helpers import run_free
 
+from gelsweep.engine.contact_tatara import tatara_contact
 from gelsweep.engine.large_strain import (
     TATARA_OVERLAP_LIMIT,
     TATARA_STEP_OVERLAP,
@@ -150,6 +152,28 @@ def _squeezed(mat, dt, w0, kick):
     walls = np.array([[-g, -L, -g, L], [g, L, g, -L]])
     v = np.array([[kick, 0.0]])
     return WorldSpec(mat, np.zeros((1, 2)), np.array([R]), lo=(-L, -L), hi=(L, L), dt=dt, walls=walls, v=v)
+
+
+@wp.kernel
+def _device_tatara(d: wp.array(dtype=float), ra: float, rb: float, wall: int, out: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    out[i] = tatara_contact(d[i], ra, rb, wall, E, NU, T)
+
+
+@pytest.mark.parametrize("ratio,wall,limit", [(1.0, 0, 1.4), (0.6, 0, 1.4), (0.25, 0, 1.4), (1.0, 1, 0.7)])
+def test_device_newton_solve_reaches_float32_precision(ratio, wall, limit):
+    # the device's contact radius (NEWTON_STEPS from Hertz's a) against the host's float64
+    # solution, F and dF/dδ, over the law's range (pairs to 1.4 R_min, walls to 0.7 R).
+    # Tolerance 2e-6: a few float32 ulps (6e-8 each) through ~10 operations; 5.3e-7 measured
+    R = 2e-4
+    rb = ratio * R
+    x = (np.linspace(0.001, limit, 200) * (R if wall else rb)).astype(np.float32)
+    out = wp.zeros(len(x), dtype=wp.vec3, device="cpu")
+    wp.launch(_device_tatara, len(x), inputs=[wp.array(x, dtype=float, device="cpu"), R, rb, wall, out], device="cpu")
+    got = out.numpy()
+    ref = np.array([tatara_force(float(d), R, None if wall else rb, E, NU, T) for d in x])
+    np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=2e-6)
+    np.testing.assert_allclose(got[:, 1], ref[:, 1], rtol=2e-6)
 
 
 def test_time_step_covers_the_stiffening_at_the_overlap_limit(device):
