@@ -161,8 +161,9 @@ class Solver:
     The stages, one launch each: cell lists and neighbour rows (where a world rebuilds),
     capillary bridges, contact forces, bonds, integration, the failure freeze, the scenario's
     hook, then each world's clock and walls. Each world's time step is its own
-    (``control.world_dt``: genesis and test differ), so there is no step argument. The contact kernel is compiled with
-    the model extensions and cohesion only where a world (or a wall's own friction) uses them.
+    (``control.world_dt``: genesis and test differ), so there is no step argument. The
+    contact kernel is compiled with the model extensions and cohesion only where a world (or
+    a wall's own friction) uses them.
     """
 
     def __init__(self, model: Model, bonds=None, wall_friction: bool = False):
@@ -231,7 +232,6 @@ class Simulator:
         """One step of the batch (``Solver.step`` on its state and control), launched from Python."""
         if not self._checked:
             self._check_wall_friction()
-            self._checked = True
         hook = self.world_update
         self.solver.step(self.b.state, self.b.control, None if hook is None else lambda: hook(self))
 
@@ -283,6 +283,7 @@ class Simulator:
             raise ValueError(
                 "control.wall_mu: a wall has its own friction; build the Simulator with wall_friction=True"
             )
+        self._checked = True  # so the steps recorded next into a graph do not read the device
 
     def run(self, max_steps: int, chunk: int = 200, progress: Callable[[np.ndarray], None] | None = None) -> float:
         """Run until every world is done or failed, or ``max_steps``; returns wall time [s]."""

@@ -63,70 +63,24 @@ class WallArrays:
     f: wp.array(dtype=wp.vec2)  # state.wall_f: force on the wall [N]
 
 
-def _fill(struct, pairs: dict):
+# a field's array in the batch: the view's prefix + the field's name, in whichever of model,
+# state and control holds it (a name in two groups would be ambiguous and is refused)
+_PREFIX = {ParticleArrays: "particle_", MaterialArrays: "world_", PhaseArrays: "world_", WallArrays: "wall_"}
+_RENAMED = {(ParticleArrays, "start"): "world_particle_start", (ParticleArrays, "count"): "world_particle_count"}
+
+
+def _view(struct, batch):
     s = struct()
-    for name, arr in pairs.items():
-        setattr(s, name, arr)
+    groups = (batch.model, batch.state, batch.control)
+    for field in struct.vars:
+        name = _RENAMED.get((struct, field), _PREFIX[struct] + field)
+        found = [getattr(g, name) for g in groups if hasattr(g, name)]
+        if len(found) != 1:
+            raise AttributeError(f"{struct.key}.{field}: batch array {name} found in {len(found)} groups, not 1")
+        setattr(s, field, found[0])
     return s
 
 
 def scenario_views(batch) -> tuple[ParticleArrays, MaterialArrays, PhaseArrays, WallArrays]:
     """The four views of ``batch`` (engine.model.Batch)."""
-    m, st, c = batch.model, batch.state, batch.control
-    parts = _fill(
-        ParticleArrays,
-        dict(
-            start=m.world_particle_start,
-            count=m.world_particle_count,
-            radius0=m.particle_radius0,
-            active=st.particle_active,
-            x=st.particle_x,
-            v=st.particle_v,
-            radius=st.particle_radius,
-            growth=c.particle_growth,
-            f=st.particle_f,
-            ncontact=st.particle_ncontact,
-        ),
-    )
-    mat = _fill(
-        MaterialArrays,
-        dict(
-            density=m.world_density,
-            thickness=m.world_thickness,
-            mass_model=m.world_mass_model,
-            gravity=m.world_gravity,
-            mu=m.world_mu,
-            mu_wall=m.world_mu_wall,
-            alpha=m.world_alpha,
-        ),
-    )
-    phase = _fill(
-        PhaseArrays,
-        dict(
-            gravity_now=c.world_gravity_now,
-            mu_now=c.world_mu_now,
-            mu_wall_now=c.world_mu_wall_now,
-            alpha_now=c.world_alpha_now,
-            radius_scale=c.world_radius_scale,
-            capillary=c.world_capillary,
-            vdw=c.world_vdw,
-            ext_on=c.world_ext_on,
-            time_scale=c.world_time_scale,
-            dt=c.world_dt,
-        ),
-    )
-    walls = _fill(
-        WallArrays,
-        dict(
-            anchor0=c.wall_anchor0,
-            anchor1=c.wall_anchor1,
-            t0=c.wall_t0,
-            v=c.wall_v,
-            p0=c.wall_p0,
-            p1=c.wall_p1,
-            active=c.wall_active,
-            mu=c.wall_mu,
-            f=st.wall_f,
-        ),
-    )
-    return parts, mat, phase, walls
+    return tuple(_view(struct, batch) for struct in (ParticleArrays, MaterialArrays, PhaseArrays, WallArrays))

@@ -56,8 +56,9 @@ at ``piston_speed``. The piston force, low-passed over a sample interval, may no
 ``max_piston_pressure`` × B × t: the piston stops there. ``ink_regime`` and
 ``ink_message`` say per world whether the ink held and flowed (``extrudes``), drained at
 rest (``drains_at_rest``: cohesion too weak), did not flow within the pressure limit
-(``blocked``: too strong) or was cut short by it (``pressure_limited``). Contact forces (particle-particle only; wall contacts are left
-out of the region means) include the adhesion's pull.
+(``blocked``: too strong) or was cut short by it (``pressure_limited``). Contact forces
+(particle-particle only; wall contacts are left out of the region means) include the
+adhesion's pull.
 
 Defaults the seed does not give (particles of r = 10 µm, d = 20 µm):
 
