@@ -11,7 +11,8 @@ batch) is covered too. Each batch takes seconds to a minute on one core.
 
 Compare on one machine (the CPU kernels are compiled for it). bench/results/
 behaviour_hashes_cpu.json holds the hashes of the tree after issue #29's Model/State/Control split and
-the extrusion's slow outlet release (issue #33: the extrusion cases changed then, nothing else).
+the extrusion's slow outlet release, drip criterion and 150 Pa ink (issue #33: only the extrusion cases
+changed then).
 """
 
 from __future__ import annotations

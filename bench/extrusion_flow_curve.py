@@ -70,6 +70,8 @@ def main(argv=None) -> int:
                 "flow_rate_m3_per_s",
                 "piston_pressure_mean_Pa",
                 "extruded_fraction_at_rest",
+                "dripped_fraction_at_rest",
+                "creep_fraction_per_fall",
                 "mass_balance_error",
                 "rest_mass_balance_error",
                 "ink_regime",
@@ -118,8 +120,10 @@ def main(argv=None) -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=str))
     print(f"{len(cases)} cases in {wall:.0f} s wall ({cpu:.0f} s CPU of this process)")
-    print("| v (mm/s) | seed | Q piston (m³/s) | Q measured / piston | P (Pa) | at rest (%) | regime |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| v (mm/s) | seed | Q piston (m³/s) | Q measured / piston | P (Pa) | below the tip at rest (%) | dripped (%) | regime |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for x in rows:
         if x["status"] != "done":
             print(f"| {x['piston_speed_m_per_s'] * 1e3:g} | {x['seed']} | failed: {x['error']} |")
@@ -127,7 +131,8 @@ def main(argv=None) -> int:
         ratio = x["flow_rate_m3_per_s"] / x["piston_flow_rate_m3_per_s"]
         print(
             f"| {x['piston_speed_m_per_s'] * 1e3:g} | {x['seed']} | {x['piston_flow_rate_m3_per_s']:.3g} | {ratio:.3g} | "
-            f"{x['piston_pressure_mean_Pa']:.4g} | {100 * x['extruded_fraction_at_rest']:.3g} | {x['ink_regime']} |"
+            f"{x['piston_pressure_mean_Pa']:.4g} | {100 * x['extruded_fraction_at_rest']:.3g} | "
+            f"{100 * x['dripped_fraction_at_rest']:.3g} | {x['ink_regime']} |"
         )
     if "fit" in out:
         f = out["fit"]

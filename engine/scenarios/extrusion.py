@@ -21,12 +21,12 @@ The ink. Without cohesion the Table 4 material (μ = 0.001) drains through the n
 under gravity like an hourglass (at the seed's 1 mm/s the piston sweeps ρ·t·φ·B·v ≈ 0.9 g/s
 per metre of thickness while a 200 µm needle drains ~1.4-3 g/s): ``gravity_drained``. A
 bioink is a yield-stress material that stays in the syringe until it is pushed, so the
-default ink is cohesive: contact adhesion ``adhesion`` σ_a = 100 Pa (touching grains pull
+default ink is cohesive: contact adhesion ``adhesion`` σ_a = 150 Pa (touching grains pull
 with σ_a·2R_r·t, model extension of engine/contact.py). Why adhesion and not the other
 cohesion laws, with these discs of PFC2D's unit thickness t = 1 m: the pull over a grain's
 weight (the granular Bond number) is
 
-- adhesion: Bo = σ_a r t/(ρ π r² t g) = σ_a/(ρ π r g): 285 at r = 10 µm, 142 at 20 µm,
+- adhesion: Bo = σ_a r t/(ρ π r² t g) = σ_a/(ρ π r g): 427 at r = 10 µm, 213 at 20 µm,
   independent of the thickness, as a continuum yield stress is;
 - van der Waals (``vdw_law=cutoff``, A = 1e-19 J, z0 = 0.5 nm): A r/(12 z0²)/(ρ π r² t g)
   = 0.09 at r = 10 µm: a 1 m thick disc outweighs its pull (docs/van-der-waals.md);
@@ -34,13 +34,12 @@ weight (the granular Bond number) is
 
 Measured on the CPU syringe of tests/engine/test_extrusion_ink.py (one fall time at rest,
 seed 1): dry 16 %, ``vdw_law=cutoff`` 15 %, ``capillary`` (ω_c = 0.05) 14 %, adhesion
-10 Pa 11 %, 30-100 Pa 0 % of the ink extruded; docs/extrusion.md has the numbers. The hold
-is not the same in every packing (another seed loses 1.3 %). In 1 mm needles (CPU grid,
-r = 20 µm) 6 of 8 worlds lost 3-17 % at rest while the outlet was pulled away at once;
-lowered slowly, no grain leaves those plugs, but they sag by one to two grain rows below
-the tip, which counts as extruded (0.1-4 %). Stronger adhesion does not simply help:
-above ~0.04 E_c (150 Pa) the pull itself shakes the packing and at 300 Pa the run fails on
-overlap.
+10 Pa 11 %, 30-150 Pa under 1 % of the ink extruded; docs/extrusion.md has the numbers.
+Why 150 Pa: in the seed's grid (r = 10 µm, 1 mm/s, 3 packings) 100 Pa held the 0.25 and
+0.5 mm needles but 7 of the 9 plugs of 1 mm needles of 300-500 µm crept out at 4-23 % per
+fall time; 150 Pa holds all 36 worlds (at most 0.03 % dripped, no creep) and every one
+flows under the piston. At r = 20 µm the linear contacts of a 200 µm needle then reach the
+overlap limit at a 10 mm/s push (piston pressure ~230 Pa) but not at 5 mm/s.
 
 Protocol around it: the syringe is filled dry (so the cone and the needle fill), then the
 adhesion comes on with the outlet still closed for ``BOND_STEPS`` genesis steps (switched
@@ -50,8 +49,13 @@ sqrt(2H/g) of the syringe height and removed, as a cap comes off: the plug's wei
 the wall carried, passes to the ink's tension quasi-statically. Pulled away at once, it
 left the plug in near free fall (needle grains at 5-8 mm/s after 2 ms), its contacts
 opened and 1 mm plugs dripped 3-17 % (issue #33; docs/extrusion.md). Then the piston is
-held still just above the material for ``rest_falls`` fall times:
-``extruded_fraction_at_rest`` (holds: below 1 %, ``HOLD_LIMIT``); then the piston pushes
+held still just above the material for ``rest_falls`` fall times. The ink holds when less
+than ``HOLD_LIMIT`` (1 %) of it has dripped (``dripped_fraction_at_rest``: grains below the
+tip that touch nothing or are nearer the substrate than the tip) and the mass below the tip
+grows by less than 1 % per fall time over the rest's second half
+(``creep_fraction_per_fall``). A meniscus that hangs from the tip by the plug's contacts is
+below the tip (``extruded_fraction_at_rest``, ``hanging_fraction_at_rest``) but holds: in a
+400-500 µm needle one sagging grain row is ~2 % of the ink. Then the piston pushes
 at ``piston_speed``. The piston force, low-passed over a sample interval, may not exceed
 ``max_piston_pressure`` × B × t: the piston stops there. ``ink_regime`` and
 ``ink_message`` say per world whether the ink held and flowed (``extrudes``), drained at
@@ -102,7 +106,7 @@ FIELD_BIN_DIAMETERS = 2.0  # contour field bin size in mean diameters [-]
 FIELD_MAX_BINS = 160  # per axis
 DENSE_2D = 0.82  # random dense packing fraction of 2D discs [-]
 BOND_STEPS = 2000  # genesis steps with adhesion on and the outlet closed, before it opens [-]
-HOLD_LIMIT = 0.01  # extruded fraction at rest above which the ink is reported as draining [-]
+HOLD_LIMIT = 0.01  # dripped fraction, and creep per fall time, at rest above which the ink drains [-]
 RELEASE_FALLS = 1.0  # default outlet release in fall times [-] (~2 mm/s), see the module docstring
 RELEASE_DEPTH = 1.0  # the outlet wall is lowered this many mean diameters while it is released [-]
 MAX_PISTON_PRESSURE = 1000.0  # default piston pressure limit [Pa], see the module docstring
@@ -118,7 +122,7 @@ SERIES_COLUMNS = (
     "lost_mass_kg",
 )
 
-INK_ADHESION = 100.0  # default contact adhesion of the ink [Pa], see the module docstring
+INK_ADHESION = 150.0  # default contact adhesion of the ink [Pa], see the module docstring
 
 PARAMS = (
     with_overrides(material_params(), adhesion=INK_ADHESION)
@@ -250,7 +254,7 @@ def syringe_from(p: dict) -> Syringe:
     return Syringe.from_params(p)
 
 
-inventory6 = wp.types.vector(length=6, dtype=float)
+inventory7 = wp.types.vector(length=7, dtype=float)
 
 
 @wp.func
@@ -283,6 +287,7 @@ def world_inventory(
     y_needle_top: float,
     r_barrel: float,
     y_barrel_bottom: float,
+    y_drip: float,
     particle_active: wp.array(dtype=int),
     particle_x: wp.array(dtype=wp.vec2),
     particle_radius: wp.array(dtype=float),
@@ -293,15 +298,20 @@ def world_inventory(
     th: float,
     mm: int,
 ):
-    """(material top [m], barrel mass, needle mass, extruded mass, active mass [kg], mean coordination [-]).
+    """(material top [m], barrel mass, needle mass, extruded mass, active mass [kg], mean coordination [-],
+    dripped mass [kg]).
 
-    Extruded: every particle out of the syringe (syringe_part) or removed from the domain. A serial
-    pass in the world's thread, run twice per world (outlet opening, end of the rest).
+    Extruded: every particle out of the syringe (syringe_part) or removed from the domain. Dripped:
+    the extruded particles that have left the plug: removed, touching nothing (falling), or below
+    ``y_drip`` (nearer the substrate than the tip). A hanging meniscus, grains below the tip held
+    by the plug's contacts, is extruded but has not dripped. A serial pass in the world's thread,
+    run twice per world (outlet opening, end of the rest).
     """
     top = float(-1e30)
     barrel = float(0.0)
     needle = float(0.0)
     out = float(0.0)
+    dripped = float(0.0)
     active = float(0.0)
     nc = int(0)
     na = int(0)
@@ -321,9 +331,12 @@ def world_inventory(
                 needle += m
             else:
                 out += m
+                if particle_ncontact[i] == 0 or xi[1] < y_drip:
+                    dripped += m
         else:
             out += m
-    return inventory6(top, barrel, needle, out, active, float(nc) / float(wp.max(na, 1)))
+            dripped += m
+    return inventory7(top, barrel, needle, out, active, float(nc) / float(wp.max(na, 1)), dripped)
 
 
 @wp.struct
@@ -344,6 +357,7 @@ class ExtrusionConfig:
     piston_gap: float  # the piston starts this far above the highest particle [m]
     y_needle_top: float  # [m]
     y_barrel_bottom: float  # [m]
+    y_drip: float  # below this height an extruded grain has left the plug (half the stand-off) [m]
     max_radius: float  # largest particle radius [m]
     max_piston_force: float  # the low-passed piston force that stops the push [N]
     force_filter: float  # weight of a step in the piston force's low-pass [-]
@@ -368,6 +382,8 @@ class ExtrusionProgress:
     rest_barrel_mass: float  # ink in the barrel at the end of the rest [kg]
     rest_needle_mass: float  # in the needle [kg]
     rest_extruded_mass: float  # out of it [kg]
+    rest_dripped_mass: float  # out of it and off the plug (world_inventory) [kg]
+    rest_mid_extruded_mass: float  # out of it half-way through the rest [kg]
     outlet_force_open: float  # downward force of the ink on the outlet wall when it began to open [N]
     outlet_force_removed: float  # the same when it was removed [N]
     piston_force: float  # the piston force, low-passed over a sample interval [N]
@@ -430,7 +446,11 @@ def update_extrusion_worlds(
             st.outlet_force_removed = -walls.f[ow][1]
             walls.active[ow] = 0
             restart_wall_at_height(ow, walls.p0[ow][1], world_time[w], wp.vec2(0.0, 0.0), walls)  # and stops there
-        if ps >= last:
+        # half-way through the rest a first count of what is below the tip: a meniscus that
+        # hangs has stopped growing by then, a slow flow has not (ink_metrics' creep)
+        mid = phase == REST and c.rest_steps > 1 and ps == c.release_steps + c.rest_steps // 2
+        inv = inventory7()
+        if mid or ps >= last:
             inv = world_inventory(
                 start,
                 count,
@@ -438,6 +458,7 @@ def update_extrusion_worlds(
                 c.y_needle_top,
                 c.barrel_half_width,
                 c.y_barrel_bottom,
+                c.y_drip,
                 parts.active,
                 parts.x,
                 parts.radius,
@@ -448,6 +469,9 @@ def update_extrusion_worlds(
                 th,
                 mm,
             )
+            if mid:
+                st.rest_mid_extruded_mass = inv[3]
+        if ps >= last:
             y_piston = inv[0]
             v_piston = float(0.0)
             if opening:
@@ -473,6 +497,7 @@ def update_extrusion_worlds(
                 st.rest_barrel_mass = inv[1]
                 st.rest_needle_mass = inv[2]
                 st.rest_extruded_mass = inv[3]
+                st.rest_dripped_mass = inv[6]
                 y_piston = wp.max(inv[0], c.y_barrel_bottom)
                 v_piston = -c.piston_speed
                 st.push_start = float(world_time[w])
@@ -559,19 +584,30 @@ def ink_metrics(p: dict, sy: Syringe, cfg: dict, st, extruded_end: float) -> dic
     rest_steps = int(cfg["rest_steps"])
     release_steps = int(cfg["release_steps"])
     dt = float(cfg["genesis"]["dt_test"])
-    barrel, needle, out = (float(st[f]) for f in ("rest_barrel_mass", "rest_needle_mass", "rest_extruded_mass"))
+    barrel, needle, out, dripped = (
+        float(st[f]) for f in ("rest_barrel_mass", "rest_needle_mass", "rest_extruded_mass", "rest_dripped_mass")
+    )
     frac = out / mass0 if mass0 > 0 else float("nan")
+    # the hold is judged on what left the plug: grains of a meniscus that hangs from the tip by
+    # the plug's own contacts are below the tip (extruded) but have not dripped
+    drip = dripped / mass0 if mass0 > 0 else float("nan")
+    # and on what still flows out at its end: the growth of the mass below the tip over the
+    # rest's second half, per fall time of the syringe, as a fraction of the ink
+    fall = sy.fall_time(p["gravity"]) if p["gravity"] > 0 else float("nan")
+    half = (rest_steps - rest_steps // 2) * dt
+    creep = (out - float(st["rest_mid_extruded_mass"])) / mass0 * fall / half if rest_steps > 1 and mass0 > 0 else 0.0
     limited = bool(st["pressure_limited"])
     pushed_out = extruded_end - out  # extruded while the piston pushed [kg]
     rested = rest_steps > 0
-    drains = rested and not frac < HOLD_LIMIT
+    drains = rested and not (drip < HOLD_LIMIT and creep < HOLD_LIMIT)
     blocked = limited and pushed_out < HOLD_LIMIT * mass0
     if drains:
         regime = "drains_at_rest"
         msg = (
-            f"the ink drains at rest: {100 * frac:.3g} % left the needle in {release_steps * dt:.3g} s of the outlet's "
-            f"release and {rest_steps * dt:.3g} s with the piston still "
-            f"(limit {100 * HOLD_LIMIT:g} %); its cohesion is too weak for this needle: raise adhesion"
+            f"the ink drains at rest: {100 * drip:.3g} % dripped from the needle in {release_steps * dt:.3g} s of the outlet's "
+            f"release and {rest_steps * dt:.3g} s with the piston still, and it still flowed out at "
+            f"{100 * creep:.3g} % per fall time at the end (limit {100 * HOLD_LIMIT:g} % for each); its cohesion is too "
+            "weak for this needle: raise adhesion"
         )
     elif blocked:
         regime = "blocked"
@@ -588,12 +624,13 @@ def ink_metrics(p: dict, sy: Syringe, cfg: dict, st, extruded_end: float) -> dic
     else:
         regime = "extrudes" if rested else "extrudes_untested_at_rest"
         msg = (
-            f"holds at rest ({100 * frac:.3g} % extruded with the piston still) and flows under the piston"
+            f"holds at rest ({100 * drip:.3g} % dripped, {100 * (frac - drip):.3g} % hanging from the tip with the "
+            "piston still) and flows under the piston"
             if rested
             else "flows under the piston; rest_falls = 0, so holding at rest was not tested"
         )
     return {
-        "fall_time_s": sy.fall_time(p["gravity"]) if p["gravity"] > 0 else float("nan"),
+        "fall_time_s": fall,
         "rest_time_s": rest_steps * dt,
         "release_time_s": release_steps * dt,
         # the ink's load on the outlet wall as it began to open and as it was removed: a plug
@@ -604,6 +641,10 @@ def ink_metrics(p: dict, sy: Syringe, cfg: dict, st, extruded_end: float) -> dic
         "needle_mass_at_rest_kg": needle,
         "extruded_mass_at_rest_kg": out,
         "extruded_fraction_at_rest": frac if rested else float("nan"),
+        "dripped_mass_at_rest_kg": dripped,
+        "dripped_fraction_at_rest": drip if rested else float("nan"),
+        "hanging_fraction_at_rest": frac - drip if rested else float("nan"),
+        "creep_fraction_per_fall": creep if rested else float("nan"),
         "rest_mass_balance_error": abs(barrel + needle + out - mass0) / mass0 if mass0 > 0 else float("nan"),
         "ink_holds_at_rest": (not drains) if rested else None,
         "ink_blocked": blocked,
@@ -670,6 +711,7 @@ def _build(case: Case) -> _World:
         "piston_gap": PISTON_GAP * r,
         "y_needle_top": sy.y_needle_top,
         "y_barrel_bottom": sy.y_barrel_bottom,
+        "y_drip": 0.5 * sy.y_substrate,
         "max_radius": rmax,
         "max_piston_force": p["max_piston_pressure"] * p["barrel_width"] * p["thickness"],
         "force_filter": min(1.0, dt / p["sample_interval"]),

@@ -52,6 +52,7 @@ OTHER_METRICS = (
     "lost_mass_kg",
     "packing_fraction",
     "extruded_fraction_at_rest",
+    "dripped_fraction_at_rest",
     "ink_holds_at_rest",
     "ink_blocked",
     "piston_pressure_limited",
@@ -340,21 +341,24 @@ def write_seed_comparison(groups, out: Path) -> Path:
         "",
         "## The ink: holds at rest, flows under the piston",
         "",
-        "Extruded fraction with the outlet lowered over `release_falls` and removed, then the piston",
-        "still for `rest_falls` fall times of the syringe height (holds: below 1 %), the steady piston",
-        "pressure, and the cases whose ink drained at rest or did not flow within `max_piston_pressure`",
-        "(their forces are not extrusion forces).",
+        "With the outlet lowered over `release_falls` and removed, then the piston still for `rest_falls`",
+        "fall times of the syringe height: the fraction of the ink below the tip (extruded) and the part",
+        "of it that left the plug (dripped: falling or nearer the substrate than the tip; holds: below",
+        "1 %), the steady piston pressure, and the cases whose ink drained at rest or did not flow",
+        "within `max_piston_pressure` (their forces are not extrusion forces).",
         "",
-        "| case | extruded at rest (%) | piston pressure (Pa) | seeds holding at rest | seeds blocked | worst mass balance error |",
-        "|---|---|---|---|---|---|",
+        "| case | extruded at rest (%) | dripped at rest (%) | piston pressure (Pa) | seeds holding at rest | seeds blocked | worst mass balance error |",
+        "|---|---|---|---|---|---|---|",
     ]
     for g in groups:
         s = g["stats"]
         hold, blocked = s["ink_holds_at_rest"], s["ink_blocked"]
         frac = s["extruded_fraction_at_rest"]
+        drip = s["dripped_fraction_at_rest"]
         worst = max((float(r.metrics.get("mass_balance_error", math.nan)) for r in g["results"]), default=math.nan)
         md.append(
-            f"| {g['label']} | {_fmt(100 * frac[0], 100 * frac[1], digits=2)} | {_fmt(*s['piston_pressure_mean_Pa'][:2])} | "
+            f"| {g['label']} | {_fmt(100 * frac[0], 100 * frac[1], digits=2)} | {_fmt(100 * drip[0], 100 * drip[1], digits=2)} | "
+            f"{_fmt(*s['piston_pressure_mean_Pa'][:2])} | "
             + (f"{hold[0] * hold[2]:.0f} of {hold[2]}" if hold[2] else "–")
             + f" | {blocked[0] * blocked[2]:.0f} of {blocked[2]} | {worst:.2g} |"
         )

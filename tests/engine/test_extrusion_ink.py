@@ -6,13 +6,14 @@ import math
 
 import numpy as np
 import pytest
+import warp as wp
 from dem_helpers import TINY_SYRINGE
 
 from gelsweep.engine import scenarios
 from gelsweep.engine.params import ParamError
 from gelsweep.engine.rheology import bootstrap_herschel_bulkley, fit_herschel_bulkley, herschel_bulkley, slot_wall_form
 from gelsweep.engine.scenarios import Case
-from gelsweep.engine.scenarios.extrusion import HOLD_LIMIT
+from gelsweep.engine.scenarios.extrusion import HOLD_LIMIT, world_inventory
 
 SC = scenarios.get("extrusion")
 TINY = TINY_SYRINGE  # ~210 discs of r = 10 µm, a 5-diameter needle, a short fast stroke
@@ -37,16 +38,18 @@ def test_the_ink_holds_at_rest_and_the_cohesionless_fill_drains(ink_runs):
     # the rest lasts one free-fall time of the syringe height, sqrt(2H/g), rounded up to a step
     assert ink["rest_time_s"] >= ink["fall_time_s"] > 0
     assert ink["rest_time_s"] == pytest.approx(ink["fall_time_s"], abs=ink["dt_s"])
-    # the issue's hold criterion: under 1 % of the ink leaves the needle with the piston still.
-    # Packing 1 holds (0 %); packing 0 of this syringe loses 1.3 % and is flagged, packing 2
-    # 0.36 % (1.9 % with the outlet pulled away at once; docs/extrusion.md): the test is of the
-    # mechanism, on a packing that holds
-    assert ink["extruded_fraction_at_rest"] < HOLD_LIMIT
+    # the hold criterion: under 1 % of the ink drips from the needle with the piston still, and
+    # what is below the tip does not keep growing. Packing 1: 1.0 % of the ink hangs below the
+    # tip, a meniscus held by the plug's contacts, none of it dripped and none creeping
+    assert ink["dripped_fraction_at_rest"] < 0.1 * HOLD_LIMIT
+    assert ink["creep_fraction_per_fall"] < 0.1 * HOLD_LIMIT
+    assert ink["dripped_fraction_at_rest"] <= ink["extruded_fraction_at_rest"] < 2 * HOLD_LIMIT
     assert ink["ink_holds_at_rest"] is True and ink["ink_regime"] == "extrudes"
     # without cohesion the frictionless grains run out like an hourglass: 18 % of this fill
-    # in one fall time on CPU (16 % with the outlet pulled away at once), far over the limit
-    # whatever the packing
-    assert dry["extruded_fraction_at_rest"] > 5 * HOLD_LIMIT
+    # in one fall time on CPU, far over the limit whatever the packing, and it has dripped
+    # (fallen away from the tip), not hung from it
+    assert dry["dripped_fraction_at_rest"] > 5 * HOLD_LIMIT
+    assert dry["dripped_fraction_at_rest"] > 0.8 * dry["extruded_fraction_at_rest"]
     assert dry["ink_holds_at_rest"] is False and dry["ink_regime"] == "drains_at_rest"
     assert "drains at rest" in dry["ink_message"] and "adhesion" in dry["ink_message"]
 
@@ -62,10 +65,13 @@ def test_the_outlet_lowered_slowly_lets_the_plug_hang_where_pulled_away_it_drips
     # the wall has left the plug when it is removed: the plug hangs by the ink's own tension
     assert slow["outlet_force_open_N"] > 0.0
     assert slow["outlet_force_removed_N"] < 0.1 * slow["outlet_force_open_N"]
-    # pulled away at once (the former protocol) the plug drops into near free fall, its contacts
-    # open and 1.9 % of this packing leaves the tip; lowered slowly, 0.36 % (docs/extrusion.md)
-    assert sudden["extruded_fraction_at_rest"] > HOLD_LIMIT and sudden["ink_regime"] == "drains_at_rest"
-    assert slow["extruded_fraction_at_rest"] < HOLD_LIMIT and slow["ink_regime"] == "extrudes"
+    # pulled away at once (the former protocol) the plug drops and 1.9 % of this packing sags
+    # below the tip; lowered slowly, 0.36 %. In this short needle neither drips nor creeps: both
+    # hang from the tip and hold (the 1 mm needle below is where a sudden release drips)
+    assert sudden["extruded_fraction_at_rest"] > 3 * slow["extruded_fraction_at_rest"]
+    for m in (slow, sudden):
+        assert m["dripped_fraction_at_rest"] < HOLD_LIMIT and m["creep_fraction_per_fall"] < HOLD_LIMIT
+        assert m["ink_regime"] == "extrudes"
 
 
 def test_the_ink_flows_under_the_piston_at_the_rate_it_sweeps(ink_runs):
@@ -87,6 +93,10 @@ def test_ink_mass_is_conserved_per_world(ink_runs):
         # float32 sums of ~200 masses of relative rounding 6e-8 stay within 1e-5
         at_rest = m["barrel_mass_at_rest_kg"] + m["needle_mass_at_rest_kg"] + m["extruded_mass_at_rest_kg"]
         assert at_rest == pytest.approx(m0, rel=1e-5) and m["rest_mass_balance_error"] < 1e-5
+        # what dripped is part of what is below the tip; the rest of it hangs there
+        assert 0.0 <= m["dripped_mass_at_rest_kg"] <= m["extruded_mass_at_rest_kg"] * (1 + 1e-6)
+        hanging = m["extruded_fraction_at_rest"] - m["dripped_fraction_at_rest"]
+        assert m["hanging_fraction_at_rest"] == pytest.approx(hanging, abs=1e-12)
         total = s["barrel_mass_kg"] + s["needle_mass_kg"] + s["extruded_mass_kg"]
         np.testing.assert_allclose(total, m0, rtol=1e-5)
         assert m["mass_balance_error"] < 1e-5
@@ -98,7 +108,7 @@ def test_an_ink_that_does_not_flow_at_the_largest_piston_pressure_is_flagged(ink
     r = ink_runs["weak_piston"]
     m = r.metrics
     assert r.status == "done"
-    # the default ink needs ~100 Pa in this needle (ink case above); a 10 Pa piston stops
+    # the default ink needs ~130 Pa in this needle (ink case above); a 10 Pa piston stops
     # before it extrudes 1 % of the ink
     assert m["piston_pressure_limited"] is True and m["ink_blocked"] is True
     assert m["ink_regime"] == "blocked"
@@ -173,8 +183,8 @@ def test_the_engine_flow_curve_has_a_yield_pressure():
     ]
     res = SC.run(cases, "cpu")
     assert all(r.status == "done" for r in res), [r.error for r in res if r.status != "done"]
-    # every push ran its course (a packing may lose a few grains at rest, flagged, ~2 % at
-    # seed 2: its push is still a flow curve point)
+    # every push ran its course (a packing whose ink fails the hold at rest is flagged, and
+    # its push is still a flow curve point)
     assert not any(r.metrics["piston_pressure_limited"] for r in res)
     q = np.array([r.metrics["piston_flow_rate_m3_per_s"] for r in res])
     p = np.array([r.metrics["piston_pressure_mean_Pa"] for r in res])
@@ -188,3 +198,70 @@ def test_the_engine_flow_curve_has_a_yield_pressure():
     # points: 1-86 Pa, docs/extrusion.md), so the test asks for the estimate, not the interval.
     assert f["yield_pressure_Pa"] > 0.3 * p.min(), (summary, p)
     assert math.isfinite(f["yield_pressure_lo_Pa"]) and 0 < f["flow_index"] <= 3, summary
+
+
+@pytest.fixture(scope="module")
+def long_needle_runs():
+    """A 1 mm needle of 400 µm at the CPU grid's size (r = 20 µm, ~590 discs), packing 1, at the
+    100 Pa adhesion with which its plug dripped when the outlet was pulled away at once."""
+    p = {"radius": 20e-6, "piston_speed": 1e-2, "nozzle_diameter": 400e-6, "needle_length": 1e-3, "adhesion": 100.0}
+    cases = [
+        Case("slow", SC.validate(dict(p)), 1),
+        Case("sudden", SC.validate({**p, "release_falls": 0.0}), 1),
+    ]
+    return {r.id: r.metrics for r in SC.run(cases, "cpu")}
+
+
+def test_a_hanging_meniscus_holds_where_a_dripping_plug_drains(long_needle_runs):
+    slow, sudden = long_needle_runs["slow"], long_needle_runs["sudden"]
+    # pulled away at once, the plug falls: 7 % of the ink has left the tip (falling, or nearer the
+    # substrate than the tip) and the ink still runs out at ~19 % per fall time at the rest's end
+    assert sudden["dripped_fraction_at_rest"] > HOLD_LIMIT
+    assert sudden["creep_fraction_per_fall"] > HOLD_LIMIT
+    assert sudden["ink_regime"] == "drains_at_rest" and "dripped" in sudden["ink_message"]
+    # lowered slowly, ~1.8 % of the ink sags below the tip (one to two grain rows of this wide
+    # needle) and stays there: nothing has dripped and nothing flows in the rest's second half.
+    # Counting everything below the tip (the former criterion) would call this a drain
+    assert slow["extruded_fraction_at_rest"] > HOLD_LIMIT
+    assert slow["dripped_fraction_at_rest"] < 0.1 * HOLD_LIMIT
+    assert slow["creep_fraction_per_fall"] < 0.1 * HOLD_LIMIT
+    assert slow["hanging_fraction_at_rest"] == pytest.approx(slow["extruded_fraction_at_rest"], abs=1e-3 * HOLD_LIMIT)
+    assert slow["ink_holds_at_rest"] is True and slow["ink_regime"] == "extrudes"
+
+
+def test_the_inventory_tells_a_hanging_grain_from_a_dripped_one():
+    # world_inventory on six hand-placed grains of equal mass, one per case of its rule: in the
+    # barrel, in the needle, below the tip touching a neighbour (hanging), below the tip touching
+    # nothing (falling), below the drip height, removed from the domain
+    y_drip = -1.5e-4  # half a 0.3 mm stand-off below the tip at y = 0
+
+    @wp.kernel
+    def inventory(
+        act: wp.array(dtype=int),
+        x: wp.array(dtype=wp.vec2),
+        r: wp.array(dtype=float),
+        one: wp.array(dtype=float),
+        nc: wp.array(dtype=int),
+        out: wp.array(dtype=float),
+    ):
+        # needle: half-width 0.1 mm up to y = 1 mm; barrel: half-width 0.5 mm above y = 1.25 mm
+        inv = world_inventory(0, 6, 1e-4, 1e-3, 5e-4, 1.25e-3, y_drip, act, x, r, r, one, nc, 1000.0, 1.0, 0)
+        for k in range(7):
+            out[k] = inv[k]
+
+    pos = [(0.0, 1.5e-3), (0.0, 0.5e-3), (0.0, -0.5e-4), (2e-5, -0.5e-4), (0.0, -2.5e-4), (0.0, 0.5e-3)]
+    arrays = [
+        wp.array([1, 1, 1, 1, 1, 0], dtype=int, device="cpu"),
+        wp.array(pos, dtype=wp.vec2, device="cpu"),
+        wp.full(6, 1e-5, dtype=float, device="cpu"),
+        wp.ones(6, dtype=float, device="cpu"),
+        wp.array([3, 2, 2, 0, 1, 0], dtype=int, device="cpu"),
+    ]
+    out = wp.zeros(7, dtype=float, device="cpu")
+    wp.launch(inventory, dim=1, inputs=arrays, outputs=[out], device="cpu")
+    top, barrel, needle, extruded, active, coordination, dripped = out.numpy()
+    m = 1000.0 * math.pi * 1e-5**2 * 1.0  # a disc's ρπr²t
+    assert barrel == pytest.approx(m) and needle == pytest.approx(m)
+    assert extruded == pytest.approx(4 * m)  # everything not in the syringe, the removed grain too
+    assert dripped == pytest.approx(3 * m)  # all of it but the hanging grain
+    assert active == pytest.approx(5 * m) and coordination == pytest.approx(8 / 5)

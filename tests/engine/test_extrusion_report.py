@@ -124,12 +124,12 @@ def test_seed_comparison_names_the_runs_own_radius_law_and_cohesion(tmp_path):
     ]
     write_report(SC, res, tmp_path, SWEPT)
     cmp = (tmp_path / "seed_comparison.md").read_text()
-    assert "seed stiffness law, r = 25 µm, cohesion: vdw + adhesion 100 Pa" in cmp
+    assert "seed stiffness law, r = 25 µm, cohesion: vdw + adhesion 150 Pa" in cmp
     assert "r = 10 µm" not in cmp.split("(the seed:")[0]
     write_report(SC, fake_results(), tmp_path, SWEPT)
     # the scenario's default ink is adhesive
     assert (
-        "deformability stiffness law, r = 10 µm, cohesion: adhesion 100 Pa"
+        "deformability stiffness law, r = 10 µm, cohesion: adhesion 150 Pa"
         in (tmp_path / "seed_comparison.md").read_text()
     )
     dry = [
@@ -148,13 +148,22 @@ def test_seed_comparison_lists_the_cases_whose_ink_did_not_extrude(tmp_path):
             "ink_message": "the ink drains at rest: 12 % left the needle",
             "ink_holds_at_rest": False,
             "extruded_fraction_at_rest": 0.12,
+            "dripped_fraction_at_rest": 0.12,
         }
     )
-    res[0].metrics.update({"ink_regime": "extrudes", "ink_holds_at_rest": True, "extruded_fraction_at_rest": 0.0})
+    res[0].metrics.update(
+        {
+            "ink_regime": "extrudes",
+            "ink_holds_at_rest": True,
+            "extruded_fraction_at_rest": 0.0,
+            "dripped_fraction_at_rest": 0.0,
+        }
+    )
     write_report(SC, res, tmp_path, SWEPT)
     cmp = (tmp_path / "seed_comparison.md").read_text()
     assert "Cases not extruding normally" in cmp
     assert f"{res[1].id} (d200um_L0p25mm, seed 1): the ink drains at rest: 12 % left the needle" in cmp
-    # the first group: one seed of two held at rest, 6 ± 8.5 % extruded at rest
+    # the first group: one seed of two held at rest, 6 ± 8.5 % extruded and dripped at rest
     row = next(line for line in cmp.splitlines() if line.startswith("| d200um_L0p25mm | 6"))
+    assert row.count("6 ± 8.5") == 2
     assert "| 1 of 2 |" in row
