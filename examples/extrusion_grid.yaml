@@ -4,8 +4,8 @@
 # the binned contact-force field (series `force_field`) for contour plots.
 # Particles r = 10 µm (SPEC erratum 9); piston at 1 mm/s; the geometry defaults the seed
 # does not give (barrel width 1 mm, 45° cone, 0.3 mm stand-off) are scenario parameters.
-# The ink is the scenario's default cohesive one (adhesion 100 Pa): it rests one fall time
-# with the outlet open and the piston still (extruded_fraction_at_rest, below 1 % when it
+# The ink is the scenario's default cohesive one (adhesion 150 Pa): it rests one fall time
+# with the outlet open and the piston still (dripped_fraction_at_rest, below 1 % when it
 # holds), then the piston pushes; ink_regime/ink_message flag an ink that drains or does
 # not flow. docs/extrusion.md has a CPU-sized run of this grid and the flow curve.
 # Expected: entry forces highest and falling with d; compare with the seed's PFC2D table
