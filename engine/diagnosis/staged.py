@@ -26,8 +26,10 @@ the residual variance at the best fit, Δχ² = n_eff (e² − e²_min)/e²_min 
 independent points of correlated residuals), combined in quadrature with the packing noise:
 each calibration packing's own best fit θ_p scatters by s_p, so the mean over n packings
 carries s_p/√n and the measured specimen, ``measured_packings`` specimens' worth, carries
-s_p/√m of its own; the half-width adds 1.645 s_p √(1/n + 1/m). Log-sampled parameters (and
-the modulus) get their interval in log space.
+s_p/√m of its own; the half-width adds t s_p √(1/n + 1/m), t Student's 95th percentile at
+n − 1 degrees of freedom (2.35 for 4 packings: s_p is itself estimated from the n fits, and
+the normal's 1.645 would undercover). Log-sampled parameters (and the modulus) get their
+interval in log space.
 """
 
 from __future__ import annotations
@@ -193,14 +195,22 @@ def profile_interval(values: np.ndarray, e2: np.ndarray, n_eff: float, model_err
     return float(np.min(values[inside])), float(np.max(values[inside]))
 
 
-def combine_interval(best: float, prof: tuple[float, float], spread: float, n: int, m: float, log: bool) -> list[float]:
-    """90 % interval: the profile's each side in quadrature with the packing noise Z90·spread·√(1/n + 1/m).
+def packing_quantile(n: int) -> float:
+    """Student's t at n − 1 degrees of freedom, two-sided 90 % (2.353 at n = 4; → 1.645 as n grows)."""
+    from scipy.stats import t
 
-    ``spread``: standard deviation of the per-packing best fits (in log space if ``log``).
+    return float(t.ppf(0.95, n - 1))
+
+
+def combine_interval(best: float, prof: tuple[float, float], spread: float, n: int, m: float, log: bool) -> list[float]:
+    """90 % interval: the profile's each side in quadrature with the packing noise t·spread·√(1/n + 1/m).
+
+    ``spread``: standard deviation of the per-packing best fits (in log space if ``log``), from
+    ``n`` fits; t is Student's two-sided 90 % quantile at n − 1 degrees of freedom.
     """
     t = (lambda v: math.log(v)) if log else (lambda v: v)
     inv = (lambda v: math.exp(v)) if log else (lambda v: v)
-    pack = Z90 * spread * math.sqrt(1.0 / n + 1.0 / m) if math.isfinite(spread) else 0.0
+    pack = packing_quantile(n) * spread * math.sqrt(1.0 / n + 1.0 / m) if math.isfinite(spread) and n > 1 else 0.0
     c = t(best)
     lo = c - math.hypot(c - t(prof[0]), pack) if math.isfinite(prof[0]) else float("nan")
     hi = c + math.hypot(t(prof[1]) - c, pack) if math.isfinite(prof[1]) else float("nan")
@@ -866,7 +876,8 @@ def run_staged(
             "train_strain_fraction": TRAIN_STRAIN_FRACTION,
             "error": "RMS(simulated - measured)/RMS(measured), per test, RMS over tests",
             "interval": "90 %: profile likelihood over the emulator (modulus refitted), Δχ² = n_eff (e² − e²_min)/e²_min ≤ 2.71, "
-            "in quadrature with 1.645 × the per-packing fits' spread × √(1/packings + 1/measured_packings)",
+            "in quadrature with Student's t (packings − 1 degrees of freedom) × the per-packing fits' spread "
+            "× √(1/packings + 1/measured_packings)",
         },
         "options": options.to_json(),
         "simulations": run.done,
