@@ -305,7 +305,7 @@ def world_inventory(
     the extruded particles that have left the plug: removed, touching nothing (falling), or below
     ``y_drip`` (nearer the substrate than the tip). A hanging meniscus, grains below the tip held
     by the plug's contacts, is extruded but has not dripped. A serial pass in the world's thread,
-    run twice per world (outlet opening, end of the rest).
+    run three times per world (outlet opening, middle and end of the rest).
     """
     top = float(-1e30)
     barrel = float(0.0)
