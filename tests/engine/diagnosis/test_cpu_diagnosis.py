@@ -15,7 +15,9 @@ after every batch while it runs).
 In the default suite: the power law, the Maxwell arm and the null (about 2 minutes each on
 2 cores). Marked slow: rolling resistance (named, but its interval is too wide at the low
 end of its range), adhesion (named now, its interval ~3 times the bar) and platen friction
-(its walled shear test takes over 15 minutes); docs/diagnosis.md has the measured runs.
+(over 15 minutes, and its walled shear test hardly sees it: 6 % of the curve per unit of
+platen friction against 45 % packing noise); docs/diagnosis.md has the measured runs and
+designs (bench/identifiability.py).
 
     python -m pytest -m slow tests/engine/diagnosis/test_cpu_diagnosis.py -k cohesion
 """
@@ -120,7 +122,8 @@ def _summary(r: dict) -> list:
 # not yet passing or too slow for the default suite (docs/diagnosis.md): rolling resistance
 # is named, but at the low end of its range its interval is up to twice the bar (μ_r 0.209:
 # 0.158-0.377); adhesion's is ~3 times it; the walled shear test of platen friction takes
-# over 15 minutes
+# over 15 minutes and moves by 6 % per unit of it (only an unconfined cohesive specimen
+# shows it, at ~10 s a simulation: docs/diagnosis.md)
 SLOW = ("rolling_resistance", "cohesion", "platen_friction")
 
 
