@@ -33,13 +33,6 @@ from pathlib import Path
 import numpy as np
 
 
-def _value(text: str):
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
 def estimates(y_a: np.ndarray, y_b: np.ndarray, a: float, b: float) -> np.ndarray:
     """Per packing, the linearised estimate (module docstring); y_*: (tests, packings, points)."""
     mean = y_a.mean(axis=1, keepdims=True)
@@ -73,7 +66,7 @@ def main(argv=None) -> dict:
         fixed = {k: v for k, v in fixed.items() if k != "strain_rate"}
     for item in args.sets:
         k, v = item.split("=", 1)
-        fixed[k] = _value(v)
+        fixed[k] = v  # text: the scenario's validation converts it, as `gelsweep diagnose --set` does
     fixed["max_strain"] = args.max_strain
     a, b = (float(v) for v in args.values.split(","))
     vname, vvals = args.vary.split("=", 1)

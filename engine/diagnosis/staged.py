@@ -64,10 +64,9 @@ from .limits import simulated_to, strain_reach
 from .measured import MeasuredSet, MeasuredTest
 from .options import DiagnosisOptions
 
-__all__ = ["run_staged", "STEERS", "profile_interval", "Z90", "CHI2_90"]
+__all__ = ["run_staged", "STEERS", "profile_interval", "CHI2_90"]
 
-Z90 = 1.6448536269514722  # two-sided 90 %: the normal's 95th percentile
-CHI2_90 = 2.705543454095404  # χ²(1) at 90 %: Z90²
+CHI2_90 = 2.705543454095404  # χ²(1) at 90 %: the square of the normal's 95th percentile 1.645
 GRID = 401  # emulator evaluations over a candidate's unit interval
 STRESS_PARAMETERS = ("adhesion", "bond_tensile_strength")
 """Added parameters that are stresses: scaling the curve by c scales them with the modulus
