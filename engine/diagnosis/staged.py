@@ -6,7 +6,10 @@ at 2 × 8 samples × 2 iterations). Here the modulus costs almost nothing: at fi
 dimensionless groups (strain, σ_a/E_c, the rate groups) a contact law homogeneous of
 degree one in E_c gives σ ∝ E_c, so a simulated curve at E_ref stands for every modulus
 c·E_ref. Gravity and the seating stress (fixed in Pa) break that slightly; stage 1 measures
-how much (``modulus_scaling_error``) by re-running at the scaled modulus.
+how much (``modulus_scaling_error``) by re-running at the scaled modulus. Where strength sets
+the curve (a biaxial cell past its first points) the modulus hardly moves it: stage 1 measures
+each test's modulus exponent β from two moduli (``modulus_exponents``), the curves are scaled
+by c^β, and the scale is fitted where β says the modulus acts.
 
 1. Baseline: every test on the common packings at E_ref (the box's geometric middle); the
    best scale c₁ gives E₁ = c₁ E_ref; a second batch at E₁ gives the anchor curves and the
@@ -81,11 +84,23 @@ candidate's values on that side and keeps its calibration off the null (the powe
 stiffening seen at +17-21 % per test while a search over the whole box ended at m = 1.0)."""
 
 NULL_MARGIN = 0.05  # a steered search stays this far (unit coordinate) from the null
+BETA_STEP = 0.3
+"""Two baseline batches at moduli this far apart in log (a factor 1.35) measure each test's
+modulus exponent β: the chaos of one packing's curve past a peak (±5-15 % between runs 10 %
+apart in E_c, same packing, biaxial cell) would swamp a smaller step."""
+BETA_TOLERANCE = 0.2
+"""A test whose β is this close to 1 keeps β = 1: a candidate's final curves are within
+RECENTER of their run's modulus (|ln c| ≤ 0.05), where β = 1 then errs by at most 0.2·0.05 =
+1 % of the rise, under the data's 2-3 % noise (the oedometric cell, linear law: β = 0.89 ±
+0.012; the scaling's error for a 10 % step, 0.65 %, says as much)."""
 RECENTER = 0.05
+"""A candidate whose fitted modulus is more than this (in log) from E₁ runs its values again there:
+scaling by c^β is measured on the baseline's curves only, and a parameter's own effect may
+depend on the modulus (adhesion data made at 5 kPa, σ_a 15 Pa, fitted at 7.6 kPa scaled to
+4.7 kPa: the emulator's best was 25 Pa when this counted β̄ ln c, 0.01 there)."""
 SETTLED = 0.01
 """A switch's refinement that moves its fitted modulus by less than this (in log) is not repeated:
 it has no parameter of its own to refine, and the next run would be at the same modulus."""
-"""A candidate whose fitted modulus is more than this (in log) from E₁ runs its values again there."""
 
 
 def _is_switch(name: str) -> bool:
@@ -94,34 +109,112 @@ def _is_switch(name: str) -> bool:
 
 
 def scaled(cv: np.ndarray | None, c: float, x) -> np.ndarray | None:
-    """A curve at c times its modulus: scaled about the stress it starts at, off + c (σ − off).
+    """A curve at c times its modulus: scaled about the stress it starts at, off + c^β (σ − off).
 
     A law homogeneous of degree one in E_c gives σ ∝ E_c only with nothing else in Pa; the
     confining or seating stress a test starts at is fixed whatever the modulus. Scaling
     about it: measured in a 128-disc oedometric cell at 50 Pa, a 10 % modulus step was
     predicted within 0.65 % (linear law) and 2.1 % (power law m = 1.6), against 3.1 % and
-    3.7 % for the plain scaling c σ.
+    3.7 % for the plain scaling c σ. Where strength sets the curve (a biaxial cell at 20-60 Pa,
+    E_c/p ~ 100, 4 packings: a 10 % step moved the mean curve by 2-4 % RMS, much of it one
+    packing's chaos past the peak, and the scaling's prediction was 6-8 % off, worse than
+    none) the rise follows c^β with the test's measured β (:func:`modulus_exponents`).
     """
     if cv is None:
         return None
     off = x.offset
-    return off + c * (cv - off)
+    return off + c**x.beta * (cv - off)
 
 
 def unscaled(cv: np.ndarray, c: float, x) -> np.ndarray:
     """The inverse of :func:`scaled`: a curve run at c·E back to E."""
     off = x.offset
-    return off + (cv - off) / c
+    return off + (cv - off) / c**x.beta
 
 
-def _scale_terms(curves: list[np.ndarray | None], tests, mask_name: str = "train") -> tuple[float, float, float, int]:
-    """(a, b, d, n_tests) with Σ_t e_t(c)² = (a c² − 2 b c + d): e_t the relative error of scaled(curve, c) on the mask.
+def mean_exponent(tests) -> float:
+    """The tests' mean modulus exponent β̄ (weighted by the measured rise², over the training
+    points): a scale c moves the curves by about β̄·ln c in log."""
+    num = den = 0.0
+    for x in tests:
+        q2 = (x.test.stress[x.train] - x.offset) ** 2
+        beta = np.broadcast_to(np.asarray(x.beta, float), x.train.shape)[x.train]
+        num += float(q2 @ beta)
+        den += float(q2.sum())
+    return num / den if den > 0 else 1.0
 
-    e_t² = Σ(c s' − m')²/Σm² over the test's masked points (relative_error squared), with s'
-    and m' the simulated and measured stress less the test's offset; a failed or short curve
-    on a test charges FAILED_ERROR² to it (a constant).
+
+def stress_factor(c: float, tests) -> float:
+    """What a stress parameter (adhesion, a bond strength) is multiplied by when the curves are scaled by c.
+
+    At β = 1 a curve scaled by c is the model at c·E_c with every stress times c (σ_a/E_c
+    fixed); where strength sets the curve (β → 0) the scale moves neither, so the factor is
+    c^β̄."""
+    return c ** mean_exponent(tests)
+
+
+def modulus_exponents(low: list[np.ndarray], high: list[np.ndarray], k: float, tests) -> list[dict]:
+    """Per test, how its curve follows the modulus, from the same packings run at E and k·E.
+
+    First the test as a whole: packing p's β_p = ln R_p / ln k, R_p = Σ q_lo q_hi / Σ q_lo² the
+    least-squares ratio of its rises above the offset (q = σ − off) over the test's points;
+    if their mean is within Student's t (n − 1 degrees of freedom) × s/√n or
+    :data:`BETA_TOLERANCE` of 1, β = 1 (the law's homogeneity). Otherwise β per point,
+    ln(q̄_hi/q̄_lo)/ln k of the mean curves (a three-point running mean, clipped to [0, 1]):
+    in a biaxial cell the first points rise
+    with the modulus (β ~ 0.6 at strain 0.005) and the strength past them does not (β ~ 0),
+    so the modulus is fitted where it acts.
     """
-    a = b = d = 0.0
+    out = []
+    for lo, hi, x in zip(low, high, tests):
+        bs = []
+        for a, b in zip(lo, hi):
+            ok = np.isfinite(a) & np.isfinite(b)  # simulated curves only: a held-out test's too
+            if not ok.any():
+                continue
+            qa, qb = a[ok] - x.offset, b[ok] - x.offset
+            den = float(qa @ qa)
+            r = float(qa @ qb) / den if den > 0 else 0.0
+            if r > 0:
+                bs.append(math.log(r) / math.log(k))
+        whole = float(np.mean(bs)) if bs else float("nan")
+        hw = packing_quantile(len(bs)) * float(np.std(bs, ddof=1)) / math.sqrt(len(bs)) if len(bs) > 1 else math.inf
+        if not math.isfinite(whole) or abs(whole - 1.0) <= max(hw, BETA_TOLERANCE):
+            out.append({"test": x.test.id, "measured": whole, "half_width_90": hw, "packings": len(bs), "beta": 1.0})
+            continue
+        ql = np.nanmean(lo, axis=0) - x.offset
+        qh = np.nanmean(hi, axis=0) - x.offset
+        good = (ql > 0.05 * np.nanmax(ql)) & (qh > 0)
+        beta = np.full(len(ql), np.nan)
+        beta[good] = np.log(qh[good] / ql[good]) / math.log(k)
+        idx = np.flatnonzero(good)
+        if len(idx) == 0:
+            beta[:] = min(max(whole, 0.0), 1.0)
+        else:
+            beta = np.interp(np.arange(len(beta)), idx, beta[idx])  # gaps from their neighbours
+            if len(beta) >= 3:
+                beta = np.convolve(np.pad(beta, 1, mode="edge"), np.ones(3) / 3.0, mode="valid")
+        out.append(
+            {
+                "test": x.test.id,
+                "measured": whole,
+                "half_width_90": hw,
+                "packings": len(bs),
+                "beta": np.clip(beta, 0.0, 1.0),
+            }
+        )
+    return out
+
+
+def _scale_data(curves: list[np.ndarray | None], tests, mask_name: str = "train") -> tuple[list, float, int]:
+    """(items (s', m', Σm², β) per test with a curve, failed, n_tests): Σ_t e_t(c)² = Σ Σ_i (c^β_i s'_i − m'_i)²/Σm² + failed.
+
+    e_t² = Σ(C s' − m')²/Σm² over the test's masked points (relative_error squared), with s'
+    and m' the simulated and measured stress less the test's offset; a failed or short curve
+    on a test charges FAILED_ERROR² to it (a constant, ``failed``).
+    """
+    items = []
+    failed = 0.0
     n = 0
     for cv, x in zip(curves, tests):
         mask = getattr(x, mask_name)
@@ -131,24 +224,60 @@ def _scale_terms(curves: list[np.ndarray | None], tests, mask_name: str = "train
         m = x.test.stress[mask]
         mm = float(m @ m) or 1.0
         if cv is None or not np.all(np.isfinite(cv[mask])):
-            d += FAILED_ERROR**2
+            failed += FAILED_ERROR**2
             continue
-        s = cv[mask] - x.offset
-        m1 = m - x.offset
-        a += float(s @ s) / mm
-        b += float(s @ m1) / mm
-        d += float(m1 @ m1) / mm
-    return a, b, d, n
+        beta = np.broadcast_to(np.asarray(x.beta, float), mask.shape)[mask]
+        items.append((cv[mask] - x.offset, m - x.offset, mm, beta))
+    return items, failed, n
+
+
+def _sum_e2(items: list, failed: float, c, weighted: bool = False) -> np.ndarray:
+    """Σ_t e_t² at each scale in ``c`` (items from :func:`_scale_data`); ``weighted``: each point's
+    square weighted by its β (what the scale is fitted on, :func:`best_scale`)."""
+    c = np.atleast_1d(np.asarray(c, float))
+    tot = np.full(c.shape, failed)
+    for s, m1, mm, beta in items:
+        C = c[:, None] ** beta[None, :]
+        r2 = (C * s - m1) ** 2
+        tot += np.sum(r2 * beta[None, :] if weighted else r2, axis=1) / mm
+    return tot
 
 
 def best_scale(curves, tests, low: float = 0.0, high: float = math.inf) -> tuple[float, float]:
-    """Least-squares scale c of the curves on the training points (clipped to [low, high]) and the error of c·curves."""
-    a, b, d, n = _scale_terms(curves, tests)
+    """Least-squares scale c of the curves on the training points (clipped to [low, high]) and the error of c·curves.
+
+    At β = 1 everywhere the error is quadratic in c (closed form). Otherwise c is fitted where
+    the curves follow the modulus, each point's square weighted by its β (the initial rise, as
+    a laboratory reads a modulus off the initial slope): a point that the modulus does not move
+    (a biaxial cell's strength) would otherwise pull the modulus to the box's edge to make up
+    for a strength the model lacks (measured: 29 kPa for rolling-resistance data made at
+    5 kPa), and every later simulation would run there. It is minimised over ln c (a grid of
+    1/200 of the range, a 20 times finer one about its best point, then a parabola through
+    the best three points); the error returned is the plain one, over every point.
+    """
+    items, failed, n = _scale_data(curves, tests)
     if n == 0:
         return 1.0, float("nan")
-    c = b / a if a > 0 and b > 0 else 1.0
+    if all(np.all(it[3] == 1.0) for it in items):
+        a = sum(float(s @ s) / mm for s, _, mm, _ in items)
+        b = sum(float(s @ m1) / mm for s, m1, mm, _ in items)
+        c = b / a if a > 0 and b > 0 else 1.0
+    else:
+        lo = math.log(low) if low > 0 else math.log(1e-3)
+        hi = math.log(high) if math.isfinite(high) else math.log(1e3)
+        lg = np.linspace(lo, hi, 201)
+        for _ in range(2):  # the grid, then a 20 times finer one over the best point's neighbours
+            e2 = _sum_e2(items, failed, np.exp(lg), weighted=True)
+            i = int(np.argmin(e2))
+            c = math.exp(lg[i])
+            if 0 < i < len(lg) - 1:
+                y0, y1, y2 = e2[i - 1], e2[i], e2[i + 1]
+                den = y0 - 2 * y1 + y2
+                if den > 0:
+                    c = math.exp(lg[i] + 0.5 * (y0 - y2) / den * (lg[1] - lg[0]))
+            lg = np.linspace(lg[max(i - 1, 0)], lg[min(i + 1, len(lg) - 1)], 41)
     c = min(max(c, low), high)
-    return c, math.sqrt(max(a * c * c - 2 * b * c + d, 0.0) / n)
+    return c, math.sqrt(max(float(_sum_e2(items, failed, c)[0]), 0.0) / n)
 
 
 def _error_at(curves, tests, c: float, mask: str) -> float:
@@ -477,11 +606,32 @@ def run_staged(
     E1 = c1 * E_ref
     runs = run(jobs_for({"modulus": E1}), "baseline at the scaled modulus")
     pp_1, _ = _per_packing(runs, 0, tests, ns)
-    mean_1 = _mean_curves(pp_1)
-    c2, _ = best_scale(mean_1, btests, lo_E / E1, hi_E / E1)
+    # how each test's curve follows the modulus, from two moduli at least BETA_STEP apart in log
+    if abs(math.log(c1)) >= BETA_STEP:
+        pp_lo, pp_hi, k = pp_ref, pp_1, c1
+    else:
+        k = math.exp(BETA_STEP)
+        run.planned += per_point
+        runs = run(jobs_for({"modulus": E1 * k}), "baseline at a second modulus: how the curves follow it")
+        pp_lo, pp_hi = pp_1, _per_packing(runs, 0, tests, ns)[0]
+    exponents = modulus_exponents(pp_lo, pp_hi, k, btests)
+    for e, x, bx in zip(exponents, tests, btests):
+        x.beta = bx.beta = e["beta"]
+        e["beta"] = np.asarray(e["beta"]).tolist()
     # the scaling check: the curve predicted for E₁ by scaling the E_ref one against the one run there
     pred = [scaled(a, c1, x) for a, x in zip(_mean_curves(pp_ref), tests)]
-    scaling_error = _combine([_scaling_dev(p_, b, x.train) for p_, b, x in zip(pred, mean_1, btests)])
+    scaling_error = _combine([_scaling_dev(p_, b, x.train) for p_, b, x in zip(pred, _mean_curves(pp_1), btests)])
+    B = mean_exponent(tests)
+    c2, _ = best_scale(_mean_curves(pp_1), btests, lo_E / E1, hi_E / E1)
+    if B < 1.0 and abs(math.log(c2)) > RECENTER:
+        # E₁ came from scaling the first batch by c as if β were 1: the baseline once more at
+        # the modulus the measured exponents fit, its anchor from here on
+        E1 *= c2
+        run.planned += per_point
+        runs = run(jobs_for({"modulus": E1}), "baseline at the modulus the measured exponents fit")
+        pp_1, _ = _per_packing(runs, 0, tests, ns)
+        c2, _ = best_scale(_mean_curves(pp_1), btests, lo_E / E1, hi_E / E1)
+    mean_1 = _mean_curves(pp_1)
     base_fit = [scaled(a, c2, x) for a, x in zip(mean_1, tests)]
     patterns = _patterns(*(_cut(tests, base_fit, fit_reach) if beyond else (tests, base_fit)))
     if beyond:
@@ -500,7 +650,12 @@ def run_staged(
     detected = {p["name"] for p in patterns if p.get("detected")}
     state.update(
         stage="candidates",
-        baseline={"modulus": c2 * E1, "anchor_modulus": E1, "modulus_scaling_error": scaling_error},
+        baseline={
+            "modulus": c2 * E1,
+            "anchor_modulus": E1,
+            "modulus_scaling_error": scaling_error,
+            "modulus_exponents": exponents,
+        },
         patterns=patterns,
     )
     emit()
@@ -604,7 +759,7 @@ def run_staged(
                 pp, k = _per_packing(runs, k, tests, ns)
                 emus[n].add(u, pp)
             fits[n] = fit(n)
-        state["candidates"][n] = _fit_summary(m, emus[n], fits[n], E_of[n])
+        state["candidates"][n] = _fit_summary(m, emus[n], fits[n], E_of[n], B)
         emit()
     state["stage"] = "refinement"
 
@@ -623,7 +778,7 @@ def run_staged(
             # at its fitted modulus c·E₁ (a stress parameter scaled with it): the emulator is
             # then re-anchored there (_Emulator.evaluate)
             dim = m.dims[-1]
-            v = dim.from_unit(f["u"]) * (f["c"] if dim.name in STRESS_PARAMETERS else 1.0)
+            v = dim.from_unit(f["u"]) * (stress_factor(f["c"], tests) if dim.name in STRESS_PARAMETERS else 1.0)
             ref_jobs += jobs_for(dict(m.fixed, modulus=E_of[n] * f["c"], **{dim.name: v}))
             owners.append((n, (f["u"], f["c"])))
         runs = run(ref_jobs, "refinement at each candidate's emulated best and fitted modulus")
@@ -657,7 +812,7 @@ def run_staged(
         for n, uc in owners:
             if _is_switch(n) and fits[n]["u"] is not None and abs(math.log(fits[n]["c"] / uc)) < SETTLED:
                 settled.add(n)
-        state.update(candidates={n: _fit_summary(models[n], emus[n], fits[n], E_of[n]) for n in names})
+        state.update(candidates={n: _fit_summary(models[n], emus[n], fits[n], E_of[n], B) for n in names})
         emit()
 
     # 4. verification on fresh packings
@@ -673,7 +828,7 @@ def run_staged(
         dim = m.dims[-1]
         v = dim.from_unit(f["u"])
         if dim.name in STRESS_PARAMETERS:
-            v *= f["c"]
+            v *= stress_factor(f["c"], tests)
         return dict(m.fixed, modulus=E_of[n] * f["c"], **{dim.name: v})
 
     def is_null(n: str) -> bool:
@@ -725,12 +880,12 @@ def run_staged(
     def modulus_interval(
         anchor: float, cg_best: list[np.ndarray], c_best: float, model_error: float, tests=tests
     ) -> list[float]:
-        """The modulus's profile (e² is quadratic in the scale) and its per-packing scatter."""
+        """The modulus's profile (e² over the scale) and its per-packing scatter."""
         mean = [a.mean(axis=0) for a in cg_best]
         ne = n_eff_of([scaled(v, c_best, x) for v, x in zip(mean, tests)], tests)
-        a, b, d, nn = _scale_terms(mean, tests)
+        items, failed, nn = _scale_data(mean, tests)
         cgrid = c_best * np.exp(np.linspace(-1.5, 1.5, 3001))
-        e2 = (a * cgrid**2 - 2 * b * cgrid + d) / max(nn, 1)
+        e2 = _sum_e2(items, failed, cgrid) / max(nn, 1)
         prof = profile_interval(anchor * cgrid, e2, ne, model_error)
         per = [best_scale([a_[si] for a_ in cg_best], tests)[0] for si in range(ns)]
         sp = float(np.std(np.log(per), ddof=1)) if ns > 1 else float("nan")
@@ -740,7 +895,7 @@ def run_staged(
     cand_out = []
     for n in names:
         f, m, emu = fits[n], models[n], emus[n]
-        s = _fit_summary(m, emu, f, E_of[n])
+        s = _fit_summary(m, emu, f, E_of[n], B)
         s["name"], s["mechanism"], s["added"] = n, m.mechanism, list(m.added)
         s["steered_by"] = steered.get(n)
         s["anchor_modulus"] = E_of[n]
@@ -756,14 +911,14 @@ def run_staged(
                 g, cs, es = f["g"], f["cs"], f["es"]
                 vals = np.array([dim.from_unit(float(u)) for u in g])
                 if dim.name in STRESS_PARAMETERS:
-                    vals = vals * cs
+                    vals = vals * cs**B
                 ne = n_eff_of([scaled(a.mean(axis=0), f["c"], x) for a, x in zip(cg_best, tests)])
                 prof = profile_interval(vals, es**2, ne, emu.check)
                 per = []
                 for si in range(ns):
                     csi, esi = _profile(g, f["cg"], tests, si, scale_bounds(n))
                     j = int(np.argmin(np.where(f["sel"], esi, np.inf)))
-                    per.append(vals[j] / cs[j] * csi[j] if dim.name in STRESS_PARAMETERS else vals[j])
+                    per.append(vals[j] * (csi[j] / cs[j]) ** B if dim.name in STRESS_PARAMETERS else vals[j])
                 per = np.array(per)
                 sp = float("nan")
                 if ns > 1 and not dim.log:
@@ -831,6 +986,7 @@ def run_staged(
         "samples": 2,
         "anchor_modulus": E1,
         "modulus_scaling_error": scaling_error,
+        "modulus_exponents": exponents,
         "simulated_to_strain": fit_reach if beyond else base_reach,
         "fitted_to_strain": fit_reach if beyond else data_max,
     }
@@ -911,8 +1067,10 @@ def _scaling_dev(pred, ran, mask) -> float:
     return math.sqrt(float(np.mean((pred[ok] - ran[ok]) ** 2))) / (math.sqrt(float(np.mean(ran[ok] ** 2))) or 1.0)
 
 
-def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
-    """A candidate's calibrated parameters (from its emulator) and the values it simulated."""
+def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float, beta: float = 1.0) -> dict:
+    """A candidate's calibrated parameters (from its emulator) and the values it simulated.
+
+    ``beta``: the tests' mean modulus exponent (a stress parameter follows the scale as c^β)."""
     if f["u"] is None:
         return {
             "parameters": dict(m.fixed),
@@ -926,7 +1084,7 @@ def _fit_summary(m: Model, emu: _Emulator, f: dict, E1: float) -> dict:
         dim = m.dims[-1]
         v = dim.from_unit(f["u"])
         if dim.name in STRESS_PARAMETERS:
-            v *= f["c"]
+            v *= f["c"] ** beta
         params = tie({"modulus": E1 * f["c"], dim.name: v} | dict(m.fixed))
     nested = m.null_unit is not None
     return {

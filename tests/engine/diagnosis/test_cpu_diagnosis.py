@@ -13,11 +13,11 @@ GELSWEEP_DIAGNOSIS_DUMP=<folder> keeps each diagnosis as JSON (and <label>.parti
 after every batch while it runs).
 
 In the default suite: the power law, the Maxwell arm and the null (about 2 minutes each on
-2 cores). Marked slow: rolling resistance (named, but its interval is too wide at the low
-end of its range), adhesion (named now, its interval ~3 times the bar) and platen friction
-(over 15 minutes, and its walled shear test hardly sees it: 6 % of the curve per unit of
-platen friction against 45 % packing noise); docs/diagnosis.md has the measured runs and
-designs (bench/identifiability.py).
+2 cores). Marked slow: rolling resistance (biaxial cells through the peak: named, but its
+interval ~2.7 times the bar, and ~20 minutes), adhesion (same design: rolling resistance
+named instead, ~22 minutes) and platen friction (over 15 minutes, and its walled shear test
+hardly sees it: 6 % of the curve per unit of platen friction against 45 % packing noise);
+docs/diagnosis.md has the measured runs and designs (bench/identifiability.py).
 
     python -m pytest -m slow tests/engine/diagnosis/test_cpu_diagnosis.py -k cohesion
 """
@@ -43,26 +43,30 @@ from gelsweep.engine.jsonsafe import plain
 TRUE_MODULUS = 5e3
 RATES = [{"id": f"rate{r:g}", "strain_rate": r} for r in (1e-3, 3e-3, 1e-2)]
 SEATS = [{"id": f"seat{s:g}", "seating_stress": s, "strain_rate": 1e-2} for s in (20.0, 40.0, 60.0)]
+# past the peak (strain 0.1): the strength there pins rolling resistance 3.4 times better than
+# the rise to 0.05 (bench/identifiability.py: per-packing scatter 0.028 against 0.097 at μ_r 0.2)
+CELL_SEATS = [{"id": f"cell{s:g}", "seating_stress": s, "strain_rate": 1e-2} for s in (10.0, 20.0, 40.0)]
 DATA_SEEDS = (1000, 1001, 1002, 1003)
 NOISE = 0.025
 # The data average 4 packings, which the intervals are told; the search is the preset's.
 BUDGET = {"measured_packings": float(len(DATA_SEEDS))}
 
-# mechanism → (parameter, range the truth is drawn from, preset, world where it acts, tests).
+# mechanism → (parameter, range the truth is drawn from, preset, world where it acts, tests,
+# strain the data run to: the preset's unless given).
 # The periodic cell (cpu-cell, common cell packings) carries what acts inside the material:
 # the power law (shape) and the Maxwell arm (rate) in oedometric compression; rolling
 # resistance and adhesion in biaxial compression, where they set the strength, at three
 # confining stresses: a friction-like rolling resistance scales with the confinement, an
 # adhesion stress does not, so the three tell them apart (at one confinement both fitted
 # a rolling-resistance data set, adhesion the better). Adhesion is drawn at the
-# confinements' scale (10-40 Pa for 20-60 Pa). The platens' friction needs platens: a
+# confinements' scale (15-40 Pa for 10-40 Pa). The platens' friction needs platens: a
 # shear test between them (cpu).
 CASES = {
-    "power_law_stiffness": ("stiffness_exponent", (1.5, 2.0), "cpu-cell", {}, RATES),
-    "viscoelastic_contact": ("relaxation_time", (2.0, 5.0), "cpu-cell", {}, RATES),
-    "rolling_resistance": ("rolling_friction", (0.2, 0.4), "cpu-cell", {"loading": "biaxial"}, SEATS),
-    "cohesion": ("adhesion", (10.0, 40.0), "cpu-cell", {"loading": "biaxial"}, SEATS),
-    "platen_friction": ("platen_friction", (0.5, 0.9), "cpu", {"loading": "shear"}, SEATS),
+    "power_law_stiffness": ("stiffness_exponent", (1.5, 2.0), "cpu-cell", {}, RATES, None),
+    "viscoelastic_contact": ("relaxation_time", (2.0, 5.0), "cpu-cell", {}, RATES, None),
+    "rolling_resistance": ("rolling_friction", (0.2, 0.4), "cpu-cell", {"loading": "biaxial"}, CELL_SEATS, 0.1),
+    "cohesion": ("adhesion", (15.0, 40.0), "cpu-cell", {"loading": "biaxial"}, CELL_SEATS, 0.1),
+    "platen_friction": ("platen_friction", (0.5, 0.9), "cpu", {"loading": "shear"}, SEATS, None),
 }
 
 
@@ -70,7 +74,9 @@ def _draw_seed() -> int:
     return int(os.environ.get("GELSWEEP_DRAW_SEED") or secrets.randbelow(2**31))
 
 
-def _diagnose(preset: str, world: dict, truth: dict, tests: list[dict], label: str) -> dict:
+def _diagnose(
+    preset: str, world: dict, truth: dict, tests: list[dict], label: str, max_strain: float | None = None
+) -> dict:
     pre = get_preset(preset)
     scenario = pre.options.get("scenario", "compression")
     fixed = dict(pre.fixed, **world)
@@ -80,7 +86,7 @@ def _diagnose(preset: str, world: dict, truth: dict, tests: list[dict], label: s
         fixed,
         {"modulus": TRUE_MODULUS, **truth},
         tests,
-        max_strain=syn["max_strain"],
+        max_strain=max_strain or syn["max_strain"],
         points=syn["points"],
         seeds=DATA_SEEDS,
         noise=NOISE,
@@ -120,19 +126,19 @@ def _summary(r: dict) -> list:
 
 
 # not yet passing or too slow for the default suite (docs/diagnosis.md): rolling resistance
-# is named, but at the low end of its range its interval is up to twice the bar (μ_r 0.209:
-# 0.158-0.377); adhesion's is ~3 times it; the walled shear test of platen friction takes
-# over 15 minutes and moves by 6 % per unit of it (only an unconfined cohesive specimen
-# shows it, at ~10 s a simulation: docs/diagnosis.md)
+# is named, but its interval is ~2.7 times the bar (μ_r 0.2008: 0.167, 0.028-0.351; the
+# modulus, free, trades off against it) after ~20 minutes; adhesion, same design, was named
+# rolling resistance (σ_a 15.1: fitted 20.4 at E_c 1.8 kPa); the walled shear test of platen friction takes over 15 minutes and moves by
+# 6 % per unit of it (only an unconfined cohesive specimen shows it, at ~10 s a simulation)
 SLOW = ("rolling_resistance", "cohesion", "platen_friction")
 
 
 @pytest.mark.parametrize("mechanism", [pytest.param(m, marks=pytest.mark.slow) if m in SLOW else m for m in CASES])
 def test_hidden_mechanism_is_named_with_an_interval_around_the_truth(mechanism):
     seed = _draw_seed()
-    param, (lo, hi), preset, world, tests = CASES[mechanism]
+    param, (lo, hi), preset, world, tests, max_strain = CASES[mechanism]
     value = float(np.random.default_rng(seed).uniform(lo, hi))
-    r = _diagnose(preset, world, {param: value}, tests, f"{mechanism}_{seed}")
+    r = _diagnose(preset, world, {param: value}, tests, f"{mechanism}_{seed}", max_strain)
     ctx = f"draw seed {seed} (GELSWEEP_DRAW_SEED={seed}): {param} = {value:.4g}; {_summary(r)}"
     assert r["cause"] == mechanism, ctx
     ilo, ihi = r["intervals"][param]
