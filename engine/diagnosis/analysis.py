@@ -196,7 +196,7 @@ class _Test:
     offset: float = 0.0
     """Stress [Pa] the simulated curve starts at whatever the modulus (a servo's or the seating
     stress): the staged search scales a curve about it (staged.scaled)."""
-    beta: float = 1.0
+    beta: float | np.ndarray = 1.0
     """How the curve's rise above ``offset`` follows the modulus, (σ − offset) ∝ E_c^β [-]: 1
     for a law homogeneous in E_c (oedometric compression), near 0 where strength sets the
     curve (a biaxial cell past its first points); measured by staged.modulus_exponents."""

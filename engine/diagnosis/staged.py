@@ -144,15 +144,6 @@ def mean_exponent(tests) -> float:
     return num / den if den > 0 else 1.0
 
 
-def stress_factor(c: float, tests) -> float:
-    """What a stress parameter (adhesion, a bond strength) is multiplied by when the curves are scaled by c.
-
-    At β = 1 a curve scaled by c is the model at c·E_c with every stress times c (σ_a/E_c
-    fixed); where strength sets the curve (β → 0) the scale moves neither, so the factor is
-    c^β̄."""
-    return c ** mean_exponent(tests)
-
-
 def modulus_exponents(low: list[np.ndarray], high: list[np.ndarray], k: float, tests) -> list[dict]:
     """Per test, how its curve follows the modulus, from the same packings run at E and k·E.
 
@@ -620,9 +611,13 @@ def run_staged(
         e["beta"] = np.asarray(e["beta"]).tolist()
     # the scaling check: the curve predicted for E₁ by scaling the E_ref one against the one run there
     pred = [scaled(a, c1, x) for a, x in zip(_mean_curves(pp_ref), tests)]
-    scaling_error = _combine([_scaling_dev(p_, b, x.train) for p_, b, x in zip(pred, _mean_curves(pp_1), btests)])
+    mean_1 = _mean_curves(pp_1)
+    scaling_error = _combine([_scaling_dev(p_, b, x.train) for p_, b, x in zip(pred, mean_1, btests)])
+    # a stress parameter (adhesion, a bond strength) follows a scale c of the curves as c^B: at
+    # β = 1 a curve scaled by c is the model at c·E_c with every stress times c (σ_a/E_c fixed);
+    # where strength sets the curve (β → 0) the scale moves neither
     B = mean_exponent(tests)
-    c2, _ = best_scale(_mean_curves(pp_1), btests, lo_E / E1, hi_E / E1)
+    c2, _ = best_scale(mean_1, btests, lo_E / E1, hi_E / E1)
     if B < 1.0 and abs(math.log(c2)) > RECENTER:
         # E₁ came from scaling the first batch by c as if β were 1: the baseline once more at
         # the modulus the measured exponents fit, its anchor from here on
@@ -630,8 +625,8 @@ def run_staged(
         run.planned += per_point
         runs = run(jobs_for({"modulus": E1}), "baseline at the modulus the measured exponents fit")
         pp_1, _ = _per_packing(runs, 0, tests, ns)
-        c2, _ = best_scale(_mean_curves(pp_1), btests, lo_E / E1, hi_E / E1)
-    mean_1 = _mean_curves(pp_1)
+        mean_1 = _mean_curves(pp_1)
+        c2, _ = best_scale(mean_1, btests, lo_E / E1, hi_E / E1)
     base_fit = [scaled(a, c2, x) for a, x in zip(mean_1, tests)]
     patterns = _patterns(*(_cut(tests, base_fit, fit_reach) if beyond else (tests, base_fit)))
     if beyond:
@@ -778,7 +773,7 @@ def run_staged(
             # at its fitted modulus c·E₁ (a stress parameter scaled with it): the emulator is
             # then re-anchored there (_Emulator.evaluate)
             dim = m.dims[-1]
-            v = dim.from_unit(f["u"]) * (stress_factor(f["c"], tests) if dim.name in STRESS_PARAMETERS else 1.0)
+            v = dim.from_unit(f["u"]) * (f["c"] ** B if dim.name in STRESS_PARAMETERS else 1.0)
             ref_jobs += jobs_for(dict(m.fixed, modulus=E_of[n] * f["c"], **{dim.name: v}))
             owners.append((n, (f["u"], f["c"])))
         runs = run(ref_jobs, "refinement at each candidate's emulated best and fitted modulus")
@@ -828,7 +823,7 @@ def run_staged(
         dim = m.dims[-1]
         v = dim.from_unit(f["u"])
         if dim.name in STRESS_PARAMETERS:
-            v *= stress_factor(f["c"], tests)
+            v *= f["c"] ** B
         return dict(m.fixed, modulus=E_of[n] * f["c"], **{dim.name: v})
 
     def is_null(n: str) -> bool:
